@@ -1,0 +1,7 @@
+"""``python -m fabpore`` runs the command-line tool."""
+
+import sys
+
+from fabpore.cli import main
+
+sys.exit(main())

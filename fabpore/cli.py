@@ -1,0 +1,79 @@
+"""The command-line tool: ``fabpore <command> …``.
+
+Thin by design: each command lives in :mod:`fabpore.commands` as a module with
+``register(subparsers)``, which adds its parser and sets ``handler``; the handler parses
+its arguments into a call of one library function and returns an exit code. This is the
+only place that turns a :class:`~fabpore.errors.FabporeError` into a message and an exit
+code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+from collections.abc import Sequence
+
+from fabpore._version import __version__
+from fabpore.errors import FabporeError
+
+#: Command modules under :mod:`fabpore.commands`, in the order ``--help`` lists them.
+COMMANDS: tuple[str, ...] = (
+    "list",
+    "cloud",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line and exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"fabpore: error: {self.prog}: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full argument parser with every command registered."""
+    parser = _Parser(
+        prog="fabpore",
+        description="Design porous structures from stochastic layered point clouds and print them.",
+    )
+    parser.add_argument("--version", action="version", version=f"fabpore {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        module = importlib.import_module(f"fabpore.commands.{name.replace('-', '_')}")
+        module.register(sub)
+    return parser
+
+
+def _sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the tool; returns the exit code (0 ok, 1 work failed, 2 bad input, 130 cancelled)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        return int(args.handler(args) or 0)
+    except FabporeError as e:
+        if debug:
+            raise
+        sys.stderr.write(f"fabpore: error: {e}\n")
+        return e.exit_code
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        sys.stderr.write("fabpore: cancelled\n")
+        return 130
+    except BrokenPipeError:
+        return 1
