@@ -1,0 +1,155 @@
+"""Bad designs and bad usage: exit 2, one line ``fabpore: error: <where>: <what>``, no file."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import assert_clean_error, run_cli
+
+GOOD_CLOUD = """
+[[cloud]]
+shape = "circle"
+center = [100.0, 100.0]
+n = 50
+radius = { process = "uniform", a = 20.0, b = 40.0 }
+heights = { start = 5.0, step = 5.0, count = 10 }
+"""
+
+# (id, design text, substring the message must hold: the key and the value)
+BAD = [
+    ("n<3", GOOD_CLOUD.replace("n = 50", "n = 2"), "cloud.0.n: must be ≥ 3, got 2"),
+    ("a>b", GOOD_CLOUD.replace("a = 20.0, b = 40.0", "a = 40.0, b = 20.0"), "cloud.0.radius.b"),
+    ("a=b", GOOD_CLOUD.replace("a = 20.0, b = 40.0", "a = 20.0, b = 20.0"), "cloud.0.radius.b"),
+    (
+        "sigma<=0",
+        GOOD_CLOUD.replace(
+            'process = "uniform", a = 20.0, b = 40.0', 'process = "normal", mu = 30.0, sigma = 0.0'
+        ),
+        "cloud.0.radius.sigma: must be > 0, got 0.0",
+    ),
+    (
+        "heights-not-ascending",
+        GOOD_CLOUD.replace("{ start = 5.0, step = 5.0, count = 10 }", "[1.0, 3.0, 2.0]"),
+        "cloud.0.heights.2",
+    ),
+    (
+        "count<1",
+        GOOD_CLOUD.replace("count = 10", "count = 0"),
+        "cloud.0.heights.count: must be ≥ 1, got 0",
+    ),
+    ("step<=0", GOOD_CLOUD.replace("step = 5.0", "step = -1.0"), "cloud.0.heights.step"),
+    (
+        "empty-heights",
+        GOOD_CLOUD.replace("{ start = 5.0, step = 5.0, count = 10 }", "[]"),
+        "cloud.0.heights",
+    ),
+    (
+        "empty-vertices",
+        GOOD_CLOUD.replace('shape = "circle"', 'shape = "polygon"').replace(
+            'radius = { process = "uniform", a = 20.0, b = 40.0 }', "vertices = []"
+        ),
+        "cloud.0.vertices",
+    ),
+    (
+        "two-vertices",
+        GOOD_CLOUD.replace('shape = "circle"', 'shape = "polygon"').replace(
+            'radius = { process = "uniform", a = 20.0, b = 40.0 }', "vertices = [[0, 0], [1, 1]]"
+        ),
+        "cloud.0.vertices",
+    ),
+    ("nan", GOOD_CLOUD.replace("a = 20.0", "a = nan"), "cloud.0.radius.a: must be finite"),
+    (
+        "inf",
+        GOOD_CLOUD.replace("center = [100.0, 100.0]", "center = [inf, 100.0]"),
+        "cloud.0.center.0",
+    ),
+    ("unknown-key", GOOD_CLOUD + "colour = 3\n", "cloud.0.colour: unknown key"),
+    ("unknown-top", "sed = 3\n" + GOOD_CLOUD, "sed: unknown key"),
+    ("wrong-type", GOOD_CLOUD.replace("n = 50", 'n = "fifty"'), "cloud.0.n: must be an integer"),
+    ("bool-n", GOOD_CLOUD.replace("n = 50", "n = true"), "cloud.0.n: must be an integer"),
+    ("float-n", GOOD_CLOUD.replace("n = 50", "n = 50.5"), "cloud.0.n"),
+    ("no-cloud", 'name = "x"\n', "cloud: missing"),
+    (
+        "mostly-negative-radius",
+        GOOD_CLOUD.replace(
+            'process = "uniform", a = 20.0, b = 40.0', 'process = "normal", mu = -5.0, sigma = 2.0'
+        ),
+        "cloud.0.radius",
+    ),
+    (
+        "unknown-scipy",
+        GOOD_CLOUD.replace(
+            'process = "uniform", a = 20.0, b = 40.0', 'process = "scipy", name = "nosuch"'
+        ),
+        "cloud.0.radius.name",
+    ),
+    (
+        "bad-scipy-params",
+        GOOD_CLOUD.replace(
+            'process = "uniform", a = 20.0, b = 40.0', 'process = "scipy", name = "gamma", q = 2'
+        ),
+        "cloud.0.radius",
+    ),
+    ("unknown-process", GOOD_CLOUD.replace('"uniform"', '"poisson"'), "cloud.0.radius.process"),
+    ("negative-seed", "seed = -1\n" + GOOD_CLOUD, "seed: must be ≥ 0"),
+    ("hull-kind", GOOD_CLOUD + '[hull]\nkind = "round"\n', "hull.kind"),
+    ("alpha<=0", GOOD_CLOUD + "[hull]\nalpha = 0\n", "hull.alpha"),
+    ("alpha-scale", GOOD_CLOUD + "[hull]\nalpha = { scale = -1 }\n", "hull.alpha.scale"),
+    (
+        "cascade-overlap",
+        GOOD_CLOUD + "[cascade]\nintervals = [[20.0, 24.0], [18.0, 21.0]]\n",
+        "overlaps [18, 21]",
+    ),
+    (
+        "cascade-clearance",
+        GOOD_CLOUD + "[cascade]\nintervals = [[20.0, 20.5], [19.8, 20.0]]\nclearance = 2.0\n",
+        "cascade.clearance",
+    ),
+    ("print-infill", GOOD_CLOUD + "[print]\ninfill = 1.5\n", "print.infill: must be ≤ 1"),
+    ("print-unknown", GOOD_CLOUD + "[print]\nspeed = 3\n", "print.speed: unknown key"),
+    (
+        "jitter-swaps",
+        GOOD_CLOUD.replace(
+            "count = 10", 'count = 10 }\nheight_jitter = { process = "uniform", a = -3.0, b = 3.0'
+        ).replace("10 } }", "10 }"),
+        "cloud.0.height_jitter",
+    ),
+    ("bad-toml", "[[cloud]\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text,needle", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_bad_design_is_refused_cleanly(tmp_path, write_design, text, needle):
+    design = write_design(text, "bad.toml")
+    out = tmp_path / "out.csv"
+    proc = run_cli("cloud", str(design), "-o", str(out))
+    line = assert_clean_error(proc)
+    assert "bad.toml" in line, line
+    assert needle in line, line
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == [design]  # no temporary file left behind
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["cloud", "no-such-design", "-o", "x.csv"], "no-such-design"),
+        (["cloud", "missing.toml", "-o", "x.csv"], "missing.toml: no such file"),
+        (["cloud", "fig3a", "-o", "x.stl"], "unknown point-cloud format"),
+        (["cloud", "fig3a", "-o", "nodir/x.csv"], "does not exist"),
+        (["cloud", "fig3a"], "-o"),
+        (["cloud", "fig3a", "-o", "x.csv", "--realization", "-1"], "--realization"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_usage_is_refused_cleanly(tmp_path, args, needle):
+    proc = run_cli(*args, cwd=tmp_path)
+    line = assert_clean_error(proc)
+    assert needle in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_debug_shows_the_traceback(tmp_path, write_design):
+    design = write_design(GOOD_CLOUD.replace("n = 50", "n = 2"))
+    proc = run_cli("--debug", "cloud", str(design), "-o", str(tmp_path / "o.csv"))
+    assert proc.returncode != 0
+    assert "Traceback" in proc.stderr and "DesignError" in proc.stderr
