@@ -41,9 +41,8 @@ def median_time(fn, repeat: int) -> float:
 def main() -> None:
     cases = [(name, fabpore.load_design(name)) for name in ("fig1a", "fig3a", "fig3b", "fig6")]
     cases += [("50k (500 × 100)", big(500, 100, 0.5)), ("400k (2000 × 200)", big(2000, 200, 0.25))]
-    print(
-        f"machine: {platform.machine()}, {platform.python_implementation()} {platform.python_version()}, numpy {np.__version__}"
-    )
+    py = f"{platform.python_implementation()} {platform.python_version()}"
+    print(f"machine: {platform.machine()}, {py}, numpy {np.__version__}")
     print("| design | points | median s | points/s |")
     print("|---|---|---|---|")
     for name, d in cases:
