@@ -27,9 +27,9 @@ def encode(points: np.ndarray, suffix: str) -> bytes:
     """The file content for *points* (N, 3) float64 in the format *suffix*."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
     if suffix == ".npy":
-        buf = io.BytesIO()
-        np.save(buf, pts)
-        return buf.getvalue()
+        raw = io.BytesIO()
+        np.save(raw, pts)
+        return raw.getvalue()
     if suffix == ".ply":
         header = (
             "ply\nformat binary_little_endian 1.0\ncomment made by fabpore\n"

@@ -262,7 +262,13 @@ class _Reader:
     def fail(self, key: str, what: str) -> DesignError:
         return DesignError(f"{self.source}: {key}" if key else self.source, what)
 
-    def table(self, raw: Any, key: str, allowed: set[str], required: set[str] = frozenset()):
+    def table(
+        self,
+        raw: Any,
+        key: str,
+        allowed: set[str],
+        required: frozenset[str] | set[str] = frozenset(),
+    ):
         if not isinstance(raw, dict):
             raise self.fail(key, f"must be a table, got {_show(raw)}")
         for k in raw:
