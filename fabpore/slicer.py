@@ -1,0 +1,691 @@
+"""Slices: the exact cross-section of a :class:`~fabpore.solid.Solid` at each printer layer.
+
+The solid is a set of tetrahedra; its section by a horizontal plane is the union of the
+triangles and quadrilaterals each spanning tetrahedron leaves in the plane. Two ways to get it:
+
+* **faces** (default, fast): cut only the solid's *boundary* triangles (the faces owned by one
+  kept tetrahedron, some 20× fewer than the tetrahedra), for every layer at once with numpy,
+  and chain the segments into rings. Each segment runs with the solid on its left, so contours
+  come out counter-clockwise and holes clockwise. Where a boundary edge is shared by more than
+  two boundary faces (a non-manifold edge: two solid wedges meeting along a line), the segment
+  ends are keyed by the *wedge* of tetrahedra around the edge instead of by the edge, so each
+  ring turns into its own wedge; a ring that still visits one point twice is split there.
+  Holes are given to the smallest enclosing contour. Any layer that fails a check (unpaired
+  segment, hole without contour, invalid polygon) is redone by the tet method.
+* **tets** (reference): cut every spanning tetrahedron and merge the pieces with
+  :func:`shapely.coverage_union_all` (they tile the section exactly).
+
+In both, a section vertex is computed on its canonical edge (lower point id first), so pieces
+sharing an edge share the vertex bit for bit, and a plane that hits a vertex height is nudged up
+by :data:`~fabpore.constants.SLICE_NUDGE_RTOL` × the solid's extent. Results are valid
+Polygons/MultiPolygons with holes, also where the boundary mesh is non-manifold.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from fabpore.constants import LAST_LAYER_MIN_FRACTION, SLICE_AREA_RTOL, SLICE_NUDGE_RTOL
+from fabpore.errors import GeometryError, InputError
+from fabpore.solid import Solid
+
+__all__ = ["layer_levels", "nudge_levels", "slice_solid"]
+
+# Outward faces of a positively oriented tetrahedron (v0, v1, v2, v3), face i opposite vertex i.
+_TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]], dtype=np.int64)
+# The six edges of a tetrahedron, by local vertex index.
+_TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- layer heights
+
+
+def layer_levels(
+    z_min: float,
+    z_max: float,
+    *,
+    layer_height: float,
+    first_layer_height: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Printer layers for a part that sits on ``z_min`` and reaches ``z_max``.
+
+    Layer 0 is ``first_layer_height`` thick, the others ``layer_height``. The part's height is
+    kept exactly: the last layer's top is ``z_max``. A remainder of at least
+    :data:`~fabpore.constants.LAST_LAYER_MIN_FRACTION` × ``layer_height`` becomes its own,
+    thinner, last layer; a smaller remainder is added to the last layer (which is then at most
+    1.5 × ``layer_height`` thick). A part lower than the first layer is one layer of its own
+    height.
+
+    Parameters
+    ----------
+    z_min, z_max : float
+        Bottom and top of the part (mm), in any frame (usually the bed's: ``z_min = 0``).
+    layer_height : float
+        Nominal layer thickness (mm), > 0.
+    first_layer_height : float, optional
+        Thickness of layer 0 (mm), > 0; defaults to ``layer_height``.
+
+    Returns
+    -------
+    tops : (L,) float64
+        Top of each layer (the nozzle height), ascending, in the frame of ``z_min``.
+    mids : (L,) float64
+        Mid-height of each layer: where the solid is sliced for it. Layer thickness is
+        ``np.diff(tops, prepend=z_min)``. L = 0 when ``z_max <= z_min``.
+    """
+    h = float(layer_height)
+    h1 = h if first_layer_height is None else float(first_layer_height)
+    if not (np.isfinite(h) and h > 0 and np.isfinite(h1) and h1 > 0):
+        raise InputError("layer_height", f"layer heights must be > 0, got {h!r} and {h1!r}")
+    z0, z1 = float(z_min), float(z_max)
+    if not (np.isfinite(z0) and np.isfinite(z1)):
+        raise InputError("layer_levels", f"z range must be finite, got {z0!r}..{z1!r}")
+    total = z1 - z0
+    empty = np.zeros(0, dtype=np.float64)
+    if total <= 0:
+        return empty, empty.copy()
+    tol = 1e-9 * max(1.0, abs(z0), abs(z1))
+    if total <= h1 + tol:
+        tops = np.array([z1])
+    else:
+        rest = total - h1
+        n_full = int(np.floor(rest / h + 1e-9))
+        rem = rest - n_full * h
+        tops = z0 + h1 + h * np.arange(n_full + 1, dtype=np.float64)
+        if rem > tol:
+            if rem >= LAST_LAYER_MIN_FRACTION * h or n_full == 0:
+                tops = np.append(tops, z1)
+            else:
+                tops[-1] = z1
+        else:
+            tops[-1] = z1
+    bottoms = np.concatenate([[z0], tops[:-1]])
+    mids = 0.5 * (bottoms + tops)
+    return tops, mids
+
+
+def nudge_levels(z: np.ndarray, vertex_z: np.ndarray, eps: float) -> np.ndarray:
+    """Move slicing heights that lie within ``eps`` of a vertex height up, off it.
+
+    Parameters
+    ----------
+    z : (L,) float64
+        Slicing heights.
+    vertex_z : (n,) float64
+        Heights of the solid's vertices.
+    eps : float
+        Minimal distance to keep from any vertex height (mm).
+
+    Returns
+    -------
+    (L,) float64
+        The heights, each at least ``eps`` from every vertex height.
+    """
+    z = np.array(z, dtype=np.float64, copy=True)
+    vz = np.unique(np.asarray(vertex_z, dtype=np.float64))
+    if len(vz) == 0 or len(z) == 0:
+        return z
+    for _ in range(64):
+        i = np.clip(np.searchsorted(vz, z), 1, len(vz)) - 1
+        j = np.minimum(i + 1, len(vz) - 1)
+        d = np.minimum(np.abs(z - vz[i]), np.abs(z - vz[j]))
+        hit = d < eps
+        if not hit.any():
+            break
+        z[hit] += eps
+    return z
+
+
+# --------------------------------------------------------------------------- public entry
+
+
+def slice_solid(
+    solid: Solid,
+    z_mids: Sequence[float] | np.ndarray,
+    *,
+    method: str = "faces",
+    check: bool = True,
+) -> list[Any]:
+    """The exact cross-section of ``solid`` at each height.
+
+    Parameters
+    ----------
+    solid : Solid
+        The solid (points (N, 3), tets (M, 4)), in the frame of ``z_mids``.
+    z_mids : (L,) float
+        Slicing heights (mm), usually the ``mids`` of :func:`layer_levels`; any order.
+    method : {"faces", "tets"}
+        ``"faces"``: cut the boundary triangles and chain segments (fast); layers that fail a
+        check are redone by ``"tets"``: cut every tetrahedron and merge with
+        :func:`shapely.coverage_union_all` (the reference).
+    check : bool
+        Run :func:`shapely.is_valid` on the faces method's layers (and redo invalid ones).
+
+    Returns
+    -------
+    list of shapely.Polygon or shapely.MultiPolygon, length L
+        Valid, contours counter-clockwise and holes clockwise (faces method); an empty
+        Polygon where the plane misses the solid.
+    """
+    z = np.asarray(z_mids, dtype=np.float64).reshape(-1)
+    if method not in ("faces", "tets"):
+        raise InputError("slice_solid", f"method must be 'faces' or 'tets', got {method!r}")
+    if len(z) == 0:
+        return []
+    if not np.all(np.isfinite(z)):
+        raise InputError("slice_solid", "slicing heights must be finite")
+    points = np.asarray(solid.points, dtype=np.float64)
+    tets = _oriented_tets(points, np.asarray(solid.tets, dtype=np.int64))
+    if len(tets) == 0:
+        return [shapely.Polygon() for _ in z]
+    used = points[np.unique(tets)]
+    extent = float(np.max(used.max(axis=0) - used.min(axis=0)))
+    extent = extent if extent > 0 else 1.0
+    zs = nudge_levels(z, used[:, 2], SLICE_NUDGE_RTOL * extent)
+    area_eps = SLICE_AREA_RTOL * extent * extent
+    if method == "tets":
+        return _slice_tets(points, tets, zs, area_eps)
+    out, bad = _slice_faces(points, tets, zs, area_eps, check)
+    if bad:
+        idx = np.array(sorted(bad))
+        redo = _slice_tets(points, tets, zs[idx], area_eps)
+        for i, g in zip(idx, redo, strict=True):
+            out[int(i)] = g
+    return out
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _oriented_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(M', 4) tets made positively oriented; zero-volume ones dropped."""
+    if tets.ndim != 2 or (len(tets) and tets.shape[1] != 4):
+        raise GeometryError("solid.tets", f"expected shape (M, 4), got {tets.shape}")
+    if len(tets) == 0:
+        return tets.reshape(0, 4)
+    if tets.min() < 0 or tets.max() >= len(points):
+        raise GeometryError("solid.tets", "tetrahedron index out of range")
+    p = points[tets]
+    det = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
+    tets = tets[det != 0].copy()
+    neg = det[det != 0] < 0
+    tets[neg, 2], tets[neg, 3] = tets[neg, 3].copy(), tets[neg, 2].copy()
+    return tets
+
+
+def _edge_points(
+    points: np.ndarray, a: np.ndarray, b: np.ndarray, zs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Crossing of edges (a, b) with planes zs, computed on the canonical edge.
+
+    Parameters
+    ----------
+    a, b : (S,) int64
+        Edge end point ids, any order.
+    zs : (S,) float64
+        Plane height per edge.
+
+    Returns
+    -------
+    x, y : (S,) float64
+        Bit-identical for the same edge and plane whatever the order of a and b.
+    """
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    plo, phi = points[lo], points[hi]
+    t = (zs - plo[:, 2]) / (phi[:, 2] - plo[:, 2])
+    x = plo[:, 0] + t * (phi[:, 0] - plo[:, 0])
+    y = plo[:, 1] + t * (phi[:, 1] - plo[:, 1])
+    return x, y
+
+
+def _expand(zmin: np.ndarray, zmax: np.ndarray, zs_sorted: np.ndarray) -> tuple:
+    """(item, layer) pairs for items spanning each sorted plane strictly.
+
+    Returns
+    -------
+    item : (S,) int64
+    layer : (S,) int64
+        Index into ``zs_sorted``.
+    """
+    lo = np.searchsorted(zs_sorted, zmin, side="right")
+    hi = np.searchsorted(zs_sorted, zmax, side="left")
+    cnt = np.maximum(hi - lo, 0)
+    item = np.repeat(np.arange(len(zmin), dtype=np.int64), cnt)
+    start = np.cumsum(cnt) - cnt
+    layer = lo[item] + (np.arange(len(item), dtype=np.int64) - start[item])
+    return item, layer
+
+
+def _empty() -> Any:
+    return shapely.Polygon()
+
+
+def _as_single(g: Any) -> Any:
+    """A MultiPolygon of one part as its Polygon."""
+    if isinstance(g, shapely.MultiPolygon) and len(g.geoms) == 1:
+        return g.geoms[0]
+    if g.is_empty:
+        return _empty()
+    return g
+
+
+# --------------------------------------------------------------------------- tet method
+
+
+def _slice_tets(points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: float) -> list:
+    """Reference: section every spanning tet, merge per layer with coverage_union_all."""
+    L = len(zs)
+    order = np.argsort(zs, kind="stable")
+    zsort = zs[order]
+    tz = points[tets, 2]
+    item, lay = _expand(tz.min(axis=1), tz.max(axis=1), zsort)
+    out: list = [_empty() for _ in range(L)]
+    if len(item) == 0:
+        return out
+    T = tets[item]
+    zz = zsort[lay]
+    above = points[T, 2] > zz[:, None]
+    na = above.sum(axis=1)
+    # Sort each row: lone vertex first for triangles; below pair then above pair for quads.
+    key = np.where(na[:, None] == 1, ~above, above).astype(np.int8)
+    perm = np.argsort(key, axis=1, kind="stable")
+    V = np.take_along_axis(T, perm, axis=1)
+    tri = na != 2
+    # Triangles: lone V0 with V1, V2, V3. Quads: below V0, V1; above V2, V3.
+    ea = np.where(tri[:, None], V[:, [0, 0, 0, 0]], V[:, [0, 0, 1, 1]])
+    eb = np.where(tri[:, None], V[:, [1, 2, 3, 3]], V[:, [2, 3, 3, 2]])
+    x, y = _edge_points(points, ea.ravel(), eb.ravel(), np.repeat(zz, 4))
+    xy = np.stack([x, y], axis=1).reshape(-1, 4, 2)
+    nv = np.where(tri, 3, 4)
+    # Signed area (the triangle's 4th vertex repeats its 3rd: a zero-length edge).
+    sa = 0.5 * np.sum(
+        xy[:, :, 0] * np.roll(xy[:, :, 1], -1, axis=1)
+        - np.roll(xy[:, :, 0], -1, axis=1) * xy[:, :, 1],
+        axis=1,
+    )
+    keep = np.abs(sa) > area_eps
+    xy = np.where((sa < 0)[:, None, None], xy[:, ::-1], xy)
+    idx = np.nonzero(keep)[0]
+    if len(idx) == 0:
+        return out
+    mask = np.arange(4)[None, :] < nv[idx, None]
+    # Reversed triangles have the repeated vertex first: keep the last three then.
+    rev = (sa[idx] < 0) & tri[idx]
+    mask = np.where(rev[:, None], np.arange(4)[None, :] >= 1, mask)
+    coords = xy[idx][mask]
+    ring_id = np.repeat(np.arange(len(idx)), mask.sum(axis=1))
+    pieces = shapely.polygons(shapely.linearrings(coords, indices=ring_id))
+    layer_of = lay[idx]
+    srt = np.argsort(layer_of, kind="stable")
+    bounds = np.searchsorted(layer_of[srt], np.arange(L + 1))
+    for k in range(L):
+        sel = srt[bounds[k] : bounds[k + 1]]
+        if len(sel):
+            g = shapely.coverage_union_all(pieces[sel])
+            out[int(order[k])] = (
+                shapely.orient_polygons(_as_single(g)) if not g.is_empty else _empty()
+            )
+    return out
+
+
+# --------------------------------------------------------------------------- faces method
+
+
+def _slice_faces(
+    points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: float, check: bool
+) -> tuple[list, set[int]]:
+    """Boundary-face slicing. Returns (sections, set of layer indices to redo)."""
+    L = len(zs)
+    out: list = [_empty() for _ in range(L)]
+    N = len(points)
+    if N >= 2**20:  # face keys a·N² + b·N + c must fit in int64
+        return out, set(range(L))
+    faces = tets[:, _TET_FACES].reshape(-1, 3)  # (4M, 3), outward
+    fs = np.sort(faces, axis=1)
+    fkey = (fs[:, 0] * N + fs[:, 1]) * N + fs[:, 2]
+    forder = np.argsort(fkey, kind="stable")
+    ks = fkey[forder]
+    neq = ks[1:] != ks[:-1]
+    first = np.r_[True, neq]
+    last = np.r_[neq, True]
+    single = first & last
+    if np.any(~first[1:] & ~last[1:]):  # a face shared by three tets: not a complex
+        return out, set(range(L))
+    bidx = forder[single]  # boundary face ids in [0, 4M)
+    F = faces[bidx]  # (nf, 3) outward triangles
+    ftet = bidx // 4
+    nf = len(F)
+    if nf == 0:
+        return out, set()
+
+    # Boundary edges, local edge j = (F[:, j], F[:, j+1]).
+    ea = F
+    eb = np.roll(F, -1, axis=1)
+    ekey = np.minimum(ea, eb) * N + np.maximum(ea, eb)  # (nf, 3)
+    uek, einv, ecnt = np.unique(ekey.ravel(), return_inverse=True, return_counts=True)
+    eid = einv.reshape(nf, 3)
+    n_edges = len(uek)
+    node = eid.copy()
+    n_nodes = n_edges
+    if np.any(ecnt % 2):
+        return out, set(range(L))
+    nm = ecnt > 2
+    if nm.any():
+        node, n_nodes = _wedge_nodes(tets, fkey, forder, first, last, bidx, ftet, ekey, uek, nm, N)
+        node = np.where(nm[eid], node, eid)
+
+    # Segments of every (face, layer) pair.
+    order = np.argsort(zs, kind="stable")
+    zsort = zs[order]
+    fz = points[F, 2]
+    item, lay = _expand(fz.min(axis=1), fz.max(axis=1), zsort)
+    S = len(item)
+    if S == 0:
+        return out, set()
+    zz = zsort[lay]
+    above = fz[item] > zz[:, None]
+    up = above.sum(axis=1) == 1
+    lone = np.where(up, np.argmax(above, axis=1), np.argmin(above, axis=1))
+    prev = (lone + 2) % 3
+    s_loc = np.where(up, lone, prev)
+    e_loc = np.where(up, prev, lone)
+    Fi = F[item]
+    s_a = np.take_along_axis(Fi, s_loc[:, None], axis=1)[:, 0]
+    s_b = np.take_along_axis(Fi, ((s_loc + 1) % 3)[:, None], axis=1)[:, 0]
+    x, y = _edge_points(points, s_a, s_b, zz)
+    skey = lay * n_nodes + node[item, s_loc]
+    tkey = lay * n_nodes + node[item, e_loc]
+
+    bad_sorted: set[int] = set()
+    so = np.argsort(skey, kind="stable")
+    sk = skey[so]
+    dup = np.nonzero(sk[1:] == sk[:-1])[0]
+    pos = np.minimum(np.searchsorted(sk, tkey), S - 1)
+    ok = sk[pos] == tkey
+    if len(dup):
+        bad_sorted.update(np.unique(lay[so[dup]]).tolist())
+    if not ok.all():
+        bad_sorted.update(np.unique(lay[~ok]).tolist())
+    nxt = so[pos]
+    if bad_sorted:
+        badl = np.zeros(L, dtype=bool)
+        badl[list(bad_sorted)] = True
+        keep_seg = ~badl[lay] & ~badl[lay[nxt]]
+        # Segments of bad layers become loops of one, dropped below.
+        nxt = np.where(keep_seg, nxt, np.arange(S))
+    else:
+        keep_seg = np.ones(S, dtype=bool)
+    bad = {int(order[k]) for k in bad_sorted}
+
+    # Rings: cycles of the successor permutation.
+    g = coo_matrix((np.ones(S, dtype=np.int8), (np.arange(S), nxt)), shape=(S, S))
+    n_rings, label = connected_components(g, directed=True, connection="weak")
+    area = 0.5 * np.bincount(label, weights=x * y[nxt] - x[nxt] * y, minlength=n_rings)
+    rlen = np.bincount(label, minlength=n_rings)
+    rlayer = np.zeros(n_rings, dtype=np.int64)
+    rlayer[label] = lay
+    rgood = np.zeros(n_rings, dtype=bool)
+    rgood[label] = keep_seg
+    rgood &= (rlen >= 3) & (np.abs(area) > area_eps)
+    rank = _ring_rank(nxt, label, n_rings)
+    seq = np.lexsort((rank, label))
+    seq = seq[rgood[label[seq]]]
+    if len(seq) == 0:
+        return out, bad
+    # Rings that pass twice through one point (both wedges of a non-manifold edge).
+    pkey = lay * n_edges + eid[item, s_loc]
+    srt = np.lexsort((pkey, label))
+    rep = srt[1:][(label[srt[1:]] == label[srt[:-1]]) & (pkey[srt[1:]] == pkey[srt[:-1]])]
+    split_set = set(np.unique(label[rep]).tolist())
+
+    lab_seq = label[seq]
+    cut = np.nonzero(np.r_[True, lab_seq[1:] != lab_seq[:-1], True])[0]
+    rids = lab_seq[cut[:-1]]
+    xy = np.stack([x[seq], y[seq]], axis=1)
+    if split_set:
+        keys_seq = pkey[seq]
+        parts: list[np.ndarray] = []
+        p_layer: list[int] = []
+        p_area: list[float] = []
+        for a, b, r in zip(cut[:-1], cut[1:], rids.tolist(), strict=True):
+            if r in split_set:
+                for part in _split_walk(xy[a:b], keys_seq[a:b]):
+                    parts.append(part)
+                    p_layer.append(int(rlayer[r]))
+                    p_area.append(_shoelace(part))
+            else:
+                parts.append(xy[a:b])
+                p_layer.append(int(rlayer[r]))
+                p_area.append(float(area[r]))
+        ra = np.array(p_area)
+        rl = np.array(p_layer, dtype=np.int64)
+        lens = np.array([len(c) for c in parts], dtype=np.int64)
+        keep = (np.abs(ra) > area_eps) & (lens >= 3)
+        kept = np.nonzero(keep)[0]
+        if len(kept) == 0:
+            return out, bad
+        coords = np.concatenate([parts[i] for i in kept])
+        ring_index = np.repeat(np.arange(len(kept)), lens[kept])
+        ra, rl = ra[kept], rl[kept]
+    else:
+        coords = xy
+        ring_index = np.repeat(np.arange(len(rids)), np.diff(cut))
+        ra, rl = area[rids], rlayer[rids]
+    rings = shapely.linearrings(coords, indices=ring_index)
+    _assemble(rings, rl, ra, order, out, bad)
+    if check:
+        idx = [k for k in range(L) if k not in bad and not out[k].is_empty]
+        if idx:
+            valid = shapely.is_valid(np.array([out[k] for k in idx], dtype=object))
+            bad.update(k for k, v in zip(idx, valid, strict=True) if not v)
+    return out, bad
+
+
+def _shoelace(c: np.ndarray) -> float:
+    x, y = c[:, 0], c[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _ring_rank(nxt: np.ndarray, label: np.ndarray, n_rings: int) -> np.ndarray:
+    """Position of each segment along its ring, from the ring's lowest segment id.
+
+    Pointer jumping (list ranking): O(S log S) with numpy, no Python loop per segment.
+    """
+    S = len(nxt)
+    root = np.full(n_rings, S, dtype=np.int64)
+    np.minimum.at(root, label, np.arange(S))
+    term = nxt == root[label]
+    succ = np.where(term, -1, nxt)
+    d = np.where(term, 0, 1).astype(np.int64)
+    act = np.nonzero(succ >= 0)[0]
+    while len(act):
+        s = succ[act]
+        d[act] += d[s]
+        succ[act] = succ[s]
+        act = act[succ[act] >= 0]
+    # d = steps to the ring's last segment; rank = length - 1 - d.
+    return -d
+
+
+def _split_walk(xy: np.ndarray, keys: np.ndarray) -> list[np.ndarray]:
+    """Split a closed walk that passes a point twice into simple closed loops."""
+    loops: list[np.ndarray] = []
+    stack_xy: list[np.ndarray] = []
+    stack_k: list[int] = []
+    where: dict[int, int] = {}
+    for p, k in zip(xy, keys.tolist(), strict=True):
+        if k in where:
+            i = where[k]
+            loop = np.array(stack_xy[i:])
+            for kk in stack_k[i + 1 :]:
+                where.pop(kk, None)
+            del stack_xy[i + 1 :]
+            del stack_k[i + 1 :]
+            loops.append(loop)
+        else:
+            where[k] = len(stack_xy)
+            stack_xy.append(p)
+            stack_k.append(k)
+    if stack_xy:
+        loops.append(np.array(stack_xy))
+    return [lp for lp in loops if len(lp) >= 3]
+
+
+def _wedge_nodes(
+    tets: np.ndarray,
+    fkey: np.ndarray,
+    forder: np.ndarray,
+    first: np.ndarray,
+    last: np.ndarray,
+    bidx: np.ndarray,
+    ftet: np.ndarray,
+    ekey: np.ndarray,
+    uek: np.ndarray,
+    nm: np.ndarray,
+    N: int,
+) -> tuple[np.ndarray, int]:
+    """Node ids of (boundary face, local edge) at non-manifold edges: the wedge of tets.
+
+    Around a non-manifold edge the kept tets form several wedges, each a fan of tets joined by
+    interior faces through the edge and bounded by two boundary faces. A segment end on such an
+    edge is keyed by its wedge, so rings pair the two boundary faces of one wedge.
+
+    Returns
+    -------
+    node : (nf, 3) int64
+        Node id for entries on non-manifold edges (≥ number of boundary edges); others are
+        meaningless and replaced by the caller.
+    n_nodes : int
+    """
+    n_edges = len(uek)
+    nm_keys = uek[nm]
+    tk = np.minimum(tets[:, _TET_EDGES[:, 0]], tets[:, _TET_EDGES[:, 1]]) * N + np.maximum(
+        tets[:, _TET_EDGES[:, 0]], tets[:, _TET_EDGES[:, 1]]
+    )  # (M, 6)
+    pos = np.minimum(np.searchsorted(nm_keys, tk), len(nm_keys) - 1)
+    on = nm_keys[pos] == tk
+    nid = np.full(tk.shape, -1, dtype=np.int64)
+    nid[on] = np.arange(int(on.sum()))
+    n_loc = int(on.sum())
+    # Interior faces: consecutive equal keys in the sort.
+    pair = np.nonzero(~last)[0]  # forder[pair], forder[pair+1] share a face
+    fa, fb = forder[pair], forder[pair + 1]
+    ta, tb = fa // 4, fb // 4
+    rows_a, rows_b = [], []
+    for loc in range(6):
+        # Edges of tet a on nm edges that also belong to the shared face.
+        on_a = on[ta, loc]
+        if not on_a.any():
+            continue
+        ia = np.nonzero(on_a)[0]
+        # Face opposite local vertex (fa % 4) contains edge loc iff edge avoids that vertex.
+        opp = fa[ia] % 4
+        has = (_TET_EDGES[loc, 0] != opp) & (_TET_EDGES[loc, 1] != opp)
+        ia = ia[has]
+        k = tk[ta[ia], loc]
+        match = tk[tb[ia]] == k[:, None]
+        lb = np.argmax(match, axis=1)
+        rows_a.append(nid[ta[ia], loc])
+        rows_b.append(nid[tb[ia], lb])
+    if rows_a:
+        ra = np.concatenate(rows_a)
+        rb = np.concatenate(rows_b)
+    else:
+        ra = rb = np.zeros(0, dtype=np.int64)
+    g = coo_matrix((np.ones(len(ra), dtype=np.int8), (ra, rb)), shape=(n_loc, n_loc))
+    _, comp = connected_components(g, directed=False)
+    # Boundary face entries: tet ftet, edge key ekey[f, j] → local edge of that tet.
+    nf = len(bidx)
+    node = np.zeros((nf, 3), dtype=np.int64)
+    tkf = tk[ftet]  # (nf, 6)
+    for j in range(3):
+        loc = np.argmax(tkf == ekey[:, j : j + 1], axis=1)
+        n_ = nid[ftet, loc]
+        node[:, j] = np.where(n_ >= 0, n_edges + comp[np.maximum(n_, 0)], -1)
+    return node, n_edges + int(comp.max(initial=-1)) + 1
+
+
+def _assemble(
+    rings: np.ndarray,
+    rl: np.ndarray,
+    ra: np.ndarray,
+    order: np.ndarray,
+    out: list,
+    bad: set[int],
+) -> None:
+    """Build each layer's (Multi)Polygon from its rings; holes to the smallest enclosing shell.
+
+    ``rl`` indexes the sorted planes; ``out`` and ``bad`` are filled by original layer index
+    ``order[rl]``.
+    """
+    L = len(order)
+    shell = ra > 0
+    owner = np.full(len(rings), -1, dtype=np.int64)
+    owner[shell] = np.nonzero(shell)[0]
+    hole_ids = np.nonzero(~shell)[0]
+    if len(hole_ids):
+        hpts = shapely.point_on_surface(shapely.polygons(rings[hole_ids]))
+        hx, hy = shapely.get_x(hpts), shapely.get_y(hpts)
+        shells_by_layer: dict[int, np.ndarray] = {}
+        sid = np.nonzero(shell)[0]
+        sl = rl[sid]
+        srt = np.argsort(sl, kind="stable")
+        cuts = np.searchsorted(sl[srt], np.arange(L + 1))
+        for k in np.unique(rl[hole_ids]):
+            shells_by_layer[int(k)] = sid[srt[cuts[k] : cuts[k + 1]]]
+        sb = shapely.bounds(rings)
+        shell_polys: dict[int, Any] = {}
+        for n, h in enumerate(hole_ids):
+            cand = shells_by_layer[int(rl[h])]
+            if len(cand) == 1:
+                owner[h] = cand[0]
+                continue
+            cand = cand[
+                (ra[cand] > -ra[h])
+                & (sb[cand, 0] <= hx[n])
+                & (sb[cand, 2] >= hx[n])
+                & (sb[cand, 1] <= hy[n])
+                & (sb[cand, 3] >= hy[n])
+            ]
+            if len(cand) == 0:
+                continue
+            polys = []
+            for c in cand.tolist():
+                if c not in shell_polys:
+                    shell_polys[c] = shapely.polygons(rings[c])
+                    shapely.prepare(shell_polys[c])
+                polys.append(shell_polys[c])
+            inside = shapely.contains_xy(np.array(polys, dtype=object), hx[n], hy[n])
+            if inside.any():
+                c = cand[inside]
+                owner[h] = c[np.argmin(ra[c])]
+    orphan = owner < 0
+    if orphan.any():
+        bad.update(int(order[k]) for k in np.unique(rl[orphan]))
+    ok = ~orphan
+    idx = np.nonzero(ok)[0]
+    # Sort rings: by owner shell, shell first then its holes.
+    o = idx[np.lexsort((~shell[idx], owner[idx]))]
+    own = owner[o]
+    starts = np.r_[True, own[1:] != own[:-1]]
+    poly_id = np.cumsum(starts) - 1
+    polys = shapely.polygons(rings[o], indices=poly_id)
+    play = rl[own[starts]]
+    srt = np.argsort(play, kind="stable")
+    cuts = np.searchsorted(play[srt], np.arange(L + 1))
+    for k in range(L):
+        orig = int(order[k])
+        if orig in bad:
+            continue
+        sel = srt[cuts[k] : cuts[k + 1]]
+        if len(sel) == 1:
+            out[orig] = polys[sel[0]]
+        elif len(sel) > 1:
+            out[orig] = shapely.MultiPolygon(list(polys[sel]))

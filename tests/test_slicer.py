@@ -1,0 +1,256 @@
+"""Slicing: layer heights and exact sections of tetrahedral solids (faces method vs tets)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from scipy.spatial import Delaunay
+
+from fabpore import slicer
+from fabpore.errors import InputError
+from fabpore.solid import Solid
+
+# --------------------------------------------------------------------------- builders
+
+
+def circumradii(P: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(M,) circumradius of each tet (inf for flat ones)."""
+    p = P[T]
+    a = p[:, 1:] - p[:, :1]
+    rhs = 0.5 * np.sum(a * a, axis=2)
+    det = np.linalg.det(a)
+    ok = np.abs(det) > 1e-12
+    c = np.zeros((len(T), 3))
+    c[ok] = np.linalg.solve(a[ok], rhs[ok][..., None])[..., 0]
+    R = np.linalg.norm(c, axis=1)
+    R[~ok] = np.inf
+    return R
+
+
+def ring_solid(seed=0, *, n=50, heights=None, r=(20.0, 40.0), alpha=None, center=(100.0, 100.0)):
+    """Stochastic layered rings → alpha complex (alpha None: α_cover, every point covered)."""
+    rng = np.random.default_rng(seed)
+    heights = np.arange(5.0, 51.0, 5.0) if heights is None else np.asarray(heights, float)
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = []
+    for z in heights:
+        rr = rng.uniform(*r, n)
+        pts.append(np.c_[center[0] + rr * np.cos(th), center[1] + rr * np.sin(th), np.full(n, z)])
+    P = np.vstack(pts)
+    T = Delaunay(P).simplices.astype(np.int64)
+    rad = circumradii(P, T)
+    if alpha is None:
+        mins = np.full(len(P), np.inf)
+        for k in range(4):
+            np.minimum.at(mins, T[:, k], rad)
+        alpha = float(mins.max())
+    return Solid(P, T[rad <= alpha], "concave", alpha)
+
+
+def extrude(xy: np.ndarray, tris: np.ndarray, zs) -> Solid:
+    """Extrude a 2D triangulation through heights zs; conforming 3-tet split of each prism."""
+    zs = np.asarray(zs, float)
+    n = len(xy)
+    P = np.vstack([np.c_[xy, np.full(n, z)] for z in zs])
+    tets = []
+    for k in range(len(zs) - 1):
+        for t in np.sort(tris, axis=1):
+            a, b, c = t + k * n
+            a2, b2, c2 = a + n, b + n, c + n
+            tets += [[a, b, c, c2], [a, b, b2, c2], [a, a2, b2, c2]]
+    return Solid(P, np.array(tets, dtype=np.int64), "concave")
+
+
+def grid_solid(cells, zs=(0.0, 1.0, 2.0)) -> Solid:
+    """Unit cells (i, j) of a 2D grid, extruded: shares vertices so edges can be non-manifold."""
+    m = 1 + max(max(i, j) for i, j in cells)
+    gx, gy = np.meshgrid(np.arange(m + 1.0), np.arange(m + 1.0), indexing="ij")
+    xy = np.c_[gx.ravel(), gy.ravel()]
+
+    def vid(i, j):
+        return i * (m + 1) + j
+
+    tris = []
+    for i, j in cells:
+        a, b, c, d = vid(i, j), vid(i + 1, j), vid(i + 1, j + 1), vid(i, j + 1)
+        tris += [[a, b, c], [a, c, d]]
+    return extrude(xy, np.array(tris), zs)
+
+
+def annulus_solid(r_in=10.0, r_out=20.0, n=32, zs=(0.0, 4.0, 10.0)) -> Solid:
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    xy = np.vstack(
+        [np.c_[r_in * np.cos(th), r_in * np.sin(th)], np.c_[r_out * np.cos(th), r_out * np.sin(th)]]
+    )
+    tris = []
+    for i in range(n):
+        j = (i + 1) % n
+        tris += [[i, j, n + j], [i, n + j, n + i]]
+    return extrude(xy, np.array(tris), zs)
+
+
+def ngon_area(r, n):
+    return 0.5 * n * r * r * math.sin(2 * math.pi / n)
+
+
+def holes(g) -> int:
+    return sum(len(p.interiors) for p in getattr(g, "geoms", [g]))
+
+
+def parts(g) -> int:
+    return 0 if g.is_empty else len(getattr(g, "geoms", [g]))
+
+
+# --------------------------------------------------------------------------- layer_levels
+
+
+def test_levels_exact_count_and_mids():
+    tops, mids = slicer.layer_levels(0.0, 45.0, layer_height=0.2)
+    assert len(tops) == 225
+    assert tops[-1] == 45.0
+    assert np.allclose(np.diff(tops), 0.2)
+    assert np.allclose(mids, tops - 0.1)
+
+
+def test_levels_first_layer_and_partial_top():
+    tops, mids = slicer.layer_levels(5.0, 6.0, layer_height=0.3, first_layer_height=0.25)
+    # 0.25 + 0.3·2 = 0.85, remainder 0.15 ≥ half a layer: own layer of 0.15.
+    assert np.allclose(tops, [5.25, 5.55, 5.85, 6.0])
+    assert np.allclose(np.diff(tops, prepend=5.0), [0.25, 0.3, 0.3, 0.15])
+    assert np.allclose(mids, [5.125, 5.4, 5.7, 5.925])
+    # remainder 0.05 < half a layer: merged into the last layer.
+    tops, _ = slicer.layer_levels(0.0, 0.65, layer_height=0.2)
+    assert np.allclose(tops, [0.2, 0.4, 0.65])
+
+
+def test_levels_degenerate():
+    t, m = slicer.layer_levels(1.0, 1.0, layer_height=0.2)
+    assert len(t) == len(m) == 0
+    t, m = slicer.layer_levels(0.0, 0.05, layer_height=0.2, first_layer_height=0.3)
+    assert np.allclose(t, [0.05]) and np.allclose(m, [0.025])
+    with pytest.raises(InputError):
+        slicer.layer_levels(0.0, 1.0, layer_height=0.0)
+
+
+def test_nudge_moves_off_vertex_heights():
+    z = slicer.nudge_levels(np.array([1.0, 1.5, 2.0]), np.array([1.0, 2.0]), 1e-6)
+    assert z[1] == 1.5
+    assert abs(z[0] - 1.0) >= 1e-6 and abs(z[2] - 2.0) >= 1e-6
+
+
+# --------------------------------------------------------------------------- known shapes
+
+
+@pytest.mark.parametrize("method", ["faces", "tets"])
+def test_cube_convex_hull_section_is_the_square(method):
+    rng = np.random.default_rng(3)
+    corners = np.array([[x, y, z] for x in (0, 10) for y in (0, 10) for z in (0, 10)], float)
+    P = np.vstack([corners, rng.uniform(0.5, 9.5, (40, 3))])
+    s = Solid(P, Delaunay(P).simplices.astype(np.int64), "convex")
+    secs = slicer.slice_solid(s, [0.1, 3.3, 5.0, 9.9], method=method)
+    for g in secs:
+        assert g.geom_type == "Polygon" and g.is_valid
+        assert g.area == pytest.approx(100.0, rel=1e-12)
+        assert g.exterior.is_ccw
+        assert shapely.equals(g, shapely.box(0, 0, 10, 10))
+
+
+@pytest.mark.parametrize("method", ["faces", "tets"])
+def test_annulus_has_its_bore(method):
+    s = annulus_solid()
+    secs = slicer.slice_solid(s, [0.5, 4.0, 9.0], method=method)  # 4.0 is a vertex height
+    want = ngon_area(20, 32) - ngon_area(10, 32)
+    for g in secs:
+        assert g.geom_type == "Polygon" and g.is_valid
+        assert holes(g) == 1
+        assert g.area == pytest.approx(want, rel=1e-12)
+        if method == "faces":
+            assert g.exterior.is_ccw and not g.interiors[0].is_ccw
+
+
+def test_outside_the_solid_is_empty():
+    s = annulus_solid()
+    secs = slicer.slice_solid(s, [-1.0, 11.0])
+    assert all(g.is_empty and g.geom_type == "Polygon" for g in secs)
+    assert slicer.slice_solid(s, []) == []
+    empty = Solid(np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64), "concave")
+    assert slicer.slice_solid(empty, [1.0])[0].is_empty
+
+
+# --------------------------------------------------------------------------- non-manifold
+
+
+NON_MANIFOLD = {
+    # two squares touching at a corner (a vertical edge shared by 4 boundary faces)
+    "corner": [(0, 0), (1, 1)],
+    # a ring of cells whose bore touches the outside at one point (pinched annulus)
+    "pinched": [(0, 0), (1, 0), (2, 0), (0, 1), (0, 2), (1, 2), (2, 1)],
+    # a 3x3 block minus two diagonal cells: a hole touching the outside corner-to-corner
+    "band": [(0, 0), (1, 0), (2, 0), (0, 1), (2, 1), (0, 2), (1, 2), (3, 3), (3, 2), (2, 3)],
+    # a checkerboard: many non-manifold edges at once
+    "checker": [(i, j) for i in range(4) for j in range(4) if (i + j) % 2 == 0],
+}
+
+
+@pytest.mark.parametrize("name", sorted(NON_MANIFOLD))
+def test_non_manifold_edges_give_valid_exact_sections(name):
+    cells = NON_MANIFOLD[name]
+    s = grid_solid(cells)
+    faces = slicer.slice_solid(s, [0.5, 1.5], method="faces")
+    tets = slicer.slice_solid(s, [0.5, 1.5], method="tets")
+    for f, t in zip(faces, tets, strict=True):
+        assert f.is_valid and t.is_valid
+        assert f.area == pytest.approx(len(cells), rel=1e-12)
+        assert shapely.symmetric_difference(f, t).area < 1e-9
+    if name == "corner":
+        assert parts(faces[0]) == 2
+    if name == "pinched":
+        # the bore survives: the union of the cells does not cover the centre cell
+        assert not faces[0].covers(shapely.Point(1.5, 1.5))
+
+
+# --------------------------------------------------------------------------- stochastic rings
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(seed=0),  # fig3a-like, α_cover
+        dict(seed=1, alpha=7.4),
+        dict(seed=2, r=(20.0, 21.0), heights=np.arange(10.0, 15.5, 1.0)),  # fig5-like thin ring
+    ],
+    ids=["fig3a-cover", "fig3a-7.4", "fig5"],
+)
+def test_faces_method_equals_tet_method(kw):
+    s = ring_solid(**kw)
+    z0, z1 = s.bounds[:, 2]
+    _, mids = slicer.layer_levels(z0, z1, layer_height=0.2)
+    faces = slicer.slice_solid(s, mids, method="faces")
+    tets = slicer.slice_solid(s, mids, method="tets")
+    total = sum(t.area for t in tets)
+    assert total > 0
+    sym = sum(shapely.symmetric_difference(f, t).area for f, t in zip(faces, tets, strict=True))
+    assert sym <= 1e-9 * total
+    assert all(f.is_valid for f in faces)
+    # Σ section area × layer height ≈ the exact volume (midpoint rule)
+    dz = np.diff(np.r_[z0, mids + 0.1])
+    assert np.sum([f.area for f in faces] * dz) == pytest.approx(s.volume, rel=0.02)
+
+
+def test_pores_show_as_holes():
+    s = ring_solid(seed=0)
+    z0, z1 = s.bounds[:, 2]
+    _, mids = slicer.layer_levels(z0, z1, layer_height=0.2)
+    secs = slicer.slice_solid(s, mids)
+    # the central axis stays hollow; most layers have the bore (and pores) as holes
+    assert not any(g.covers(shapely.Point(100.0, 100.0)) for g in secs)
+    assert sum(holes(g) >= 1 for g in secs) >= len(secs) // 2
+
+
+def test_unsorted_heights_keep_their_order():
+    s = annulus_solid()
+    a = slicer.slice_solid(s, [9.0, 0.5, -3.0])
+    assert not a[0].is_empty and not a[1].is_empty and a[2].is_empty
