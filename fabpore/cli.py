@@ -22,6 +22,7 @@ from fabpore.errors import FabporeError
 COMMANDS: tuple[str, ...] = (
     "list",
     "cloud",
+    "gcode",
 )
 
 

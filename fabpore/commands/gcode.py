@@ -1,0 +1,68 @@
+"""``fabpore gcode DESIGN -o FILE.gcode``: slice a design straight to Marlin G-code."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from fabpore.commands.common import add_design_arguments
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "gcode",
+        help="G-code export (one file per part: FILE-1.gcode …, or --nested)",
+        description="Slice a design's solid(s) directly into Marlin G-code: no STL, no slicer.",
+    )
+    add_design_arguments(p)
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="FILE.gcode",
+        help="output file (default: DESIGN-NAME.gcode in the current folder)",
+    )
+    from fabpore.pipeline import add_slicing_arguments
+
+    add_slicing_arguments(p)
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fabpore.design import load_design
+    from fabpore.fileio import part_paths
+    from fabpore.gcode import format_hms
+    from fabpore.pipeline import gcode_jobs, slice_options_from_args
+
+    design = load_design(args.design)
+    options = slice_options_from_args(args)
+    jobs = gcode_jobs(design, options, realization=args.realization, seed=args.seed)
+    paths = part_paths(args.output or f"{design.name}.gcode", len(jobs))
+    show_bar = not args.quiet and sys.stderr.isatty()
+    for path, job in zip(paths, jobs, strict=True):
+        bar = None
+        if show_bar:
+            from tqdm import tqdm
+
+            bar = tqdm(total=job.layers, desc=job.name, unit="layer", leave=False, file=sys.stderr)
+
+        def on_line(line: str, bar: object = bar) -> None:
+            if line.startswith(";LAYER:"):
+                bar.update(1)  # type: ignore[attr-defined]
+
+        try:
+            stats = job.write(path, on_line=on_line if bar is not None else None)
+        finally:
+            if bar is not None:
+                bar.close()
+        if not args.quiet:
+            sliced = stats.section_area
+            dropped = stats.dropped_area
+            share = f" ({100 * dropped / sliced:.2f} %)" if sliced > 0 else ""
+            print(
+                f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
+                f"{stats.filament_mm / 1000:.2f} m filament "
+                f"({stats.filament_cm3(job.printer.filament_diameter):.1f} cm³), "
+                f"dropped {dropped:.2f} mm²{share} ({job.name})",
+                file=sys.stderr,
+            )
+    return 0

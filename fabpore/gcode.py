@@ -1,0 +1,516 @@
+"""Marlin G-code from layer plans: a pure generator of lines, no file I/O.
+
+The writer turns :class:`~fabpore.paths.LayerPlan` objects into lines (without newlines):
+absolute XYZ (G90), relative (M83) or absolute (M82) E as the printer profile says,
+``;LAYER:k`` before each layer and ``;TYPE:kind`` before each run of beads of one kind
+(kinds of :data:`fabpore.paths.BEAD_KINDS`). Between beads it travels; a travel that leaves
+the layer's region (the straight segment is not covered by the region, a shapely test) and
+is at least ``retraction.min_travel`` long retracts, and hops by ``retraction.lift`` when
+that is set; a travel inside the part never retracts.
+
+Extrusion follows PrusaSlicer's flow model: a bead of width *w* and height *h* has the
+cross-section ``h · (w − h(1 − π/4))`` mm², so a segment of length *L* feeds
+``L · area · flow / (π d²/4)`` mm of filament of diameter *d*.
+
+The writer's position, feed rate, E and retraction state live in one local
+:class:`_Head` inside :func:`body_lines`; the only thing shared with the caller is the
+:class:`GcodeStats` it passes in, which the writer fills in as it goes (totals for the header
+or footer). Output is deterministic: the same plans and profiles give the same bytes.
+
+Numbers are compact: X/Y/Z with 3 decimals, E with 5, F as integers, trailing zeros removed
+(``X100.5``, ``Z0.2``, ``E0.03385``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from fabpore._version import __version__
+from fabpore.paths import BEAD_KINDS, Bead, LayerPlan
+from fabpore.profiles import (
+    MaterialProfile,
+    PrinterProfile,
+    Retraction,
+    effective_retraction,
+    render_template,
+)
+
+#: Cross-section shape factor of PrusaSlicer's flow model: area = h (w − h · FLOW_SHAPE).
+FLOW_SHAPE = 1.0 - math.pi / 4.0
+
+#: Header keys written as ``; key = value`` (read back by :mod:`fabpore.gcodeio`).
+HEADER_KEYS = (
+    "layers",
+    "layer_height",
+    "first_layer_height",
+    "line_width",
+    "filament_diameter",
+    "relative_e",
+    "estimated printing time",
+    "estimated printing time [s]",
+    "filament used [mm]",
+    "filament used [cm3]",
+    "sliced area [mm2]",
+    "dropped area [mm2]",
+)
+
+_STRIP = re.compile(r"(\.\d*?[1-9])0+(?=[ \n]|$)|\.0+(?=[ \n]|$)")
+
+
+def cross_section(height: float, width: np.ndarray | float) -> np.ndarray | float:
+    """Bead cross-section in mm²: ``h · (w − h(1 − π/4))`` (a rectangle with round ends).
+
+    Parameters
+    ----------
+    height : float
+        Layer height h, mm.
+    width : float or (s,) float
+        Bead width(s) w, mm.
+    """
+    return height * (width - height * FLOW_SHAPE)
+
+
+def width_from_area(height: float, area: np.ndarray | float) -> np.ndarray | float:
+    """Inverse of :func:`cross_section`: the width that gives *area* at *height*."""
+    return area / height + height * FLOW_SHAPE
+
+
+def fmt(value: float, decimals: int = 3) -> str:
+    """A number written compactly: ``fmt(100.50)`` → ``'100.5'``, ``fmt(-0.0001)`` → ``'0'``."""
+    s = f"{round(float(value), decimals) + 0.0:.{decimals}f}"
+    if "." in s:
+        s = s.rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
+
+
+def format_hms(seconds: float) -> str:
+    """``5025`` → ``'1h23m45s'``; ``59`` → ``'59s'``."""
+    s = round(seconds)
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    if h:
+        return f"{h}h{m:02d}m{sec:02d}s"
+    if m:
+        return f"{m}m{sec:02d}s"
+    return f"{sec}s"
+
+
+@dataclass(frozen=True)
+class GcodeSettings:
+    """What the writer needs besides the plans.
+
+    Attributes
+    ----------
+    printer, material : profiles
+    layers : int
+        Number of layers that will be printed (written in the header).
+    layer_height, first_layer_height, line_width : float
+        The slicing settings (for the header and templates), mm.
+    print_max_z : float
+        Top of the print, mm (for end G-code templates).
+    title : str
+        Named in the header (design and part).
+    """
+
+    printer: PrinterProfile
+    material: MaterialProfile
+    layers: int
+    layer_height: float
+    first_layer_height: float
+    line_width: float
+    print_max_z: float
+    title: str = ""
+
+    @property
+    def retraction(self) -> Retraction:
+        """The printer's retraction with the material's overrides."""
+        return effective_retraction(self.printer, self.material)
+
+    def template_env(self) -> dict[str, float]:
+        """Variables for the start/end G-code templates."""
+        p, m = self.printer, self.material
+        return {
+            "hotend_temp": m.hotend_temp,
+            "bed_temp": m.bed_temp,
+            "first_layer_hotend_temp": m.first_layer_hotend_temp,
+            "first_layer_bed_temp": m.first_layer_bed_temp,
+            "bed_x": p.build_volume[0],
+            "bed_y": p.build_volume[1],
+            "max_z": p.build_volume[2],
+            "print_max_z": self.print_max_z,
+            "nozzle_diameter": p.nozzle_diameter,
+            "filament_diameter": p.filament_diameter,
+            "layer_height": self.layer_height,
+            "first_layer_height": self.first_layer_height,
+            "travel_feed": p.speeds["travel"] * 60.0,
+            "layers": float(self.layers),
+        }
+
+
+@dataclass
+class GcodeStats:
+    """Totals the writer accumulates; read them once the lines are consumed.
+
+    Attributes
+    ----------
+    layers : int
+        Layers written.
+    filament_mm : float
+        Filament fed by extruding moves, mm (retractions excluded: they cancel).
+    time_s : float
+        Estimated printing time, s (acceleration-aware; heating and homing excluded).
+    extrusion_length_mm : float
+        Length of all extruding moves, mm.
+    travel_mm : float
+        Length of all travels, mm.
+    retractions : int
+    lines : int
+        Body lines written.
+    section_area, dropped_area : float
+        Sums over layers, mm².
+    dropped_per_layer : list of (int, float)
+        Layers that dropped area: (index, mm²).
+    """
+
+    layers: int = 0
+    filament_mm: float = 0.0
+    time_s: float = 0.0
+    extrusion_length_mm: float = 0.0
+    travel_mm: float = 0.0
+    retractions: int = 0
+    lines: int = 0
+    section_area: float = 0.0
+    dropped_area: float = 0.0
+    dropped_per_layer: list[tuple[int, float]] = field(default_factory=list)
+
+    def filament_cm3(self, filament_diameter: float) -> float:
+        """Filament volume, cm³."""
+        return self.filament_mm * math.pi * filament_diameter**2 / 4.0 / 1000.0
+
+
+# --------------------------------------------------------------------------- time estimate
+
+
+def _move_times(
+    lengths: np.ndarray, v: float, a: float, v_in: np.ndarray, v_out: np.ndarray
+) -> np.ndarray:
+    """Trapezoidal time of each move, s.
+
+    Parameters
+    ----------
+    lengths : (s,) float
+        Move lengths, mm.
+    v : float
+        Cruise speed, mm/s.
+    a : float
+        Acceleration, mm/s².
+    v_in, v_out : (s,) float
+        Entry and exit speeds, mm/s (each clipped to what the move can reach).
+    """
+    lo = np.minimum(v_in, v_out)
+    hi = np.minimum(np.maximum(v_in, v_out), np.sqrt(lo * lo + 2.0 * a * lengths))
+    vin = np.where(v_in <= v_out, lo, hi)
+    vout = np.where(v_in <= v_out, hi, lo)
+    vp = np.minimum(v, np.sqrt(a * lengths + 0.5 * (vin * vin + vout * vout)))
+    vp = np.maximum(vp, 1e-9)
+    ramp = (2.0 * vp * vp - vin * vin - vout * vout) / (2.0 * a)
+    cruise = np.maximum(lengths - ramp, 0.0)
+    return (2.0 * vp - vin - vout) / a + cruise / vp
+
+
+def _junction_speeds(xy: np.ndarray, v: float, a: float, jd: float) -> np.ndarray:
+    """Marlin's junction-deviation speed at each interior vertex of a polyline, mm/s.
+
+    Parameters
+    ----------
+    xy : (k, 2) float
+        Vertices (k ≥ 3).
+
+    Returns
+    -------
+    (k − 2,) float
+    """
+    d = np.diff(xy, axis=0)
+    n = np.hypot(d[:, 0], d[:, 1])
+    u = d / np.maximum(n, 1e-12)[:, None]
+    cos_theta = -np.einsum("ij,ij->i", u[:-1], u[1:])
+    sin_half = np.sqrt(np.clip(0.5 * (1.0 - cos_theta), 0.0, 1.0))
+    with np.errstate(divide="ignore"):
+        vj = np.sqrt(a * jd * sin_half / np.maximum(1.0 - sin_half, 1e-12))
+    return np.minimum(vj, v)
+
+
+def path_time(xy: np.ndarray, v: float, a: float, jd: float) -> float:
+    """Estimated time to run a polyline from a stop to a stop, s.
+
+    Parameters
+    ----------
+    xy : (k, 2) float
+        Vertices, k ≥ 2.
+    v, a, jd : float
+        Cruise speed (mm/s), acceleration (mm/s²), junction deviation (mm).
+    """
+    lengths = np.hypot(*np.diff(xy, axis=0).T)
+    if len(lengths) == 0:
+        return 0.0
+    vj = _junction_speeds(xy, v, a, jd) if len(xy) > 2 else np.empty(0)
+    v_in = np.concatenate([[0.0], vj])
+    v_out = np.concatenate([vj, [0.0]])
+    return float(_move_times(lengths, v, a, v_in, v_out).sum())
+
+
+# --------------------------------------------------------------------------- the writer
+
+
+@dataclass
+class _Head:
+    """The writer's view of the machine: position, feed, E and retraction (local state)."""
+
+    x: float = math.nan
+    y: float = math.nan
+    z: float = math.nan
+    e: float = 0.0  # absolute E position (absolute mode only)
+    f: float = math.nan  # last feed rate, mm/min
+    retracted: bool = False
+    kind: str = ""
+    fan: float = 0.0
+
+
+def _kind_speed(printer: PrinterProfile, kind: str, layer_index: int) -> float:
+    v = printer.speeds[kind]
+    if layer_index == 0:
+        v = min(v, printer.speeds["first_layer"])
+    return v
+
+
+def _block(template: str, columns: list[np.ndarray]) -> list[str]:
+    """Format many moves at once: one line per row, compact numbers."""
+    text = "\n".join(map(template.format, *columns))
+    return _STRIP.sub(r"\1", text).split("\n")
+
+
+def start_lines(settings: GcodeSettings) -> list[str]:
+    """The printer's start G-code, rendered, then G90, the E mode and ``G92 E0``."""
+    p = settings.printer
+    lines = render_template(
+        p.start_gcode, settings.template_env(), where=f"{p.path}: [gcode] start"
+    )
+    return [*lines, "G90", "M83" if p.relative_e else "M82", "G92 E0"]
+
+
+def end_lines(settings: GcodeSettings) -> list[str]:
+    """The printer's end G-code, rendered."""
+    p = settings.printer
+    return render_template(p.end_gcode, settings.template_env(), where=f"{p.path}: [gcode] end")
+
+
+def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]:
+    """Header comments. With *stats* None (a streamed job) the totals are said to follow at the end.
+
+    Parameters
+    ----------
+    settings : GcodeSettings
+    stats : GcodeStats or None
+        Totals of the finished body.
+    """
+    p, m = settings.printer, settings.material
+    out = [
+        f"; generated by fabpore {__version__}",
+        f"; title = {settings.title}",
+        f"; printer = {p.name}",
+        f"; material = {m.name}",
+        "; flavor = marlin",
+        f"; layers = {settings.layers}",
+        f"; layer_height = {fmt(settings.layer_height)}",
+        f"; first_layer_height = {fmt(settings.first_layer_height)}",
+        f"; line_width = {fmt(settings.line_width)}",
+        f"; filament_diameter = {fmt(p.filament_diameter)}",
+        f"; relative_e = {int(p.relative_e)}",
+    ]
+    if stats is None:
+        out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
+    else:
+        out += _totals(settings, stats)
+    return out
+
+
+def _totals(settings: GcodeSettings, stats: GcodeStats) -> list[str]:
+    return [
+        f"; estimated printing time = {format_hms(stats.time_s)}",
+        f"; estimated printing time [s] = {fmt(stats.time_s, 0)}",
+        f"; filament used [mm] = {fmt(stats.filament_mm, 2)}",
+        f"; filament used [cm3] = {fmt(stats.filament_cm3(settings.printer.filament_diameter), 3)}",
+        f"; sliced area [mm2] = {fmt(stats.section_area, 2)}",
+        f"; dropped area [mm2] = {fmt(stats.dropped_area, 3)}",
+    ]
+
+
+def footer_lines(settings: GcodeSettings, stats: GcodeStats) -> list[str]:
+    """Totals as comments, for the end of a streamed file."""
+    return ["; end of print", *_totals(settings, stats)]
+
+
+def body_lines(
+    plans: Iterable[LayerPlan], settings: GcodeSettings, stats: GcodeStats
+) -> Iterator[str]:
+    """The printing moves of every layer, as G-code lines (no newline).
+
+    Parameters
+    ----------
+    plans : iterable of LayerPlan
+        In print order (ascending z). Consumed lazily.
+    settings : GcodeSettings
+    stats : GcodeStats
+        Filled in as lines are produced.
+
+    Yields
+    ------
+    str
+        One G-code line.
+    """
+    p, m = settings.printer, settings.material
+    r = settings.retraction
+    jd = p.junction_deviation
+    e_per_area = m.flow / (math.pi * p.filament_diameter**2 / 4.0)
+    z_feed = p.speeds["z"] * 60.0
+    travel_v = p.speeds["travel"]
+    travel_feed = travel_v * 60.0
+    retract_feed = r.speed * 60.0
+    deretract_feed = (r.deretract_speed or r.speed) * 60.0
+    head = _Head()
+    rel = p.relative_e
+
+    def e_move(de: float, feed: float) -> str:
+        if rel:
+            return f"G1 E{fmt(de, 5)} F{fmt(feed, 0)}"
+        head.e += de
+        return f"G1 E{fmt(head.e, 5)} F{fmt(feed, 0)}"
+
+    def retract() -> Iterator[str]:
+        if r.length > 0 and not head.retracted:
+            head.retracted = True
+            stats.retractions += 1
+            stats.time_s += r.length / r.speed
+            yield e_move(-r.length, retract_feed)
+
+    def deretract() -> Iterator[str]:
+        if head.retracted:
+            head.retracted = False
+            stats.time_s += r.length / (r.deretract_speed or r.speed)
+            yield e_move(r.length, deretract_feed)
+
+    def travel(x: float, y: float, region: object, *, force_retract: bool) -> Iterator[str]:
+        d = math.inf if math.isnan(head.x) else math.hypot(x - head.x, y - head.y)
+        if d < 1e-6:
+            return
+        leaves = math.isfinite(d) and (
+            force_retract
+            or (
+                d >= r.min_travel
+                and r.length > 0
+                and not (
+                    region is not None
+                    and shapely.covers(region, shapely.LineString([(head.x, head.y), (x, y)]))
+                )
+            )
+        )
+        if leaves:
+            yield from retract()
+        hop = leaves and r.lift > 0 and not math.isnan(head.z)
+        if hop:
+            stats.time_s += 2 * r.lift / p.speeds["z"]
+            yield f"G1 Z{fmt(head.z + r.lift)} F{fmt(z_feed, 0)}"
+        yield f"G0 X{fmt(x)} Y{fmt(y)} F{fmt(travel_feed, 0)}"
+        if math.isfinite(d):
+            stats.travel_mm += d
+            stats.time_s += path_time(
+                np.array([[head.x, head.y], [x, y]]), travel_v, p.travel_accel, jd
+            )
+        head.x, head.y, head.f = x, y, travel_feed
+        if hop:
+            yield f"G1 Z{fmt(head.z)} F{fmt(z_feed, 0)}"
+
+    def bead_lines(bead: Bead, plan: LayerPlan, region: object) -> Iterator[str]:
+        xy = np.asarray(bead.xy, dtype=np.float64)
+        width = np.asarray(bead.width, dtype=np.float64)
+        pts = np.vstack([xy, xy[:1]]) if bead.closed else xy
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        keep = seg > 1e-9
+        if not keep.any():
+            return
+        if not keep.all():
+            pts = np.vstack([pts[:1], pts[1:][keep]])
+            seg, width = seg[keep], width[keep]
+        yield from travel(float(pts[0, 0]), float(pts[0, 1]), region, force_retract=False)
+        yield from deretract()
+        if bead.kind != head.kind:
+            head.kind = bead.kind
+            yield f";TYPE:{bead.kind}"
+        v = _kind_speed(p, bead.kind, plan.index)
+        feed = v * 60.0
+        de = seg * cross_section(plan.height, width) * e_per_area
+        if rel:
+            evals = de
+        else:
+            evals = head.e + np.cumsum(de)
+            head.e = float(evals[-1])
+        x = np.round(pts[1:, 0], 3) + 0.0
+        y = np.round(pts[1:, 1], 3) + 0.0
+        ev = np.round(evals, 5) + 0.0
+        lines = _block("G1 X{:.3f} Y{:.3f} E{:.5f}", [x, y, ev])
+        lines[0] += f" F{fmt(feed, 0)}"
+        head.f = feed
+        stats.filament_mm += float(de.sum())
+        stats.extrusion_length_mm += float(seg.sum())
+        stats.time_s += path_time(pts, v, p.accel, jd)
+        head.x, head.y = float(pts[-1, 0]), float(pts[-1, 1])
+        yield from lines
+
+    def all_lines() -> Iterator[str]:
+        for plan in plans:
+            k = plan.index
+            stats.layers += 1
+            stats.section_area += float(plan.section_area)
+            if plan.dropped_area > 0:
+                stats.dropped_area += float(plan.dropped_area)
+                stats.dropped_per_layer.append((k, float(plan.dropped_area)))
+            yield f";LAYER:{k}"
+            yield f";Z:{fmt(plan.z)}"
+            if stats.layers == 2:  # back to the normal temperatures after the first layer
+                if m.hotend_temp != m.first_layer_hotend_temp:
+                    yield f"M104 S{fmt(m.hotend_temp, 0)}"
+                if m.bed_temp != m.first_layer_bed_temp:
+                    yield f"M140 S{fmt(m.bed_temp, 0)}"
+            if k >= m.fan_from_layer and head.fan != m.fan:
+                head.fan = m.fan
+                yield f"M106 S{round(255 * m.fan)}" if m.fan > 0 else "M107"
+            if r.on_layer_change and not math.isnan(head.z):
+                yield from retract()
+            if not math.isnan(head.z):
+                stats.time_s += abs(plan.z - head.z) / p.speeds["z"]
+            head.z = float(plan.z)
+            yield f"G1 Z{fmt(plan.z)} F{fmt(z_feed, 0)}"
+            region = plan.region
+            if region is not None and not region.is_empty:
+                shapely.prepare(region)
+            else:
+                region = None
+            for island in plan.islands:
+                for bead in island:
+                    yield from bead_lines(bead, plan, region)
+        yield from retract()
+
+    for line in all_lines():
+        stats.lines += 1
+        yield line
+
+
+def kind_names() -> tuple[str, ...]:
+    """The ``;TYPE:`` vocabulary (the bead kinds)."""
+    return BEAD_KINDS

@@ -1,0 +1,339 @@
+"""A small G-code reader: totals, bounds, layers and per-layer paths with inferred widths.
+
+It understands what fabpore writes and what common slicers write for Marlin: G0/G1 with
+X Y Z E F, G90/G91 (absolute/relative XYZ), M82/M83 (absolute/relative E), G92, G28, and the
+comments ``;LAYER:k`` (``;LAYER_CHANGE`` too), ``;TYPE:kind`` and ``; key = value`` header
+lines. Used by the tests, the print host (totals) and previews.
+
+Widths are inferred from E through PrusaSlicer's flow model: a segment of length *L* at
+layer height *h* that feeds *E* mm of filament of diameter *d* has the cross-section
+``A = E·π d²/4 / L`` and the width ``A / h + h(1 − π/4)``.
+
+Examples
+--------
+>>> from fabpore.gcodeio import parse_gcode
+>>> g = parse_gcode(["M83", ";LAYER:0", "G1 Z0.2", "G1 X0 Y0", "G1 X10 Y0 E0.3385"])
+>>> len(g.layers), round(g.extruded, 4)
+(1, 0.3385)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path as _FsPath
+
+import numpy as np
+
+from fabpore.constants import GCODE_MIN_SEGMENT
+
+_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+_HEADER = re.compile(r"^;\s*([^=;]+?)\s*=\s*(.*?)\s*$")
+
+
+@dataclass
+class ReadPath:
+    """One continuous run of extruding moves.
+
+    Attributes
+    ----------
+    kind : str
+        The ``;TYPE:`` in force ("" when none).
+    z : float
+        Height of the moves, mm.
+    xy : (k, 2) float64
+        Vertices, k ≥ 2.
+    e : (k − 1,) float64
+        Filament fed on each segment, mm.
+    width : (k − 1,) float64
+        Width inferred from E (NaN where the layer height is unknown).
+    """
+
+    kind: str
+    z: float
+    xy: np.ndarray
+    e: np.ndarray
+    width: np.ndarray
+
+    @property
+    def length(self) -> float:
+        """Total length, mm."""
+        return float(np.hypot(*np.diff(self.xy, axis=0).T).sum())
+
+
+@dataclass
+class ReadLayer:
+    """A layer: the moves after a ``;LAYER:k`` comment.
+
+    Attributes
+    ----------
+    index : int
+    z : float
+        Height of its extruding moves (NaN when it extrudes nothing).
+    height : float
+        z minus the previous layer's z (the first layer: z).
+    extruded : float
+        Filament fed in this layer, mm.
+    paths : list of ReadPath
+        Only when read with ``paths=True``.
+    """
+
+    index: int
+    z: float = math.nan
+    height: float = math.nan
+    extruded: float = 0.0
+    paths: list[ReadPath] = field(default_factory=list)
+
+
+@dataclass
+class GcodeRead:
+    """What :func:`parse_gcode` found.
+
+    Attributes
+    ----------
+    lines : int
+        Lines read.
+    moves : int
+        G0/G1 lines.
+    extruded : float
+        Filament fed by extruding moves (XY motion with positive E), mm: start-G-code purge
+        lines included. ``sum(layer.extruded)`` leaves them out.
+    retractions : int
+        E-only moves with negative E.
+    bounds : (2, 3) float64
+        Min/max of every position the tool reached (axes known only after a move names them).
+    extrusion_bounds : (2, 3) float64
+        Min/max of the endpoints of extruding moves inside layers (purge lines of the start
+        G-code left out).
+    layers : list of ReadLayer
+    header : dict of str to str
+        ``; key = value`` comments.
+    temperatures : list of (str, float)
+        (M-code, S value) of M104/M109/M140/M190 in order.
+    bad_lines : list of (int, str)
+        Lines that could not be parsed (1-based number, text).
+    """
+
+    lines: int = 0
+    moves: int = 0
+    extruded: float = 0.0
+    retractions: int = 0
+    bounds: np.ndarray = field(default_factory=lambda: np.full((2, 3), np.nan))
+    extrusion_bounds: np.ndarray = field(default_factory=lambda: np.full((2, 3), np.nan))
+    layers: list[ReadLayer] = field(default_factory=list)
+    header: dict[str, str] = field(default_factory=dict)
+    temperatures: list[tuple[str, float]] = field(default_factory=list)
+    bad_lines: list[tuple[int, str]] = field(default_factory=list)
+
+    @property
+    def layer_extruded(self) -> float:
+        """Filament fed inside layers (start G-code excluded), mm."""
+        return float(sum(layer.extruded for layer in self.layers))
+
+    def deposited_volume(self, filament_diameter: float) -> float:
+        """Volume of filament fed inside layers, mm³."""
+        return self.layer_extruded * math.pi * filament_diameter**2 / 4.0
+
+
+def parse_words(line: str) -> tuple[str, dict[str, float]]:
+    """Split one line into its command and parameters, comments removed.
+
+    Returns
+    -------
+    (str, dict)
+        ``("G1", {"X": 10.0, "E": 0.5})``; ``("", {})`` for a blank or comment line.
+
+    Raises
+    ------
+    ValueError
+        When the line holds something that is not a G-code word.
+
+    Examples
+    --------
+    >>> parse_words("G1 X10.5 Y-2 E0.03 ; move")
+    ('G1', {'X': 10.5, 'Y': -2.0, 'E': 0.03})
+    """
+    code = line.split(";", 1)[0].strip()
+    if not code:
+        return "", {}
+    if code[0] in "Nn":  # line number and checksum from a host
+        code = code.split(None, 1)[1] if " " in code else ""
+        code = code.split("*", 1)[0].strip()
+        if not code:
+            return "", {}
+    words = _WORD.findall(code)
+    if not words:
+        raise ValueError(code)
+    letter, num = words[0]
+    cmd = letter.upper() + (num if "." in num else str(int(num)))  # M862.3 keeps its dot
+    params = {k.upper(): float(v) for k, v in words[1:]}
+    return cmd, params
+
+
+def _grow(b: np.ndarray, p: np.ndarray) -> None:
+    np.fmin(b[0], p, out=b[0])
+    np.fmax(b[1], p, out=b[1])
+
+
+def parse_gcode(
+    lines: Iterable[str],
+    *,
+    paths: bool = True,
+    filament_diameter: float | None = None,
+) -> GcodeRead:
+    """Read G-code lines.
+
+    Parameters
+    ----------
+    lines : iterable of str
+        The program, with or without newlines.
+    paths : bool
+        Keep each layer's paths (memory grows with the file); totals are always kept.
+    filament_diameter : float, optional
+        For widths; default: the header's ``filament_diameter``, else 1.75.
+
+    Returns
+    -------
+    GcodeRead
+    """
+    out = GcodeRead()
+    pos = np.full(3, np.nan)
+    e_abs = 0.0
+    rel_xyz = False
+    rel_e = False
+    kind = ""
+    layer: ReadLayer | None = None
+    prev_z = 0.0
+    run_xy: list[tuple[float, float]] = []
+    run_e: list[float] = []
+    run_z = math.nan
+    run_kind = ""
+    area_f = 0.0
+
+    def flush() -> None:
+        nonlocal run_xy, run_e
+        if layer is not None and len(run_xy) >= 2 and paths:
+            xy = np.array(run_xy)
+            e = np.array(run_e)
+            seg = np.hypot(*np.diff(xy, axis=0).T)
+            h = layer.height
+            with np.errstate(divide="ignore", invalid="ignore"):
+                area = e * area_f / seg
+                width = area / h + h * (1 - math.pi / 4) if h > 0 else np.full(len(e), np.nan)
+            layer.paths.append(ReadPath(run_kind, run_z, xy, e, width))
+        run_xy, run_e = [], []
+
+    for number, raw in enumerate(lines, 1):
+        out.lines += 1
+        line = raw.strip()
+        if line.startswith(";"):
+            c = line[1:].strip()
+            if c.startswith("LAYER:"):
+                flush()
+                if layer is not None and not math.isnan(layer.z):
+                    prev_z = layer.z
+                try:
+                    layer = ReadLayer(int(c[6:]))
+                except ValueError:
+                    layer = ReadLayer(len(out.layers))
+                out.layers.append(layer)
+            elif c == "LAYER_CHANGE":
+                flush()
+                if layer is not None and not math.isnan(layer.z):
+                    prev_z = layer.z
+                layer = ReadLayer(len(out.layers))
+                out.layers.append(layer)
+            elif c.startswith("TYPE:"):
+                flush()
+                kind = c[5:].strip()
+            else:
+                m = _HEADER.match(line)
+                if m and m.group(1) not in out.header:
+                    out.header[m.group(1)] = m.group(2)
+                    if m.group(1) == "filament_diameter" and filament_diameter is None:
+                        with contextlib.suppress(ValueError):
+                            filament_diameter = float(m.group(2))
+            continue
+        try:
+            cmd, p = parse_words(line)
+        except ValueError:
+            out.bad_lines.append((number, line))
+            continue
+        if not cmd:
+            continue
+        if cmd in ("G0", "G1"):
+            out.moves += 1
+            new = pos.copy()
+            for i, axis in enumerate("XYZ"):
+                if axis in p:
+                    base = 0.0 if math.isnan(pos[i]) else pos[i]
+                    new[i] = base + p[axis] if rel_xyz else p[axis]
+            de = 0.0
+            if "E" in p:
+                de = p["E"] if rel_e else p["E"] - e_abs
+                e_abs = e_abs + p["E"] if rel_e else p["E"]
+            moved_xy = (
+                not np.isnan(pos[:2]).any()
+                and math.hypot(new[0] - pos[0], new[1] - pos[1]) > GCODE_MIN_SEGMENT
+            )
+            if not np.isnan(new).all():
+                _grow(out.bounds, new)
+            if de > 0 and moved_xy:
+                out.extruded += de
+                if layer is not None:
+                    _grow(out.extrusion_bounds, pos)
+                    _grow(out.extrusion_bounds, new)
+                    layer.extruded += de
+                    if math.isnan(layer.z):
+                        layer.z = float(new[2])
+                        layer.height = layer.z - prev_z
+                        area_f = math.pi * (filament_diameter or 1.75) ** 2 / 4.0
+                    if paths:
+                        if (
+                            not run_xy
+                            or run_kind != kind
+                            or run_z != new[2]
+                            or run_xy[-1] != (pos[0], pos[1])
+                        ):
+                            flush()
+                            run_xy = [(float(pos[0]), float(pos[1]))]
+                            run_kind, run_z = kind, float(new[2])
+                        run_xy.append((float(new[0]), float(new[1])))
+                        run_e.append(de)
+            elif moved_xy or de < 0 or new[2] != pos[2]:
+                if de < 0 and not moved_xy:
+                    out.retractions += 1
+                flush()
+            pos = new
+        elif cmd == "G90":
+            rel_xyz = False
+        elif cmd == "G91":
+            rel_xyz = True
+        elif cmd == "M82":
+            rel_e = False
+        elif cmd == "M83":
+            rel_e = True
+        elif cmd == "G92":
+            if "E" in p:
+                e_abs = p["E"]
+            for i, axis in enumerate("XYZ"):
+                if axis in p:
+                    pos[i] = p[axis]
+        elif cmd == "G28":
+            axes = [i for i, a in enumerate("XYZ") if a in p] or [0, 1, 2]
+            pos[axes] = 0.0
+        elif cmd in ("M104", "M109", "M140", "M190") and ("S" in p or "R" in p):
+            out.temperatures.append((cmd, p.get("S", p.get("R", 0.0))))
+    flush()
+    return out
+
+
+def read_gcode(
+    path: str | _FsPath, *, paths: bool = True, filament_diameter: float | None = None
+) -> GcodeRead:
+    """Read a G-code file (see :func:`parse_gcode`)."""
+    with open(path, encoding="utf-8", errors="replace") as f:
+        return parse_gcode(f, paths=paths, filament_diameter=filament_diameter)

@@ -1,0 +1,603 @@
+"""Design → G-code jobs: profiles, placement, safety, slicing, toolpaths and the writer.
+
+This is the library side of ``fabpore gcode`` and ``fabpore print-now``::
+
+    options = slice_options_from_args(args)           # CLI flags (None = not given)
+    jobs = gcode_jobs(design, options, seed=3)         # safety-checked, nothing sliced yet
+    for line in jobs[0].lines: ...                     # slicing proceeds as lines are consumed
+
+Settings come, lowest priority first, from the printer profile's ``[defaults]``, the material,
+the design's ``[print]`` table, and the command-line options.
+
+Placement: each part sits on the bed (its lowest point at z = 0) with its bounding-box centre at
+the bed centre, unless ``[print] placement`` is ``"design"`` (the design's x, y kept) or a pair
+``[x, y]`` (the bounding-box centre put there). With ``nested`` all parts share one placement and
+print together, concentric, in one job.
+
+Totals: a job's header states the layer count up front. Time estimate, filament and dropped area
+are only known once the body is written: :meth:`GcodeJob.write` writes the body to a temporary
+file first and puts them in the header; the streamed :attr:`GcodeJob.lines` says in its header
+that they follow, and ends with them as comments (``; filament used [mm] = …``), while
+:attr:`GcodeJob.stats` fills in as the lines are consumed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from fabpore.errors import InputError
+
+# Light at import time: the CLI calls add_slicing_arguments while building its parser, so
+# numpy, shapely and the stages are imported inside the functions that need them.
+if TYPE_CHECKING:
+    import numpy as np
+
+    from fabpore.gcode import GcodeSettings, GcodeStats
+    from fabpore.paths import LayerPlan
+    from fabpore.profiles import MaterialProfile, PrinterProfile
+
+#: Seam placements (as in :data:`fabpore.profiles.SEAMS`).
+SEAMS = ("aligned", "nearest", "random", "rear")
+
+#: Layers sliced and planned at a time by a streamed job (memory stays flat).
+CHUNK_LAYERS = 8
+
+_DEFAULT_PRINTER = "generic-marlin"
+_DEFAULT_MATERIAL = "pla"
+
+
+# --------------------------------------------------------------------------- options
+
+
+@dataclass(frozen=True)
+class SliceOptions:
+    """Slicing options from the command line; ``None`` means "not given".
+
+    Attributes
+    ----------
+    printer, material : str or None
+        Profile names or paths.
+    layer_height, first_layer_height, line_width : float or None
+        mm.
+    perimeters : int or None
+    infill : float or None
+        0..1.
+    infill_angle : float or None
+        Degrees.
+    top_layers, bottom_layers : int or None
+    seam : str or None
+        aligned | nearest | random | rear.
+    placement : str or (float, float) or None
+        "center", "design" or bed (x, y).
+    nested : bool
+        Print every part of a cascade in place, in one job.
+    """
+
+    printer: str | None = None
+    material: str | None = None
+    layer_height: float | None = None
+    first_layer_height: float | None = None
+    line_width: float | None = None
+    perimeters: int | None = None
+    infill: float | None = None
+    infill_angle: float | None = None
+    top_layers: int | None = None
+    bottom_layers: int | None = None
+    seam: str | None = None
+    placement: str | tuple[float, float] | None = None
+    nested: bool = False
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not v > 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
+    return v
+
+
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number in 0..1, got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in 0..1, got {text!r}")
+    return v
+
+
+def _placement(text: str) -> str | tuple[float, float]:
+    if text in ("center", "design"):
+        return text
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be 'center', 'design' or X,Y in mm, got {text!r}"
+        ) from None
+    return (x, y)
+
+
+def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the slicing options of DESIGN.md to *parser* (all default to None: not given)."""
+    g = parser.add_argument_group("slicing (override the design's [print] and the profiles)")
+    g.add_argument("--printer", metavar="NAME|FILE", help="printer profile (fabpore list)")
+    g.add_argument("--material", metavar="NAME|FILE", help="material profile (fabpore list)")
+    g.add_argument("--layer-height", type=_positive, metavar="MM")
+    g.add_argument("--first-layer-height", type=_positive, metavar="MM")
+    g.add_argument("--line-width", type=_positive, metavar="MM")
+    g.add_argument("--perimeters", type=_count, metavar="N")
+    g.add_argument("--infill", type=_fraction, metavar="0..1", help="sparse infill density")
+    g.add_argument("--infill-angle", type=float, metavar="DEG")
+    g.add_argument("--top-layers", type=_count, metavar="N", help="solid top layers")
+    g.add_argument("--bottom-layers", type=_count, metavar="N", help="solid bottom layers")
+    g.add_argument("--seam", choices=SEAMS)
+    g.add_argument(
+        "--placement",
+        type=_placement,
+        metavar="center|design|X,Y",
+        help="where the part goes on the bed (default: the bed centre)",
+    )
+    g.add_argument(
+        "--nested",
+        action="store_true",
+        help="print all parts of a cascade in place, concentric, in one job",
+    )
+
+
+def slice_options_from_args(args: argparse.Namespace) -> SliceOptions:
+    """The :class:`SliceOptions` of parsed arguments (absent attributes are None)."""
+    names = [f for f in SliceOptions.__dataclass_fields__ if f != "nested"]
+    values = {n: getattr(args, n, None) for n in names}
+    return SliceOptions(**values, nested=bool(getattr(args, "nested", False)))
+
+
+# --------------------------------------------------------------------------- resolved settings
+
+
+@dataclass(frozen=True)
+class SliceSettings:
+    """Every slicing setting resolved: profiles loaded, overrides applied, ranges checked.
+
+    Attributes
+    ----------
+    printer : PrinterProfile
+    material : MaterialProfile
+    layer_height, first_layer_height, line_width : float
+    perimeters, top_layers, bottom_layers : int
+    infill, infill_angle : float
+    seam : str
+    placement : str or (float, float)
+    nested : bool
+    """
+
+    printer: PrinterProfile
+    material: MaterialProfile
+    layer_height: float
+    first_layer_height: float
+    line_width: float
+    perimeters: int
+    infill: float
+    infill_angle: float
+    top_layers: int
+    bottom_layers: int
+    seam: str
+    placement: str | tuple[float, float]
+    nested: bool
+
+
+_FLAG = {
+    "layer_height": "--layer-height",
+    "first_layer_height": "--first-layer-height",
+    "line_width": "--line-width",
+    "perimeters": "--perimeters",
+    "infill": "--infill",
+    "infill_angle": "--infill-angle",
+    "top_layers": "--top-layers",
+    "bottom_layers": "--bottom-layers",
+    "seam": "--seam",
+    "placement": "--placement",
+}
+
+
+def resolve_settings(
+    print_spec: Any, options: SliceOptions, *, design: str = "design"
+) -> SliceSettings:
+    """Merge profile defaults < design ``[print]`` < command line, and check the result.
+
+    Parameters
+    ----------
+    print_spec : fabpore.design.PrintSpec or None
+        The design's ``[print]`` (attributes None when unset).
+    options : SliceOptions
+    design : str
+        The design's name or file, named in errors.
+
+    Raises
+    ------
+    ProfileError, InputError
+        A bad profile, or a setting that cannot be printed (naming where it came from).
+    """
+
+    def pick(name: str) -> tuple[Any, str | None]:
+        v = getattr(options, name, None)
+        if v is not None:
+            return v, _FLAG.get(name, f"--{name}")
+        v = getattr(print_spec, name, None) if print_spec is not None else None
+        if v is not None:
+            return v, f"{design}: [print] {name}"
+        return None, None
+
+    from fabpore.profiles import load_material, load_printer
+
+    pname, _ = pick("printer")
+    mname, _ = pick("material")
+    printer = load_printer(pname or _DEFAULT_PRINTER)
+    material = load_material(mname or _DEFAULT_MATERIAL)
+    values: dict[str, Any] = {}
+    where: dict[str, str] = {}
+    for name in (
+        "layer_height",
+        "first_layer_height",
+        "line_width",
+        "perimeters",
+        "infill",
+        "infill_angle",
+        "top_layers",
+        "bottom_layers",
+        "seam",
+    ):
+        v, src = pick(name)
+        if v is None:
+            v, src = printer.defaults[name], f"{printer.path}: [defaults] {name}"
+        values[name] = v
+        where[name] = src or name
+    # a layer height given without a first-layer height sets both
+    if pick("first_layer_height")[0] is None and pick("layer_height")[0] is not None:
+        values["first_layer_height"] = values["layer_height"]
+        where["first_layer_height"] = where["layer_height"]
+    placement, _ = pick("placement")
+    d = printer.nozzle_diameter
+    w = values["line_width"]
+    if not 0.6 * d <= w <= 3.0 * d:
+        raise InputError(
+            where["line_width"],
+            f"{w:g} mm is not printable with printer {printer.name}'s {d:g} mm nozzle "
+            f"(0.6..3 × the nozzle)",
+        )
+    h_max = min(1.2 * d, w)
+    for key in ("layer_height", "first_layer_height"):
+        h = values[key]
+        if not 0.02 <= h <= h_max:
+            raise InputError(
+                where[key],
+                f"{h:g} mm is not printable with a {w:g} mm line and a {d:g} mm nozzle "
+                f"(0.02..{h_max:g} mm)",
+            )
+    if values["perimeters"] < 1:
+        raise InputError(where["perimeters"], "at least 1 perimeter is needed")
+    return SliceSettings(
+        printer=printer,
+        material=material,
+        placement=placement or "center",
+        nested=options.nested,
+        **values,
+    )
+
+
+# --------------------------------------------------------------------------- placement and layers
+
+
+def layer_tops(height: float, layer_height: float, first_layer_height: float) -> np.ndarray:
+    """Nozzle height of each layer for a part *height* mm tall, mm.
+
+    The first layer is *first_layer_height* thick, the others *layer_height*; the last layer is
+    the one whose mid-height is still below the top.
+
+    Returns
+    -------
+    (L,) float64
+    """
+    import numpy as np
+
+    if height <= 0:
+        return np.empty(0)
+    if height <= first_layer_height:
+        return np.array([first_layer_height])
+    n = max(0, math.ceil((height - first_layer_height) / layer_height - 0.5 - 1e-9))
+    return first_layer_height + layer_height * np.arange(n + 1, dtype=np.float64)
+
+
+def placement_offset(
+    bounds: np.ndarray, printer: PrinterProfile, placement: str | tuple[float, float]
+) -> np.ndarray:
+    """The (3,) shift that puts a part with *bounds* (2, 3) on the bed as *placement* says."""
+    import numpy as np
+
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    centre = (lo[:2] + hi[:2]) / 2.0
+    if placement == "design":
+        target = centre
+    elif placement == "center":
+        target = np.array(printer.build_volume[:2]) / 2.0
+    else:
+        target = np.asarray(placement, dtype=np.float64)
+    return np.array([target[0] - centre[0], target[1] - centre[1], -lo[2]])
+
+
+def _shifted(solid: Any, offset: np.ndarray) -> Any:
+    import numpy as np
+
+    return replace(solid, points=np.asarray(solid.points, dtype=np.float64) + offset)
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+#: ``planner(solids, tops, heights, settings)`` → LayerPlans in print order.
+Planner = Callable[[Sequence[Any], Any, Any, SliceSettings], Iterator["LayerPlan"]]
+
+
+@dataclass(eq=False)
+class GcodeJob:
+    """One G-code program: a part, or all parts with ``--nested``.
+
+    Nothing is sliced until :attr:`lines` is consumed (or :meth:`write` is called).
+
+    Attributes
+    ----------
+    name : str
+        The part's name.
+    layers : int
+        Number of layers.
+    printer : PrinterProfile
+    material : MaterialProfile
+    settings : SliceSettings
+    gcode_settings : GcodeSettings
+    solids : list of Solid
+        The placed solid(s), bed coordinates.
+    tops : (L,) float64
+        Nozzle height of each layer, mm.
+    stats : GcodeStats
+        Totals of the last (or current) pass over the lines: complete once it is exhausted.
+    """
+
+    name: str
+    layers: int
+    printer: PrinterProfile
+    material: MaterialProfile
+    settings: SliceSettings
+    gcode_settings: GcodeSettings
+    solids: list[Any]
+    tops: np.ndarray
+    planner: Planner
+    stats: GcodeStats | None = None
+
+    @property
+    def volume(self) -> float:
+        """Volume of the solid(s), mm³."""
+        return float(sum(s.volume for s in self.solids))
+
+    def plans(self) -> Iterator[LayerPlan]:
+        """The layer plans, sliced lazily in chunks of :data:`CHUNK_LAYERS` layers."""
+        import numpy as np
+
+        heights = np.diff(np.concatenate([[0.0], self.tops]))
+        return self.planner(self.solids, self.tops, heights, self.settings)
+
+    def body(self, stats: GcodeStats) -> Iterator[str]:
+        """The printing moves alone, filling *stats*."""
+        from fabpore.gcode import body_lines
+
+        return body_lines(self.plans(), self.gcode_settings, stats)
+
+    @property
+    def lines(self) -> Iterator[str]:
+        """The whole program for streaming: header, start G-code, body, end G-code, totals.
+
+        A new pass each time it is read; :attr:`stats` is reset and fills in as it goes.
+        """
+        from fabpore.gcode import GcodeStats
+
+        self.stats = GcodeStats()
+        return self._stream(self.stats)
+
+    def _stream(self, stats: GcodeStats) -> Iterator[str]:
+        from fabpore.gcode import end_lines, footer_lines, header_lines, start_lines
+
+        s = self.gcode_settings
+        yield from header_lines(s, None)
+        yield from start_lines(s)
+        yield from self.body(stats)
+        yield from end_lines(s)
+        yield from footer_lines(s, stats)
+
+    def write(
+        self, path: str | Path, *, on_line: Callable[[str], None] | None = None
+    ) -> GcodeStats:
+        """Write the program to *path* atomically, totals in the header.
+
+        The body goes to a temporary file first; then header, start G-code, body and end
+        G-code are written to *path* through :func:`fabpore.fileio.atomic_write`.
+
+        Parameters
+        ----------
+        path : path
+        on_line : callable, optional
+            Called with each body line (progress bars watch ``;LAYER:`` lines).
+        """
+        import shutil
+        import tempfile
+
+        from fabpore.fileio import atomic_write
+        from fabpore.gcode import GcodeStats, end_lines, header_lines, start_lines
+
+        stats = GcodeStats()
+        s = self.gcode_settings
+        with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
+            for line in self.body(stats):
+                if on_line is not None:
+                    on_line(line)
+                body.write(line)
+                body.write("\n")
+            body.seek(0)
+            with atomic_write(path, "w", encoding="utf-8", newline="\n") as f:
+                f.write("\n".join(header_lines(s, stats)) + "\n")
+                f.write("\n".join(start_lines(s)) + "\n")
+                shutil.copyfileobj(body, f, 1 << 20)
+                f.write("\n".join(end_lines(s)) + "\n")
+        self.stats = stats
+        return stats
+
+
+def _geometry_planner(
+    solids: Sequence[Any], tops: np.ndarray, heights: np.ndarray, cfg: SliceSettings
+) -> Iterator[LayerPlan]:
+    """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages)."""
+    import shapely
+
+    from fabpore import slicer, toolpath
+
+    mids = tops - heights / 2.0
+    for start in range(0, len(tops), CHUNK_LAYERS):
+        sl = slice(start, start + CHUNK_LAYERS)
+        per_solid = [slicer.slice_solid(s, mids[sl]) for s in solids]
+        for j, k in enumerate(range(start, min(start + CHUNK_LAYERS, len(tops)))):
+            sections = [sec[j] for sec in per_solid]
+            region = sections[0] if len(sections) == 1 else shapely.union_all(sections)
+            yield toolpath.plan_layer(
+                region,
+                index=k,
+                z=float(tops[k]),
+                height=float(heights[k]),
+                line_width=cfg.line_width,
+                perimeters=cfg.perimeters,
+                infill=cfg.infill,
+                infill_angle=cfg.infill_angle,
+                solid=k < cfg.bottom_layers or k >= len(tops) - cfg.top_layers,
+                seam=cfg.seam,
+            )
+
+
+def make_jobs(
+    solids: Sequence[Any],
+    settings: SliceSettings,
+    *,
+    title: str = "",
+    planner: Planner | None = None,
+) -> list[GcodeJob]:
+    """Place *solids*, check safety, and make their jobs (one each, or one with ``nested``).
+
+    Parameters
+    ----------
+    solids : sequence of Solid
+        In design coordinates.
+    settings : SliceSettings
+    title : str
+        The design's name, for headers.
+    planner : callable, optional
+        ``planner(solids, tops, heights, settings)`` yielding LayerPlans; default: the slicer
+        and toolpath stages.
+
+    Raises
+    ------
+    SafetyError
+        A part outside the build volume, a temperature above the printer's limits, or start/end
+        G-code moving outside — before anything is sliced or written.
+    """
+    import numpy as np
+
+    from fabpore.gcode import GcodeSettings, end_lines, start_lines
+    from fabpore.profiles import effective_retraction
+    from fabpore.safety import check_job
+
+    planner = planner or _geometry_planner
+    groups: list[list[Any]] = [list(solids)] if settings.nested else [[s] for s in solids]
+    jobs = []
+    lift = effective_retraction(settings.printer, settings.material).lift
+    for group in groups:
+        b = np.array([s.bounds for s in group])
+        bounds = np.array([b[:, 0].min(axis=0), b[:, 1].max(axis=0)])
+        offset = placement_offset(bounds, settings.printer, settings.placement)
+        placed = [_shifted(s, offset) for s in group]
+        height = float(bounds[1, 2] - bounds[0, 2])
+        tops = layer_tops(height, settings.layer_height, settings.first_layer_height)
+        name = group[0].name if len(group) == 1 else (title or group[0].name)
+        gs = GcodeSettings(
+            printer=settings.printer,
+            material=settings.material,
+            layers=len(tops),
+            layer_height=settings.layer_height,
+            first_layer_height=settings.first_layer_height,
+            line_width=settings.line_width,
+            print_max_z=float(tops[-1]) if len(tops) else 0.0,
+            title=f"{title} / {name}" if title and title != name else name,
+        )
+        fixed = [*start_lines(gs), *end_lines(gs)]
+        pts = np.concatenate([np.asarray(s.points)[np.unique(s.tets)] for s in placed])
+        check_job(
+            pts, tops, settings.printer, settings.material, lift=lift, fixed_lines=fixed, where=name
+        )
+        jobs.append(
+            GcodeJob(
+                name=name,
+                layers=len(tops),
+                printer=settings.printer,
+                material=settings.material,
+                settings=settings,
+                gcode_settings=gs,
+                solids=placed,
+                tops=tops,
+                planner=planner,
+            )
+        )
+    return jobs
+
+
+def gcode_jobs(
+    design: Any,
+    options: SliceOptions,
+    *,
+    realization: int | None = None,
+    seed: int | None = None,
+) -> list[GcodeJob]:
+    """The G-code jobs of a design: one per part, or one for all with ``options.nested``.
+
+    Builds the solids and checks the safety envelope (build volume, temperatures) up front:
+    a job that is returned can be streamed at once.
+
+    Parameters
+    ----------
+    design : fabpore.design.Design
+    options : SliceOptions
+        Command-line overrides.
+    realization, seed : int, optional
+        Override the design's.
+
+    Raises
+    ------
+    ProfileError, InputError, SafetyError
+        Exit code 2.
+    """
+    from fabpore.model import build_solids
+
+    settings = resolve_settings(design.print, options, design=str(design.source or design.name))
+    solids = build_solids(design, realization=realization, seed=seed)
+    return make_jobs(solids, settings, title=design.name)

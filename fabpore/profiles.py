@@ -1,0 +1,539 @@
+"""Printer and material profiles: TOML files read into frozen dataclasses.
+
+Profiles are data, like Klipper's ``configfile``: each table has a fixed set of keys, each
+key a type and a range. An unknown key, a missing key or a value out of range is a
+:class:`~fabpore.errors.ProfileError` naming the file, the table and the key.
+
+A printer profile (``profiles/printers/*.toml``) has the tables ``[printer]`` (build volume,
+nozzle, filament, temperature limits, E mode, baud rate), ``[defaults]`` (slicing settings used
+when neither the design nor the command line gives them), ``[speed]`` (mm/s), ``[motion]``
+(accelerations, junction deviation), ``[retraction]`` and ``[gcode]`` (start and end G-code
+templates). A material profile (``profiles/materials/*.toml``) has ``[material]``
+(temperatures, fan, flow) and an optional ``[retraction]`` that overrides the printer's.
+
+Templates
+---------
+The start and end G-code are templates: ``{name}`` or ``{expression}`` with the variables of
+:data:`TEMPLATE_VARIABLES`, ``+ - * /``, parentheses, numbers and ``min``/``max``, e.g.
+``G1 Z{min(print_max_z + 50, max_z)}``. Numbers are written compactly (``210``, ``0.2``).
+``{{`` and ``}}`` stand for literal braces.
+
+Examples
+--------
+>>> from fabpore.profiles import load_printer, load_material
+>>> printer = load_printer("prusa-mk3s")
+>>> printer.build_volume
+(250.0, 210.0, 210.0)
+>>> load_material("pla").hotend_temp
+210.0
+"""
+
+from __future__ import annotations
+
+import ast
+import operator
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fabpore import resources
+from fabpore.errors import InputError, ProfileError
+
+#: Seam placements understood by the toolpath stage.
+SEAMS = ("aligned", "nearest", "random", "rear")
+
+#: Baud rates a profile may name.
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 500000, 1000000)
+
+#: Variables available in start/end G-code templates.
+TEMPLATE_VARIABLES = (
+    "hotend_temp",
+    "bed_temp",
+    "first_layer_hotend_temp",
+    "first_layer_bed_temp",
+    "bed_x",
+    "bed_y",
+    "max_z",
+    "print_max_z",
+    "nozzle_diameter",
+    "filament_diameter",
+    "layer_height",
+    "first_layer_height",
+    "travel_feed",
+    "layers",
+)
+
+
+# --------------------------------------------------------------------------- schema
+
+
+@dataclass(frozen=True)
+class _Key:
+    kind: str  # "float", "int", "bool", "str", "vec3", "choice"
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[Any, ...] = ()
+    required: bool = True
+
+
+def _f(lo: float, hi: float, *, required: bool = True) -> _Key:
+    return _Key("float", lo, hi, required=required)
+
+
+def _i(lo: int, hi: int, *, required: bool = True) -> _Key:
+    return _Key("int", lo, hi, required=required)
+
+
+_PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
+    "printer": {
+        "build_volume": _Key("vec3", 10.0, 2000.0),
+        "min_xy": _Key("vec2", -100.0, 0.0),
+        "nozzle_diameter": _f(0.1, 2.0),
+        "filament_diameter": _f(1.0, 3.5),
+        "max_hotend_temp": _f(100.0, 500.0),
+        "max_bed_temp": _f(0.0, 150.0),
+        "relative_e": _Key("bool"),
+        "baud": _Key("choice", choices=BAUD_RATES),
+    },
+    "defaults": {
+        "layer_height": _f(0.02, 1.5),
+        "first_layer_height": _f(0.02, 1.5),
+        "line_width": _f(0.1, 3.0),
+        "perimeters": _i(1, 50),
+        "infill": _f(0.0, 1.0),
+        "infill_angle": _f(-180.0, 180.0),
+        "top_layers": _i(0, 1000),
+        "bottom_layers": _i(0, 1000),
+        "seam": _Key("choice", choices=SEAMS),
+    },
+    "speed": {
+        "outer": _f(1.0, 1000.0),
+        "inner": _f(1.0, 1000.0),
+        "thin": _f(1.0, 1000.0),
+        "infill": _f(1.0, 1000.0),
+        "solid": _f(1.0, 1000.0),
+        "first_layer": _f(1.0, 1000.0),
+        "travel": _f(1.0, 1000.0),
+        "z": _f(0.1, 200.0),
+    },
+    "motion": {
+        "accel": _f(10.0, 100000.0),
+        "travel_accel": _f(10.0, 100000.0),
+        "junction_deviation": _f(0.001, 1.0),
+    },
+    "retraction": {
+        "length": _f(0.0, 20.0),
+        "speed": _f(1.0, 300.0),
+        "deretract_speed": _f(0.0, 300.0),
+        "lift": _f(0.0, 10.0),
+        "min_travel": _f(0.0, 100.0),
+        "on_layer_change": _Key("bool"),
+    },
+    "gcode": {
+        "start": _Key("str"),
+        "end": _Key("str"),
+    },
+}
+
+_MATERIAL_SCHEMA: dict[str, dict[str, _Key]] = {
+    "material": {
+        "hotend_temp": _f(150.0, 500.0),
+        "first_layer_hotend_temp": _f(150.0, 500.0),
+        "bed_temp": _f(0.0, 150.0),
+        "first_layer_bed_temp": _f(0.0, 150.0),
+        "fan": _f(0.0, 1.0),
+        "fan_from_layer": _i(0, 1000),
+        "flow": _f(0.5, 1.5),
+    },
+    "retraction": {
+        "length": _f(0.0, 20.0, required=False),
+        "speed": _f(1.0, 300.0, required=False),
+    },
+}
+
+_OPTIONAL_TABLES = {"material": {"retraction"}, "printer": set()}
+
+
+def _check_value(where: str, key: _Key, value: Any) -> Any:
+    """Check one value against its key spec; returns it normalised (floats as float)."""
+
+    def bad(what: str) -> ProfileError:
+        return ProfileError(where, what)
+
+    if key.kind in ("float", "int"):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise bad(f"expected a number, got {value!r}")
+        if key.kind == "int" and not isinstance(value, int):
+            raise bad(f"expected an integer, got {value!r}")
+        if key.lo is not None and key.hi is not None and not key.lo <= value <= key.hi:
+            raise bad(f"{value!r} is outside [{_num(key.lo)}, {_num(key.hi)}]")
+        return float(value) if key.kind == "float" else int(value)
+    if key.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad(f"expected true or false, got {value!r}")
+        return value
+    if key.kind == "str":
+        if not isinstance(value, str):
+            raise bad(f"expected a string, got {value!r}")
+        return value
+    if key.kind == "choice":
+        if isinstance(value, bool) or value not in key.choices:
+            raise bad(f"{value!r} is not one of {', '.join(map(str, key.choices))}")
+        return value
+    if key.kind in ("vec2", "vec3"):
+        n = int(key.kind[-1])
+        if not isinstance(value, list) or len(value) != n:
+            raise bad(f"expected [{', '.join('xyz'[:n])}], got {value!r}")
+        return tuple(
+            _check_value(where, _f(key.lo or 0.0, key.hi or 0.0), v)  # type: ignore[arg-type]
+            for v in value
+        )
+    raise AssertionError(key.kind)  # pragma: no cover
+
+
+def _validate(
+    path: Path, data: Mapping[str, Any], schema: dict[str, dict[str, _Key]], optional: set[str]
+) -> dict[str, dict[str, Any]]:
+    """Every table and key of *schema*, checked; unknown and missing keys refused."""
+    out: dict[str, dict[str, Any]] = {}
+    for table in data:
+        if table not in schema:
+            raise ProfileError(
+                f"{path}: [{table}]",
+                f"unknown table (expected {', '.join(f'[{t}]' for t in schema)})",
+            )
+    for table, keys in schema.items():
+        raw = data.get(table)
+        if raw is None:
+            if table in optional:
+                out[table] = {}
+                continue
+            raise ProfileError(f"{path}: [{table}]", "missing table")
+        if not isinstance(raw, dict):
+            raise ProfileError(f"{path}: [{table}]", "expected a table")
+        for k in raw:
+            if k not in keys:
+                raise ProfileError(
+                    f"{path}: [{table}] {k}",
+                    f"unknown key (valid: {', '.join(keys)})",
+                )
+        values: dict[str, Any] = {}
+        for k, spec in keys.items():
+            if k not in raw:
+                if spec.required:
+                    raise ProfileError(f"{path}: [{table}] {k}", "missing key")
+                continue
+            values[k] = _check_value(f"{path}: [{table}] {k}", spec, raw[k])
+        out[table] = values
+    return out
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ProfileError(str(path), f"not valid TOML: {e}") from e
+    except OSError as e:
+        raise ProfileError(str(path), f"cannot read: {e.strerror}") from e
+
+
+# --------------------------------------------------------------------------- dataclasses
+
+
+@dataclass(frozen=True)
+class Retraction:
+    """Retraction settings.
+
+    Attributes
+    ----------
+    length : float
+        Filament pulled back before a travel, mm (0 disables retraction).
+    speed : float
+        Retraction speed, mm/s.
+    deretract_speed : float
+        Speed of the priming move after a travel, mm/s (0: the retraction speed).
+    lift : float
+        Z-hop during retracted travels, mm (0: none).
+    min_travel : float
+        Travels shorter than this never retract, mm.
+    on_layer_change : bool
+        Retract at every layer change.
+    """
+
+    length: float
+    speed: float
+    deretract_speed: float
+    lift: float
+    min_travel: float
+    on_layer_change: bool
+
+
+@dataclass(frozen=True)
+class PrinterProfile:
+    """A printer: machine limits, speeds, retraction and start/end G-code.
+
+    Attributes
+    ----------
+    name : str
+        The profile's name (its file stem).
+    path : pathlib.Path
+        Where it was read from.
+    build_volume : (3,) tuple of float
+        Printable x, y, z extent from the origin, mm.
+    min_xy : (2,) tuple of float
+        Lowest reachable x and y, mm (≤ 0; start G-code such as an intro line may go there).
+    nozzle_diameter, filament_diameter : float
+        mm.
+    max_hotend_temp, max_bed_temp : float
+        Temperature limits, °C.
+    relative_e : bool
+        M83 (relative E) when true, M82 (absolute E) otherwise.
+    baud : int
+        Serial link speed.
+    defaults : dict
+        Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
+        infill_angle, top_layers, bottom_layers, seam.
+    speeds : dict
+        mm/s per move kind: outer, inner, thin, infill, solid, first_layer, travel, z.
+    accel, travel_accel : float
+        mm/s².
+    junction_deviation : float
+        Marlin's junction deviation, mm (used by the time estimate).
+    retraction : Retraction
+    start_gcode, end_gcode : str
+        Templates (see the module docstring).
+    """
+
+    name: str
+    path: Path
+    build_volume: tuple[float, float, float]
+    min_xy: tuple[float, float]
+    nozzle_diameter: float
+    filament_diameter: float
+    max_hotend_temp: float
+    max_bed_temp: float
+    relative_e: bool
+    baud: int
+    defaults: Mapping[str, Any]
+    speeds: Mapping[str, float]
+    accel: float
+    travel_accel: float
+    junction_deviation: float
+    retraction: Retraction
+    start_gcode: str
+    end_gcode: str
+
+
+@dataclass(frozen=True)
+class MaterialProfile:
+    """A filament: temperatures, fan, flow and retraction overrides.
+
+    Attributes
+    ----------
+    name : str
+    path : pathlib.Path
+    hotend_temp, first_layer_hotend_temp, bed_temp, first_layer_bed_temp : float
+        °C.
+    fan : float
+        Part-cooling fan duty 0..1.
+    fan_from_layer : int
+        First layer index (0-based) with the fan on.
+    flow : float
+        Extrusion multiplier.
+    retraction_length, retraction_speed : float or None
+        Overrides of the printer's retraction, or None.
+    """
+
+    name: str
+    path: Path
+    hotend_temp: float
+    first_layer_hotend_temp: float
+    bed_temp: float
+    first_layer_bed_temp: float
+    fan: float
+    fan_from_layer: int
+    flow: float
+    retraction_length: float | None = None
+    retraction_speed: float | None = None
+
+
+def _locate(kind: str, name_or_path: str | Path) -> Path:
+    try:
+        return resources.resolve(kind, name_or_path)
+    except InputError as e:
+        raise ProfileError(e.where, e.what) from e
+
+
+def load_printer(name_or_path: str | Path) -> PrinterProfile:
+    """Read a printer profile by built-in name or path.
+
+    Raises
+    ------
+    ProfileError
+        On a missing file, bad TOML, an unknown/missing key or a value out of range.
+    """
+    path = _locate("printers", name_or_path)
+    t = _validate(path, _read_toml(path), _PRINTER_SCHEMA, _OPTIONAL_TABLES["printer"])
+    p, d = t["printer"], t["defaults"]
+    if d["line_width"] < 0.6 * p["nozzle_diameter"] or d["line_width"] > 3 * p["nozzle_diameter"]:
+        raise ProfileError(
+            f"{path}: [defaults] line_width",
+            f"{_num(d['line_width'])} mm is not printable with a {_num(p['nozzle_diameter'])} "
+            "mm nozzle (0.6..3 × the nozzle)",
+        )
+    for key in ("layer_height", "first_layer_height"):
+        if d[key] > d["line_width"]:
+            raise ProfileError(
+                f"{path}: [defaults] {key}",
+                f"{_num(d[key])} mm exceeds the line width {_num(d['line_width'])} mm",
+            )
+    for which in ("start", "end"):
+        check_template(t["gcode"][which], f"{path}: [gcode] {which}")
+    r = t["retraction"]
+    return PrinterProfile(
+        name=path.stem,
+        path=path,
+        build_volume=p["build_volume"],
+        min_xy=p["min_xy"],
+        nozzle_diameter=p["nozzle_diameter"],
+        filament_diameter=p["filament_diameter"],
+        max_hotend_temp=p["max_hotend_temp"],
+        max_bed_temp=p["max_bed_temp"],
+        relative_e=p["relative_e"],
+        baud=p["baud"],
+        defaults=dict(d),
+        speeds=dict(t["speed"]),
+        accel=t["motion"]["accel"],
+        travel_accel=t["motion"]["travel_accel"],
+        junction_deviation=t["motion"]["junction_deviation"],
+        retraction=Retraction(**r),
+        start_gcode=t["gcode"]["start"],
+        end_gcode=t["gcode"]["end"],
+    )
+
+
+def load_material(name_or_path: str | Path) -> MaterialProfile:
+    """Read a material profile by built-in name or path.
+
+    Raises
+    ------
+    ProfileError
+        On a missing file, bad TOML, an unknown/missing key or a value out of range.
+    """
+    path = _locate("materials", name_or_path)
+    t = _validate(path, _read_toml(path), _MATERIAL_SCHEMA, _OPTIONAL_TABLES["material"])
+    m, r = t["material"], t["retraction"]
+    return MaterialProfile(
+        name=path.stem,
+        path=path,
+        **m,
+        retraction_length=r.get("length"),
+        retraction_speed=r.get("speed"),
+    )
+
+
+def effective_retraction(printer: PrinterProfile, material: MaterialProfile) -> Retraction:
+    """The printer's retraction with the material's overrides applied."""
+    r = printer.retraction
+    return Retraction(
+        length=r.length if material.retraction_length is None else material.retraction_length,
+        speed=r.speed if material.retraction_speed is None else material.retraction_speed,
+        deretract_speed=r.deretract_speed,
+        lift=r.lift,
+        min_travel=r.min_travel,
+        on_layer_change=r.on_layer_change,
+    )
+
+
+# --------------------------------------------------------------------------- templates
+
+_PLACEHOLDER = re.compile(r"\{\{|\}\}|\{([^{}]*)\}")
+_BINOPS = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+}
+_FUNCS = {"min": min, "max": max, "round": round}
+
+
+def _num(v: float) -> str:
+    """A number written compactly: ``210``, ``0.2``, ``-1.5`` (at most 4 decimals)."""
+    s = f"{float(v):.4f}".rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
+
+
+def _eval(node: ast.AST, env: Mapping[str, float]) -> float:
+    if isinstance(node, ast.Expression):
+        return _eval(node.body, env)
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        return float(node.value)
+    if isinstance(node, ast.Name):
+        if node.id not in env:
+            raise KeyError(node.id)
+        return float(env[node.id])
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+        return _BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env))
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        return -_eval(node.operand, env)
+    if (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Name)
+        and node.func.id in _FUNCS
+        and not node.keywords
+    ):
+        return float(_FUNCS[node.func.id](*(_eval(a, env) for a in node.args)))
+    raise ValueError(ast.dump(node))
+
+
+def render_template(text: str, env: Mapping[str, float], *, where: str = "template") -> list[str]:
+    """Expand a start/end G-code template into lines.
+
+    Parameters
+    ----------
+    text
+        The template.
+    env
+        Values of the variables (:data:`TEMPLATE_VARIABLES`).
+    where
+        Named in errors.
+
+    Returns
+    -------
+    list of str
+        The G-code lines, without newlines, blank lines removed.
+
+    Raises
+    ------
+    ProfileError
+        On an unknown variable or an expression that is not simple arithmetic.
+    """
+
+    def sub(m: re.Match[str]) -> str:
+        if m.group(0) == "{{":
+            return "{"
+        if m.group(0) == "}}":
+            return "}"
+        expr = m.group(1).strip()
+        try:
+            return _num(_eval(ast.parse(expr, mode="eval"), env))
+        except KeyError as e:
+            raise ProfileError(
+                where,
+                f"unknown variable {e.args[0]!r} in {{{expr}}} "
+                f"(known: {', '.join(TEMPLATE_VARIABLES)})",
+            ) from e
+        except (SyntaxError, ValueError, TypeError, ZeroDivisionError) as e:
+            raise ProfileError(where, f"{{{expr}}} is not simple arithmetic") from e
+
+    out = _PLACEHOLDER.sub(sub, text)
+    return [ln.strip() for ln in out.splitlines() if ln.strip()]
+
+
+def check_template(text: str, where: str) -> None:
+    """Refuse a template with unknown variables or bad expressions (renders it with 1s)."""
+    render_template(text, dict.fromkeys(TEMPLATE_VARIABLES, 1.0), where=where)

@@ -1,0 +1,99 @@
+"""The safety envelope: up-front placement/temperature checks and the per-line checker."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fabpore.errors import SafetyError
+from fabpore.profiles import load_material, load_printer
+from fabpore.safety import LineChecker, check_job, check_placement, check_temperatures
+
+ENDER = load_printer("creality-ender3")  # 220 × 220 × 250, hotend ≤ 260, bed ≤ 100
+
+
+@pytest.mark.parametrize(
+    ("lines", "message"),
+    [
+        (["G1 X221"], "line 1: X 221 is beyond the build volume's 220 by 1 mm"),
+        (["G28", "G91", "G1 Z200", "G1 Z60"], "line 4: Z 260 is beyond the build volume's 250"),
+        ([";LAYER:7", "G1 X10 Y-0.5"], "line 2 (layer 7): Y -0.5 is below the build volume's 0"),
+        (["M104 S261"], "line 1: M104 S261 exceeds the maximum hotend temperature 260 °C by 1"),
+        (["M190 S120"], "line 1: M190 S120 exceeds the maximum bed temperature 100 °C by 20"),
+        (["M109 R270 ; wait"], "M109 S270 exceeds the maximum hotend temperature"),
+        (["G92 X0", "G91", "G1 X-1"], "X -1 is below"),
+        (["N12 G1 X300*45"], "X 300 is beyond"),
+    ],
+)
+def test_line_checker_refuses(lines: list[str], message: str) -> None:
+    c = LineChecker(ENDER)
+    with pytest.raises(SafetyError) as e:
+        c.check_all(lines)
+    assert message in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "lines",
+    [
+        ["G28", "G1 X220 Y220 Z250", "M104 S260", "M140 S100", "; X999 in a comment"],
+        ["G90", "G1 X10 Y10", "G91", "G1 X-10 Y-10", "G90", "G1 X0"],
+        ["M104", "M106 S255", "garbage line", "G4 S10"],
+    ],
+)
+def test_line_checker_accepts(lines: list[str]) -> None:
+    LineChecker(ENDER).check_all(lines)
+
+
+def test_mk3s_intro_line_is_allowed() -> None:
+    LineChecker(load_printer("prusa-mk3s")).check_all(["G1 Y-3 F1000", "G1 X60 E9"])
+    with pytest.raises(SafetyError):
+        LineChecker(ENDER).check_all(["G1 Y-3 F1000"])
+
+
+def _ring(cx: float, cy: float, r: float, z0: float, z1: float) -> np.ndarray:
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    return np.vstack(
+        [np.c_[cx + r * np.cos(t), cy + r * np.sin(t), np.full(40, z)] for z in (z0, z1)]
+    )
+
+
+def test_placement_inside_passes() -> None:
+    tops = 0.2 * np.arange(1, 51)
+    check_placement(_ring(110, 110, 40, 0, 10), tops, ENDER)
+
+
+def test_placement_partly_off_the_bed_names_layer_and_excess() -> None:
+    tops = 0.2 * np.arange(1, 51)
+    pts = _ring(30, 110, 40, 0, 10)
+    with pytest.raises(SafetyError) as e:
+        check_placement(pts, tops, ENDER, where="fig3a")
+    msg = str(e.value)
+    assert msg.startswith("fig3a: layer 0: X -10.000 is below 0 by 10.000 mm")
+    # an overhang that starts higher up names that layer
+    pts = np.vstack([_ring(110, 110, 20, 0, 10), [[250.0, 110.0, 5.0]]])
+    with pytest.raises(SafetyError, match=r"layer 24: X 250.000 is beyond the bed's 220 mm by 30"):
+        check_placement(pts, tops, ENDER)
+
+
+def test_too_tall_including_the_hop() -> None:
+    tops = 0.2 * np.arange(1, 1251)  # 250 mm
+    check_placement(_ring(110, 110, 20, 0, 250), tops, ENDER)
+    msg = r"layer 1248: Z 250.200 is above the build height 250 mm by 0.200 mm \(the top .* 0.400"
+    with pytest.raises(SafetyError, match=msg):
+        check_placement(_ring(110, 110, 20, 0, 250), tops, ENDER, lift=0.4)
+
+
+def test_material_hotter_than_the_printer() -> None:
+    check_temperatures(ENDER, load_material("petg"))
+    hot = load_material("petg").__class__(**{**vars(load_material("petg")), "hotend_temp": 275.0})
+    with pytest.raises(SafetyError) as e:
+        check_temperatures(ENDER, hot)
+    assert "hotend_temp" in str(e.value) and "by 15 °C" in str(e.value)
+
+
+def test_check_job_runs_the_start_gcode_through_the_line_checker() -> None:
+    tops = 0.2 * np.arange(1, 51)
+    pts = _ring(110, 110, 40, 0, 10)
+    check_job(pts, tops, ENDER, load_material("pla"), fixed_lines=["G28", "G1 X2 Y10"])
+    with pytest.raises(SafetyError, match="line 2"):
+        check_job(pts, tops, ENDER, load_material("pla"), fixed_lines=["G28", "G1 X-2 Y10"])
