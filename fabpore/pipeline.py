@@ -44,8 +44,9 @@ if TYPE_CHECKING:
 #: Seam placements (as in :data:`fabpore.profiles.SEAMS`).
 SEAMS = ("aligned", "nearest", "random", "rear")
 
-#: Layers sliced and planned at a time by a streamed job (memory stays flat).
-CHUNK_LAYERS = 8
+#: Layers sliced at a time: the first chunk is small so that streaming starts at once, then
+#: chunks double up to the largest (memory stays flat; each call re-reads the solid's faces).
+CHUNK_LAYERS = (4, 64)
 
 _DEFAULT_PRINTER = "generic-marlin"
 _DEFAULT_MATERIAL = "pla"
@@ -305,26 +306,6 @@ def resolve_settings(
 # --------------------------------------------------------------------------- placement and layers
 
 
-def layer_tops(height: float, layer_height: float, first_layer_height: float) -> np.ndarray:
-    """Nozzle height of each layer for a part *height* mm tall, mm.
-
-    The first layer is *first_layer_height* thick, the others *layer_height*; the last layer is
-    the one whose mid-height is still below the top.
-
-    Returns
-    -------
-    (L,) float64
-    """
-    import numpy as np
-
-    if height <= 0:
-        return np.empty(0)
-    if height <= first_layer_height:
-        return np.array([first_layer_height])
-    n = max(0, math.ceil((height - first_layer_height) / layer_height - 0.5 - 1e-9))
-    return first_layer_height + layer_height * np.arange(n + 1, dtype=np.float64)
-
-
 def placement_offset(
     bounds: np.ndarray, printer: PrinterProfile, placement: str | tuple[float, float]
 ) -> np.ndarray:
@@ -351,7 +332,7 @@ def _shifted(solid: Any, offset: np.ndarray) -> Any:
 # --------------------------------------------------------------------------- jobs
 
 
-#: ``planner(solids, tops, heights, settings)`` → LayerPlans in print order.
+#: ``planner(solids, tops, mids, settings)`` → LayerPlans in print order.
 Planner = Callable[[Sequence[Any], Any, Any, SliceSettings], Iterator["LayerPlan"]]
 
 
@@ -373,8 +354,9 @@ class GcodeJob:
     gcode_settings : GcodeSettings
     solids : list of Solid
         The placed solid(s), bed coordinates.
-    tops : (L,) float64
-        Nozzle height of each layer, mm.
+    tops, mids : (L,) float64
+        Nozzle height of each layer, and the height it is sliced at, mm
+        (:func:`fabpore.slicer.layer_levels`).
     stats : GcodeStats
         Totals of the last (or current) pass over the lines: complete once it is exhausted.
     """
@@ -387,6 +369,7 @@ class GcodeJob:
     gcode_settings: GcodeSettings
     solids: list[Any]
     tops: np.ndarray
+    mids: np.ndarray
     planner: Planner
     stats: GcodeStats | None = None
 
@@ -396,11 +379,8 @@ class GcodeJob:
         return float(sum(s.volume for s in self.solids))
 
     def plans(self) -> Iterator[LayerPlan]:
-        """The layer plans, sliced lazily in chunks of :data:`CHUNK_LAYERS` layers."""
-        import numpy as np
-
-        heights = np.diff(np.concatenate([[0.0], self.tops]))
-        return self.planner(self.solids, self.tops, heights, self.settings)
+        """The layer plans, sliced lazily in growing chunks of layers."""
+        return self.planner(self.solids, self.tops, self.mids, self.settings)
 
     def body(self, stats: GcodeStats) -> Iterator[str]:
         """The printing moves alone, filling *stats*."""
@@ -467,19 +447,28 @@ class GcodeJob:
         return stats
 
 
+def layer_chunks(count: int) -> Iterator[slice]:
+    """Slices of layer indices: small first (streaming starts at once), then doubling."""
+    start, size = 0, CHUNK_LAYERS[0]
+    while start < count:
+        yield slice(start, min(start + size, count))
+        start += size
+        size = min(2 * size, CHUNK_LAYERS[1])
+
+
 def _geometry_planner(
-    solids: Sequence[Any], tops: np.ndarray, heights: np.ndarray, cfg: SliceSettings
+    solids: Sequence[Any], tops: np.ndarray, mids: np.ndarray, cfg: SliceSettings
 ) -> Iterator[LayerPlan]:
     """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages)."""
+    import numpy as np
     import shapely
 
     from fabpore import slicer, toolpath
 
-    mids = tops - heights / 2.0
-    for start in range(0, len(tops), CHUNK_LAYERS):
-        sl = slice(start, start + CHUNK_LAYERS)
-        per_solid = [slicer.slice_solid(s, mids[sl]) for s in solids]
-        for j, k in enumerate(range(start, min(start + CHUNK_LAYERS, len(tops)))):
+    heights = np.diff(tops, prepend=0.0)
+    for chunk in layer_chunks(len(tops)):
+        per_solid = [slicer.slice_solid(s, mids[chunk]) for s in solids]
+        for j, k in enumerate(range(chunk.start, chunk.stop)):
             sections = [sec[j] for sec in per_solid]
             region = sections[0] if len(sections) == 1 else shapely.union_all(sections)
             yield toolpath.plan_layer(
@@ -513,7 +502,7 @@ def make_jobs(
     title : str
         The design's name, for headers.
     planner : callable, optional
-        ``planner(solids, tops, heights, settings)`` yielding LayerPlans; default: the slicer
+        ``planner(solids, tops, mids, settings)`` yielding LayerPlans; default: the slicer
         and toolpath stages.
 
     Raises
@@ -527,6 +516,7 @@ def make_jobs(
     from fabpore.gcode import GcodeSettings, end_lines, start_lines
     from fabpore.profiles import effective_retraction
     from fabpore.safety import check_job
+    from fabpore.slicer import layer_levels
 
     planner = planner or _geometry_planner
     groups: list[list[Any]] = [list(solids)] if settings.nested else [[s] for s in solids]
@@ -538,7 +528,12 @@ def make_jobs(
         offset = placement_offset(bounds, settings.printer, settings.placement)
         placed = [_shifted(s, offset) for s in group]
         height = float(bounds[1, 2] - bounds[0, 2])
-        tops = layer_tops(height, settings.layer_height, settings.first_layer_height)
+        tops, mids = layer_levels(
+            0.0,
+            height,
+            layer_height=settings.layer_height,
+            first_layer_height=settings.first_layer_height,
+        )
         name = group[0].name if len(group) == 1 else (title or group[0].name)
         gs = GcodeSettings(
             printer=settings.printer,
@@ -565,6 +560,7 @@ def make_jobs(
                 gcode_settings=gs,
                 solids=placed,
                 tops=tops,
+                mids=mids,
                 planner=planner,
             )
         )

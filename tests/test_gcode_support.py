@@ -60,11 +60,13 @@ def ring_solid(
     *, r_in: float = 10.0, r_out: float = 20.0, z0: float = 5.0, z1: float = 15.0, n: int = 48
 ) -> Solid:
     """A tetrahedral ring: scipy Delaunay of two cylinders of points, the bore's tets dropped."""
+    rng = np.random.default_rng(0)  # a little jitter: no cospherical points, no flat tets
     t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     pts = []
     for z in (z0, z1):
         for r in (r_in, r_out):
-            pts.append(np.c_[r * np.cos(t), r * np.sin(t), np.full(n, z)])
+            tt = t + rng.uniform(-1e-3, 1e-3, n)
+            pts.append(np.c_[r * np.cos(tt), r * np.sin(tt), z + rng.uniform(-1e-3, 1e-3, n)])
     p = np.vstack(pts)
     tets = Delaunay(p).simplices
     c = p[tets].mean(axis=1)

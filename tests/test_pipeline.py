@@ -1,0 +1,275 @@
+"""Design → G-code jobs: settings precedence, placement, safety before writing, file and stream.
+
+The first half runs on a hand-made ring solid with a minimal test planner (one loop per
+contour); the second half runs the real command on every built-in design once the model and
+toolpath stages are installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from conftest import assert_clean_error, run_cli
+from test_gcode_support import ring_solid
+
+from fabpore.errors import InputError, ProfileError, SafetyError
+from fabpore.gcodeio import parse_gcode, read_gcode
+from fabpore.paths import Bead, LayerPlan
+from fabpore.pipeline import (
+    SliceOptions,
+    add_slicing_arguments,
+    gcode_jobs,
+    make_jobs,
+    placement_offset,
+    resolve_settings,
+    slice_options_from_args,
+)
+from fabpore.profiles import load_printer
+
+
+class Spec:
+    """A stand-in for fabpore.design.PrintSpec."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def __getattr__(self, name):
+        return None
+
+
+def loops_planner(solids, tops, mids, cfg, calls=None):
+    """Slice with fabpore.slicer and print one loop w/2 inside every ring of the section."""
+    from fabpore.slicer import slice_solid
+
+    heights = np.diff(tops, prepend=0.0)
+    sections = [slice_solid(s, mids) for s in solids]
+    for k in range(len(tops)):
+        if calls is not None:
+            calls.append(k)
+        region = shapely.union_all([sec[k] for sec in sections])
+        inner = region.buffer(-cfg.line_width / 2)
+        beads = []
+        for poly in getattr(inner, "geoms", [inner]):
+            if poly.is_empty:
+                continue
+            for ring in [poly.exterior, *poly.interiors]:
+                xy = np.asarray(ring.coords)[:-1]
+                beads.append(Bead("outer", xy, True, np.full(len(xy), cfg.line_width)))
+        yield LayerPlan(
+            k, float(tops[k]), float(heights[k]), region, (tuple(beads),), region.area, 0.0
+        )
+
+
+def test_options_from_the_command_line() -> None:
+    p = argparse.ArgumentParser()
+    add_slicing_arguments(p)
+    args = p.parse_args(["--layer-height", "0.3", "--printer", "prusa-mk3s", "--nested"])
+    o = slice_options_from_args(args)
+    assert o.layer_height == 0.3 and o.printer == "prusa-mk3s" and o.nested
+    assert o.line_width is None and o.perimeters is None
+    assert slice_options_from_args(p.parse_args(["--placement", "50,60"])).placement == (50, 60)
+    with pytest.raises(SystemExit):
+        p.parse_args(["--infill", "1.5"])
+
+
+def test_precedence_profile_design_cli() -> None:
+    s = resolve_settings(None, SliceOptions())
+    assert (s.printer.name, s.material.name, s.layer_height, s.perimeters) == (
+        "generic-marlin",
+        "pla",
+        0.2,
+        2,
+    )
+    spec = Spec(printer="prusa-mk3s", layer_height=0.3, perimeters=3, material="petg")
+    s = resolve_settings(spec, SliceOptions())
+    assert (s.printer.name, s.material.name, s.layer_height, s.first_layer_height) == (
+        "prusa-mk3s",
+        "petg",
+        0.3,
+        0.3,
+    )
+    s = resolve_settings(spec, SliceOptions(layer_height=0.1, printer="creality-ender3"))
+    assert (s.printer.name, s.layer_height, s.perimeters) == ("creality-ender3", 0.1, 3)
+
+
+def test_unprintable_settings_name_their_source() -> None:
+    with pytest.raises(InputError, match="--line-width: 2 mm is not printable"):
+        resolve_settings(None, SliceOptions(line_width=2.0))
+    with pytest.raises(InputError, match=r"fig: \[print\] layer_height"):
+        resolve_settings(Spec(layer_height=0.9), SliceOptions(), design="fig")
+    with pytest.raises(ProfileError, match="no-such"):
+        resolve_settings(None, SliceOptions(material="no-such"))
+
+
+def test_placement_offset() -> None:
+    printer = load_printer("prusa-mk3s")
+    b = np.array([[40.0, 50.0, 5.0], [80.0, 70.0, 15.0]])
+    assert placement_offset(b, printer, "center").tolist() == [65.0, 45.0, -5.0]
+    assert placement_offset(b, printer, "design").tolist() == [0.0, 0.0, -5.0]
+    assert placement_offset(b, printer, (10.0, 20.0)).tolist() == [-50.0, -40.0, -5.0]
+
+
+def test_job_is_placed_and_written_with_totals(tmp_path: Path) -> None:
+    solid = ring_solid()
+    settings = resolve_settings(None, SliceOptions(printer="prusa-mk3s"))
+    (job,) = make_jobs([solid], settings, title="ring", planner=loops_planner)
+    lo, hi = job.solids[0].bounds
+    assert np.allclose((lo[:2] + hi[:2]) / 2, [125.0, 105.0]) and lo[2] == 0.0
+    assert job.layers == 50 and job.printer.baud == 115200
+    stats = job.write(tmp_path / "ring.gcode")
+    g = read_gcode(tmp_path / "ring.gcode")
+    assert g.bad_lines == [] and len(g.layers) == 50
+    assert float(g.header["filament used [mm]"]) == pytest.approx(stats.filament_mm, abs=0.01)
+    assert g.layer_extruded == pytest.approx(stats.filament_mm, rel=1e-4)
+    assert float(g.header["estimated printing time [s]"]) == pytest.approx(stats.time_s, abs=1)
+    bx, by, bz = job.printer.build_volume
+    assert (g.extrusion_bounds[0] >= 0).all()
+    assert (g.extrusion_bounds[1] <= [bx, by, bz]).all()
+    assert g.extrusion_bounds[1, 2] == pytest.approx(10.0, abs=0.01)
+    # the streamed program: same body, totals in a footer
+    streamed = list(job.lines)
+    assert job.stats.filament_mm == pytest.approx(stats.filament_mm)
+    assert streamed[-1].startswith("; dropped area")
+    assert parse_gcode(streamed).layer_extruded == pytest.approx(g.layer_extruded)
+    assert "; totals (time, filament, dropped area) = at the end of the file (streamed)" in streamed
+
+
+def test_streamed_job_slices_as_it_goes() -> None:
+    calls: list[int] = []
+
+    def planner(*a):
+        return loops_planner(*a, calls=calls)
+
+    settings = resolve_settings(None, SliceOptions())
+    (job,) = make_jobs([ring_solid()], settings, planner=planner)
+    for line in job.lines:
+        if line == ";LAYER:2":
+            break
+    assert calls == [0, 1, 2]
+
+
+def test_off_the_bed_is_refused_before_slicing() -> None:
+    calls: list[int] = []
+    settings = resolve_settings(Spec(placement="design"), SliceOptions())
+    solid = ring_solid()  # design x in 40..80
+    far = type(solid)(solid.points - [50.0, 0.0, 0.0], solid.tets, "concave", 5.0, "ring")
+    with pytest.raises(SafetyError, match=r"ring: layer 0: X -10.000 is below 0 by 10.000 mm"):
+        make_jobs([far], settings, planner=lambda *a: loops_planner(*a, calls=calls))
+    assert calls == []
+
+
+def test_hot_material_is_refused(tmp_path: Path) -> None:
+    hot = tmp_path / "hot.toml"
+    text = (Path(__file__).parent.parent / "profiles/materials/petg.toml").read_text()
+    hot.write_text(text.replace("hotend_temp = 245.0", "hotend_temp = 280.0"))
+    settings = resolve_settings(None, SliceOptions(printer="creality-ender3", material=str(hot)))
+    with pytest.raises(SafetyError, match=r"hotend_temp: 280 °C exceeds .* 260 °C by 20 °C"):
+        make_jobs([ring_solid()], settings, planner=loops_planner)
+
+
+def test_nested_prints_all_parts_in_one_job() -> None:
+    outer = ring_solid(r_in=15.0, r_out=20.0)
+    inner = ring_solid(r_in=8.0, r_out=14.0, z1=12.0)
+    inner = type(inner)(inner.points, inner.tets, "concave", 5.0, "ring-2")
+    settings = resolve_settings(None, SliceOptions(nested=True))
+    (job,) = make_jobs([outer, inner], settings, title="rings", planner=loops_planner)
+    assert job.layers == 50
+    g = parse_gcode(job.lines)
+    loops = [len(layer.paths) for layer in g.layers]
+    assert loops[0] == 4 and loops[-1] == 2  # both rings low down, the outer one alone on top
+    jobs = make_jobs([outer, inner], resolve_settings(None, SliceOptions()), planner=loops_planner)
+    assert [j.layers for j in jobs] == [50, 35]
+
+
+# --------------------------------------------------------------------------- the real pipeline
+
+_STAGES = all(importlib.util.find_spec(m) for m in ("fabpore.model", "fabpore.toolpath"))
+needs_stages = pytest.mark.skipif(not _STAGES, reason="model/toolpath stages not installed yet")
+BUILTIN = ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6")
+
+
+@needs_stages
+@pytest.mark.parametrize("name", BUILTIN)
+def test_builtin_designs_slice_and_parse_back(name: str, tmp_path: Path) -> None:
+    import fabpore
+    from fabpore.gcode import cross_section
+
+    design = fabpore.load_design(name)
+    jobs = gcode_jobs(design, SliceOptions())
+    for job in jobs:
+        lines = list(job.lines)
+        g = parse_gcode(lines)
+        assert g.bad_lines == []
+        bx, by, bz = job.printer.build_volume
+        lo, hi = g.bounds
+        assert (lo >= [*job.printer.min_xy, 0] - 1e-6).all() and (hi <= [bx, by, bz]).all()
+        height = float(np.ptp(np.asarray(job.solids[0].bounds)[:, 2]))
+        assert abs(len(g.layers) - height / job.settings.layer_height) <= 1
+        # E = Σ length × cross-section / filament area, per layer from the plans
+        area_f = math.pi * job.printer.filament_diameter**2 / 4
+        want = 0.0
+        for plan in job.plans():
+            for island in plan.islands:
+                for b in island:
+                    want += float((b.segment_lengths * cross_section(plan.height, b.width)).sum())
+        assert g.layer_extruded == pytest.approx(want / area_f * job.material.flow, rel=1e-3)
+
+
+@needs_stages
+@pytest.mark.parametrize("name", ["fig1a", "fig3a"])
+def test_full_infill_deposits_the_solids_volume(name: str) -> None:
+    import fabpore
+
+    design = fabpore.load_design(name)
+    options = SliceOptions(infill=1.0, top_layers=10_000, bottom_layers=10_000)
+    (job,) = gcode_jobs(design, options)
+    g = parse_gcode(job.lines, paths=False)
+    deposited = g.deposited_volume(job.printer.filament_diameter)
+    assert deposited == pytest.approx(job.volume, rel=0.05)
+
+
+@needs_stages
+def test_cli_writes_one_file_per_part(tmp_path: Path) -> None:
+    out = tmp_path / "fig6.gcode"
+    proc = run_cli("gcode", "fig6", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == ["fig6-1.gcode", "fig6-2.gcode", "fig6-3.gcode"]
+    assert "layers" in proc.stderr and "filament" in proc.stderr and "dropped" in proc.stderr
+    proc = run_cli("gcode", "fig6", "--nested", "-q", "-o", str(tmp_path / "nested.gcode"))
+    assert proc.returncode == 0 and (tmp_path / "nested.gcode").is_file() and not proc.stderr
+
+
+@needs_stages
+def test_cli_refuses_off_the_bed_and_too_hot(tmp_path: Path, write_design) -> None:
+    text = (Path(__file__).parent.parent / "profiles/designs/fig3a.toml").read_text()
+    off = write_design(
+        text.replace("center = [100.0, 100.0]", "center = [20.0, 100.0]")
+        + '\n[print]\nplacement = "design"\n'
+    )
+    out = tmp_path / "off.gcode"
+    msg = assert_clean_error(run_cli("gcode", str(off), "-o", str(out)))
+    assert "below 0 by" in msg and "layer" in msg
+    assert not out.exists() and not list(tmp_path.glob(".off.gcode*"))
+    hot = tmp_path / "hot.toml"
+    pla = (Path(__file__).parent.parent / "profiles/materials/pla.toml").read_text()
+    hot.write_text(pla.replace("hotend_temp = 210.0", "hotend_temp = 290.0"))
+    args = (
+        "gcode",
+        "fig3a",
+        "--material",
+        str(hot),
+        "--printer",
+        "creality-ender3",
+        "-o",
+        str(out),
+    )
+    msg = assert_clean_error(run_cli(*args))
+    assert "exceeds" in msg and "260" in msg
+    assert not out.exists()
