@@ -1,0 +1,60 @@
+"""``fabpore.sweep`` on a 2-worker LocalCluster: same rows as serial; dead workers."""
+
+from __future__ import annotations
+
+import pytest
+from sweep_rows import CountingRow, KillOnce, fake_metrics
+
+from fabpore.design import load_design
+from fabpore.sweep import executor, local_cluster, make_plan, parse_vary, run_sweep
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster, client = local_cluster(2)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def plan():
+    d = load_design("fig3a")
+    return make_plan([d], [parse_vary("cloud.0.radius.b=30:40:5")], range(8), row_name="fake")
+
+
+def test_cluster_sweep_equals_serial_sweep(tmp_path, client, plan):
+    serial, dask1, dask2 = tmp_path / "s.csv", tmp_path / "d1.csv", tmp_path / "d2.csv"
+    run_sweep(plan, serial, row=fake_metrics)
+    run_sweep(plan, dask1, row=fake_metrics, client=client, batch_size=1)
+    outcome = run_sweep(plan, dask2, row=fake_metrics, client=client)
+    assert outcome.computed == 24
+    assert dask1.read_text() == serial.read_text() == dask2.read_text()
+    assert (tmp_path / "d2.summary.csv").read_text() == (tmp_path / "s.summary.csv").read_text()
+
+
+def test_killed_worker_still_gives_every_row_once(tmp_path, client, plan):
+    out, marker = tmp_path / "k.csv", tmp_path / "killed"
+    outcome = run_sweep(plan, out, row=KillOnce(marker, realization=5), client=client, batch_size=2)
+    assert marker.exists()  # a worker did die mid-task
+    assert outcome.computed == 24
+    reference = tmp_path / "s.csv"
+    run_sweep(plan, reference, row=fake_metrics)
+    assert out.read_text() == reference.read_text()  # every row, exactly once, in order
+
+
+def test_resume_on_the_cluster_computes_only_missing_rows(tmp_path, client, plan):
+    out, log = tmp_path / "r.csv", tmp_path / "calls.log"
+    half = make_plan(
+        [load_design("fig3a")], [parse_vary("cloud.0.radius.b=30:40:5")], range(4), row_name="fake"
+    )
+    run_sweep(half, out, row=CountingRow(log), client=client)
+    outcome = run_sweep(plan, out, row=CountingRow(log), client=client)
+    assert (outcome.computed, outcome.reused) == (12, 12)
+    calls = log.read_text().splitlines()
+    assert len(calls) == 24 == len(set(calls))
+
+
+def test_executor_adapter_maps_in_order(client):
+    ex = executor(client)
+    assert list(ex.map(pow, [2, 3, 4], [2, 2, 2])) == [4, 9, 16]
