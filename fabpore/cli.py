@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "list",
     "cloud",
     "gcode",
+    "preview",
     "sweep",
 )
 

@@ -41,3 +41,6 @@ SLICE_AREA_RTOL = 1e-14
 #: A top remainder of at least this × layer height becomes its own (thinner) last layer;
 #: a smaller one is added to the last layer.
 LAST_LAYER_MIN_FRACTION = 0.5
+
+#: Preview: a height within this of a layer's top belongs to that layer (``--z``), mm.
+PREVIEW_Z_TOL = 1e-6

@@ -1,0 +1,148 @@
+"""``fabpore preview DESIGN|FILE.gcode -o FILE.png``: pictures of clouds, solids and toolpaths."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from fabpore.commands.common import add_design_arguments
+
+_VIEWS = ("cloud", "model", "layers", "all")
+
+_SIZES_HELP = "cloud 1600x800, model 1400x1000, layers 1200x1000, all 1800x1500"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "preview",
+        help="PNG picture of a design (cloud, model, a layer's toolpath) or of a G-code file",
+        description=(
+            "Draw a design's point cloud (3D orthogonal + top view), its solid(s) shaded with "
+            "their metrics, a printer layer's section and toolpath, or all three on one sheet; "
+            "or one layer of any Marlin G-code file (DESIGN ending in .gcode/.gco/.g). "
+            f"The PNG is exactly --size pixels (default per view: {_SIZES_HELP}); "
+            "--dpi scales text and lines only."
+        ),
+    )
+    add_design_arguments(p)
+    p.add_argument("-o", "--output", required=True, metavar="FILE.png", help="output PNG")
+    p.add_argument(
+        "--view",
+        choices=_VIEWS,
+        default=None,
+        help="what to draw (default: all for a design, layers for G-code)",
+    )
+    which = p.add_mutually_exclusive_group()
+    which.add_argument(
+        "--layer",
+        type=_layer,
+        default=None,
+        metavar="K",
+        help="printer layer to draw, 0-based (default: the middle layer)",
+    )
+    which.add_argument(
+        "--z",
+        type=_height,
+        default=None,
+        metavar="Z",
+        help="draw the layer printing height Z (mm above the bed)",
+    )
+    p.add_argument(
+        "--size",
+        type=_size,
+        default=None,
+        metavar="WxH",
+        help=f"picture size in pixels (default: {_SIZES_HELP})",
+    )
+    p.add_argument("--dpi", type=_dpi, default=100.0, metavar="D", help="text scale (default 100)")
+    from fabpore.pipeline import add_slicing_arguments
+
+    add_slicing_arguments(p)
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fabpore.errors import InputError
+    from fabpore.fileio import atomic_write
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".png":
+        raise InputError(str(out), f"a preview is a .png file, got {out.suffix or 'no suffix'!r}")
+    width, height = args.size if args.size else (None, None)
+    common = dict(layer=args.layer, z=args.z, width_px=width, height_px=height, dpi=args.dpi)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fabpore import preview
+
+    if preview.is_gcode_path(args.design):
+        fig = preview.gcode_figure(args.design, view=args.view or "layers", **common)
+        what = "G-code layer"
+    else:
+        from fabpore.design import load_design
+        from fabpore.pipeline import slice_options_from_args
+
+        design = load_design(args.design)
+        fig = preview.design_figure(
+            design,
+            view=args.view or "all",
+            realization=args.realization,
+            seed=args.seed,
+            options=slice_options_from_args(args),
+            **common,
+        )
+        what = f"{args.view or 'all'} view of {design.name}"
+    png = preview.figure_png(fig)
+    with atomic_write(out, "wb") as f:
+        f.write(png)
+    if not args.quiet:
+        w, h = fig.canvas.get_width_height()
+        print(f"{out}: {what}, {w}x{h} px, {len(png) // 1024} KiB", file=sys.stderr)
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    a, sep, b = text.lower().partition("x")
+    try:
+        w, h = int(a), int(b)
+    except ValueError:
+        w = h = 0
+    if not sep or w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(
+            f"must be WIDTHxHEIGHT in pixels, e.g. 1600x800, got {text!r}"
+        )
+    return w, h
+
+
+def _layer(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
+    return v
+
+
+def _height(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a height > 0 in mm, got {text!r}")
+    return v
+
+
+def _dpi(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v) or not 10 <= v <= 1000:
+        raise argparse.ArgumentTypeError(f"must be a number 10..1000, got {text!r}")
+    return v

@@ -1,0 +1,992 @@
+"""Pictures: previews of clouds, solids and toolpaths (PNG, matplotlib's Agg backend).
+
+Four views of a design, one of a G-code file:
+
+``cloud``
+    The layered point cloud: a 3D orthogonal view and the top view side by side, coloured by
+    layer height (the paper's Fig. 1a and the upper rows of Fig. 3).
+``model``
+    Each part's solid, its boundary faces shaded, pores visible; volume, α, through pores and
+    porosity in the caption (the lower rows of Fig. 3, Fig. 4).
+``layers``
+    One printer layer of each G-code job: the section filled, outer/inner perimeters, thin-wall
+    beads, infill and travels in distinct colours, the dropped area marked.
+``all``
+    One sheet with the three.
+
+A G-code file (fabpore's or another slicer's) is drawn layer by layer from
+:func:`fabpore.gcodeio.parse_gcode`.
+
+Every picture is exactly ``width_px × height_px`` pixels; ``dpi`` scales text and lines only.
+Nothing here touches pyplot's global state: figures are :class:`matplotlib.figure.Figure`
+objects rendered by :class:`~matplotlib.backends.backend_agg.FigureCanvasAgg`.
+
+Examples
+--------
+>>> import fabpore
+>>> from fabpore.preview import render_design
+>>> png = render_design(fabpore.load_design("fig3a"), view="cloud")  # doctest: +SKIP
+>>> png[:8]  # doctest: +SKIP
+b'\\x89PNG\\r\\n\\x1a\\n'
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fabpore.constants import PREVIEW_Z_TOL
+from fabpore.errors import InputError
+
+#: The views of a design, in the order ``--help`` lists them.
+VIEWS = ("cloud", "model", "layers", "all")
+
+#: Default picture size of each view, (width, height) in pixels. A picture is always exactly
+#: the size asked for; the DPI scales text and lines only.
+PREVIEW_SIZES: dict[str, tuple[int, int]] = {
+    "cloud": (1600, 800),
+    "model": (1400, 1000),
+    "layers": (1200, 1000),
+    "all": (1800, 1500),
+}
+
+#: Default DPI: text and line scale (100 → 10 pt text is about 14 px high).
+PREVIEW_DPI = 100.0
+
+#: Smallest and largest side accepted, pixels.
+PREVIEW_MIN_SIDE_PX, PREVIEW_MAX_SIDE_PX = 200, 8000
+
+#: File suffixes read as G-code rather than as a design.
+GCODE_SUFFIXES = (".gcode", ".gco", ".g")
+
+#: Colours of the toolpath picture, by bead kind (plus "other", "travel", "section", "dropped").
+COLOURS: dict[str, str] = {
+    "outer": "#d62728",  # red
+    "inner": "#ff7f0e",  # orange
+    "thin": "#9467bd",  # purple
+    "infill": "#2ca02c",  # green
+    "solid": "#17becf",  # cyan
+    "other": "#8c564b",  # brown: skirts, supports … from other slicers
+    "travel": "#1f77b4",  # blue, thin dashed
+    "section": "#dcdcdc",  # light grey fill
+    "section_edge": "#9a9a9a",
+    "dropped": "#e377c2",  # pink, hatched
+}
+
+#: Base colour of shaded solids (a pale steel blue, like the paper's CAD renderings).
+SOLID_COLOUR = (0.62, 0.72, 0.85)
+
+#: Background of every picture.
+BACKGROUND = "#ffffff"
+
+#: Direction the light comes from in the model view (towards the light, world axes).
+LIGHT = np.array([-0.4, -0.7, 0.9])
+
+#: Line width of travel moves, points.
+TRAVEL_LW = 0.5
+
+
+# --------------------------------------------------------------------------- figure and PNG
+
+
+def default_size(view: str) -> tuple[int, int]:
+    """The default picture size of *view* in pixels, (width, height)."""
+    return PREVIEW_SIZES[view]
+
+
+def check_size(width_px: int, height_px: int, dpi: float) -> None:
+    """Refuse picture sizes outside what the tool draws sensibly.
+
+    Raises
+    ------
+    InputError
+        A side outside [PREVIEW_MIN_SIDE_PX, PREVIEW_MAX_SIDE_PX] or a DPI ≤ 0.
+    """
+    for name, v in (("width", width_px), ("height", height_px)):
+        if not PREVIEW_MIN_SIDE_PX <= v <= PREVIEW_MAX_SIDE_PX:
+            raise InputError(
+                "--size",
+                f"{name} must be {PREVIEW_MIN_SIDE_PX}..{PREVIEW_MAX_SIDE_PX} px, got {v}",
+            )
+    if not (dpi > 0 and math.isfinite(dpi)):
+        raise InputError("--dpi", f"must be > 0, got {dpi}")
+
+
+def new_figure(width_px: int, height_px: int, dpi: float = PREVIEW_DPI) -> Any:
+    """A Figure of exactly *width_px* × *height_px* pixels when saved at *dpi*."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi, facecolor=BACKGROUND)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def figure_png(fig: Any) -> bytes:
+    """Render *fig* to PNG bytes at its own DPI (no tight bounding box: the size is exact)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=fig.dpi, facecolor=fig.get_facecolor())
+    return buf.getvalue()
+
+
+# --------------------------------------------------------------------------- geometry helpers
+
+
+def boundary_faces(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Faces that belong to exactly one tetrahedron, oriented outwards.
+
+    Parameters
+    ----------
+    points : (N, 3) float
+    tets : (M, 4) int
+
+    Returns
+    -------
+    (F, 3) int64
+        Vertex indices; the right-hand normal of each face points out of the solid.
+    """
+    tets = np.asarray(tets, dtype=np.int64).reshape(-1, 4)
+    if len(tets) == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    faces = tets[:, local].reshape(-1, 3)  # (4M, 3)
+    opposite = tets.reshape(-1)  # the vertex of its tet that each face leaves out
+    key = np.sort(faces, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    once = counts[inv.reshape(-1)] == 1
+    faces, opposite = faces[once], opposite[once]
+    p = np.asarray(points, dtype=float)
+    a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
+    n = np.cross(b - a, c - a)
+    inward = np.einsum("ij,ij->i", n, p[opposite] - a) > 0
+    faces[inward] = faces[inward][:, [0, 2, 1]]
+    return faces
+
+
+def _shade(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 4) RGBA: Lambert shading of outward faces under :data:`LIGHT`, plus ambient."""
+    a, b, c = (points[faces[:, i]] for i in range(3))
+    n = np.cross(b - a, c - a)
+    norm = np.linalg.norm(n, axis=1)
+    norm[norm == 0] = 1.0
+    n /= norm[:, None]
+    light = LIGHT / np.linalg.norm(LIGHT)
+    d = n @ light
+    k = 0.38 + 0.62 * np.clip(d, 0.0, 1.0) + 0.12 * np.clip(-d, 0.0, 1.0)
+    rgb = np.clip(np.outer(k, SOLID_COLOUR), 0.0, 1.0)
+    return np.column_stack([rgb, np.ones(len(rgb))])
+
+
+def _polygon_path(geom: Any) -> Any:
+    """A matplotlib Path of a shapely (Multi)Polygon: exteriors CCW, holes CW."""
+    from matplotlib.path import Path as MplPath
+    from shapely.geometry.polygon import orient
+
+    verts: list[np.ndarray] = []
+    codes: list[np.ndarray] = []
+    for poly in getattr(geom, "geoms", [geom]):
+        if poly.is_empty or poly.geom_type != "Polygon":
+            continue
+        poly = orient(poly, 1.0)
+        for ring in (poly.exterior, *poly.interiors):
+            xy = np.asarray(ring.coords)
+            if len(xy) < 3:
+                continue
+            c = np.full(len(xy), MplPath.LINETO, dtype=np.uint8)
+            c[0] = MplPath.MOVETO
+            c[-1] = MplPath.CLOSEPOLY
+            verts.append(xy)
+            codes.append(c)
+    if not verts:
+        return None
+    return MplPath(np.concatenate(verts), np.concatenate(codes))
+
+
+def _equal_box_3d(ax: Any, lo: np.ndarray, hi: np.ndarray) -> None:
+    """3D axes limits *lo*..*hi* with true proportions (equal aspect in mm)."""
+    span = np.maximum(hi - lo, 1e-3 * max(float(np.max(hi - lo)), 1.0))
+    ax.set_xlim(lo[0], lo[0] + span[0])
+    ax.set_ylim(lo[1], lo[1] + span[1])
+    ax.set_zlim(lo[2], lo[2] + span[2])
+    ax.set_box_aspect(tuple(span))
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+
+
+def _pad_limits(
+    lo: np.ndarray, hi: np.ndarray, frac: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
+    pad = frac * max(float(np.max(hi - lo)), 1.0)
+    return lo - pad, hi + pad
+
+
+# --------------------------------------------------------------------------- cloud view
+
+
+def draw_cloud(fig: Any, spec: Any, parts: Sequence[Any], *, title: str = "") -> list[Any]:
+    """Draw the parts' layered clouds into *spec*: 3D orthogonal view and top view.
+
+    Parameters
+    ----------
+    fig : Figure
+    spec : SubplotSpec
+        The area to draw in (split in two side by side).
+    parts : sequence of Part
+        Each with ``.cloud`` (:class:`~fabpore.cloud.LayeredCloud`).
+    title : str
+
+    Returns
+    -------
+    list of Axes
+        [3D axes, top-view axes].
+    """
+    from matplotlib.colors import Normalize
+
+    pts = np.concatenate([p.cloud.points for p in parts])
+    zs = np.unique(np.concatenate([p.cloud.z for p in parts]))
+    norm = Normalize(vmin=float(zs[0]), vmax=float(zs[-1]) if zs[-1] > zs[0] else zs[0] + 1.0)
+    cmap = "viridis"
+    size = float(np.clip(4000.0 / max(len(pts), 1), 3.0, 24.0))
+    sub = spec.subgridspec(1, 2, width_ratios=[1.15, 1.0], wspace=0.18)
+    ax3 = fig.add_subplot(sub[0, 0], projection="3d", proj_type="ortho")
+    ax3.scatter(*pts.T, c=pts[:, 2], cmap=cmap, norm=norm, s=size, depthshade=False, linewidths=0)
+    lo, hi = _pad_limits(pts.min(axis=0), pts.max(axis=0))
+    lo[2], hi[2] = pts[:, 2].min(), pts[:, 2].max()
+    _equal_box_3d(ax3, lo, hi)
+    ax3.view_init(elev=22, azim=-60)
+    ax3.set_title("orthogonal view")
+    ax2 = fig.add_subplot(sub[0, 1])
+    order = np.argsort(pts[:, 2], kind="stable")  # upper layers on top, as seen from above
+    sc = ax2.scatter(
+        pts[order, 0], pts[order, 1], c=pts[order, 2], cmap=cmap, norm=norm, s=size, linewidths=0
+    )
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.set_xlabel("x (mm)")
+    ax2.set_ylabel("y (mm)")
+    ax2.set_title("top view")
+    ax2.grid(True, lw=0.3, alpha=0.5)
+    cb = fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.03)
+    cb.set_label("layer height z (mm)")
+    if title:
+        ax3.text2D(0.0, 1.08, title, transform=ax3.transAxes, fontsize="large", weight="bold")
+    return [ax3, ax2]
+
+
+def cloud_caption(parts: Sequence[Any]) -> str:
+    """'500 points in 10 layers' (one clause per part for a cascade)."""
+    out = []
+    for p in parts:
+        c = p.cloud
+        lead = f"{p.name}: " if len(parts) > 1 else ""
+        out.append(f"{lead}{len(c)} points in {c.n_layers} layers")
+        if c.n_layers:
+            out[-1] += f", z {c.z[0]:g}–{c.z[-1]:g} mm"
+    return "; ".join(out)
+
+
+# --------------------------------------------------------------------------- model view
+
+
+@dataclass(frozen=True)
+class SolidInfo:
+    """What the model view shows of one part: its solid and its metrics.
+
+    Attributes
+    ----------
+    name : str
+    solid : Solid
+    volume : float
+        mm³.
+    alpha : float or None
+        mm; None for a convex hull.
+    through_pores : int or None
+    porosity : float or None
+        0..1.
+    """
+
+    name: str
+    solid: Any
+    volume: float
+    alpha: float | None
+    through_pores: int | None
+    porosity: float | None
+
+    @property
+    def caption(self) -> str:
+        """'V = 45 000 mm³ · α = 7.4 mm · 4 through pores · porosity 0.50'."""
+        bits = [f"V = {self.volume:,.0f} mm³".replace(",", " ")]
+        bits.append("convex hull" if self.alpha is None else f"α = {self.alpha:.3g} mm")
+        if self.through_pores is not None:
+            bits.append(f"{self.through_pores} through pore{'s' * (self.through_pores != 1)}")
+        if self.porosity is not None:
+            bits.append(f"porosity {self.porosity:.2f}")
+        return " · ".join(bits)
+
+
+def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = "") -> list[Any]:
+    """Draw each part's solid shaded into *spec*, one 3D panel per part, metrics below.
+
+    Parameters
+    ----------
+    fig : Figure
+    spec : SubplotSpec
+    infos : sequence of SolidInfo
+    title : str
+
+    Returns
+    -------
+    list of Axes
+        One 3D axes per part.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    n = max(len(infos), 1)
+    cols = n if n <= 3 else math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    sub = spec.subgridspec(rows, cols, wspace=0.05, hspace=0.25)
+    axes = []
+    for i, info in enumerate(infos):
+        ax = fig.add_subplot(sub[i // cols, i % cols], projection="3d", proj_type="ortho")
+        pts = np.asarray(info.solid.points, dtype=float)
+        faces = boundary_faces(pts, info.solid.tets)
+        if len(faces):
+            colours = _shade(pts, faces)
+            coll = Poly3DCollection(
+                pts[faces], facecolors=colours, edgecolors=colours, linewidths=0.15
+            )
+            ax.add_collection3d(coll)
+            used = pts[np.unique(faces)]
+            _equal_box_3d(ax, used.min(axis=0), used.max(axis=0))
+        ax.view_init(elev=28, azim=-60)
+        ax.set_title(info.name if len(infos) > 1 or not title else title)
+        ax.text2D(
+            0.5, -0.04, info.caption, transform=ax.transAxes, ha="center", va="top", fontsize=9
+        )
+        axes.append(ax)
+    if title and len(infos) > 1:
+        axes[0].text2D(
+            0.0, 1.12, title, transform=axes[0].transAxes, fontsize="large", weight="bold"
+        )
+    return axes
+
+
+def solid_infos(parts: Sequence[Any], solids: Sequence[Any]) -> list[SolidInfo]:
+    """The model view's data of each part: its solid and :mod:`fabpore.metrics`' numbers."""
+    from fabpore import metrics
+
+    out = []
+    for part, solid in zip(parts, solids, strict=True):
+        m = metrics.part_metrics(solid, part)
+        out.append(
+            SolidInfo(
+                name=part.name,
+                solid=solid,
+                volume=float(m["volume"]),
+                alpha=None if m.get("alpha") is None else float(m["alpha"]),
+                through_pores=m.get("through_pores"),
+                porosity=m.get("porosity"),
+            )
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- layers view
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """One run of extrusion to draw.
+
+    Attributes
+    ----------
+    kind : str
+        A key of :data:`COLOURS` (a bead kind or "other").
+    xy : (k, 2) float
+        Vertices in print order (a loop repeats its first vertex at the end).
+    width : (k − 1,) float
+        Width of each segment, mm.
+    """
+
+    kind: str
+    xy: np.ndarray
+    width: np.ndarray
+
+
+@dataclass(frozen=True)
+class LayerPicture:
+    """Everything the layers view draws for one layer.
+
+    Attributes
+    ----------
+    title : str
+    z : float
+        Nozzle height, mm.
+    strokes : list of Stroke
+        In print order.
+    travels : (t, 2, 2) float
+        Travel moves (start, end).
+    region : shapely geometry or None
+        The layer's section.
+    dropped : shapely geometry or None
+        The part of the section no bead covers because it is too narrow.
+    dropped_area : float
+        mm².
+    """
+
+    title: str
+    z: float
+    strokes: list[Stroke]
+    travels: np.ndarray
+    region: Any = None
+    dropped: Any = None
+    dropped_area: float = 0.0
+
+    @property
+    def bounds(self) -> np.ndarray | None:
+        """(2, 2) float: min/max xy of everything drawn (None when nothing is)."""
+        chunks = [s.xy for s in self.strokes]
+        if len(self.travels):
+            chunks.append(self.travels.reshape(-1, 2))
+        if self.region is not None and not self.region.is_empty:
+            x0, y0, x1, y1 = self.region.bounds
+            chunks.append(np.array([[x0, y0], [x1, y1]]))
+        if not chunks:
+            return None
+        a = np.concatenate(chunks)
+        return np.array([a.min(axis=0), a.max(axis=0)])
+
+
+def _travels_between(strokes: Sequence[Stroke]) -> np.ndarray:
+    """(t, 2, 2): from the end of each stroke to the start of the next one."""
+    out = []
+    for a, b in itertools.pairwise(strokes):
+        p, q = a.xy[-1], b.xy[0]
+        if np.hypot(*(q - p)) > 1e-9:
+            out.append((p, q))
+    return np.array(out, dtype=float).reshape(-1, 2, 2)
+
+
+def plan_picture(plan: Any, *, title: str = "", min_width: float | None = None) -> LayerPicture:
+    """The picture of a :class:`~fabpore.paths.LayerPlan`.
+
+    Parameters
+    ----------
+    plan : LayerPlan
+    title : str
+    min_width : float, optional
+        Narrowest printable width (mm) used to locate the dropped area when the plan has some;
+        default: the narrowest bead width of the plan.
+    """
+    strokes = []
+    widths = []
+    for island in plan.islands:
+        for bead in island:
+            xy = np.asarray(bead.xy, dtype=float)
+            w = np.broadcast_to(np.asarray(bead.width, dtype=float), (len(bead.segment_lengths),))
+            if bead.closed:
+                xy = np.vstack([xy, xy[:1]])
+            strokes.append(Stroke(bead.kind if bead.kind in COLOURS else "other", xy, w.copy()))
+            widths.append(w)
+    dropped = None
+    if plan.dropped_area > 0 and plan.region is not None and not plan.region.is_empty:
+        if min_width is None:
+            min_width = float(np.min(np.concatenate(widths))) if widths else 0.0
+        if min_width > 0:
+            opened = plan.region.buffer(-min_width / 2).buffer(min_width / 2)
+            dropped = plan.region.difference(opened)
+            if dropped.is_empty or dropped.area <= 1e-9:
+                dropped = None
+    return LayerPicture(
+        title=title,
+        z=float(plan.z),
+        strokes=strokes,
+        travels=_travels_between(strokes),
+        region=plan.region,
+        dropped=dropped,
+        dropped_area=float(plan.dropped_area),
+    )
+
+
+def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> None:
+    """Draw one layer into a 2D axes: section, beads to scale, travels, dropped area.
+
+    Bead lines are drawn with their real width in mm (converted to points from the axes
+    scale), so the picture shows how the beads fill the section.
+    """
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, PathPatch
+
+    b = pic.bounds
+    if b is None:
+        b = np.array([[0.0, 0.0], [1.0, 1.0]])
+    pad = 0.06 * max(float(np.max(b[1] - b[0])), 1.0)
+    lo, hi = b[0] - pad, b[1] + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_facecolor(BACKGROUND)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.grid(True, lw=0.3, alpha=0.4)
+    ax.set_axisbelow(True)
+    ax.set_title(pic.title)
+    handles: list[Any] = []
+    if pic.region is not None and not pic.region.is_empty:
+        path = _polygon_path(pic.region)
+        if path is not None:
+            ax.add_patch(
+                PathPatch(
+                    path, facecolor=COLOURS["section"], edgecolor=COLOURS["section_edge"], lw=0.6
+                )
+            )
+            handles.append(
+                Patch(facecolor=COLOURS["section"], edgecolor="#9a9a9a", label="section")
+            )
+    if pic.dropped is not None:
+        path = _polygon_path(pic.dropped)
+        if path is not None:
+            ax.add_patch(
+                PathPatch(
+                    path,
+                    facecolor=COLOURS["dropped"],
+                    edgecolor=COLOURS["dropped"],
+                    hatch="////",
+                    alpha=0.8,
+                    lw=0.5,
+                )
+            )
+    if pic.dropped_area > 0:
+        handles.append(
+            Patch(
+                facecolor=COLOURS["dropped"],
+                hatch="////",
+                label=f"dropped ({pic.dropped_area:.2g} mm²)",
+            )
+        )
+    ax.apply_aspect()
+    px_per_mm = abs(float(np.diff(ax.transData.transform([[0.0, 0.0], [1.0, 0.0]])[:, 0])[0]))
+    pt_per_mm = px_per_mm * 72.0 / ax.figure.dpi
+    kinds_seen: list[str] = []
+    for kind in (*_KIND_ORDER, "other"):
+        segs = []
+        lws = []
+        for s in pic.strokes:
+            if s.kind != kind or len(s.xy) < 2:
+                continue
+            segs.append(np.stack([s.xy[:-1], s.xy[1:]], axis=1))
+            lws.append(s.width)
+        if not segs:
+            continue
+        lw = np.concatenate(lws)
+        lw = np.where(np.isfinite(lw) & (lw > 0), lw, _FALLBACK_WIDTH) * pt_per_mm
+        ax.add_collection(
+            LineCollection(
+                np.concatenate(segs),
+                colors=COLOURS[kind],
+                linewidths=np.maximum(lw, 0.4),
+                capstyle="round",
+                joinstyle="round",
+                zorder=3,
+            )
+        )
+        kinds_seen.append(kind)
+        handles.append(Line2D([], [], color=COLOURS[kind], lw=3, label=_KIND_LABELS[kind]))
+    if len(pic.travels):
+        ax.add_collection(
+            LineCollection(
+                pic.travels,
+                colors=COLOURS["travel"],
+                linewidths=TRAVEL_LW,
+                linestyles=(0, (3, 2)),
+                zorder=4,
+            )
+        )
+        handles.append(
+            Line2D(
+                [], [], color=COLOURS["travel"], lw=1, ls="--", label=f"travel ({len(pic.travels)})"
+            )
+        )
+    if legend and handles:
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.09),
+            ncol=min(len(handles), 4),
+            fontsize="small",
+            frameon=False,
+            borderaxespad=0.0,
+        )
+
+
+_KIND_ORDER = ("solid", "infill", "inner", "thin", "outer")
+_KIND_LABELS = {
+    "outer": "outer perimeter",
+    "inner": "inner perimeter",
+    "thin": "thin wall",
+    "infill": "infill",
+    "solid": "solid infill",
+    "other": "other",
+}
+_FALLBACK_WIDTH = 0.45
+
+
+# --------------------------------------------------------------------------- G-code
+
+
+def gcode_kind(type_comment: str) -> str:
+    """Map a ``;TYPE:`` value of fabpore, Cura or PrusaSlicer to a key of :data:`COLOURS`.
+
+    Examples
+    --------
+    >>> [gcode_kind(t) for t in ("outer", "WALL-OUTER", "External perimeter", "Perimeter",
+    ...                          "Gap fill", "FILL", "Solid infill", "SKIRT", "")]
+    ['outer', 'outer', 'outer', 'inner', 'thin', 'infill', 'solid', 'other', 'other']
+    """
+    t = type_comment.strip().lower()
+    if t in COLOURS and t not in ("travel", "section", "section_edge", "dropped"):
+        return t
+    if "outer" in t or "external" in t or "overhang" in t:
+        return "outer"
+    if "perimeter" in t or "wall" in t:
+        return "inner"
+    if "gap" in t or "thin" in t:
+        return "thin"
+    if "solid" in t or "skin" in t or "top" in t or "bottom" in t or "bridge" in t:
+        return "solid"
+    if "fill" in t:
+        return "infill"
+    return "other"
+
+
+def _mark_layers(lines: list[str]) -> list[str]:
+    """Insert ``;LAYER:k`` before each move that changes Z, for G-code without layer comments."""
+    from fabpore.gcodeio import parse_words
+
+    out = []
+    z: float | None = None
+    k = 0
+    for line in lines:
+        s = line.lstrip()
+        if s[:2].upper() in ("G0", "G1") and "z" in s.split(";", 1)[0].lower():
+            try:
+                _, p = parse_words(s)
+            except ValueError:
+                p = {}
+            if "Z" in p and p["Z"] != z:
+                z = p["Z"]
+                out.append(f";LAYER:{k}")
+                k += 1
+        out.append(line)
+    return out
+
+
+@dataclass(frozen=True)
+class GcodeLayers:
+    """The printed layers of a G-code file.
+
+    Attributes
+    ----------
+    source : str
+    layers : list of ReadLayer
+        Only layers that extrude, in file order, layers at the same height merged.
+    width : float
+        Width used where the file does not tell (median of the inferred widths), mm.
+    """
+
+    source: str
+    layers: list[Any]
+    width: float
+
+    @property
+    def tops(self) -> np.ndarray:
+        """(L,) float: the height of each layer, mm."""
+        return np.array([layer.z for layer in self.layers], dtype=float)
+
+
+def read_gcode_layers(path: str | Path) -> GcodeLayers:
+    """Read a G-code file for drawing.
+
+    Layers come from ``;LAYER:`` / ``;LAYER_CHANGE`` comments, or, when the file has none,
+    from its Z changes. E may be absolute (M82) or relative (M83); G92 resets are followed.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, or it holds no extruding moves.
+    """
+    from fabpore.gcodeio import parse_gcode
+
+    p = Path(path)
+    try:
+        with open(p, encoding="utf-8", errors="replace") as f:
+            lines = f.read().splitlines()
+    except OSError as e:
+        raise InputError(str(p), f"cannot read: {e.strerror or e}") from e
+    if not any(s.lstrip().startswith((";LAYER:", ";LAYER_CHANGE")) for s in lines):
+        lines = _mark_layers(lines)
+    g = parse_gcode(lines, paths=True)
+    merged: list[Any] = []
+    for layer in g.layers:
+        if not layer.paths or math.isnan(layer.z):
+            continue
+        if merged and abs(merged[-1].z - layer.z) < 1e-6:
+            merged[-1].paths.extend(layer.paths)
+            merged[-1].extruded += layer.extruded
+        else:
+            merged.append(layer)
+    if not merged:
+        what = "no G0/G1 moves: not G-code" if g.moves == 0 else "no extruding moves"
+        raise InputError(str(p), what)
+    ws = np.concatenate([np.asarray(pth.width, dtype=float) for lay in merged for pth in lay.paths])
+    ws = ws[np.isfinite(ws) & (ws > 0.05) & (ws < 5.0)]
+    width = float(np.median(ws)) if len(ws) else _FALLBACK_WIDTH
+    return GcodeLayers(str(p), merged, width)
+
+
+def gcode_picture(g: GcodeLayers, k: int) -> LayerPicture:
+    """The picture of layer *k* (0-based, among the layers that extrude) of a G-code file."""
+    layer = g.layers[k]
+    strokes = []
+    for pth in layer.paths:
+        w = np.asarray(pth.width, dtype=float)
+        w = np.where(np.isfinite(w) & (w > 0.05) & (w < 5.0), w, g.width)
+        strokes.append(Stroke(gcode_kind(pth.kind), np.asarray(pth.xy, dtype=float), w))
+    title = f"{Path(g.source).name}: layer {k} / {len(g.layers) - 1}, z = {layer.z:.3g} mm"
+    return LayerPicture(
+        title=title, z=float(layer.z), strokes=strokes, travels=_travels_between(strokes)
+    )
+
+
+# --------------------------------------------------------------------------- layer choice
+
+
+def pick_layer(tops: np.ndarray, *, layer: int | None, z: float | None, where: str) -> int:
+    """The layer to draw: ``--layer K`` (0-based), ``--z Z`` (the layer printing height Z),
+    or the middle layer.
+
+    Parameters
+    ----------
+    tops : (L,) float
+        Nozzle height of each layer, ascending, mm.
+
+    Raises
+    ------
+    InputError
+        K outside 0..L−1, or Z outside (0, top of the last layer].
+    """
+    n = len(tops)
+    if n == 0:
+        raise InputError(where, "has no layers to draw")
+    if layer is not None:
+        if not 0 <= layer < n:
+            raise InputError("--layer", f"must be 0..{n - 1} for {where}, got {layer}")
+        return layer
+    if z is not None:
+        k = int(np.searchsorted(tops, z - PREVIEW_Z_TOL))
+        if not math.isfinite(z) or z <= 0 or k >= n:
+            raise InputError("--z", f"must be in (0, {tops[-1]:g}] mm for {where}, got {z:g}")
+        return k
+    return n // 2
+
+
+# --------------------------------------------------------------------------- sheets
+
+
+def _layout(view: str, fig: Any, *, panels: int = 1) -> dict[str, Any]:
+    """SubplotSpecs of each panel of *view*; *panels* is the most parts or jobs drawn."""
+    if view == "all" and panels == 1:
+        gs = fig.add_gridspec(
+            2,
+            2,
+            height_ratios=[1.0, 1.15],
+            width_ratios=[1.5, 1.0],
+            left=0.04,
+            right=0.97,
+            top=0.93,
+            bottom=0.1,
+            hspace=0.25,
+            wspace=0.12,
+        )
+        return {"cloud": gs[0, :], "model": gs[1, 0], "layers": gs[1, 1]}
+    if view == "all":
+        gs = fig.add_gridspec(3, 1, left=0.04, right=0.97, top=0.94, bottom=0.07, hspace=0.32)
+        return {"cloud": gs[0, 0], "model": gs[1, 0], "layers": gs[2, 0]}
+    bottom = 0.16 if view == "layers" else 0.1
+    gs = fig.add_gridspec(1, 1, left=0.06, right=0.95, top=0.9, bottom=bottom)
+    return {view: gs[0, 0]}
+
+
+def _layers_panels(fig: Any, spec: Any, pics: Sequence[LayerPicture]) -> list[Any]:
+    n = len(pics)
+    sub = spec.subgridspec(1, n, wspace=0.25)
+    axes = []
+    for i, pic in enumerate(pics):
+        ax = fig.add_subplot(sub[0, i])
+        draw_layer(ax, pic, legend=i == n - 1)
+        axes.append(ax)
+    return axes
+
+
+def design_figure(
+    design: Any,
+    *,
+    view: str = "all",
+    realization: int | None = None,
+    seed: int | None = None,
+    layer: int | None = None,
+    z: float | None = None,
+    options: Any = None,
+    width_px: int | None = None,
+    height_px: int | None = None,
+    dpi: float = PREVIEW_DPI,
+) -> Any:
+    """The preview Figure of a design (see :func:`render_design`)."""
+    if view not in VIEWS:
+        raise InputError("--view", f"must be one of {', '.join(VIEWS)}, got {view!r}")
+    w, h = default_size(view)
+    w, h = width_px or w, height_px or h
+    check_size(w, h, dpi)
+    parts = design.parts(realization=realization, seed=seed)
+    t = design.realization if realization is None else realization
+    s = design.seed if seed is None else seed
+    head = f"{design.name}  (seed {s}, t = {t})"
+    need_solids = view in ("model", "all")
+    need_layers = view in ("layers", "all")
+    solids = None
+    pics: list[LayerPicture] = []
+    if need_layers:
+        from fabpore.pipeline import SliceOptions, gcode_jobs
+
+        jobs = gcode_jobs(design, options or SliceOptions(), realization=realization, seed=seed)
+        for job in jobs:
+            k = pick_layer(job.tops, layer=layer, z=z, where=job.name)
+            plan = plan_of_layer(job, k)
+            title = f"{job.name}: layer {k} / {job.layers - 1}, z = {job.tops[k]:.3g} mm"
+            pics.append(plan_picture(plan, title=title))
+    if need_solids:
+        from fabpore.model import build_solids
+
+        solids = build_solids(design, realization=realization, seed=seed)
+    fig = new_figure(w, h, dpi)
+    spots = _layout(view, fig, panels=max(len(parts) if need_solids else 1, len(pics) or 1))
+    if "cloud" in spots:
+        draw_cloud(fig, spots["cloud"], parts, title=head if view == "cloud" else "")
+    if "model" in spots:
+        assert solids is not None
+        draw_model(
+            fig, spots["model"], solid_infos(parts, solids), title=head if view == "model" else ""
+        )
+    if "layers" in spots:
+        _layers_panels(fig, spots["layers"], pics)
+    if view == "all":
+        fig.suptitle(f"{head} — {cloud_caption(parts)}", fontsize="large", weight="bold")
+    elif view == "cloud":
+        fig.text(0.5, 0.02, cloud_caption(parts), ha="center", va="bottom")
+    elif view == "layers":
+        fig.suptitle(head, fontsize="large", weight="bold")
+    return fig
+
+
+def plan_of_layer(job: Any, k: int) -> Any:
+    """The :class:`~fabpore.paths.LayerPlan` of layer *k* of a G-code job."""
+    plan = next(itertools.islice(job.plans(), k, k + 1), None)
+    if plan is None:
+        raise InputError(job.name, f"layer {k} was not planned")
+    return plan
+
+
+def gcode_figure(
+    path: str | Path,
+    *,
+    view: str = "layers",
+    layer: int | None = None,
+    z: float | None = None,
+    width_px: int | None = None,
+    height_px: int | None = None,
+    dpi: float = PREVIEW_DPI,
+) -> Any:
+    """The preview Figure of one layer of a G-code file (see :func:`render_gcode`)."""
+    if view != "layers":
+        raise InputError("--view", f"a G-code file has only the 'layers' view, got {view!r}")
+    w, h = default_size("layers")
+    w, h = width_px or w, height_px or h
+    check_size(w, h, dpi)
+    g = read_gcode_layers(path)
+    k = pick_layer(g.tops, layer=layer, z=z, where=str(path))
+    pic = gcode_picture(g, k)
+    fig = new_figure(w, h, dpi)
+    spec = _layout("layers", fig)["layers"]
+    _layers_panels(fig, spec, [pic])
+    return fig
+
+
+def render_design(design: Any, **kwargs: Any) -> bytes:
+    """PNG bytes of a design's preview.
+
+    Parameters
+    ----------
+    design : Design
+    view : {"cloud", "model", "layers", "all"}
+    realization, seed : int, optional
+        Override the design's.
+    layer : int, optional
+        Printer layer to draw (0-based), for "layers" and "all".
+    z : float, optional
+        Or the height that layer prints, mm (bed coordinates).
+    options : SliceOptions, optional
+        Slicing overrides for "layers" and "all".
+    width_px, height_px : int, optional
+        Picture size; default :func:`default_size` of the view.
+    dpi : float
+        Scales text and lines; not the pixel size.
+
+    Raises
+    ------
+    InputError
+        Unknown view, layer out of range, bad size.
+    """
+    return figure_png(design_figure(design, **kwargs))
+
+
+def render_gcode(path: str | Path, **kwargs: Any) -> bytes:
+    """PNG bytes of one layer of a G-code file (keywords as :func:`gcode_figure`)."""
+    return figure_png(gcode_figure(path, **kwargs))
+
+
+def is_gcode_path(text: str) -> bool:
+    """Whether the DESIGN argument names a G-code file (by its suffix)."""
+    return Path(text).suffix.lower() in GCODE_SUFFIXES
+
+
+__all__ = [
+    "COLOURS",
+    "PREVIEW_SIZES",
+    "VIEWS",
+    "GcodeLayers",
+    "LayerPicture",
+    "SolidInfo",
+    "Stroke",
+    "boundary_faces",
+    "default_size",
+    "design_figure",
+    "draw_cloud",
+    "draw_layer",
+    "draw_model",
+    "figure_png",
+    "gcode_figure",
+    "gcode_kind",
+    "pick_layer",
+    "plan_picture",
+    "read_gcode_layers",
+    "render_design",
+    "render_gcode",
+]

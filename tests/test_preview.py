@@ -1,0 +1,387 @@
+"""Previews: picture sizes, where a known toolpath lands in the image, layer choice, G-code reading."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pytest
+import shapely
+from conftest import assert_clean_error, run_cli
+from matplotlib.colors import to_rgb
+from PIL import Image
+
+import fabpore
+from fabpore import preview as pv
+from fabpore.cli import main
+from fabpore.errors import InputError
+from fabpore.paths import Bead, LayerPlan
+from fabpore.solid import Solid
+
+# --------------------------------------------------------------------------- helpers
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    with Image.open(io.BytesIO(data)) as im:
+        assert im.format == "PNG"
+        return im.size
+
+
+def png_rgb(data: bytes) -> np.ndarray:
+    with Image.open(io.BytesIO(data)) as im:
+        return np.asarray(im.convert("RGB"), dtype=float) / 255.0
+
+
+def is_background(rgb: np.ndarray) -> bool:
+    """White, or the light grey of a grid line."""
+    return bool(rgb.min() > 0.85 and np.ptp(rgb) < 0.02)
+
+
+def alpha_solid(points: np.ndarray, alpha: float, name: str = "") -> Solid:
+    """A test solid: Delaunay tets with circumradius ≤ alpha, positively oriented."""
+    from scipy.spatial import Delaunay
+
+    t = Delaunay(points).simplices
+    p = points[t]
+    a = p[:, 1:] - p[:, :1]
+    rhs = 0.5 * np.einsum("ijk,ijk->ij", a, a)
+    r = np.linalg.norm(np.linalg.solve(a, rhs[..., None])[..., 0], axis=1)
+    tets = t[r <= alpha].copy()
+    q = points[tets]
+    det = np.einsum("ij,ij->i", np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), q[:, 3] - q[:, 0])
+    tets[det < 0] = tets[det < 0][:, [1, 0, 2, 3]]
+    return Solid(points, tets, "concave", alpha, name)
+
+
+SQUARE = """\
+; a 20 mm square perimeter at (40..60, 40..60), then a diagonal infill line one layer up
+G21
+G90
+M82
+G92 E0
+G28
+G1 Z0.2 F600
+G1 X40 Y40 F3000
+;TYPE:outer
+G1 X60 Y40 E0.665
+G1 X60 Y60 E1.330
+G1 X40 Y60 E1.995
+G1 X40 Y40 E2.660
+G92 E0
+G1 Z0.4
+G1 X45 Y45
+;TYPE:infill
+G1 X55 Y55 E0.47
+"""
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+# --------------------------------------------------------------------------- pure helpers
+
+
+def test_boundary_faces_single_tet_outward():
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    faces = pv.boundary_faces(pts, np.array([[0, 1, 2, 3]]))
+    assert faces.shape == (4, 3)
+    centre = pts.mean(axis=0)
+    for f in faces:
+        a, b, c = pts[f]
+        n = np.cross(b - a, c - a)
+        assert n @ (a - centre) > 0  # right-hand normal points away from the inside
+
+
+def test_boundary_faces_shared_face_dropped():
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, -1]], dtype=float)
+    faces = pv.boundary_faces(pts, np.array([[0, 1, 2, 3], [0, 2, 1, 4]]))
+    assert len(faces) == 6
+    assert not any(set(f) == {0, 1, 2} for f in faces)
+
+
+def test_boundary_faces_empty():
+    assert pv.boundary_faces(np.zeros((0, 3)), np.zeros((0, 4), int)).shape == (0, 3)
+
+
+@pytest.mark.parametrize(
+    ("comment", "kind"),
+    [
+        ("outer", "outer"),
+        ("inner", "inner"),
+        ("thin", "thin"),
+        ("infill", "infill"),
+        ("solid", "solid"),
+        ("WALL-OUTER", "outer"),
+        ("WALL-INNER", "inner"),
+        ("SKIN", "solid"),
+        ("FILL", "infill"),
+        ("External perimeter", "outer"),
+        ("Overhang perimeter", "outer"),
+        ("Perimeter", "inner"),
+        ("Gap fill", "thin"),
+        ("Internal infill", "infill"),
+        ("Solid infill", "solid"),
+        ("Top solid infill", "solid"),
+        ("Skirt/Brim", "other"),
+        ("SUPPORT", "other"),
+        ("", "other"),
+    ],
+)
+def test_gcode_kind(comment, kind):
+    assert pv.gcode_kind(comment) == kind
+
+
+TOPS = np.array([0.2, 0.4, 0.6, 0.8, 1.0])
+
+
+@pytest.mark.parametrize(
+    ("layer", "z", "k"),
+    [
+        (None, None, 2),  # the middle layer
+        (0, None, 0),
+        (4, None, 4),
+        (None, 0.05, 0),  # inside the first layer
+        (None, 0.2, 0),  # a layer's top belongs to it
+        (None, 0.21, 1),
+        (None, 1.0, 4),
+    ],
+)
+def test_pick_layer(layer, z, k):
+    assert pv.pick_layer(TOPS, layer=layer, z=z, where="t") == k
+
+
+@pytest.mark.parametrize(("layer", "z"), [(5, None), (None, 1.01), (None, 0.0), (None, -1.0)])
+def test_pick_layer_out_of_range(layer, z):
+    with pytest.raises(InputError):
+        pv.pick_layer(TOPS, layer=layer, z=z, where="t")
+
+
+def test_pick_layer_no_layers():
+    with pytest.raises(InputError):
+        pv.pick_layer(np.zeros(0), layer=None, z=None, where="t")
+
+
+# --------------------------------------------------------------------------- G-code reading
+
+
+def test_read_square_absolute_e(tmp_path):
+    g = pv.read_gcode_layers(write(tmp_path, "sq.gcode", SQUARE))
+    assert [round(layer.z, 6) for layer in g.layers] == [0.2, 0.4]
+    (path,) = g.layers[0].paths
+    assert pv.gcode_kind(path.kind) == "outer"
+    assert np.allclose(path.xy[[0, -1]], [[40, 40], [40, 40]])
+    assert 0.4 < g.width < 0.5  # 0.665 mm of 1.75 filament over 20 mm at 0.2 mm: ≈ 0.44 mm
+
+
+def test_read_relative_e_and_no_layer_comments(tmp_path):
+    text = "M83\nG1 Z0.3\nG1 X0 Y0\nG1 X10 Y0 E0.5\nG1 Z0.6\nG1 X10 Y10 E0.5\nG1 Z0.9\nG1 X0 Y0\n"
+    g = pv.read_gcode_layers(write(tmp_path, "r.gcode", text))
+    assert [round(layer.z, 6) for layer in g.layers] == [0.3, 0.6]  # 0.9 only travels
+
+
+def test_read_z_hop_layers_merged(tmp_path):
+    text = "M83\nG1 Z0.2\nG1 X0 Y0\nG1 X10 Y0 E0.5\nG1 Z0.6\nG1 X0 Y10\nG1 Z0.2\nG1 X10 Y10 E0.5\n"
+    g = pv.read_gcode_layers(write(tmp_path, "h.gcode", text))
+    assert len(g.layers) == 1 and len(g.layers[0].paths) == 2
+
+
+@pytest.mark.parametrize("text", ["", "M104 S200\nM140 S60\n", "G1 X10 Y10\nG1 X20 Y20\n"])
+def test_read_nothing_printed(tmp_path, text):
+    with pytest.raises(InputError):
+        pv.read_gcode_layers(write(tmp_path, "e.gcode", text))
+
+
+def test_read_missing_file(tmp_path):
+    with pytest.raises(InputError):
+        pv.read_gcode_layers(tmp_path / "missing.gcode")
+
+
+# --------------------------------------------------------------------------- pixels
+
+
+def test_square_perimeter_lands_where_it_should(tmp_path):
+    """Each side of the square is red in the picture exactly at the axes transform's pixels."""
+    fig = pv.gcode_figure(write(tmp_path, "sq.gcode", SQUARE), layer=0, width_px=800, height_px=700)
+    png = pv.figure_png(fig)
+    assert png_size(png) == (800, 700)
+    img = png_rgb(png)
+    ax = fig.axes[0]
+    red = np.array(to_rgb(pv.COLOURS["outer"]))
+
+    def pixel(x: float, y: float) -> np.ndarray:
+        px, py = ax.transData.transform((x, y))
+        return img[round(700 - py - 0.5), round(px - 0.5)]
+
+    for x, y in [(50, 40), (60, 50), (50, 60), (40, 50), (45, 40), (60, 57)]:  # on the sides
+        assert np.allclose(pixel(x, y), red, atol=0.02), (x, y, pixel(x, y))
+    for x, y in [(50, 50), (47, 52), (55, 43), (50, 38.5), (61.3, 50)]:  # inside and outside
+        assert is_background(pixel(x, y)), (x, y, pixel(x, y))
+    # the bead is drawn to scale: 0.44 mm wide, so 0.5 mm off the line is background
+    px_per_mm = ax.transData.transform((1, 0))[0] - ax.transData.transform((0, 0))[0]
+    assert px_per_mm > 10
+    assert is_background(pixel(50, 40.5))
+    assert np.allclose(pixel(50, 40.15), red, atol=0.02)
+
+
+def _plan() -> LayerPlan:
+    ring = shapely.Polygon(
+        [(0, 0), (30, 0), (30, 20), (0, 20)], [[(5, 5), (25, 5), (25, 15), (5, 15)]]
+    ).union(shapely.box(30, 9.9, 40, 10.1))  # a 0.2 mm sliver: too narrow to print
+    outer = Bead(
+        "outer",
+        np.array([[0.2, 0.2], [29.8, 0.2], [29.8, 19.8], [0.2, 19.8]]),
+        True,
+        np.full(4, 0.45),
+    )
+    inner = Bead(
+        "inner",
+        np.array([[4.8, 4.8], [25.2, 4.8], [25.2, 15.2], [4.8, 15.2]]),
+        True,
+        np.full(4, 0.45),
+    )
+    infill = Bead("infill", np.array([[2, 2], [3, 18]]), False, np.array([0.45]))
+    thin = Bead("thin", np.array([[27, 6], [27, 14]]), False, np.array([0.3]))
+    return LayerPlan(3, 0.8, 0.2, ring, ((outer, inner, infill, thin),), ring.area, 2.0)
+
+
+def test_layer_picture_colours_and_dropped_area():
+    pic = pv.plan_picture(_plan(), title="test", min_width=0.4)
+    assert [s.kind for s in pic.strokes] == ["outer", "inner", "infill", "thin"]
+    assert len(pic.travels) == 3
+    assert np.allclose(pic.strokes[0].xy[0], pic.strokes[0].xy[-1])  # loops are closed
+    assert pic.dropped is not None and pic.dropped.area == pytest.approx(2.0, rel=0.05)
+    fig = pv.new_figure(900, 600)
+    ax = fig.add_subplot(1, 1, 1)
+    pv.draw_layer(ax, pic)
+    img = png_rgb(pv.figure_png(fig))
+
+    def pixel(x: float, y: float) -> np.ndarray:
+        px, py = ax.transData.transform((x, y))
+        return img[round(600 - py - 0.5), round(px - 0.5)]
+
+    section = np.array(to_rgb(pv.COLOURS["section"]))
+    assert np.allclose(pixel(15, 0.2), to_rgb(pv.COLOURS["outer"]), atol=0.02)
+    assert np.allclose(pixel(15, 4.8), to_rgb(pv.COLOURS["inner"]), atol=0.02)
+    assert np.allclose(pixel(27, 10), to_rgb(pv.COLOURS["thin"]), atol=0.02)
+    assert np.allclose(pixel(15, 2.5), section, atol=0.02)  # between the perimeters
+    assert is_background(pixel(15, 10))  # the hole
+    assert not np.allclose(pixel(37, 10), section, atol=0.05)  # the sliver is marked
+
+
+def test_model_panel_per_part():
+    rng = np.random.default_rng(0)
+    infos = []
+    for i in range(3):
+        pts = rng.uniform(0, 10, (60, 3)) + np.array([20.0 * i, 0, 0])
+        s = alpha_solid(pts, 6.0, f"p{i}")
+        infos.append(pv.SolidInfo(f"p{i}", s, s.volume, 6.0, 2, 0.4))
+    fig = pv.new_figure(1200, 500)
+    axes = pv.draw_model(fig, fig.add_gridspec(1, 1)[0, 0], infos, title="three")
+    assert len(axes) == 3
+    assert png_size(pv.figure_png(fig)) == (1200, 500)
+    assert "α = 6 mm" in infos[0].caption and "2 through pores" in infos[0].caption
+
+
+# --------------------------------------------------------------------------- views
+
+
+def test_cloud_view_size():
+    png = pv.render_design(fabpore.load_design("fig3a"), view="cloud", width_px=640, height_px=320)
+    assert png_size(png) == (640, 320)
+
+
+@pytest.mark.parametrize("view", ["model", "layers", "all"])
+def test_view_sizes(view, tmp_path):
+    pytest.importorskip("fabpore.model")
+    out = tmp_path / f"{view}.png"
+    assert (
+        main(["preview", "fig3a", "-o", str(out), "--view", view, "--size", "700x500", "-q"]) == 0
+    )
+    assert png_size(out.read_bytes()) == (700, 500)
+
+
+def test_default_size_multi_part(tmp_path):
+    out = tmp_path / "fig6.png"
+    assert main(["preview", "fig6", "-o", str(out), "--view", "cloud", "-q"]) == 0
+    assert png_size(out.read_bytes()) == pv.PREVIEW_SIZES["cloud"]
+
+
+def test_gcode_default_size_and_z(tmp_path):
+    src = write(tmp_path, "sq.gcode", SQUARE)
+    out = tmp_path / "sq.png"
+    assert main(["preview", str(src), "-o", str(out), "--z", "0.4", "-q"]) == 0
+    assert png_size(out.read_bytes()) == pv.PREVIEW_SIZES["layers"]
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--view", "sideways"],
+        ["--layer", "-1"],
+        ["--z", "abc"],
+        ["--size", "100"],
+        ["--size", "0x100"],
+        ["--dpi", "0"],
+        ["--layer", "1", "--z", "1"],
+    ],
+)
+def test_usage_errors(tmp_path, extra):
+    out = tmp_path / "x.png"
+    with pytest.raises(SystemExit) as e:
+        main(["preview", "fig3a", "-o", str(out), *extra])
+    assert e.value.code == 2
+    assert not out.exists()
+
+
+def _bad(tmp_path: Path, *args: str, capsys) -> str:
+    out = tmp_path / "x.png"
+    code = main(["preview", *args, "-o", str(out)] if "-o" not in args else ["preview", *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("fabpore: error: "), err
+    assert not out.exists()
+    assert not list(tmp_path.glob("*.png*"))
+    return err[0]
+
+
+def test_layer_out_of_range(tmp_path, capsys):
+    src = write(tmp_path, "sq.gcode", SQUARE)
+    assert "--layer" in _bad(tmp_path, str(src), "--layer", "2", capsys=capsys)
+    assert "--z" in _bad(tmp_path, str(src), "--z", "0.5", capsys=capsys)
+
+
+def test_unreadable_gcode(tmp_path, capsys):
+    (tmp_path / "bin.gcode").write_bytes(bytes(range(256)) * 8)
+    _bad(tmp_path, str(tmp_path / "bin.gcode"), capsys=capsys)
+    _bad(tmp_path, str(tmp_path / "missing.gcode"), capsys=capsys)
+
+
+def test_gcode_has_only_the_layers_view(tmp_path, capsys):
+    src = write(tmp_path, "sq.gcode", SQUARE)
+    assert "--view" in _bad(tmp_path, str(src), "--view", "cloud", capsys=capsys)
+
+
+def test_wrong_suffix(tmp_path, capsys):
+    out = tmp_path / "x.jpg"
+    _bad(tmp_path, "fig3a", "-o", str(out), capsys=capsys)
+    assert not out.exists()
+
+
+def test_unknown_design(tmp_path, capsys):
+    _bad(tmp_path, "no-such-design", capsys=capsys)
+
+
+def test_cli_subprocess_error_is_one_line(tmp_path):
+    proc = run_cli("preview", "fig3a", "-o", str(tmp_path / "x.png"), "--view", "nope")
+    assert_clean_error(proc)
+    assert not (tmp_path / "x.png").exists()
