@@ -58,3 +58,22 @@ def test_resume_on_the_cluster_computes_only_missing_rows(tmp_path, client, plan
 def test_executor_adapter_maps_in_order(client):
     ex = executor(client)
     assert list(ex.map(pow, [2, 3, 4], [2, 2, 2])) == [4, 9, 16]
+
+
+def test_interrupted_cluster_sweep_leaves_a_valid_file_and_resumes(tmp_path, client, plan):
+    out, log = tmp_path / "i.csv", tmp_path / "calls.log"
+
+    def ctrl_c(done, total):
+        if done > 0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(plan, out, row=CountingRow(log), client=client, batch_size=2, progress=ctrl_c)
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("# fabpore sweep") and len(lines) >= 4  # comment, header, rows
+    written = len(lines) - 2
+    outcome = run_sweep(plan, out, row=fake_metrics, client=client)
+    assert outcome.reused == written and outcome.computed == 24 - written
+    reference = tmp_path / "s.csv"
+    run_sweep(plan, reference, row=fake_metrics)
+    assert out.read_text() == reference.read_text()

@@ -1,0 +1,125 @@
+"""Benchmarks of ``fabpore sweep``: rows/s on 1 and 2 workers, per-task overhead, and the
+uniform-vs-normal study (paper Fig. 4) over many realizations.
+
+    python benchmarks/bench_sweep.py speed   [--realizations 60] [--repeat 3]
+    python benchmarks/bench_sweep.py overhead [--tasks 400]
+    python benchmarks/bench_sweep.py compare [--realizations 200] [-o DIR]
+
+``speed`` sweeps fig3a (500 points, α auto, the real metrics) serially, on a LocalCluster
+of 1 worker and of 2 workers (cluster start-up excluded; the timing covers the driver's
+whole run: batching, submission, CSV writes and summary). ``overhead`` runs a row function
+that does nothing, one realization a task, so the time per task is the engine's and
+Dask's cost of a task. ``compare`` is ``fabpore sweep fig3a fig3b`` with a Mann–Whitney
+test per metric.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from fabpore.design import load_design
+from fabpore.sweep import MetricsRow, local_cluster, make_plan, run_sweep
+
+
+def noop(mapping: dict, params: dict, realization: int) -> dict:
+    """A row function with no work: measures the per-task cost of the engine."""
+    return {"x": realization}
+
+
+def _timed(plan, row, client, batch=None) -> float:
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        run_sweep(plan, Path(d) / "r.csv", row=row, client=client, batch_size=batch)
+        return time.perf_counter() - t0
+
+
+def speed(args: argparse.Namespace) -> None:
+    design = load_design("fig3a")
+    plan = make_plan([design], [], range(args.realizations))
+    row = MetricsRow()
+    n = plan.n_tasks
+    results: dict[str, float] = {}
+    results["serial"] = statistics.median(_timed(plan, row, None) for _ in range(args.repeat))
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        cluster, client = local_cluster(workers)
+        start = time.perf_counter() - t0
+        _timed(make_plan([design], [], range(2)), row, client)  # warm the workers' imports
+        results[f"{workers} worker"] = statistics.median(
+            _timed(plan, row, client) for _ in range(args.repeat)
+        )
+        client.close()
+        cluster.close()
+        print(f"LocalCluster({workers}) start-up: {start:.2f} s")
+    for name, t in results.items():
+        print(f"{name:>9}: {n} rows in {t:.2f} s = {n / t:.2f} rows/s")
+    print(f"speed-up 2 workers / 1 worker: {results['1 worker'] / results['2 worker']:.2f}×")
+
+
+def overhead(args: argparse.Namespace) -> None:
+    design = load_design("fig3a")
+    plan = make_plan([design], [], range(args.tasks), row_name="noop")
+    serial = _timed(plan, noop, None, batch=1)
+    print(f"serial engine, no Dask: {1e3 * serial / args.tasks:.3f} ms/task")
+    for workers in (1, 2):
+        cluster, client = local_cluster(workers)
+        _timed(make_plan([design], [], range(4), row_name="noop"), noop, client, batch=1)
+        t = statistics.median(_timed(plan, noop, client, batch=1) for _ in range(3))
+        client.close()
+        cluster.close()
+        print(f"{workers} worker(s), 1 row a task: {1e3 * t / args.tasks:.2f} ms/task")
+
+
+def compare(args: argparse.Namespace) -> None:
+    from scipy.stats import mannwhitneyu
+
+    designs = [load_design("fig3a"), load_design("fig3b")]
+    plan = make_plan(designs, [], range(args.realizations))
+    out = Path(args.output or tempfile.mkdtemp()) / "uniform_vs_normal.csv"
+    cluster, client = local_cluster(2)
+    t0 = time.perf_counter()
+    try:
+        outcome = run_sweep(plan, out, client=client)
+    finally:
+        client.close()
+        cluster.close()
+    dt = time.perf_counter() - t0
+    print(f"{outcome.total} rows ({outcome.computed} computed) in {dt:.1f} s → {out}")
+    metrics = ["through_pores", "closed_cells", "betti1", "betti2", "porosity", "volume"]
+    print(outcome.summary.table(metrics))
+    import csv
+
+    with open(out, encoding="utf-8") as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    for m in metrics:
+        a = [float(r[m]) for r in rows if r["design"] == "fig3a" and r[m] != ""]
+        b = [float(r[m]) for r in rows if r["design"] == "fig3b" and r[m] != ""]
+        if a and b:
+            p = mannwhitneyu(a, b).pvalue
+            print(
+                f"{m:>14}: uniform {statistics.mean(a):.3f} vs normal "
+                f"{statistics.mean(b):.3f}, Mann–Whitney p = {p:.2g}"
+            )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    s = sub.add_parser("speed")
+    s.add_argument("--realizations", type=int, default=60)
+    s.add_argument("--repeat", type=int, default=3)
+    o = sub.add_parser("overhead")
+    o.add_argument("--tasks", type=int, default=400)
+    c = sub.add_parser("compare")
+    c.add_argument("--realizations", type=int, default=200)
+    c.add_argument("-o", "--output", help="directory for the CSV (default: a temporary one)")
+    args = ap.parse_args()
+    {"speed": speed, "overhead": overhead, "compare": compare}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
