@@ -23,8 +23,8 @@ Numbers are compact: X/Y/Z with 3 decimals, E with 5, F as integers, trailing ze
 
 from __future__ import annotations
 
+import functools
 import math
-import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
@@ -32,6 +32,7 @@ import numpy as np
 import shapely
 
 from fabpore._version import __version__
+from fabpore.constants import GCODE_MIN_SEGMENT
 from fabpore.paths import BEAD_KINDS, Bead, LayerPlan
 from fabpore.profiles import (
     MaterialProfile,
@@ -60,7 +61,7 @@ HEADER_KEYS = (
     "dropped area [mm2]",
 )
 
-_STRIP = re.compile(r"(\.\d*?[1-9])0+(?=[ \n]|$)|\.0+(?=[ \n]|$)")
+_INT_TABLE = 4096
 
 
 def cross_section(height: float, width: np.ndarray | float) -> np.ndarray | float:
@@ -246,6 +247,13 @@ def _junction_speeds(xy: np.ndarray, v: float, a: float, jd: float) -> np.ndarra
     return np.minimum(vj, v)
 
 
+def stop_to_stop_time(length: float, v: float, a: float) -> float:
+    """Time of one straight move from a stop to a stop (trapezoid or triangle), s."""
+    if length <= v * v / a:  # never reaches v: a triangle
+        return 2.0 * math.sqrt(length / a)
+    return length / v + v / a
+
+
 def path_time(xy: np.ndarray, v: float, a: float, jd: float) -> float:
     """Estimated time to run a polyline from a stop to a stop, s.
 
@@ -289,10 +297,39 @@ def _kind_speed(printer: PrinterProfile, kind: str, layer_index: int) -> float:
     return v
 
 
-def _block(template: str, columns: list[np.ndarray]) -> list[str]:
-    """Format many moves at once: one line per row, compact numbers."""
-    text = "\n".join(map(template.format, *columns))
-    return _STRIP.sub(r"\1", text).split("\n")
+@functools.cache
+def _tables(decimals: int) -> tuple[np.ndarray, np.ndarray]:
+    """Strings of the integer parts 0..4095 and of the fractional parts at *decimals*."""
+    ints = np.array([str(i) for i in range(_INT_TABLE)])
+    scale = 10**decimals
+    fracs = np.array([""] + [("." + f"{i:0{decimals}d}").rstrip("0") for i in range(1, scale)])
+    return ints, fracs
+
+
+def numbers(values: np.ndarray, decimals: int) -> list[str]:
+    """Compact decimal strings of many values at once (the vectorised :func:`fmt`).
+
+    Parameters
+    ----------
+    values : (n,) float
+    decimals : int
+        3 for coordinates, 5 for E (fractional parts come from a table of 10**decimals).
+
+    Returns
+    -------
+    list of str, length n
+    """
+    scale = 10**decimals
+    q = np.rint(np.asarray(values, dtype=np.float64) * scale).astype(np.int64)
+    a = np.abs(q)
+    ip = a // scale
+    ints, fracs = _tables(decimals)
+    istr = ints[ip] if len(ip) and ip.max() < _INT_TABLE else ip.astype(str)
+    out = np.char.add(istr, fracs[a % scale])
+    neg = q < 0
+    if neg.any():
+        out = np.where(neg, np.char.add("-", out), out)
+    return out.tolist()
 
 
 def start_lines(settings: GcodeSettings) -> list[str]:
@@ -392,66 +429,62 @@ def body_lines(
         head.e += de
         return f"G1 E{fmt(head.e, 5)} F{fmt(feed, 0)}"
 
-    def retract() -> Iterator[str]:
+    def retract(out: list[str]) -> None:
         if r.length > 0 and not head.retracted:
             head.retracted = True
             stats.retractions += 1
             stats.time_s += r.length / r.speed
-            yield e_move(-r.length, retract_feed)
+            out.append(e_move(-r.length, retract_feed))
 
-    def deretract() -> Iterator[str]:
+    def deretract(out: list[str]) -> None:
         if head.retracted:
             head.retracted = False
             stats.time_s += r.length / (r.deretract_speed or r.speed)
-            yield e_move(r.length, deretract_feed)
+            out.append(e_move(r.length, deretract_feed))
 
-    def travel(x: float, y: float, region: object, *, force_retract: bool) -> Iterator[str]:
+    def travel(out: list[str], x: float, y: float, region: object) -> None:
         d = math.inf if math.isnan(head.x) else math.hypot(x - head.x, y - head.y)
         if d < 1e-6:
             return
-        leaves = math.isfinite(d) and (
-            force_retract
-            or (
-                d >= r.min_travel
-                and r.length > 0
-                and not (
-                    region is not None
-                    and shapely.covers(region, shapely.LineString([(head.x, head.y), (x, y)]))
-                )
+        leaves = (
+            math.isfinite(d)
+            and d >= r.min_travel
+            and r.length > 0
+            and not (
+                region is not None
+                and shapely.covers(region, shapely.LineString([(head.x, head.y), (x, y)]))
             )
         )
         if leaves:
-            yield from retract()
+            retract(out)
         hop = leaves and r.lift > 0 and not math.isnan(head.z)
         if hop:
             stats.time_s += 2 * r.lift / p.speeds["z"]
-            yield f"G1 Z{fmt(head.z + r.lift)} F{fmt(z_feed, 0)}"
-        yield f"G0 X{fmt(x)} Y{fmt(y)} F{fmt(travel_feed, 0)}"
+            out.append(f"G1 Z{fmt(head.z + r.lift)} F{fmt(z_feed, 0)}")
+        out.append(f"G0 X{fmt(x)} Y{fmt(y)} F{fmt(travel_feed, 0)}")
         if math.isfinite(d):
             stats.travel_mm += d
-            stats.time_s += path_time(
-                np.array([[head.x, head.y], [x, y]]), travel_v, p.travel_accel, jd
-            )
+            stats.time_s += stop_to_stop_time(d, travel_v, p.travel_accel)
         head.x, head.y, head.f = x, y, travel_feed
         if hop:
-            yield f"G1 Z{fmt(head.z)} F{fmt(z_feed, 0)}"
+            out.append(f"G1 Z{fmt(head.z)} F{fmt(z_feed, 0)}")
 
-    def bead_lines(bead: Bead, plan: LayerPlan, region: object) -> Iterator[str]:
+    def bead_lines(out: list[str], bead: Bead, plan: LayerPlan, region: object) -> None:
         xy = np.asarray(bead.xy, dtype=np.float64)
         width = np.asarray(bead.width, dtype=np.float64)
         pts = np.vstack([xy, xy[:1]]) if bead.closed else xy
         seg = np.hypot(*np.diff(pts, axis=0).T)
-        keep = seg > 1e-9
+        keep = seg > GCODE_MIN_SEGMENT
         if not keep.any():
             return
         if not keep.all():
             pts = np.vstack([pts[:1], pts[1:][keep]])
             seg, width = seg[keep], width[keep]
-        yield from travel(float(pts[0, 0]), float(pts[0, 1]), region, force_retract=False)
-        yield from deretract()
+        travel(out, float(pts[0, 0]), float(pts[0, 1]), region)
+        deretract(out)
         if bead.kind != head.kind:
             head.kind = bead.kind
-            yield f";TYPE:{bead.kind}"
+            out.append(f";TYPE:{bead.kind}")
         v = _kind_speed(p, bead.kind, plan.index)
         feed = v * 60.0
         de = seg * cross_section(plan.height, width) * e_per_area
@@ -460,55 +493,57 @@ def body_lines(
         else:
             evals = head.e + np.cumsum(de)
             head.e = float(evals[-1])
-        x = np.round(pts[1:, 0], 3) + 0.0
-        y = np.round(pts[1:, 1], 3) + 0.0
-        ev = np.round(evals, 5) + 0.0
-        lines = _block("G1 X{:.3f} Y{:.3f} E{:.5f}", [x, y, ev])
-        lines[0] += f" F{fmt(feed, 0)}"
+        xs, ys, es = numbers(pts[1:, 0], 3), numbers(pts[1:, 1], 3), numbers(evals, 5)
+        first = len(out)
+        out += [f"G1 X{a} Y{b} E{c}" for a, b, c in zip(xs, ys, es, strict=True)]
+        out[first] += f" F{fmt(feed, 0)}"
         head.f = feed
         stats.filament_mm += float(de.sum())
         stats.extrusion_length_mm += float(seg.sum())
         stats.time_s += path_time(pts, v, p.accel, jd)
         head.x, head.y = float(pts[-1, 0]), float(pts[-1, 1])
-        yield from lines
 
-    def all_lines() -> Iterator[str]:
-        for plan in plans:
-            k = plan.index
-            stats.layers += 1
-            stats.section_area += float(plan.section_area)
-            if plan.dropped_area > 0:
-                stats.dropped_area += float(plan.dropped_area)
-                stats.dropped_per_layer.append((k, float(plan.dropped_area)))
-            yield f";LAYER:{k}"
-            yield f";Z:{fmt(plan.z)}"
-            if stats.layers == 2:  # back to the normal temperatures after the first layer
-                if m.hotend_temp != m.first_layer_hotend_temp:
-                    yield f"M104 S{fmt(m.hotend_temp, 0)}"
-                if m.bed_temp != m.first_layer_bed_temp:
-                    yield f"M140 S{fmt(m.bed_temp, 0)}"
-            if k >= m.fan_from_layer and head.fan != m.fan:
-                head.fan = m.fan
-                yield f"M106 S{round(255 * m.fan)}" if m.fan > 0 else "M107"
-            if r.on_layer_change and not math.isnan(head.z):
-                yield from retract()
-            if not math.isnan(head.z):
-                stats.time_s += abs(plan.z - head.z) / p.speeds["z"]
-            head.z = float(plan.z)
-            yield f"G1 Z{fmt(plan.z)} F{fmt(z_feed, 0)}"
-            region = plan.region
-            if region is not None and not region.is_empty:
-                shapely.prepare(region)
-            else:
-                region = None
-            for island in plan.islands:
-                for bead in island:
-                    yield from bead_lines(bead, plan, region)
-        yield from retract()
+    def layer_lines(plan: LayerPlan) -> list[str]:
+        out: list[str] = []
+        k = plan.index
+        stats.layers += 1
+        stats.section_area += float(plan.section_area)
+        if plan.dropped_area > 0:
+            stats.dropped_area += float(plan.dropped_area)
+            stats.dropped_per_layer.append((k, float(plan.dropped_area)))
+        out += [f";LAYER:{k}", f";Z:{fmt(plan.z)}"]
+        if stats.layers == 2:  # back to the normal temperatures after the first layer
+            if m.hotend_temp != m.first_layer_hotend_temp:
+                out.append(f"M104 S{fmt(m.hotend_temp, 0)}")
+            if m.bed_temp != m.first_layer_bed_temp:
+                out.append(f"M140 S{fmt(m.bed_temp, 0)}")
+        if k >= m.fan_from_layer and head.fan != m.fan:
+            head.fan = m.fan
+            out.append(f"M106 S{round(255 * m.fan)}" if m.fan > 0 else "M107")
+        if r.on_layer_change and not math.isnan(head.z):
+            retract(out)
+        if not math.isnan(head.z):
+            stats.time_s += abs(plan.z - head.z) / p.speeds["z"]
+        head.z = float(plan.z)
+        out.append(f"G1 Z{fmt(plan.z)} F{fmt(z_feed, 0)}")
+        region = plan.region
+        if region is not None and not region.is_empty:
+            shapely.prepare(region)
+        else:
+            region = None
+        for island in plan.islands:
+            for bead in island:
+                bead_lines(out, bead, plan, region)
+        return out
 
-    for line in all_lines():
-        stats.lines += 1
-        yield line
+    for plan in plans:
+        out = layer_lines(plan)
+        stats.lines += len(out)
+        yield from out
+    out = []
+    retract(out)
+    stats.lines += len(out)
+    yield from out
 
 
 def kind_names() -> tuple[str, ...]:

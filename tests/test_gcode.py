@@ -200,3 +200,13 @@ def test_time_estimate_is_acceleration_aware() -> None:
 
 def test_format_hms() -> None:
     assert [format_hms(s) for s in (0, 59, 61, 5025)] == ["0s", "59s", "1m01s", "1h23m45s"]
+
+
+def test_vectorised_numbers_match_fmt() -> None:
+    from fabpore.gcode import numbers
+
+    rng = np.random.default_rng(1)
+    v = np.concatenate([rng.uniform(-300, 300, 2000), [0.0, -0.0, 1e-7, -1e-7, 100.0, 5000.25]])
+    for d in (3, 5):
+        got = numbers(np.round(v, d), d)
+        assert got == [fmt(x, d) for x in np.round(v, d)]

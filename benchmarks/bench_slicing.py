@@ -1,0 +1,253 @@
+"""fabpore's direct slicing against the STL + slicer workflow (PrusaSlicer, CuraEngine).
+
+Run: ``python benchmarks/bench_slicing.py [--rounds 5] [--designs fig3a,big50k] [--keep DIR]``.
+
+Needs ``apt-get install -y prusa-slicer cura-engine cura`` (CuraEngine's ``fdmprinter.def.json``
+comes in Debian's ``cura`` package, under ``/usr/share/cura/resources``; or set
+``CURA_ENGINE_SEARCH_PATH``). Prints a Markdown table.
+
+Every cell is a whole process, timed wall-clock (median of the rounds; rounds are interleaved,
+so every tool sees the same background load), with the same settings: 0.2 mm layers (first layer
+0.2), 2 perimeters, no infill, no solid top/bottom layers (fabpore's default: pores stay open),
+no skirt, 0.4 mm nozzle, 1.75 mm filament, 210/60 °C:
+
+1. ``fabpore gcode DESIGN`` — the whole pipeline, design to G-code file;
+2. ``fabpore model DESIGN -o part.stl`` followed by a slicer on ``part.stl`` (the user's
+   workflow without fabpore's slicer): the model time plus the slicer time of the same round;
+3. the slicers alone on ``part.stl``;
+4. in-process: fabpore's slicing stage alone (solid → layer polygons, ``slice_solid``).
+
+A cascade (fig6) has one STL and one G-code file per part; the slicers run once per part and
+their times are summed. Filament is the E fed by extruding moves, read back with
+:mod:`fabpore.gcodeio` (the same reader for all three).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+BUILTIN = ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6")
+
+BIG50K = """# 50k points: 500 points × 100 layers 0.5 mm apart, r ~ U[20, 40]
+name = "big50k"
+seed = 0
+
+[[cloud]]
+shape = "circle"
+center = [100.0, 100.0]
+n = 500
+radius = { process = "uniform", a = 20.0, b = 40.0 }
+heights = { start = 0.5, step = 0.5, count = 100 }
+"""
+
+PRUSA = [
+    "prusa-slicer", "--loglevel", "1", "--export-gcode", "--gcode-flavor", "marlin2",
+    "--layer-height", "0.2", "--first-layer-height", "0.2", "--perimeters", "2",
+    "--top-solid-layers", "0", "--bottom-solid-layers", "0", "--fill-density", "0%",
+    "--skirts", "0", "--nozzle-diameter", "0.4", "--filament-diameter", "1.75",
+    "--temperature", "210", "--first-layer-temperature", "210", "--bed-temperature", "60",
+    "--first-layer-bed-temperature", "60", "--bed-shape", "0x0,220x0,220x220,0x220",
+]  # fmt: skip
+
+CURA_SETTINGS = {
+    "machine_width": "220", "machine_depth": "220", "machine_height": "250",
+    "machine_heated_bed": "true", "machine_gcode_flavor": "RepRap (Marlin/Sprinter)",
+    "layer_height": "0.2", "layer_height_0": "0.2", "wall_line_count": "2",
+    "top_layers": "0", "bottom_layers": "0", "initial_bottom_layers": "0",
+    "infill_sparse_density": "0", "infill_line_distance": "0",
+    "material_print_temperature": "210", "material_print_temperature_layer_0": "210",
+    "material_initial_print_temperature": "210", "material_final_print_temperature": "210",
+    "material_bed_temperature": "60", "material_bed_temperature_layer_0": "60",
+    "adhesion_type": "none",
+}  # fmt: skip
+CURA_EXTRUDER = {"machine_nozzle_size": "0.4", "material_diameter": "1.75"}
+
+
+def cura_command(stl: Path, out: Path, defs: Path) -> list[str]:
+    cmd = ["CuraEngine", "slice", "-j", str(defs / "definitions" / "fdmprinter.def.json")]
+    for k, v in CURA_SETTINGS.items():
+        cmd += ["-s", f"{k}={v}"]
+    cmd += ["-e0"]
+    for k, v in CURA_EXTRUDER.items():
+        cmd += ["-s", f"{k}={v}"]
+    return [*cmd, "-l", str(stl), "-o", str(out)]
+
+
+def find_cura_defs() -> Path | None:
+    for root in (os.environ.get("CURA_DEFS"), "/usr/share/cura/resources"):
+        if root and (Path(root) / "definitions" / "fdmprinter.def.json").is_file():
+            return Path(root)
+    return None
+
+
+def timed(cmd: list[str], env: dict[str, str] | None = None) -> float:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    dt = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    return dt
+
+
+def gcode_facts(paths: list[Path]) -> tuple[float, float, int]:
+    """(MB, filament mm, layers of the first file) over the files of one result."""
+    from fabpore.gcodeio import read_gcode
+
+    size = sum(p.stat().st_size for p in paths) / 1e6
+    filament, layers = 0.0, 0
+    for i, p in enumerate(paths):
+        g = read_gcode(p, paths=False)
+        filament += g.extruded
+        if i == 0:
+            layers = len(g.layers)
+    return size, filament, layers
+
+
+def slicing_stage_time(design: str, repeat: int) -> tuple[float, int]:
+    """fabpore's solid → layer polygons alone, in process (median s, layers)."""
+    import numpy as np
+
+    import fabpore
+    from fabpore import model
+    from fabpore.slicer import layer_levels, slice_solid
+
+    solids = model.build_solids(fabpore.load_design(design))
+    times = []
+    layers = 0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        layers = 0
+        for s in solids:
+            b = np.asarray(s.bounds)
+            _, mids = layer_levels(b[0, 2], b[1, 2], layer_height=0.2)
+            slice_solid(s, mids)
+            layers += len(mids)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), layers
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--designs", default=",".join([*BUILTIN, "big50k"]))
+    ap.add_argument("--keep", type=Path, help="keep the outputs in this folder")
+    args = ap.parse_args()
+    designs = args.designs.split(",")
+    work = args.keep or Path(tempfile.mkdtemp(prefix="bench_slicing."))
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "big50k.toml").write_text(BIG50K)
+    py = [sys.executable, "-m", "fabpore"]
+    defs = find_cura_defs()
+    have_prusa = shutil.which("prusa-slicer") is not None
+    have_cura = shutil.which("CuraEngine") is not None and defs is not None
+    env = dict(os.environ)
+    if defs is not None:
+        env["CURA_ENGINE_SEARCH_PATH"] = f"{defs / 'definitions'}:{defs / 'extruders'}"
+
+    def src(d: str) -> str:
+        return str(work / f"{d}.toml") if d == "big50k" else d
+
+    slice_flags = ["--layer-height", "0.2", "--perimeters", "2", "--infill", "0"]
+    slice_flags += ["--top-layers", "0", "--bottom-layers", "0", "-q"]
+    times: dict[tuple[str, str], list[float]] = {}
+    outputs: dict[tuple[str, str], list[Path]] = {}
+    for r in range(args.rounds):
+        for d in designs:
+            dd = work / d
+            dd.mkdir(exist_ok=True)
+            # 1. fabpore gcode
+            out = dd / "fabpore.gcode"
+            t = timed([*py, "gcode", src(d), "-o", str(out), *slice_flags])
+            times.setdefault((d, "fabpore gcode"), []).append(t)
+            outputs[(d, "fabpore gcode")] = sorted(dd.glob("fabpore*.gcode"))
+            # 2. fabpore model → STL(s)
+            for old in dd.glob("part*.stl"):
+                old.unlink()
+            t_model = timed([*py, "model", src(d), "-o", str(dd / "part.stl"), "-q"])
+            times.setdefault((d, "fabpore model (STL)"), []).append(t_model)
+            stls = sorted(dd.glob("part*.stl"))
+            # 3. the slicers on the STL(s)
+            for name, ok in (("PrusaSlicer 2.5", have_prusa), ("CuraEngine 4.13", have_cura)):
+                if not ok:
+                    continue
+                t_sl = 0.0
+                outs = []
+                for stl in stls:
+                    g = dd / f"{name.split()[0].lower()}-{stl.stem}.gcode"
+                    if name.startswith("Prusa"):
+                        t_sl += timed([*PRUSA, "--output", str(g), str(stl)])
+                    else:
+                        t_sl += timed(cura_command(stl, g, defs), env=env)  # type: ignore[arg-type]
+                    outs.append(g)
+                times.setdefault((d, name), []).append(t_sl)
+                times.setdefault((d, f"model + {name}"), []).append(t_model + t_sl)
+                outputs[(d, name)] = outs
+        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+
+    import numpy as np
+
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, "
+        f"{platform.python_implementation()} {platform.python_version()}, "
+        f"numpy {np.__version__}; {args.rounds} interleaved rounds; outputs in {work}"
+    )
+    print()
+    print("| design | tool | median s | min s | G-code MB | filament mm | layers |")
+    print("|---|---|---|---|---|---|---|")
+    summary = []
+    for d in designs:
+        for tool in (
+            "fabpore gcode",
+            "fabpore model (STL)",
+            "PrusaSlicer 2.5",
+            "CuraEngine 4.13",
+            "model + PrusaSlicer 2.5",
+            "model + CuraEngine 4.13",
+        ):
+            ts = times.get((d, tool))
+            if not ts:
+                continue
+            if outputs.get((d, tool)):
+                mb, fil, layers = gcode_facts(outputs[(d, tool)])
+                facts = f"{mb:.2f} | {fil:,.0f} | {layers}"
+            else:
+                facts = "– | – | –"
+            print(f"| {d} | {tool} | {statistics.median(ts):.2f} | {min(ts):.2f} | {facts} |")
+        fab = statistics.median(times[(d, "fabpore gcode")])
+        flows = [
+            statistics.median(times[(d, k)])
+            for k in ("model + PrusaSlicer 2.5", "model + CuraEngine 4.13")
+            if (d, k) in times
+        ]
+        cura_t = times.get((d, "CuraEngine 4.13"))
+        cura = statistics.median(cura_t) if cura_t else None
+        stage, layers = slicing_stage_time(d if d != "big50k" else src(d), 3)
+        summary.append((d, fab, min(flows) if flows else None, cura, stage, layers))
+    print()
+    print(
+        "| design | fabpore gcode s | fastest workflow s | workflow / fabpore | "
+        "slicing stage s (layers) | CuraEngine alone s | Cura / stage |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for d, fab, flow, cura, stage, layers in summary:
+        ratio = f"{flow / fab:.2f}×" if flow else "–"
+        cr = f"{cura / stage:.1f}×" if cura else "–"
+        print(
+            f"| {d} | {fab:.2f} | {flow:.2f} | {ratio} | {stage:.3f} ({layers}) | "
+            f"{cura:.2f} | {cr} |"
+            if flow and cura
+            else f"| {d} | {fab:.2f} | – | {ratio} | {stage:.3f} ({layers}) | – | {cr} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
