@@ -86,8 +86,11 @@ SOLID_COLOUR = (0.62, 0.72, 0.85)
 #: Background of every picture.
 BACKGROUND = "#ffffff"
 
-#: Direction the light comes from in the model view (towards the light, world axes).
-LIGHT = np.array([-0.4, -0.7, 0.9])
+#: Camera of the 3D views: elevation and azimuth, degrees (matplotlib's ``view_init``).
+VIEW_ELEV, VIEW_AZIM = 26.0, -60.0
+
+#: The light of the model view, relative to the camera: this much higher and further left, deg.
+LIGHT_OFFSET = (25.0, -40.0)
 
 #: Line width of travel moves, points.
 TRAVEL_LW = 0.5
@@ -170,17 +173,27 @@ def boundary_faces(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return faces
 
 
+def _direction(elev: float, azim: float) -> np.ndarray:
+    """(3,) unit vector from the scene towards a camera at *elev*, *azim* (degrees)."""
+    e, a = math.radians(elev), math.radians(azim)
+    return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+
+
 def _shade(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F, 4) RGBA: Lambert shading of outward faces under :data:`LIGHT`, plus ambient."""
+    """(F, 4) RGBA: Lambert shading of outward faces, light above-left of the camera.
+
+    Faces turned away from the light (the inside walls of pores seen through them) keep a
+    soft ambient level, so pores read as darker openings rather than black holes.
+    """
     a, b, c = (points[faces[:, i]] for i in range(3))
     n = np.cross(b - a, c - a)
     norm = np.linalg.norm(n, axis=1)
     norm[norm == 0] = 1.0
     n /= norm[:, None]
-    light = LIGHT / np.linalg.norm(LIGHT)
+    light = _direction(VIEW_ELEV + LIGHT_OFFSET[0], VIEW_AZIM + LIGHT_OFFSET[1])
     d = n @ light
-    k = 0.38 + 0.62 * np.clip(d, 0.0, 1.0) + 0.12 * np.clip(-d, 0.0, 1.0)
-    rgb = np.clip(np.outer(k, SOLID_COLOUR), 0.0, 1.0)
+    k = 0.5 + 0.5 * np.clip(d, 0.0, 1.0) + 0.08 * np.clip(-d, 0.0, 1.0)
+    rgb = np.clip(np.outer(k, SOLID_COLOUR) + 0.08 * np.clip(d, 0, 1)[:, None] ** 8, 0.0, 1.0)
     return np.column_stack([rgb, np.ones(len(rgb))])
 
 
@@ -209,16 +222,25 @@ def _polygon_path(geom: Any) -> Any:
     return MplPath(np.concatenate(verts), np.concatenate(codes))
 
 
-def _equal_box_3d(ax: Any, lo: np.ndarray, hi: np.ndarray) -> None:
-    """3D axes limits *lo*..*hi* with true proportions (equal aspect in mm)."""
+def _equal_box_3d(ax: Any, lo: np.ndarray, hi: np.ndarray, *, zoom: float = 1.0) -> None:
+    """3D axes limits *lo*..*hi* with true proportions (equal aspect in mm), light panes."""
+    from matplotlib.ticker import MaxNLocator
+
     span = np.maximum(hi - lo, 1e-3 * max(float(np.max(hi - lo)), 1.0))
     ax.set_xlim(lo[0], lo[0] + span[0])
     ax.set_ylim(lo[1], lo[1] + span[1])
     ax.set_zlim(lo[2], lo[2] + span[2])
-    ax.set_box_aspect(tuple(span))
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_zlabel("z (mm)")
+    ax.set_box_aspect(tuple(span), zoom=zoom)
+    biggest = float(span.max())
+    for axis, sp in zip((ax.xaxis, ax.yaxis, ax.zaxis), span, strict=True):
+        axis.set_major_locator(
+            MaxNLocator(nbins=max(2, round(7 * sp / biggest)), steps=[1, 2, 5, 10])
+        )
+        axis.set_pane_color((0.97, 0.97, 0.97, 1.0))
+    ax.tick_params(labelsize="small", pad=0)
+    ax.set_xlabel("x (mm)", labelpad=2)
+    ax.set_ylabel("y (mm)", labelpad=2)
+    ax.set_zlabel("z (mm)", labelpad=2)
 
 
 def _pad_limits(
@@ -261,7 +283,7 @@ def draw_cloud(fig: Any, spec: Any, parts: Sequence[Any], *, title: str = "") ->
     lo, hi = _pad_limits(pts.min(axis=0), pts.max(axis=0))
     lo[2], hi[2] = pts[:, 2].min(), pts[:, 2].max()
     _equal_box_3d(ax3, lo, hi)
-    ax3.view_init(elev=22, azim=-60)
+    ax3.view_init(elev=VIEW_ELEV, azim=VIEW_AZIM)
     ax3.set_title("orthogonal view")
     ax2 = fig.add_subplot(sub[0, 1])
     order = np.argsort(pts[:, 2], kind="stable")  # upper layers on top, as seen from above
@@ -364,8 +386,8 @@ def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = 
             )
             ax.add_collection3d(coll)
             used = pts[np.unique(faces)]
-            _equal_box_3d(ax, used.min(axis=0), used.max(axis=0))
-        ax.view_init(elev=28, azim=-60)
+            _equal_box_3d(ax, used.min(axis=0), used.max(axis=0), zoom=1.15 if n == 1 else 1.0)
+        ax.view_init(elev=VIEW_ELEV, azim=VIEW_AZIM)
         ax.set_title(info.name if len(infos) > 1 or not title else title)
         ax.text2D(
             0.5, -0.04, info.caption, transform=ax.transAxes, ha="center", va="top", fontsize=9
@@ -904,6 +926,65 @@ def plan_of_layer(job: Any, k: int) -> Any:
     return plan
 
 
+#: The 3D overview of a G-code file draws at most this many segments (the rest are thinned).
+GCODE_OVERVIEW_SEGMENTS = 150_000
+
+#: Default picture size of a G-code file's views: "layers" as a design's, "all" side by side.
+GCODE_SIZES: dict[str, tuple[int, int]] = {"layers": PREVIEW_SIZES["layers"], "all": (1800, 900)}
+
+
+def draw_gcode_overview(fig: Any, spec: Any, g: GcodeLayers, *, mark: int | None = None) -> Any:
+    """Every extrusion of a G-code file in a 3D orthogonal view, coloured by height.
+
+    Parameters
+    ----------
+    fig : Figure
+    spec : SubplotSpec
+    g : GcodeLayers
+    mark : int, optional
+        A layer drawn in the outer-perimeter colour (the one the layers view shows).
+    """
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    total = sum(len(p.xy) - 1 for lay in g.layers for p in lay.paths)
+    step = max(1, math.ceil(total / GCODE_OVERVIEW_SEGMENTS))
+    segs, zs = [], []
+    for k, lay in enumerate(g.layers):
+        if step > 1 and k != mark and k % step:
+            continue  # thin out whole layers: the overview keeps its shape
+        for p in lay.paths:
+            xy = np.asarray(p.xy, dtype=float)
+            z3 = np.full((len(xy), 1), lay.z)
+            v = np.hstack([xy, z3])
+            segs.append(np.stack([v[:-1], v[1:]], axis=1))
+            zs.append(np.full(len(xy) - 1, -1.0 if k == mark else lay.z))
+    seg = np.concatenate(segs)
+    zc = np.concatenate(zs)
+    tops = g.tops
+    norm = Normalize(vmin=float(tops.min()), vmax=float(max(tops.max(), tops.min() + 1e-6)))
+    colours = colormaps["viridis"](norm(zc))
+    colours[zc < 0] = (*to_rgb(COLOURS["outer"]), 1.0)
+    ax = fig.add_subplot(spec, projection="3d", proj_type="ortho")
+    ax.add_collection3d(Line3DCollection(seg, colors=colours, linewidths=0.4))
+    pts = seg.reshape(-1, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo[2] = 0.0
+    _equal_box_3d(ax, lo, hi)
+    ax.view_init(elev=VIEW_ELEV, azim=VIEW_AZIM)
+    shown = "" if step == 1 else f", every {step}th layer"
+    ax.set_title(f"{Path(g.source).name}: {len(g.layers)} layers{shown}")
+    return ax
+
+
+def to_rgb(colour: str) -> tuple[float, float, float]:
+    """An RGB triple of a matplotlib colour name or hex string."""
+    from matplotlib.colors import to_rgb as _to_rgb
+
+    return _to_rgb(colour)
+
+
 def gcode_figure(
     path: str | Path,
     *,
@@ -914,18 +995,28 @@ def gcode_figure(
     height_px: int | None = None,
     dpi: float = PREVIEW_DPI,
 ) -> Any:
-    """The preview Figure of one layer of a G-code file (see :func:`render_gcode`)."""
-    if view != "layers":
-        raise InputError("--view", f"a G-code file has only the 'layers' view, got {view!r}")
-    w, h = default_size("layers")
+    """The preview Figure of a G-code file (see :func:`render_gcode`).
+
+    ``view="layers"`` draws one layer; ``view="all"`` puts a 3D overview of every layer
+    beside it.
+    """
+    if view not in GCODE_SIZES:
+        raise InputError("--view", f"a G-code file has the views 'layers' and 'all', got {view!r}")
+    w, h = GCODE_SIZES[view]
     w, h = width_px or w, height_px or h
     check_size(w, h, dpi)
     g = read_gcode_layers(path)
     k = pick_layer(g.tops, layer=layer, z=z, where=str(path))
     pic = gcode_picture(g, k)
     fig = new_figure(w, h, dpi)
-    spec = _layout("layers", fig)["layers"]
-    _layers_panels(fig, spec, [pic])
+    if view == "all":
+        gs = fig.add_gridspec(
+            1, 2, width_ratios=[1.2, 1.0], left=0.03, right=0.97, top=0.9, bottom=0.16, wspace=0.1
+        )
+        draw_gcode_overview(fig, gs[0, 0], g, mark=k)
+        _layers_panels(fig, gs[0, 1], [pic])
+    else:
+        _layers_panels(fig, _layout("layers", fig)["layers"], [pic])
     return fig
 
 

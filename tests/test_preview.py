@@ -321,6 +321,16 @@ def test_gcode_default_size_and_z(tmp_path):
     assert png_size(out.read_bytes()) == pv.PREVIEW_SIZES["layers"]
 
 
+def test_gcode_all_view(tmp_path):
+    src = write(tmp_path, "sq.gcode", SQUARE)
+    out = tmp_path / "sq.png"
+    assert main(["preview", str(src), "-o", str(out), "--view", "all", "-q"]) == 0
+    assert png_size(out.read_bytes()) == pv.GCODE_SIZES["all"]
+    fig = pv.gcode_figure(src, view="all", layer=1, width_px=900, height_px=450)
+    assert len([a for a in fig.axes if a.name == "3d"]) == 1
+    assert png_size(pv.figure_png(fig)) == (900, 450)
+
+
 # --------------------------------------------------------------------------- bad input
 
 

@@ -10,7 +10,10 @@ from fabpore.commands.common import add_design_arguments
 
 _VIEWS = ("cloud", "model", "layers", "all")
 
-_SIZES_HELP = "cloud 1600x800, model 1400x1000, layers 1200x1000, all 1800x1500"
+_SIZES_HELP = (
+    "cloud 1600x800, model 1400x1000, layers 1200x1000, all 1800x1500; "
+    "for G-code: layers 1200x1000, all 1800x900"
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Draw a design's point cloud (3D orthogonal + top view), its solid(s) shaded with "
             "their metrics, a printer layer's section and toolpath, or all three on one sheet; "
-            "or one layer of any Marlin G-code file (DESIGN ending in .gcode/.gco/.g). "
+            "or one layer of any Marlin G-code file (DESIGN ending in .gcode/.gco/.g; "
+            "its 'all' view adds a 3D overview of every layer). "
             f"The PNG is exactly --size pixels (default per view: {_SIZES_HELP}); "
             "--dpi scales text and lines only."
         ),
@@ -31,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--view",
         choices=_VIEWS,
         default=None,
-        help="what to draw (default: all for a design, layers for G-code)",
+        help="what to draw (default: all for a design, layers for G-code; G-code: layers|all)",
     )
     which = p.add_mutually_exclusive_group()
     which.add_argument(
