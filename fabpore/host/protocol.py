@@ -1,0 +1,761 @@
+"""The Marlin host protocol as a pure state machine: fed reply lines, it returns what to send.
+
+No I/O and no clock of its own: the caller passes the current time ``now`` (seconds, any
+monotonic origin) to every call, so the same machine runs on a real port, on the emulator's
+virtual clock, or in a table-driven test.
+
+One owner per piece of state
+----------------------------
+- :attr:`Protocol.state` — the phase (:class:`State`), changed only by this class.
+- the in-flight FIFO (``_fifo``) — every line sent and not yet acknowledged, with its size:
+  the send-ahead window is bounded by the firmware's command slots *and* by the bytes that may
+  sit in its RX buffer (character counting).
+- the history (``_history``) — the last numbered lines, for resends; larger than any window.
+- the resend cursor (``_resend_queue``) — numbers still to re-send after a ``Resend:``.
+- :attr:`Protocol.stats` — counters for progress and the summary.
+
+How acknowledgements are matched
+--------------------------------
+Every ``ok`` acknowledges the oldest unacknowledged line; ``ok N<n>`` (ADVANCED_OK) resyncs
+exactly. A lost ``ok`` only makes the window look fuller than it is (safe); it is repaired by
+the next ``M105``'s ``ok T:`` (an M105 is sent as a poke after a silence, and as a barrier at
+the end), which proves that every line sent before it has been read by the firmware. A job is
+done only when such a barrier, sent after the last numbered line, has been answered — so a
+lost or garbled ``ok`` can delay the end, never cut it short. Line numbers make the rest
+safe: Marlin never executes a numbered line twice or out of order.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import OrderedDict, deque
+from dataclasses import dataclass, field
+
+from fabpore.constants import (
+    HOST_BOOT_WAIT,
+    HOST_CONNECT_TIMEOUT,
+    HOST_DEFAULT_SLOTS,
+    HOST_HISTORY,
+    HOST_LONG_TIMEOUT,
+    HOST_MAX_RESENDS,
+    HOST_POKE_AFTER,
+    HOST_RX_BUFFER,
+    HOST_TIMEOUT,
+)
+from fabpore.errors import FabporeError, PrinterError
+from fabpore.host.job import (
+    HEAT_WAIT_CODES,
+    LONG_CODES,
+    Job,
+    command_code,
+    numbered,
+    shutdown_commands,
+)
+from fabpore.host.replies import Kind, Reply, classify, parse_capability
+
+
+class State(enum.Enum):
+    """Phases of a print."""
+
+    CONNECTING = "connecting"  #: port open, waiting for ``start`` (boards reset on open)
+    HANDSHAKE = "handshake"  #: M110 N0, M115, M155 — one at a time
+    PRINTING = "printing"  #: streaming job lines
+    FINISHING = "finishing"  #: job sent, waiting for the last acknowledgements
+    CANCELLING = "cancelling"  #: sending the safe shutdown after a cancel or a refused line
+    DONE = "done"  #: every line acknowledged
+    CANCELLED = "cancelled"  #: shutdown sent and acknowledged
+    FAILED = "failed"  #: the firmware halted or the link failed; nothing more is sent
+
+
+@dataclass(frozen=True)
+class HostOptions:
+    """Tunables of the protocol (seconds, bytes, lines).
+
+    Attributes
+    ----------
+    timeout
+        Seconds without progress (ok, resend, busy or heating report) before giving up.
+    poke_after
+        Seconds without progress before an ``M105`` poke.
+    long_timeout
+        ``timeout`` while a long command (G28, M109, M400, G4 …) is unacknowledged.
+    boot_wait
+        Seconds to wait for ``start`` after opening the port before sending anyway.
+    connect_timeout
+        Seconds to get the handshake through before giving up on the port.
+    rx_buffer
+        Bytes of the firmware's serial receive buffer.
+    slots
+        Command slots (Marlin's BUFSIZE); ``None`` learns them from ADVANCED_OK's ``B``, else
+        assumes :data:`~fabpore.constants.HOST_DEFAULT_SLOTS`.
+    window
+        Upper bound on lines in flight (``1`` = ping-pong, as OctoPrint and Printrun do);
+        ``None`` lets slots and bytes decide.
+    history
+        Numbered lines kept for resends.
+    max_resends
+        Identical consecutive resend requests before the link is declared stuck.
+    autoreport
+        ``M155 S<n>`` interval when the firmware has AUTOREPORT_TEMP (0: do not ask).
+    """
+
+    timeout: float = HOST_TIMEOUT
+    poke_after: float = HOST_POKE_AFTER
+    long_timeout: float = HOST_LONG_TIMEOUT
+    boot_wait: float = HOST_BOOT_WAIT
+    connect_timeout: float = HOST_CONNECT_TIMEOUT
+    rx_buffer: int = HOST_RX_BUFFER
+    slots: int | None = None
+    window: int | None = None
+    history: int = HOST_HISTORY
+    max_resends: int = HOST_MAX_RESENDS
+    autoreport: int = 2
+
+
+@dataclass
+class Stats:
+    """Counters of one print, owned by :class:`Protocol` (read by progress and the summary)."""
+
+    lines: int = 0  #: job lines sent (each counted once)
+    resends: int = 0  #: resend requests acted upon
+    resent_lines: int = 0  #: lines sent again because of them
+    timeouts: int = 0  #: M105 pokes after a silence
+    acked: int = 0  #: number of the last numbered line acknowledged
+    acked_layer: int = 0  #: its layer
+    acked_z: float = 0.0  #: its z (mm)
+    started: float | None = None  #: ``now`` when the first job line was sent
+    finished: float | None = None  #: ``now`` when the job was done
+    hotend: tuple[float, float | None] | None = None  #: (current, target) °C
+    bed: tuple[float, float | None] | None = None
+    firmware: str = ""  #: the M115 FIRMWARE_NAME line
+    capabilities: dict[str, bool] = field(default_factory=dict)
+    advanced_ok: bool = False  #: the firmware answers ``ok N… P… B…``
+    warnings: list[str] = field(default_factory=list)  #: firmware errors that were not fatal
+
+
+# flags of a line in flight
+_LONG = 1
+_M105 = 2
+_HEAT = 4
+_JOB = 8
+_BARE = -1  # the "number" of an unnumbered line
+
+_MAX_WARNINGS = 50
+
+
+class Protocol:
+    """The host side of Marlin's serial protocol, without I/O.
+
+    Parameters
+    ----------
+    job
+        The commands to print.
+    options
+        Timeouts, buffer sizes, window.
+    resume
+        Commands to send (numbered) before the job continues, e.g. from
+        :func:`~fabpore.host.job.resume_commands`; the job continues with its own line numbers.
+    where
+        Names the printer (its port) in error messages.
+
+    Examples
+    --------
+    >>> from fabpore.host.job import Job
+    >>> p = Protocol(Job(["G28", "G1 X10"]))
+    >>> p.start(0.0)
+    b''
+    >>> p.feed("start", 0.0)
+    b'N0 M110 N0*125\\n'
+    """
+
+    def __init__(
+        self,
+        job: Job,
+        *,
+        options: HostOptions | None = None,
+        resume: list[str] | None = None,
+        where: str = "printer",
+    ) -> None:
+        self.job = job
+        self.where = where
+        self.options = options or HostOptions()
+        self.state = State.CONNECTING
+        self.stats = Stats()
+        #: an error that ended the job after the safe shutdown (a refused line)
+        self.failure: FabporeError | None = None
+        opts = self.options
+        self._fifo: deque[tuple[int, int, int, int]] = deque()  # (number, size, flags, m105 seq)
+        self._bytes = 0  # total size of the FIFO
+        self._long = 0  # long commands in the FIFO
+        self._history: OrderedDict[int, tuple[bytes, int, int, float]] = OrderedDict()
+        self._resend_queue: deque[int] = deque()
+        self._urgent: deque[str] = deque()  # bare commands that jump the queue
+        self._control: deque[str] = deque(resume or ())  # numbered commands before the job
+        self._resume_at = job.number + 1 if resume else None
+        self._pending: str | None = None  # next job command, pulled but not yet sent
+        self._pending_data: tuple[int, bytes] | None = None  # ... and its numbered form
+        self._next = 1  # number of the next numbered line
+        self._last = 0  # highest number sent
+        self._slots = opts.slots or HOST_DEFAULT_SLOTS
+        self._learned_slots = 0
+        self._t0 = 0.0
+        self._saw_start = False
+        self._saw_any = False
+        # handshake
+        self._hs_step = ""  # "M110", "M115", "M155"
+        self._hs_sent = 0.0
+        self._hs_tries = 0
+        # timeouts
+        self._progress = 0.0
+        self._last_poke = -1e300
+        # resends
+        self._error_hint: int | None = None
+        self._have_hint = False
+        self._expect_resend_ok = False
+        self._resend_ok_votes = 0  # > 0: 2.1 form (Resend + ok); < 0: 2.0.9 form
+        self._resend_n: int | None = None
+        self._same = 0
+        self._stale = 0
+        self._uncertain = False
+        self._confirmed = 0
+        # barriers (M105 answered with "ok T:")
+        self._m105_sent = 0
+        self._m105_answered = 0
+        self._need_barrier = -1  # seq of the M105 that must be answered; -1: none needed
+        self._since_barrier = 0  # numbered lines sent since the last M105
+        self._cancel_base: int | None = None
+
+    # --- the public face ---------------------------------------------------------------------
+
+    @property
+    def done(self) -> bool:
+        """True when nothing more will be sent or awaited."""
+        return self.state in (State.DONE, State.CANCELLED, State.FAILED)
+
+    @property
+    def in_flight(self) -> int:
+        """Lines sent and not yet acknowledged (as far as the host can tell)."""
+        return len(self._fifo)
+
+    @property
+    def waiting_for_heat(self) -> bool:
+        """True while an M109/M190 is unacknowledged."""
+        return any(e[2] & _HEAT for e in self._fifo)
+
+    def start(self, now: float) -> bytes:
+        """Begin: the port has just been opened."""
+        self._t0 = now
+        self._progress = now
+        return b""
+
+    def feed(self, line: str, now: float) -> bytes:
+        """:meth:`receive` one reply line, then :meth:`poll`."""
+        self.receive(line, now)
+        return self.poll(now)
+
+    def cancel(self, now: float) -> None:
+        """Stop the job and run the safe shutdown (``M108`` first if the firmware is waiting)."""
+        if self.state in (State.CONNECTING, State.HANDSHAKE):
+            self.state = State.CANCELLED
+            return
+        if self.done or self.state is State.CANCELLING:
+            return
+        if self.waiting_for_heat:
+            self._urgent.append("M108")
+        self._begin_shutdown(now)
+
+    # --- receiving ---------------------------------------------------------------------------
+
+    def receive(self, line: str, now: float) -> None:
+        """Take one reply line (without its newline).
+
+        Raises
+        ------
+        PrinterError
+            On a fatal firmware message, a reset during the job, or a resend that cannot be served.
+        """
+        if self.done:
+            return
+        r = classify(line)
+        kind = r.kind
+        self._saw_any = True
+        if self._have_hint and kind is not Kind.RESEND:
+            # an error line whose "Resend:" was lost or garbled: act on the error's Last Line
+            hint = self._error_hint
+            self._have_hint = False
+            self._error_hint = None
+            self._request_resend(hint, now)
+            if self._resend_ok_votes >= 0:
+                if kind is Kind.OK and r.slots is None and r.number is None and r.temps is None:
+                    self._progress = now
+                    return  # the resend's own "ok" (its "Resend:" line was lost)
+                if kind is Kind.OTHER:
+                    self._expect_resend_ok = True
+                    return  # most likely the garbled "Resend:" itself
+        if self._expect_resend_ok:
+            self._expect_resend_ok = False
+            if kind is Kind.OK and r.slots is None and r.number is None and r.temps is None:
+                self._resend_ok_votes += 1
+                self._progress = now
+                return  # the "ok" that Marlin 2.1 sends after "Resend:"
+            if kind is not Kind.OK or r.slots is not None:
+                self._resend_ok_votes -= 1
+        if kind is Kind.OK:
+            self._on_ok(r, now)
+        elif kind is Kind.TEMPS:
+            self._temps(r)
+            if "W:" in r.text:
+                self._progress = now  # heating wait: alive and busy
+        elif kind is Kind.BUSY:
+            self._progress = now
+        elif kind is Kind.LINE_ERROR:
+            self._progress = now
+            if r.number is not None and r.number <= self._last:
+                self._confirmed = max(self._confirmed, r.number)
+                if self._uncertain and self._resend_n is not None and r.number >= self._resend_n:
+                    self._uncertain = False
+            self._error_hint = None if r.number is None else r.number + 1
+            self._have_hint = True
+        elif kind is Kind.RESEND:
+            self._progress = now
+            n = self._resolve_resend(r.number)
+            self._have_hint = False
+            self._error_hint = None
+            if self._resend_ok_votes >= 0:
+                self._expect_resend_ok = True
+            self._request_resend(n, now)
+        elif kind is Kind.FATAL:
+            self._fail(f"the printer halted {self._at()}: {r.text}")
+        elif kind is Kind.START:
+            if self.state is State.CONNECTING:
+                self._saw_start = True
+            elif self.state is State.HANDSHAKE:
+                self._saw_start = True
+                self._hs_step = ""  # rebooted during the handshake: start it again
+            else:
+                self._fail(f"the printer reset (it sent 'start') {self._at()}; the job is lost")
+        elif kind is Kind.CAP:
+            cap = parse_capability(r.text)
+            if cap is not None:
+                self.stats.capabilities[cap[0]] = cap[1]
+        elif kind is Kind.FIRMWARE:
+            self.stats.firmware = r.text
+        elif kind is Kind.ERROR or (kind is Kind.OTHER and "Unknown command" in r.text):
+            self._warn(r.text)
+
+    def _warn(self, text: str) -> None:
+        if len(self.stats.warnings) < _MAX_WARNINGS:
+            self.stats.warnings.append(text)
+
+    def _fail(self, what: str) -> None:
+        self.state = State.FAILED
+        raise PrinterError(self.where, what)
+
+    def _at(self) -> str:
+        s = self.stats
+        if s.started is None:
+            return "during the handshake"
+        return f"after line {s.acked} (layer {s.acked_layer}, z {s.acked_z:.2f} mm)"
+
+    def _temps(self, r: Reply) -> None:
+        if not r.temps:
+            return
+        if "T" in r.temps:
+            self.stats.hotend = r.temps["T"]
+        elif "T0" in r.temps:
+            self.stats.hotend = r.temps["T0"]
+        if "B" in r.temps:
+            self.stats.bed = r.temps["B"]
+
+    def _on_ok(self, r: Reply, now: float) -> None:
+        self._progress = now
+        if r.slots is not None:
+            self.stats.advanced_ok = True
+            if self.options.slots is None and r.slots + 1 > self._learned_slots:
+                self._learned_slots = r.slots + 1
+                self._slots = self._learned_slots
+        if self.state is State.HANDSHAKE:
+            self._handshake_ok(now)
+            return
+        if self.state is State.CONNECTING:
+            return
+        fifo = self._fifo
+        if r.temps is not None:
+            self._temps(r)
+            self._m105_answered += 1
+            # The k-th answer comes from an M105 sent k-th or later, and the firmware reads in
+            # order: every line sent before the (k-1)-th M105 has been read.
+            target = self._m105_answered - 1
+            last = -1
+            for i, e in enumerate(fifo):
+                if e[2] & _M105:
+                    if e[3] > target:
+                        break
+                    last = i
+            for _ in range(last + 1):
+                self._pop_front()
+            return
+        n = r.number
+        if n is not None and n <= self._last:
+            self._confirmed = max(self._confirmed, n)
+            if self._uncertain and self._resend_n is not None and n >= self._resend_n:
+                self._uncertain = False
+            # ADVANCED_OK: everything up to line n has been processed
+            i = -1
+            for j, e in enumerate(fifo):
+                if e[0] == n:
+                    i = j
+                    break
+                if e[0] > n:
+                    break
+            if i >= 0:
+                for _ in range(i + 1):
+                    self._pop_front()
+                return
+        # a plain ok: the oldest line that is not an M105 (those answer "ok T:")
+        if not fifo:
+            return
+        if not fifo[0][2] & _M105:
+            self._pop_front()
+            return
+        for i, e in enumerate(fifo):
+            if not e[2] & _M105:
+                del fifo[i]
+                self._account_removed(e)
+                return
+
+    def _pop_front(self) -> None:
+        e = self._fifo.popleft()
+        self._account_removed(e)
+
+    def _account_removed(self, e: tuple[int, int, int, int]) -> None:
+        number, size, flags, _ = e
+        self._bytes -= size
+        if flags & _LONG:
+            self._long -= 1
+        if number >= 0:
+            s = self.stats
+            if flags & _JOB:
+                s.acked = number
+                meta = self._history.get(number)
+                if meta is not None:
+                    s.acked_layer, s.acked_z = meta[2], meta[3]
+            if self._resend_n is not None and number >= self._resend_n:
+                # the re-sent line went through: the resend episode is over
+                self._resend_n = None
+                self._same = 0
+                self._stale = 0
+
+    # --- resends -----------------------------------------------------------------------------
+
+    def _resolve_resend(self, n: int | None) -> int | None:
+        """Pick the resend number from the Resend line and the error's Last Line + 1."""
+        hint = self._error_hint if self._have_hint else None
+        candidates = [c for c in (n, hint) if c is not None and c in self._history]
+        if candidates:
+            return min(candidates)
+        return n if n is not None else hint
+
+    def _request_resend(self, n: int | None, now: float) -> None:
+        if self.state is State.HANDSHAKE:
+            if self._hs_step == "M110":
+                self._hs_sent = -1e300  # re-send M110 at once
+            return
+        if n is None or self.state in (State.CONNECTING,):
+            return
+        if self._cancel_base is not None and n < self._cancel_base:
+            n = self._cancel_base
+        if n > self._last:
+            return  # not sent yet (the firmware's counter is ahead): nothing to re-send
+        if n not in self._history:
+            oldest = next(iter(self._history), None)
+            self._fail(
+                f"the printer asked again for line {n}, which is no longer kept "
+                f"(the oldest kept is {oldest}) {self._at()}"
+            )
+        if n == self._resend_n:
+            if self._resend_queue and self._resend_queue[0] == n:
+                return  # n has not even been re-sent yet
+            if self._stale > 0:
+                # caused by a line already in flight when the first request came — or a genuine
+                # new request: later lines will tell, and the end of the job checks
+                self._stale -= 1
+                self._uncertain = True
+                return
+            self._same += 1
+            if self._same >= self.options.max_resends:
+                self._fail(
+                    f"the printer keeps asking for line {n} ({self._same} times): "
+                    f"communication stuck {self._at()}"
+                )
+        else:
+            self._same = 1
+        self._resend_n = n
+        stale = 0
+        keep: deque[tuple[int, int, int, int]] = deque()
+        for e in self._fifo:
+            if e[0] >= n:
+                if e[0] > n:
+                    stale += 1
+                self._account_removed_quiet(e)
+            else:
+                keep.append(e)
+        self._fifo = keep
+        self._stale = stale
+        self._resend_queue = deque(k for k in self._history if n <= k <= self._last)
+        self.stats.resends += 1
+
+    def _account_removed_quiet(self, e: tuple[int, int, int, int]) -> None:
+        self._bytes -= e[1]
+        if e[2] & _LONG:
+            self._long -= 1
+
+    # --- sending -----------------------------------------------------------------------------
+
+    def poll(self, now: float) -> bytes:
+        """Bytes to send now (possibly ``b""``).
+
+        Raises
+        ------
+        PrinterError
+            When the printer stays silent past the timeout.
+        """
+        st = self.state
+        if st is State.PRINTING or st is State.FINISHING or st is State.CANCELLING:
+            return self._poll_stream(now)
+        if st is State.CONNECTING:
+            if self._saw_start or now - self._t0 >= self.options.boot_wait:
+                self.state = State.HANDSHAKE
+                return self._poll_handshake(now)
+            return b""
+        if st is State.HANDSHAKE:
+            return self._poll_handshake(now)
+        return b""
+
+    def _poll_handshake(self, now: float) -> bytes:
+        opts = self.options
+        if now - self._t0 > opts.connect_timeout + opts.boot_wait:
+            self._fail(
+                f"no answer to the handshake ({self._hs_step or 'M110'}) within "
+                f"{opts.connect_timeout:g} s: is it a Marlin printer, at the right baud rate?"
+            )
+        if not self._hs_step:
+            self._hs_step = "M110"
+            self._hs_tries = 0
+            self._hs_sent = -1e300
+        retry = max(1.0, opts.poke_after / 2)
+        if now - self._hs_sent < retry:
+            return b""
+        self._hs_sent = now
+        self._hs_tries += 1
+        if self._hs_step == "M110":
+            data = numbered(0, "M110 N0")
+            self._history.clear()
+            self._history[0] = (data, 0, 0, 0.0)
+            return data
+        if self._hs_step == "M115":
+            return b"M115\n"
+        return f"M155 S{opts.autoreport}\n".encode()
+
+    def _handshake_ok(self, now: float) -> None:
+        step = self._hs_step
+        if step == "M110":
+            self._hs_step = "M115"
+            self._hs_tries = 0
+            self._hs_sent = -1e300
+        elif step == "M115":
+            caps = self.stats.capabilities
+            if not self.stats.firmware and not caps and self._hs_tries < 3:
+                self._hs_sent = -1e300  # answered without capabilities (garbled?): ask again
+                return
+            if caps.get("AUTOREPORT_TEMP") and self.options.autoreport > 0:
+                self._hs_step = "M155"
+                self._hs_sent = -1e300
+            else:
+                self._begin_printing(now)
+        elif step == "M155":
+            self._begin_printing(now)
+
+    def _begin_printing(self, now: float) -> None:
+        self.state = State.PRINTING
+        self._hs_step = ""
+        self._progress = now
+        self._next = 1
+        self._last = 0
+
+    def _begin_shutdown(self, now: float) -> None:
+        self.state = State.CANCELLING
+        self._pending = None
+        self._resend_queue.clear()
+        self._control.clear()
+        base = self._last + 1
+        self._cancel_base = base
+        self._control.append(f"M110 N{base}")
+        self._control.extend(shutdown_commands(self.job.state, self.job.limits))
+        self._resume_at = None
+        self._progress = now
+
+    def _fits(self, size: int) -> bool:
+        fifo = self._fifo
+        n = len(fifo)
+        if n == 0:
+            return True
+        window = self.options.window
+        if window is not None and n >= window:
+            return False
+        ring = max(1, self._slots - 1)
+        beyond = self._bytes
+        for i in range(min(ring, n)):
+            beyond -= fifo[i][1]
+        return beyond + size <= self.options.rx_buffer - 1
+
+    def _send(self, number: int, data: bytes, flags: int, out: list[bytes]) -> None:
+        seq = 0
+        if flags & _M105:
+            seq = self._m105_sent
+            self._m105_sent += 1
+            self._since_barrier = 0
+            if self._need_barrier == -2:
+                self._need_barrier = seq
+        elif number >= 0:
+            self._since_barrier += 1
+            self._need_barrier = -2  # a barrier must follow
+        self._fifo.append((number, len(data), flags, seq))
+        self._bytes += len(data)
+        if flags & _LONG:
+            self._long += 1
+        out.append(data)
+
+    def _flags(self, command: str) -> int:
+        c = command[:1]
+        if c != "G" and c != "M":
+            return 0
+        if command.startswith(("G1 ", "G0 ")):
+            return 0
+        code = command_code(command)
+        flags = 0
+        if code in LONG_CODES:
+            flags |= _LONG
+        if code in HEAT_WAIT_CODES:
+            flags |= _HEAT
+        if code == "M105":
+            flags |= _M105
+        return flags
+
+    def _numbered(
+        self, command: str, flags: int, out: list[bytes], data: bytes | None = None
+    ) -> None:
+        number = self._next
+        if data is None:
+            data = numbered(number, command)
+        h = self._history
+        state = self.job.state
+        h[number] = (data, flags, state.layer, state.z)
+        if len(h) > self.options.history:
+            h.popitem(last=False)
+        self._last = number
+        self._next = number + 1
+        if command.startswith("M110 "):
+            words = command.split()
+            if len(words) == 2 and words[1][:1] == "N" and words[1][1:].isdigit():
+                self._next = int(words[1][1:]) + 1
+        self._send(number, data, flags, out)
+
+    def _poll_stream(self, now: float) -> bytes:
+        out: list[bytes] = []
+        opts = self.options
+        fifo = self._fifo
+        if fifo:
+            idle = now - self._progress
+            if idle > (opts.long_timeout if self._long > 0 else opts.timeout):
+                self._fail(
+                    f"no answer from the printer for {idle:.1f} s {self._at()} "
+                    f"({len(fifo)} lines unacknowledged)"
+                )
+            if (
+                idle >= opts.poke_after
+                and now - self._last_poke >= opts.poke_after
+                and sum(1 for e in fifo if e[0] < 0 and e[2] & _M105) < 2
+            ):
+                self._last_poke = now
+                self.stats.timeouts += 1
+                self._urgent.append("M105")
+        while self._urgent:
+            command = self._urgent.popleft()
+            self._send(_BARE, (command + "\n").encode("ascii"), self._flags(command), out)
+        while True:
+            if self._resend_queue:
+                number = self._resend_queue[0]
+                data, flags, _, _ = self._history[number]
+                if not self._fits(len(data)):
+                    break
+                self._resend_queue.popleft()
+                self.stats.resent_lines += 1
+                self._last = max(self._last, number)
+                self._send(number, data, flags, out)
+                continue
+            if self._control:
+                command = self._control[0]
+                if not self._fits(len(command) + 12):
+                    break
+                self._control.popleft()
+                self._numbered(command, self._flags(command), out)
+                if not self._control and self._resume_at is not None:
+                    # resume: continue with the job's own numbers
+                    self._numbered(f"M110 N{self._resume_at - 1}", 0, out)
+                    self._resume_at = None
+                continue
+            if self.state is not State.PRINTING:
+                break
+            command = self._pending
+            if command is None:
+                self._pending_data = None
+                try:
+                    command = self.job.next_command()
+                except FabporeError as e:
+                    # a refused line: nothing of it is sent; shut down safely, then report
+                    self.failure = e
+                    self._begin_shutdown(now)
+                    continue
+                if command is None:
+                    self.state = State.FINISHING
+                    break
+                self._pending = command
+            data = self._pending_data
+            if data is None or data[0] != self._next:
+                data = self._pending_data = (self._next, numbered(self._next, command))
+            if not self._fits(len(data[1])):
+                break
+            self._pending = None
+            if self.stats.started is None:
+                self.stats.started = now
+            self.stats.lines += 1
+            self._numbered(command, self._flags(command) | _JOB, out, data[1])
+        if (
+            not out
+            and self.state is not State.PRINTING
+            and not self._resend_queue
+            and not self._control
+            and not self._urgent
+        ):
+            self._check_finished(now, out)
+        return b"".join(out)
+
+    def _check_finished(self, now: float, out: list[bytes]) -> None:
+        if self._need_barrier == -2:
+            if self._uncertain:
+                # a resend was ignored after its line had been re-sent: probe the firmware with
+                # the last line again (rejected as a duplicate if it had it, run if not)
+                self._uncertain = False
+                last = self._last
+                data, flags, _, _ = self._history[last]
+                self._send(last, data, flags, out)
+            if self._fits(5):
+                self._send(_BARE, b"M105\n", _M105, out)
+            return
+        if self._need_barrier >= 0 and self._m105_answered - 1 < self._need_barrier:
+            return
+        if any(e[0] >= 0 or not e[2] & _M105 for e in self._fifo):
+            return
+        self.stats.finished = now
+        self.state = State.CANCELLED if self.state is State.CANCELLING else State.DONE
