@@ -164,6 +164,15 @@ def parse_words(line: str) -> tuple[str, dict[str, float]]:
         code = code.split("*", 1)[0].strip()
         if not code:
             return "", {}
+    tokens = code.split()
+    head = tokens[0]
+    if len(head) > 1 and head[0] in "GMTgmt" and head[1:].isdigit():
+        try:  # the common case: space-separated words
+            params = {t[0].upper(): float(t[1:]) for t in tokens[1:]}
+            if all(t[0].isalpha() for t in tokens[1:]):
+                return head[0].upper() + str(int(head[1:])), params
+        except (ValueError, IndexError):
+            pass
     words = _WORD.findall(code)
     if not words:
         raise ValueError(code)
@@ -171,11 +180,6 @@ def parse_words(line: str) -> tuple[str, dict[str, float]]:
     cmd = letter.upper() + (num if "." in num else str(int(num)))  # M862.3 keeps its dot
     params = {k.upper(): float(v) for k, v in words[1:]}
     return cmd, params
-
-
-def _grow(b: np.ndarray, p: np.ndarray) -> None:
-    np.fmin(b[0], p, out=b[0])
-    np.fmax(b[1], p, out=b[1])
 
 
 def parse_gcode(
@@ -200,7 +204,10 @@ def parse_gcode(
     GcodeRead
     """
     out = GcodeRead()
-    pos = np.full(3, np.nan)
+    pos = [math.nan, math.nan, math.nan]
+    inf = math.inf
+    lo, hi = [inf, inf, inf], [-inf, -inf, -inf]
+    elo, ehi = [inf, inf, inf], [-inf, -inf, -inf]
     e_abs = 0.0
     rel_xyz = False
     rel_e = False
@@ -266,48 +273,47 @@ def parse_gcode(
             continue
         if cmd in ("G0", "G1"):
             out.moves += 1
-            new = pos.copy()
-            for i, axis in enumerate("XYZ"):
-                if axis in p:
-                    base = 0.0 if math.isnan(pos[i]) else pos[i]
-                    new[i] = base + p[axis] if rel_xyz else p[axis]
+            x0, y0, z0 = pos
+            x1 = (x0 if x0 == x0 else 0.0) + p["X"] if rel_xyz and "X" in p else p.get("X", x0)
+            y1 = (y0 if y0 == y0 else 0.0) + p["Y"] if rel_xyz and "Y" in p else p.get("Y", y0)
+            z1 = (z0 if z0 == z0 else 0.0) + p["Z"] if rel_xyz and "Z" in p else p.get("Z", z0)
             de = 0.0
             if "E" in p:
                 de = p["E"] if rel_e else p["E"] - e_abs
                 e_abs = e_abs + p["E"] if rel_e else p["E"]
-            moved_xy = (
-                not np.isnan(pos[:2]).any()
-                and math.hypot(new[0] - pos[0], new[1] - pos[1]) > GCODE_MIN_SEGMENT
-            )
-            if not np.isnan(new).all():
-                _grow(out.bounds, new)
-            if de > 0 and moved_xy:
+            moved_xy = (x1 != x0 or y1 != y0) and (
+                abs(x1 - x0) > GCODE_MIN_SEGMENT or abs(y1 - y0) > GCODE_MIN_SEGMENT
+            )  # NaN compares unequal, so a first move counts as moved; E needs a known start
+            known = x0 == x0 and y0 == y0
+            for i, v in enumerate((x1, y1, z1)):
+                if v == v:
+                    if not v >= lo[i]:
+                        lo[i] = v
+                    if not v <= hi[i]:
+                        hi[i] = v
+            if de > 0 and moved_xy and known:
                 out.extruded += de
                 if layer is not None:
-                    _grow(out.extrusion_bounds, pos)
-                    _grow(out.extrusion_bounds, new)
+                    for i, (a, b) in enumerate(((x0, x1), (y0, y1), (z0, z1))):
+                        elo[i] = min(elo[i], a, b)
+                        ehi[i] = max(ehi[i], a, b)
                     layer.extruded += de
                     if math.isnan(layer.z):
-                        layer.z = float(new[2])
+                        layer.z = float(z1)
                         layer.height = layer.z - prev_z
                         area_f = math.pi * (filament_diameter or 1.75) ** 2 / 4.0
                     if paths:
-                        if (
-                            not run_xy
-                            or run_kind != kind
-                            or run_z != new[2]
-                            or run_xy[-1] != (pos[0], pos[1])
-                        ):
+                        if not run_xy or run_kind != kind or run_z != z1 or run_xy[-1] != (x0, y0):
                             flush()
-                            run_xy = [(float(pos[0]), float(pos[1]))]
-                            run_kind, run_z = kind, float(new[2])
-                        run_xy.append((float(new[0]), float(new[1])))
+                            run_xy = [(x0, y0)]
+                            run_kind, run_z = kind, z1
+                        run_xy.append((x1, y1))
                         run_e.append(de)
-            elif moved_xy or de < 0 or new[2] != pos[2]:
+            elif moved_xy or de < 0 or z1 != z0:
                 if de < 0 and not moved_xy:
                     out.retractions += 1
                 flush()
-            pos = new
+            pos = [x1, y1, z1]
         elif cmd == "G90":
             rel_xyz = False
         elif cmd == "G91":
@@ -324,10 +330,16 @@ def parse_gcode(
                     pos[i] = p[axis]
         elif cmd == "G28":
             axes = [i for i, a in enumerate("XYZ") if a in p] or [0, 1, 2]
-            pos[axes] = 0.0
+            for i in axes:
+                pos[i] = 0.0
         elif cmd in ("M104", "M109", "M140", "M190") and ("S" in p or "R" in p):
             out.temperatures.append((cmd, p.get("S", p.get("R", 0.0))))
     flush()
+    nan = math.nan
+    out.bounds = np.array([lo, hi]) if lo[0] != math.inf else np.full((2, 3), nan)
+    out.bounds[np.isinf(out.bounds)] = nan
+    out.extrusion_bounds = np.array([elo, ehi])
+    out.extrusion_bounds[np.isinf(out.extrusion_bounds)] = nan
     return out
 
 

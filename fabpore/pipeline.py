@@ -44,9 +44,10 @@ if TYPE_CHECKING:
 #: Seam placements (as in :data:`fabpore.profiles.SEAMS`).
 SEAMS = ("aligned", "nearest", "random", "rear")
 
-#: Layers sliced at a time: the first chunk is small so that streaming starts at once, then
-#: chunks double up to the largest (memory stays flat; each call re-reads the solid's faces).
-CHUNK_LAYERS = (4, 64)
+#: Layers sliced at a time. Each call of the slicer first extracts the solid's boundary faces
+#: (about 0.25 s for a 300k-tet solid, as much as cutting 250 layers), so layers are sliced in
+#: large chunks; plans and G-code lines are still made one layer at a time.
+CHUNK_LAYERS = 512
 
 _DEFAULT_PRINTER = "generic-marlin"
 _DEFAULT_MATERIAL = "pla"
@@ -379,7 +380,7 @@ class GcodeJob:
         return float(sum(s.volume for s in self.solids))
 
     def plans(self) -> Iterator[LayerPlan]:
-        """The layer plans, sliced lazily in growing chunks of layers."""
+        """The layer plans, sliced lazily in chunks of :data:`CHUNK_LAYERS` layers."""
         return self.planner(self.solids, self.tops, self.mids, self.settings)
 
     def body(self, stats: GcodeStats) -> Iterator[str]:
@@ -448,12 +449,9 @@ class GcodeJob:
 
 
 def layer_chunks(count: int) -> Iterator[slice]:
-    """Slices of layer indices: small first (streaming starts at once), then doubling."""
-    start, size = 0, CHUNK_LAYERS[0]
-    while start < count:
-        yield slice(start, min(start + size, count))
-        start += size
-        size = min(2 * size, CHUNK_LAYERS[1])
+    """Slices of layer indices, :data:`CHUNK_LAYERS` at a time."""
+    for start in range(0, count, CHUNK_LAYERS):
+        yield slice(start, min(start + CHUNK_LAYERS, count))
 
 
 def _geometry_planner(
