@@ -448,39 +448,73 @@ class GcodeJob:
         return stats
 
 
-def layer_chunks(count: int) -> Iterator[slice]:
-    """Slices of layer indices, :data:`CHUNK_LAYERS` at a time."""
-    for start in range(0, count, CHUNK_LAYERS):
-        yield slice(start, min(start + CHUNK_LAYERS, count))
+class LazySections(Sequence[Any]):
+    """The sections of one or more solids at the layers' mid-heights, sliced on demand.
+
+    ``sections[k]`` slices the chunk of :data:`CHUNK_LAYERS` layers holding *k* (and keeps the
+    last two chunks), so the toolpath stage can look at neighbouring layers (solid top/bottom)
+    while the job streams. Several solids (``nested``) are merged per layer.
+
+    Parameters
+    ----------
+    solids : sequence of Solid
+        Placed solids (bed coordinates).
+    mids : (L,) float
+        Slicing heights.
+    """
+
+    def __init__(self, solids: Sequence[Any], mids: Any) -> None:
+        self._solids = list(solids)
+        self._mids = mids
+        self._cache: dict[int, list[Any]] = {}
+
+    def __len__(self) -> int:
+        return len(self._mids)
+
+    def _chunk(self, c: int) -> list[Any]:
+        if c not in self._cache:
+            import shapely
+
+            from fabpore.slicer import slice_solid
+
+            zs = self._mids[c * CHUNK_LAYERS : (c + 1) * CHUNK_LAYERS]
+            per_solid = [slice_solid(s, zs) for s in self._solids]
+            if len(per_solid) == 1:
+                chunk = list(per_solid[0])
+            else:
+                chunk = [shapely.union_all(list(g)) for g in zip(*per_solid, strict=True)]
+            while len(self._cache) >= 2:
+                del self._cache[min(self._cache)]
+            self._cache[c] = chunk
+        return self._cache[c]
+
+    def __getitem__(self, k: Any) -> Any:  # type: ignore[override]
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        if k < 0:
+            k += len(self)
+        if not 0 <= k < len(self):
+            raise IndexError(k)
+        return self._chunk(k // CHUNK_LAYERS)[k % CHUNK_LAYERS]
 
 
 def _geometry_planner(
     solids: Sequence[Any], tops: np.ndarray, mids: np.ndarray, cfg: SliceSettings
 ) -> Iterator[LayerPlan]:
     """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages)."""
-    import numpy as np
-    import shapely
+    from fabpore import toolpath
 
-    from fabpore import slicer, toolpath
-
-    heights = np.diff(tops, prepend=0.0)
-    for chunk in layer_chunks(len(tops)):
-        per_solid = [slicer.slice_solid(s, mids[chunk]) for s in solids]
-        for j, k in enumerate(range(chunk.start, chunk.stop)):
-            sections = [sec[j] for sec in per_solid]
-            region = sections[0] if len(sections) == 1 else shapely.union_all(sections)
-            yield toolpath.plan_layer(
-                region,
-                index=k,
-                z=float(tops[k]),
-                height=float(heights[k]),
-                line_width=cfg.line_width,
-                perimeters=cfg.perimeters,
-                infill=cfg.infill,
-                infill_angle=cfg.infill_angle,
-                solid=k < cfg.bottom_layers or k >= len(tops) - cfg.top_layers,
-                seam=cfg.seam,
-            )
+    return toolpath.plan_layers(
+        LazySections(solids, mids),
+        tops,
+        line_width=cfg.line_width,
+        perimeters=cfg.perimeters,
+        infill=cfg.infill,
+        infill_angle=cfg.infill_angle,
+        top_layers=cfg.top_layers,
+        bottom_layers=cfg.bottom_layers,
+        seam=cfg.seam,
+    )
 
 
 def make_jobs(
