@@ -25,6 +25,8 @@ COMMANDS: tuple[str, ...] = (
     "gcode",
     "preview",
     "sweep",
+    "print-now",
+    "ports",
 )
 
 

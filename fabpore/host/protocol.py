@@ -190,6 +190,7 @@ class Protocol:
         self._history: OrderedDict[int, tuple[bytes, int, int, float]] = OrderedDict()
         self._resend_queue: deque[int] = deque()
         self._urgent: deque[str] = deque()  # bare commands that jump the queue
+        self._out: list[bytes] = []  # committed to the FIFO, not yet returned by poll()
         self._control: deque[str] = deque(resume or ())  # numbered commands before the job
         self._resume_at = job.number + 1 if resume else None
         self._pending: str | None = None  # next job command, pulled but not yet sent
@@ -662,7 +663,9 @@ class Protocol:
         self._send(number, data, flags, out)
 
     def _poll_stream(self, now: float) -> bytes:
-        out: list[bytes] = []
+        # Lines go to self._out as they are committed to the FIFO: if the job's iterator raises
+        # (Ctrl-C inside a slicer), the lines already numbered are sent by the next poll.
+        out = self._out
         opts = self.options
         fifo = self._fifo
         if fifo:
@@ -739,7 +742,9 @@ class Protocol:
             and not self._urgent
         ):
             self._check_finished(now, out)
-        return b"".join(out)
+        data = b"".join(out)
+        out.clear()
+        return data
 
     def _check_finished(self, now: float, out: list[bytes]) -> None:
         if self._need_barrier == -2:

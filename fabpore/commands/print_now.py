@@ -1,0 +1,184 @@
+"""``fabpore print-now DESIGN|FILE.gcode``: slice and stream to a Marlin printer."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from fabpore.commands.common import _index
+from fabpore.constants import HOST_RX_BUFFER, HOST_TIMEOUT
+
+_GCODE_SUFFIXES = (".gcode", ".gco", ".g", ".nc")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "print-now",
+        help="stream a design or a G-code file to a printer (default port: marlinsim://)",
+        description=(
+            "Stream to a Marlin printer over serial: a design is sliced as it prints, a .gcode "
+            "file is streamed from disk. Lines are numbered and checksummed, several are kept "
+            "in flight, resends, lost replies and firmware faults are handled."
+        ),
+    )
+    p.add_argument(
+        "design",
+        metavar="DESIGN|FILE.gcode",
+        help="a design (.toml or built-in name) or a G-code file",
+    )
+    p.add_argument(
+        "--port",
+        default="marlinsim://",
+        metavar="URL|DEVICE",
+        help="serial device or pyserial URL (default: the built-in emulator, marlinsim://)",
+    )
+    p.add_argument(
+        "--baud",
+        type=int,
+        default=None,
+        metavar="N",
+        help="link speed (default: the printer profile's)",
+    )
+    p.add_argument(
+        "--realization",
+        "-t",
+        type=_index,
+        default=None,
+        metavar="T",
+        help="the paper's time t (overrides the design)",
+    )
+    p.add_argument(
+        "--seed", type=_index, default=None, metavar="S", help="override the design's seed"
+    )
+    p.add_argument(
+        "--part",
+        type=int,
+        default=None,
+        metavar="K",
+        help="print only part K (1-based) of a multi-part design",
+    )
+    p.add_argument(
+        "--resume-from-line",
+        type=int,
+        default=None,
+        metavar="N",
+        help="continue a job from line N: reheat, home X/Y, restore Z and E",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=HOST_TIMEOUT,
+        metavar="S",
+        help=f"give up after S seconds without an answer (default {HOST_TIMEOUT:g})",
+    )
+    p.add_argument(
+        "--rx-buffer",
+        type=int,
+        default=HOST_RX_BUFFER,
+        metavar="BYTES",
+        help=f"the firmware's serial receive buffer (default {HOST_RX_BUFFER})",
+    )
+    p.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        metavar="N",
+        help="at most N lines in flight (1 = ping-pong; default: as the buffers allow)",
+    )
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress and no summary")
+    from fabpore.pipeline import add_slicing_arguments
+
+    add_slicing_arguments(p)
+    p.set_defaults(handler=run)
+
+
+def _gcode_job(args: argparse.Namespace):
+    from fabpore.host.job import Limits, open_gcode
+    from fabpore.profiles import load_printer
+    from fabpore.safety import LineChecker
+
+    printer = load_printer(args.printer or "generic-marlin")
+    job = open_gcode(
+        args.design, check=LineChecker(printer).check, limits=Limits.from_printer(printer)
+    )
+    return job, printer
+
+
+def _design_job(args: argparse.Namespace):
+    from fabpore.design import load_design
+    from fabpore.errors import InputError
+    from fabpore.host.job import Job, Limits
+    from fabpore.pipeline import gcode_jobs, slice_options_from_args
+    from fabpore.safety import LineChecker
+
+    design = load_design(args.design)
+    jobs = gcode_jobs(
+        design, slice_options_from_args(args), realization=args.realization, seed=args.seed
+    )
+    if args.part is not None:
+        if not 1 <= args.part <= len(jobs):
+            raise InputError("--part", f"the design has {len(jobs)} part(s), not {args.part}")
+        jobs = [jobs[args.part - 1]]
+    elif len(jobs) > 1:
+        raise InputError(
+            str(args.design),
+            f"the design has {len(jobs)} parts: print them together with --nested, "
+            "or one at a time with --part K",
+        )
+    g = jobs[0]
+    job = Job(
+        g.lines,
+        check=LineChecker(g.printer).check,
+        limits=Limits.from_printer(g.printer),
+        name=g.name,
+        layers=g.layers,
+    )
+    return job, g.printer
+
+
+def run(args: argparse.Namespace) -> int:
+    from fabpore.errors import InputError
+    from fabpore.host import HostOptions, stream
+    from fabpore.host.progress import Reporter, hms
+
+    if args.timeout <= 0:
+        raise InputError("--timeout", f"must be > 0 seconds, not {args.timeout:g}")
+    if args.rx_buffer < 32:
+        raise InputError("--rx-buffer", f"must be at least 32 bytes, not {args.rx_buffer}")
+    if args.window is not None and args.window < 1:
+        raise InputError("--window", f"must be ≥ 1, not {args.window}")
+    if str(args.design).lower().endswith(_GCODE_SUFFIXES):
+        job, printer = _gcode_job(args)
+    else:
+        job, printer = _design_job(args)
+    baud = args.baud
+    if baud is None and not str(args.port).startswith("marlinsim:"):
+        baud = printer.baud  # a real port: the profile's speed; the emulator takes its URL's
+    options = HostOptions(timeout=args.timeout, rx_buffer=args.rx_buffer, window=args.window)
+    reporter = None
+    if not args.quiet:
+        reporter = Reporter(sys.stderr, tty=sys.stderr.isatty())
+    try:
+        summary = stream(
+            job,
+            url=args.port,
+            baud=baud,
+            options=options,
+            resume_from=args.resume_from_line,
+            progress=reporter,
+        )
+    finally:
+        if reporter is not None:
+            reporter.close()
+    if args.json:
+        print(json.dumps(summary.as_json()))
+    if not args.quiet:
+        print(
+            f"printed {job.name}: {summary.lines} lines in {hms(summary.seconds)} "
+            f"(printer time), {summary.resends} resends, {summary.timeouts} timeouts, "
+            f"{summary.filament_mm / 1000:.2f} m filament, on {summary.port}",
+            file=sys.stderr,
+        )
+    return 0
