@@ -2,11 +2,12 @@
 
 The writer turns :class:`~fabpore.paths.LayerPlan` objects into lines (without newlines):
 absolute XYZ (G90), relative (M83) or absolute (M82) E as the printer profile says,
-``;LAYER:k`` before each layer and ``;TYPE:kind`` before each run of beads of one kind
-(kinds of :data:`fabpore.paths.BEAD_KINDS`). Between beads it travels; a travel that leaves
-the layer's region (the straight segment is not covered by the region, a shapely test) and
-is at least ``retraction.min_travel`` long retracts, and hops by ``retraction.lift`` when
-that is set; a travel inside the part never retracts.
+``;LAYER:k`` and ``;Z:z`` before each layer (and ``;DROPPED:a mm2`` when the toolpath stage
+dropped features narrower than the printable width), ``;TYPE:kind`` before each run of beads
+of one kind (kinds of :data:`fabpore.paths.BEAD_KINDS`). Between beads it travels; a travel
+that leaves the layer's region (the straight segment is not covered by the region, a shapely
+test) and is at least ``retraction.min_travel`` long retracts, and hops by ``retraction.lift``
+when that is set; a travel inside the part never retracts.
 
 Extrusion follows PrusaSlicer's flow model: a bead of width *w* and height *h* has the
 cross-section ``h · (w − h(1 − π/4))`` mm², so a segment of length *L* feeds
@@ -512,6 +513,8 @@ def body_lines(
             stats.dropped_area += float(plan.dropped_area)
             stats.dropped_per_layer.append((k, float(plan.dropped_area)))
         out += [f";LAYER:{k}", f";Z:{fmt(plan.z)}"]
+        if plan.dropped_area > 0:  # thin features below the printable width: say so
+            out.append(f";DROPPED:{fmt(plan.dropped_area, 4)} mm2")
         if stats.layers == 2:  # back to the normal temperatures after the first layer
             if m.hotend_temp != m.first_layer_hotend_temp:
                 out.append(f"M104 S{fmt(m.hotend_temp, 0)}")

@@ -194,31 +194,55 @@ needs_stages = pytest.mark.skipif(not _STAGES, reason="model/toolpath stages not
 BUILTIN = ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6")
 
 
-@needs_stages
-@pytest.mark.parametrize("name", BUILTIN)
-def test_builtin_designs_slice_and_parse_back(name: str, tmp_path: Path) -> None:
+def _teed_jobs(name: str, options: SliceOptions):
+    """The design's jobs, each keeping the plans it streams (to check the G-code against)."""
     import fabpore
-    from fabpore.gcode import cross_section
+    from fabpore import model
+    from fabpore.pipeline import _geometry_planner
 
     design = fabpore.load_design(name)
-    jobs = gcode_jobs(design, SliceOptions())
+    settings = resolve_settings(design.print, options, design=name)
+    kept: list[list[LayerPlan]] = []
+
+    def planner(*a):
+        mine: list[LayerPlan] = []
+        kept.append(mine)
+        for plan in _geometry_planner(*a):
+            mine.append(plan)
+            yield plan
+
+    jobs = make_jobs(model.build_solids(design), settings, title=design.name, planner=planner)
+    return jobs, kept
+
+
+@needs_stages
+@pytest.mark.parametrize("name", BUILTIN)
+def test_builtin_designs_slice_and_parse_back(name: str) -> None:
+    from fabpore.gcode import cross_section
+
+    jobs, kept = _teed_jobs(name, SliceOptions())
     for job in jobs:
-        lines = list(job.lines)
-        g = parse_gcode(lines)
+        g = parse_gcode(job.lines)
+        plans = kept[-1]
         assert g.bad_lines == []
         bx, by, bz = job.printer.build_volume
         lo, hi = g.bounds
         assert (lo >= [*job.printer.min_xy, 0] - 1e-6).all() and (hi <= [bx, by, bz]).all()
+        assert (g.extrusion_bounds[0] >= 0).all() and (g.extrusion_bounds[1] <= [bx, by, bz]).all()
         height = float(np.ptp(np.asarray(job.solids[0].bounds)[:, 2]))
         assert abs(len(g.layers) - height / job.settings.layer_height) <= 1
-        # E = Σ length × cross-section / filament area, per layer from the plans
+        assert len(plans) == len(g.layers) == job.layers
+        # E = Σ segment length × h(w − h(1 − π/4)) / filament area, layer by layer
         area_f = math.pi * job.printer.filament_diameter**2 / 4
-        want = 0.0
-        for plan in job.plans():
-            for island in plan.islands:
-                for b in island:
-                    want += float((b.segment_lengths * cross_section(plan.height, b.width)).sum())
-        assert g.layer_extruded == pytest.approx(want / area_f * job.material.flow, rel=1e-3)
+        for plan, layer in zip(plans, g.layers, strict=True):
+            want = sum(
+                float((b.segment_lengths * cross_section(plan.height, b.width)).sum())
+                for island in plan.islands
+                for b in island
+            )
+            want *= job.material.flow / area_f
+            assert layer.extruded == pytest.approx(want, rel=1e-3, abs=1e-4)
+            assert layer.z == pytest.approx(plan.z) or not plan.islands
 
 
 @needs_stages
