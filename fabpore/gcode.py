@@ -200,7 +200,7 @@ class GcodeStats:
 
 
 def _move_times(
-    lengths: np.ndarray, v: float, a: float, v_in: np.ndarray, v_out: np.ndarray
+    lengths: np.ndarray, v: np.ndarray | float, a: float, v_in: np.ndarray, v_out: np.ndarray
 ) -> np.ndarray:
     """Trapezoidal time of each move, s.
 
@@ -208,7 +208,7 @@ def _move_times(
     ----------
     lengths : (s,) float
         Move lengths, mm.
-    v : float
+    v : float or (s,) float
         Cruise speed, mm/s.
     a : float
         Acceleration, mm/s².
@@ -226,26 +226,47 @@ def _move_times(
     return (2.0 * vp - vin - vout) / a + cruise / vp
 
 
-def _junction_speeds(xy: np.ndarray, v: float, a: float, jd: float) -> np.ndarray:
-    """Marlin's junction-deviation speed at each interior vertex of a polyline, mm/s.
+def segments_time(
+    d: np.ndarray,
+    lengths: np.ndarray,
+    v: np.ndarray,
+    first: np.ndarray,
+    last: np.ndarray,
+    a: float,
+    jd: float,
+) -> float:
+    """Estimated time of many polylines, each run from a stop to a stop, s.
+
+    Junction speeds follow Marlin's junction deviation, ``v² = a·jd·sin(θ/2) / (1 − sin(θ/2))``
+    at a turn θ, capped by both segments' speeds; each segment is a trapezoid (or triangle)
+    between its entry and exit speeds. No look-ahead beyond neighbouring segments.
 
     Parameters
     ----------
-    xy : (k, 2) float
-        Vertices (k ≥ 3).
-
-    Returns
-    -------
-    (k − 2,) float
+    d : (s, 2) float
+        Segment vectors, polylines one after another.
+    lengths : (s,) float
+        Their lengths (> 0), mm.
+    v : (s,) float
+        Cruise speed of each segment, mm/s.
+    first, last : (s,) bool
+        Segments that start / end a polyline (the tool stops there).
+    a, jd : float
+        Acceleration (mm/s²) and junction deviation (mm).
     """
-    d = np.diff(xy, axis=0)
-    n = np.hypot(d[:, 0], d[:, 1])
-    u = d / np.maximum(n, 1e-12)[:, None]
+    if len(lengths) == 0:
+        return 0.0
+    u = d / lengths[:, None]
     cos_theta = -np.einsum("ij,ij->i", u[:-1], u[1:])
     sin_half = np.sqrt(np.clip(0.5 * (1.0 - cos_theta), 0.0, 1.0))
     with np.errstate(divide="ignore"):
         vj = np.sqrt(a * jd * sin_half / np.maximum(1.0 - sin_half, 1e-12))
-    return np.minimum(vj, v)
+    vj = np.minimum(vj, np.minimum(v[:-1], v[1:]))  # junction before segment i+1
+    v_in = np.concatenate([[0.0], vj])
+    v_in[first] = 0.0
+    v_out = np.concatenate([vj, [0.0]])
+    v_out[last] = 0.0
+    return float(_move_times(lengths, v, a, v_in, v_out).sum())
 
 
 def stop_to_stop_time(length: float, v: float, a: float) -> float:
@@ -256,25 +277,46 @@ def stop_to_stop_time(length: float, v: float, a: float) -> float:
 
 
 def path_time(xy: np.ndarray, v: float, a: float, jd: float) -> float:
-    """Estimated time to run a polyline from a stop to a stop, s.
+    """Estimated time to run one polyline from a stop to a stop, s.
 
     Parameters
     ----------
     xy : (k, 2) float
-        Vertices, k ≥ 2.
+        Vertices, k ≥ 2 (no zero-length segments).
     v, a, jd : float
         Cruise speed (mm/s), acceleration (mm/s²), junction deviation (mm).
     """
-    lengths = np.hypot(*np.diff(xy, axis=0).T)
-    if len(lengths) == 0:
-        return 0.0
-    vj = _junction_speeds(xy, v, a, jd) if len(xy) > 2 else np.empty(0)
-    v_in = np.concatenate([[0.0], vj])
-    v_out = np.concatenate([vj, [0.0]])
-    return float(_move_times(lengths, v, a, v_in, v_out).sum())
+    d = np.diff(np.asarray(xy, dtype=np.float64), axis=0)
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    s = len(lengths)
+    first = np.zeros(s, bool)
+    last = np.zeros(s, bool)
+    if s:
+        first[0] = last[-1] = True
+    return segments_time(d, lengths, np.full(s, float(v)), first, last, a, jd)
 
 
 # --------------------------------------------------------------------------- the writer
+
+
+def _segment_index(keep: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """Index into the concatenated per-bead widths of each kept segment.
+
+    Parameters
+    ----------
+    keep : (V − 1,) bool
+        Kept segments among the consecutive vertex pairs of the concatenated beads.
+    owner : (V,) int
+        Bead of each vertex.
+
+    Returns
+    -------
+    (kept,) int
+        For each kept segment, its index among the real segments (pairs within one bead).
+    """
+    within = owner[1:] == owner[:-1]
+    rank = np.cumsum(within) - 1
+    return rank[keep]
 
 
 @dataclass
@@ -425,10 +467,9 @@ def body_lines(
     rel = p.relative_e
 
     def e_move(de: float, feed: float) -> str:
-        if rel:
-            return f"G1 E{fmt(de, 5)} F{fmt(feed, 0)}"
-        head.e += de
-        return f"G1 E{fmt(head.e, 5)} F{fmt(feed, 0)}"
+        # absolute E: a retraction goes to head.e − length, the priming back to head.e exactly
+        e = de if rel else (head.e + de if de < 0 else head.e)
+        return f"G1 E{fmt(e, 5)} F{fmt(feed, 0)}"
 
     def retract(out: list[str]) -> None:
         if r.length > 0 and not head.retracted:
@@ -470,39 +511,60 @@ def body_lines(
         if hop:
             out.append(f"G1 Z{fmt(head.z)} F{fmt(z_feed, 0)}")
 
-    def bead_lines(out: list[str], bead: Bead, plan: LayerPlan, region: object) -> None:
-        xy = np.asarray(bead.xy, dtype=np.float64)
-        width = np.asarray(bead.width, dtype=np.float64)
-        pts = np.vstack([xy, xy[:1]]) if bead.closed else xy
-        seg = np.hypot(*np.diff(pts, axis=0).T)
-        keep = seg > GCODE_MIN_SEGMENT
+    def beads_lines(out: list[str], beads: list[Bead], plan: LayerPlan, region: object) -> None:
+        """Every bead of a layer: numbers, flow and time computed for the layer at once."""
+        verts, owner = [], []
+        for b, bead in enumerate(beads):
+            xy = np.asarray(bead.xy, dtype=np.float64)
+            verts.append(np.vstack([xy, xy[:1]]) if bead.closed else xy)
+            owner.append(np.full(len(verts[-1]), b))
+        vv = np.concatenate(verts)
+        ob = np.concatenate(owner)
+        d = np.diff(vv, axis=0)
+        lengths = np.hypot(d[:, 0], d[:, 1])
+        keep = (ob[1:] == ob[:-1]) & (lengths > GCODE_MIN_SEGMENT)
         if not keep.any():
             return
-        if not keep.all():
-            pts = np.vstack([pts[:1], pts[1:][keep]])
-            seg, width = seg[keep], width[keep]
-        travel(out, float(pts[0, 0]), float(pts[0, 1]), region)
-        deretract(out)
-        if bead.kind != head.kind:
-            head.kind = bead.kind
-            out.append(f";TYPE:{bead.kind}")
-        v = _kind_speed(p, bead.kind, plan.index)
-        feed = v * 60.0
-        de = seg * cross_section(plan.height, width) * e_per_area
-        if rel:
-            evals = de
-        else:
-            evals = head.e + np.cumsum(de)
-            head.e = float(evals[-1])
-        xs, ys, es = numbers(pts[1:, 0], 3), numbers(pts[1:, 1], 3), numbers(evals, 5)
-        first = len(out)
-        out += [f"G1 X{a} Y{b} E{c}" for a, b, c in zip(xs, ys, es, strict=True)]
-        out[first] += f" F{fmt(feed, 0)}"
-        head.f = feed
+        seg_bead = ob[1:][keep]
+        d, lengths, ends = d[keep], lengths[keep], vv[1:][keep]
+        width = np.concatenate(
+            [np.asarray(bead.width, dtype=np.float64) for bead in beads]
+        )  # one per raw segment of each bead, in the same order as the kept mask's segments
+        width = width[_segment_index(keep, ob)]
+        counts = np.bincount(seg_bead, minlength=len(beads))
+        speeds = np.array([_kind_speed(p, bead.kind, plan.index) for bead in beads])
+        v = speeds[seg_bead]
+        first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
+        last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
+        stats.time_s += segments_time(d, lengths, v, first, last, p.accel, jd)
+        de = lengths * cross_section(plan.height, width) * e_per_area
+        evals = de if rel else head.e + np.cumsum(de)
+        xs, ys, es = numbers(ends[:, 0], 3), numbers(ends[:, 1], 3), numbers(evals, 5)
+        o = 0
+        for b, bead in enumerate(beads):
+            c = int(counts[b])
+            if c == 0:
+                continue
+            start = verts[b][0]
+            travel(out, float(start[0]), float(start[1]), region)
+            deretract(out)
+            if bead.kind != head.kind:
+                head.kind = bead.kind
+                out.append(f";TYPE:{bead.kind}")
+            k0 = len(out)
+            out += [
+                f"G1 X{a} Y{b_} E{c_}"
+                for a, b_, c_ in zip(xs[o : o + c], ys[o : o + c], es[o : o + c], strict=True)
+            ]
+            feed = speeds[b] * 60.0
+            out[k0] += f" F{fmt(feed, 0)}"
+            head.f = feed
+            o += c
+            head.x, head.y = float(ends[o - 1, 0]), float(ends[o - 1, 1])
+            if not rel:
+                head.e = float(evals[o - 1])
         stats.filament_mm += float(de.sum())
-        stats.extrusion_length_mm += float(seg.sum())
-        stats.time_s += path_time(pts, v, p.accel, jd)
-        head.x, head.y = float(pts[-1, 0]), float(pts[-1, 1])
+        stats.extrusion_length_mm += float(lengths.sum())
 
     def layer_lines(plan: LayerPlan) -> list[str]:
         out: list[str] = []
@@ -534,9 +596,9 @@ def body_lines(
             shapely.prepare(region)
         else:
             region = None
-        for island in plan.islands:
-            for bead in island:
-                bead_lines(out, bead, plan, region)
+        beads = [bead for island in plan.islands for bead in island]
+        if beads:
+            beads_lines(out, beads, plan, region)
         return out
 
     for plan in plans:
