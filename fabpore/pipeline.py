@@ -430,6 +430,9 @@ class GcodeJob:
         from fabpore.fileio import atomic_write
         from fabpore.gcode import GcodeStats, end_lines, header_lines, start_lines
 
+        target = Path(path)
+        if not (target.parent if str(target.parent) else Path(".")).is_dir():
+            raise InputError(str(target), f"directory {str(target.parent)!r} does not exist")
         stats = GcodeStats()
         s = self.gcode_settings
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
