@@ -491,7 +491,7 @@ class LazySections(Sequence[Any]):
             self._cache[c] = chunk
         return self._cache[c]
 
-    def __getitem__(self, k: Any) -> Any:  # type: ignore[override]
+    def __getitem__(self, k: Any) -> Any:
         if isinstance(k, slice):
             return [self[i] for i in range(*k.indices(len(self)))]
         if k < 0:

@@ -34,7 +34,7 @@ import ast
 import operator
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -187,10 +187,7 @@ def _check_value(where: str, key: _Key, value: Any) -> Any:
         n = int(key.kind[-1])
         if not isinstance(value, list) or len(value) != n:
             raise bad(f"expected [{', '.join('xyz'[:n])}], got {value!r}")
-        return tuple(
-            _check_value(where, _f(key.lo or 0.0, key.hi or 0.0), v)  # type: ignore[arg-type]
-            for v in value
-        )
+        return tuple(_check_value(where, _f(key.lo or 0.0, key.hi or 0.0), v) for v in value)
     raise AssertionError(key.kind)  # pragma: no cover
 
 
@@ -458,7 +455,7 @@ _BINOPS = {
     ast.Mult: operator.mul,
     ast.Div: operator.truediv,
 }
-_FUNCS = {"min": min, "max": max, "round": round}
+_FUNCS: dict[str, Callable[..., Any]] = {"min": min, "max": max, "round": round}
 
 
 def _num(v: float) -> str:
