@@ -44,3 +44,42 @@ LAST_LAYER_MIN_FRACTION = 0.5
 
 #: Preview: a height within this of a layer's top belongs to that layer (``--z``), mm.
 PREVIEW_Z_TOL = 1e-6
+
+# --- toolpath (fabpore.toolpath) ---
+#: Segments per quarter circle in rounded offsets (shapely ``quad_segs``).
+TOOLPATH_ARC_SEGMENTS = 3
+#: Default narrowest feature printed (``min_width``), as a fraction of the line width; thinner
+#: features are dropped and reported. (PrusaSlicer Arachne's min_feature_size is 25 % of d.)
+TOOLPATH_MIN_FEATURE_FRACTION = 0.05
+#: Default narrowest bead extruded (``min_bead``), as a fraction of the line width; features
+#: between min_width and this are widened to it (PrusaSlicer's thin walls: d/3).
+TOOLPATH_MIN_BEAD_FRACTION = 1.0 / 3.0
+#: Path simplification tolerance, mm (PrusaSlicer's ``gcode_resolution``).
+TOOLPATH_RESOLUTION = 0.0125
+
+# --- Solids (hull, topology, mesh, metrics) -------------------------------------------
+
+#: A tetrahedron is *flat* when |6·volume| ≤ FLAT_TET_RTOL × (longest edge from its first vertex)³.
+FLAT_TET_RTOL = 1e-10
+
+#: The concave hull is *degenerate* when every solid tetrahedron of the Delaunay
+#: tetrahedralisation has the same circumradius within this relative tolerance.
+DEGENERATE_ALPHA_RTOL = 1e-6
+
+#: Clouds with at least this many points get the alpha complex by overlapping z-slabs.
+SLAB_MIN_POINTS = 100_000
+
+#: Target number of points per z-slab (before the overlap).
+SLAB_POINTS = 50_000
+
+#: Distance (mm) by which the copies of a split non-manifold vertex are moved apart along
+#: their own sheet (0.2 µm), so that they stay distinct in float32 STL and after a vertex merge.
+MESH_SPLIT_OFFSET = 2e-4
+
+#: Largest relative difference allowed between the exported mesh volume and the solid's.
+MESH_VOLUME_RTOL = 5e-3
+
+#: Most voxels used by ``info --detailed`` (the voxel size grows to respect it).
+DETAILED_MAX_VOXELS = 3_000_000
+#: Mitre limit of perimeter offsets (sharp corners kept up to this × the offset; PrusaSlicer: 3).
+TOOLPATH_MITRE_LIMIT = 3.0

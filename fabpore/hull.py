@@ -1,0 +1,531 @@
+"""Convex hulls and 3D alpha complexes of layered clouds, as :class:`~fabpore.solid.Solid`.
+
+The concave hull is the *alpha complex*: the Delaunay tetrahedralisation of the cloud
+(scipy/Qhull), keeping the tetrahedra whose circumradius is ≤ α. The kept tetrahedra are the
+solid. Three details make it exact and honest:
+
+* **Flat tetrahedra.** Four cocircular coplanar points (every layer of Eq. 1, trapezoids of
+  two concentric circles) make zero-volume Delaunay tetrahedra with no finite circumsphere.
+  Each gets the largest circumradius of its faces instead, so it enters the complex exactly
+  when the triangles it glues together do, and no flat gap between two solid tetrahedra
+  becomes a false cavity. They are kept in :attr:`Solid.flat`, not in :attr:`Solid.tets`.
+* **α "auto"** is α_cover, the smallest α at which every point lies in a kept tetrahedron
+  (MATLAB ``alphaShape``'s default): ``max`` over points of the smallest radius of the
+  tetrahedra around it. ``AlphaScale(k)`` is k × α_cover.
+* **Degenerate clouds** (:func:`check_degenerate`). Eq. 1 puts every layer on one circle of
+  radius r, so any two adjacent layers lie on one sphere of radius √(r² + (Δh/2)²): every
+  Delaunay tetrahedron has that same circumradius. The alpha spectrum then has a single
+  value: below it the complex has no volume, at and above it it is the convex hull. No α gives
+  a concave or porous solid. The root cause is that Eq. 1 samples a surface, and an alpha
+  shape of surface samples has no interior. This is why the paper says the concave hull
+  "cannot be applied" to the deterministic cloud; fabpore refuses it with a
+  :class:`~fabpore.errors.GeometryError` that points to ``hull.kind = "convex"``.
+
+**Z-slabs.** A tetrahedron with circumradius R ≤ α whose circumcentre lies at height c has its
+empty circumball within [c − α, c + α]. So the cloud is cut at layer heights into slabs; slab
+k *owns* the tetrahedra whose circumcentre lies in its z-range and triangulates only the
+points within α of that range (plus eight far cap points, so that its end layers are not
+degenerate planar hull facets). Every owned tetrahedron of the slab with R ≤ α is then a
+tetrahedron of the global Delaunay tetrahedralisation and vice versa: the union over slabs is
+exactly the global alpha complex (cospherical groups share one circumcentre, hence one
+owner). The slabs are independent tasks for any ``executor`` with ``.map`` (a
+``concurrent.futures`` pool, a Dask client's executor …). Clouds with flat tetrahedra or
+duplicate points fall back to one global tetrahedralisation.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable
+from typing import Any, Protocol
+
+import numpy as np
+
+from fabpore.constants import (
+    DEGENERATE_ALPHA_RTOL,
+    FLAT_TET_RTOL,
+    SLAB_MIN_POINTS,
+    SLAB_POINTS,
+)
+from fabpore.errors import GeometryError
+from fabpore.solid import TET_FACES, Solid, simplex_keys
+
+__all__ = [
+    "AlphaComplexData",
+    "alpha_complex",
+    "check_degenerate",
+    "convex_hull",
+    "delaunay_complex",
+    "hull_solid",
+    "resolve_alpha",
+    "slab_complex",
+    "tet_geometry",
+]
+
+
+class Executor(Protocol):
+    """Anything with ``map(fn, iterable)`` (concurrent.futures executors, Dask's)."""
+
+    def map(self, fn: Callable[..., Any], *iterables: Iterable[Any]) -> Iterable[Any]: ...
+
+
+# ---------------------------------------------------------------------------------------
+# Geometry of tetrahedra
+
+
+def _face_radii(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(K,) circumradius of each triangle (inf for collinear ones). faces : (K, 3) int."""
+    p = points[faces]
+    a = p[:, 1] - p[:, 0]
+    b = p[:, 2] - p[:, 0]
+    c = p[:, 2] - p[:, 1]
+    cross = np.linalg.norm(np.cross(a, b), axis=1)
+    prod = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1) * np.linalg.norm(c, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = prod / (2.0 * cross)
+    r[~np.isfinite(r)] = np.inf
+    return r
+
+
+def tet_geometry(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Circumradius, circumcentre height and flatness of tetrahedra.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    tets : (M, 4) int
+
+    Returns
+    -------
+    radius : (M,) float64
+        Circumradius; for a flat tetrahedron the largest circumradius of its faces.
+    key_z : (M,) float64
+        Height of the circumcentre (of the centroid for flat tetrahedra).
+    flat : (M,) bool
+        Zero-volume tetrahedra (see :data:`~fabpore.constants.FLAT_TET_RTOL`).
+    """
+    p = points[tets]
+    a = p[:, 0]
+    u = p[:, 1] - a
+    v = p[:, 2] - a
+    w = p[:, 3] - a
+    vw = np.cross(v, w)
+    wu = np.cross(w, u)
+    uv = np.cross(u, v)
+    det = np.einsum("ij,ij->i", u, vw)
+    uu = np.einsum("ij,ij->i", u, u)
+    vv = np.einsum("ij,ij->i", v, v)
+    ww = np.einsum("ij,ij->i", w, w)
+    scale = np.maximum(np.maximum(uu, vv), ww) ** 1.5
+    flat = np.abs(det) <= FLAT_TET_RTOL * scale
+    num = uu[:, None] * vw + vv[:, None] * wu + ww[:, None] * uv
+    den = np.where(flat, 1.0, 2.0 * det)
+    off = num / den[:, None]
+    radius = np.linalg.norm(off, axis=1)
+    key_z = a[:, 2] + off[:, 2]
+    if flat.any():
+        idx = np.flatnonzero(flat)
+        faces = tets[idx][:, TET_FACES].reshape(-1, 3)
+        radius[idx] = _face_radii(points, faces).reshape(-1, 4).max(axis=1)
+        key_z[idx] = p[idx, :, 2].mean(axis=1)
+    return radius, key_z, flat
+
+
+def _orient(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(M, 4) the tetrahedra with columns 2, 3 swapped where det < 0."""
+    p = points[tets]
+    d = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
+    out = tets.copy()
+    neg = d < 0
+    out[neg, 2], out[neg, 3] = tets[neg, 3], tets[neg, 2]
+    return out
+
+
+def _face_sign(faces: np.ndarray) -> np.ndarray:
+    """(K,) bool: the cyclic orientation class of each oriented triangle (K, 3)."""
+    i = np.argmin(faces, axis=1)
+    b = faces[np.arange(len(faces)), (i + 1) % 3]
+    c = faces[np.arange(len(faces)), (i + 2) % 3]
+    return b < c
+
+
+def _orient_flat(tets: np.ndarray, flat: np.ndarray, n_points: int) -> np.ndarray:
+    """Orient flat tetrahedra like a thin solid between their neighbours.
+
+    A flat tetrahedron has no volume sign of its own; it is flipped when a face it shares
+    with an already oriented tetrahedron runs the same way in both (it must run opposite).
+    """
+    flat = flat.copy()
+    if len(flat) == 0:
+        return flat
+    done = np.zeros(len(flat), dtype=bool)
+    ref = tets
+    for _ in range(8):
+        if len(ref):
+            rf = ref[:, TET_FACES].reshape(-1, 3)
+            rkey = simplex_keys(rf, n_points)
+            order = np.argsort(rkey)
+            rkey, rsign = rkey[order], _face_sign(rf)[order]
+        else:
+            rkey, rsign = np.zeros(0, np.int64), np.zeros(0, bool)
+        todo = np.flatnonzero(~done)
+        if len(todo) == 0 or len(rkey) == 0:
+            break
+        ff = flat[todo][:, TET_FACES].reshape(-1, 3)
+        fkey = simplex_keys(ff, n_points)
+        pos = np.clip(np.searchsorted(rkey, fkey), 0, len(rkey) - 1)
+        hit = (rkey[pos] == fkey).reshape(-1, 4)
+        same = (rsign[pos] == _face_sign(ff)).reshape(-1, 4)
+        has = hit.any(axis=1)
+        if not has.any():
+            break
+        first = np.argmax(hit, axis=1)
+        flip = has & same[np.arange(len(todo)), first]
+        t = todo[flip]
+        flat[t, 2], flat[t, 3] = flat[t, 3].copy(), flat[t, 2].copy()
+        done[todo[has]] = True
+        ref = flat[todo[has]]
+    return flat
+
+
+# ---------------------------------------------------------------------------------------
+# Delaunay, globally or by slabs
+
+
+class AlphaComplexData:
+    """Tetrahedra of a Delaunay tetrahedralisation with their alpha radii.
+
+    Attributes
+    ----------
+    points : (N, 3) float64
+    tets : (M, 4) int64
+        Positively oriented solid tetrahedra (all of them, or those with radius ≤ ``r_max``).
+    radius : (M,) float64
+    flat : (K, 4) int64
+        Flat tetrahedra, with ``flat_radius`` (K,).
+    r_max : float
+        Tetrahedra with radius > r_max were not computed (inf: the full tetrahedralisation).
+    slabs : int
+        Number of z-slabs used (1: global).
+    """
+
+    def __init__(
+        self,
+        points: np.ndarray,
+        tets: np.ndarray,
+        radius: np.ndarray,
+        flat: np.ndarray,
+        flat_radius: np.ndarray,
+        r_max: float,
+        slabs: int,
+    ) -> None:
+        self.points = points
+        self.tets = tets
+        self.radius = radius
+        self.flat = flat
+        self.flat_radius = flat_radius
+        self.r_max = r_max
+        self.slabs = slabs
+
+    def point_min_radius(self) -> np.ndarray:
+        """(N,) smallest radius of the tetrahedra (solid or flat) around each point; inf if none."""
+        m = np.full(len(self.points), np.inf)
+        np.minimum.at(m, self.tets.ravel(), np.repeat(self.radius, 4))
+        if len(self.flat):
+            np.minimum.at(m, self.flat.ravel(), np.repeat(self.flat_radius, 4))
+        return m
+
+    def alpha_cover(self) -> float:
+        """α_cover: the smallest α at which every triangulated point lies in a kept tetrahedron."""
+        m = self.point_min_radius()
+        m = m[np.isfinite(m)]
+        if len(m) == 0:
+            raise GeometryError("hull", "the tetrahedralisation has no tetrahedron")
+        return float(m.max())
+
+
+def _qhull(points: np.ndarray) -> np.ndarray:
+    """(M, 4) Delaunay simplices of *points* (N, 3), with degenerate inputs as GeometryError."""
+    from scipy.spatial import Delaunay, QhullError
+
+    if len(points) < 4:
+        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    try:
+        centred = points - points.mean(axis=0)
+        return np.asarray(Delaunay(centred).simplices, dtype=np.int64)
+    except QhullError as e:
+        raise GeometryError(
+            "hull",
+            "the cloud spans no volume (a single layer, or all points coplanar or collinear): "
+            "there is no solid to build",
+        ) from e
+
+
+def delaunay_complex(points: np.ndarray) -> AlphaComplexData:
+    """The full Delaunay tetrahedralisation with alpha radii (one Qhull call).
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    """
+    points = np.asarray(points, dtype=np.float64)
+    simp = _qhull(points)
+    radius, _, flat = tet_geometry(points, simp)
+    tets = _orient(points, simp[~flat])
+    return AlphaComplexData(points, tets, radius[~flat], simp[flat], radius[flat], math.inf, 1)
+
+
+def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tuple[np.ndarray, ...]:
+    """One slab: Delaunay of its points; the owned tetrahedra with radius ≤ r_max.
+
+    Parameters
+    ----------
+    task
+        ``(points (n, 3), ids (n,), own_lo, own_hi, r_max)``: the slab's points and their
+        global ids, the z-range it owns, the largest radius wanted.
+
+    Returns
+    -------
+    tets (m, 4) int64 global ids, radius (m,), flat (k, 4) int64, flat_radius (k,)
+    """
+    pts, ids, lo, hi, r_max = task
+    ext = float(np.ptp(pts, axis=0).max()) or 1.0
+    c = pts.mean(axis=0)
+    z0, z1 = float(pts[:, 2].min()), float(pts[:, 2].max())
+    caps = np.array(
+        [
+            [c[0] + sx * 3 * ext, c[1] + sy * 3 * ext, z]
+            for sx in (-1.0, 1.0)
+            for sy in (-1.0, 1.0)
+            for z in (z0 - 3 * ext, z1 + 3 * ext)
+        ]
+    )
+    allp = np.vstack([pts, caps])
+    simp = _qhull(allp)
+    simp = simp[(simp < len(pts)).all(axis=1)]
+    radius, key_z, flat = tet_geometry(pts, simp)
+    keep = (radius <= r_max) & (key_z >= lo) & (key_z < hi)
+    solid = keep & ~flat
+    fl = keep & flat
+    tets = _orient(pts, simp[solid])
+    return ids[tets], radius[solid], ids[simp[fl]], radius[fl]
+
+
+def slab_complex(
+    points: np.ndarray,
+    r_max: float,
+    *,
+    slabs: int,
+    executor: Executor | None = None,
+) -> AlphaComplexData:
+    """The tetrahedra with radius ≤ *r_max* of the Delaunay tetrahedralisation, by z-slabs.
+
+    Exact (see the module docstring): equal to filtering :func:`delaunay_complex`.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Without duplicates.
+    r_max
+        Largest circumradius wanted (mm); also the slabs' overlap.
+    slabs
+        Number of slabs (cut at point heights, equal point counts).
+    executor
+        Runs the slab tasks (``.map``); ``None``: one after another in this process.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    z = points[:, 2]
+    order = np.argsort(z, kind="stable")
+    zs = z[order]
+    cuts = [-math.inf]
+    for k in range(1, slabs):
+        cuts.append(float(zs[(k * len(zs)) // slabs]))
+    cuts.append(math.inf)
+    cuts = sorted(set(cuts))
+    tasks = []
+    for lo, hi in itertools.pairwise(cuts):
+        a = np.searchsorted(zs, lo - r_max, side="left")
+        b = np.searchsorted(zs, hi + r_max, side="right")
+        ids = np.sort(order[a:b])
+        tasks.append((points[ids], ids, lo, hi, r_max))
+    runner = executor.map if executor is not None else map
+    results = list(runner(_slab_task, tasks))
+    tets = np.vstack([r[0] for r in results])
+    radius = np.concatenate([r[1] for r in results])
+    flat = np.vstack([r[2] for r in results])
+    flat_r = np.concatenate([r[3] for r in results])
+    return AlphaComplexData(points, tets, radius, flat, flat_r, r_max, len(tasks))
+
+
+def _auto_slabs(n: int) -> int:
+    return max(1, round(n / SLAB_POINTS))
+
+
+# ---------------------------------------------------------------------------------------
+# Solids
+
+
+def resolve_alpha(alpha: Any, alpha_auto: float) -> float:
+    """The α in mm for a design's ``hull.alpha``: "auto", a number, or ``AlphaScale(k)``."""
+    if isinstance(alpha, str):
+        if alpha != "auto":
+            raise GeometryError("hull.alpha", f"must be 'auto', a number or a scale, got {alpha!r}")
+        return alpha_auto
+    scale = getattr(alpha, "scale", None)
+    if scale is not None:
+        return float(scale) * alpha_auto
+    return float(alpha)
+
+
+def check_degenerate(data: AlphaComplexData, *, where: str = "hull") -> None:
+    """Refuse a cloud whose alpha spectrum has a single value (see the module docstring).
+
+    Raises
+    ------
+    GeometryError
+        When every solid tetrahedron of the full tetrahedralisation has the same
+        circumradius: for every α the alpha complex is then empty of volume or the convex hull.
+    """
+    if not math.isinf(data.r_max) or len(data.radius) == 0:
+        return
+    lo, hi = float(data.radius.min()), float(data.radius.max())
+    if hi - lo <= DEGENERATE_ALPHA_RTOL * hi:
+        raise GeometryError(
+            where,
+            f"the concave hull is degenerate for this cloud: all {len(data.radius)} Delaunay "
+            f"tetrahedra have the same circumradius {hi:.4f} mm (adjacent layers are cospherical, "
+            "as a deterministic circle cloud (Eq. 1) makes them), so every α gives either no "
+            'volume or the convex hull; use hull.kind = "convex"',
+        )
+
+
+def convex_hull(points: np.ndarray, *, name: str = "") -> Solid:
+    """The convex hull of *points* (N, 3) as a solid.
+
+    Tetrahedralised as a fan from one hull vertex over the triangulated hull facets
+    (zero-volume fan tetrahedra dropped), so the volume is the hull's exactly.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 4:
+        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    try:
+        hull = ConvexHull(points - points.mean(axis=0))
+    except QhullError as e:
+        raise GeometryError(
+            "hull", "the cloud spans no volume (a single layer, or coplanar points)"
+        ) from e
+    faces = np.asarray(hull.simplices, dtype=np.int64)
+    v0 = int(faces[0, 0])
+    faces = faces[(faces != v0).all(axis=1)]
+    tets = np.column_stack([np.full(len(faces), v0), faces])
+    _, _, flat = tet_geometry(points, tets)
+    tets = _orient(points, tets[~flat])
+    return Solid(points, tets, "convex", None, name, {"alpha_auto": None, "slabs": 1})
+
+
+def alpha_complex(
+    points: np.ndarray,
+    alpha: Any = "auto",
+    *,
+    name: str = "",
+    executor: Executor | None = None,
+    slabs: int | None = None,
+) -> Solid:
+    """The 3D alpha complex of *points*: Delaunay tetrahedra with circumradius ≤ α.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        The cloud.
+    alpha
+        ``"auto"`` (α_cover), a number in mm, or an object with ``.scale`` (k × α_cover).
+    name
+        The part's name.
+    executor
+        Runs z-slab tasks in parallel (``.map``); ``None`` runs them here.
+    slabs
+        Number of z-slabs; ``None`` chooses (one below
+        :data:`~fabpore.constants.SLAB_MIN_POINTS` points), 1 forces the global method.
+
+    Returns
+    -------
+    Solid
+        ``kind="concave"``, ``alpha`` the α used; ``meta`` holds ``alpha_auto``, ``slabs``.
+
+    Raises
+    ------
+    GeometryError
+        For a degenerate cloud (:func:`check_degenerate`), a cloud spanning no volume, or an
+        α below every tetrahedron's circumradius.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n = len(points)
+    if slabs is None:
+        slabs = _auto_slabs(n) if n >= SLAB_MIN_POINTS else 1
+    data = None
+    if slabs > 1 and len(np.unique(points, axis=0)) == n:
+        data = _slab_alpha(points, alpha, slabs=slabs, executor=executor)
+    if data is None:
+        data = delaunay_complex(points)
+        check_degenerate(data)
+    a_auto = data.alpha_cover()
+    a = resolve_alpha(alpha, a_auto)
+    if not (a > 0 and math.isfinite(a)):
+        raise GeometryError("hull.alpha", f"α must be a positive number of mm, got {a!r}")
+    keep = data.radius <= a
+    if not keep.any():
+        raise GeometryError(
+            "hull.alpha",
+            f"α = {a:.4g} mm keeps no tetrahedron (the smallest circumradius is "
+            f"{data.radius.min():.4g} mm; α auto = {a_auto:.4g} mm)",
+        )
+    tets = data.tets[keep]
+    flat = _orient_flat(tets, data.flat[data.flat_radius <= a], n)
+    meta = {"alpha_auto": a_auto, "slabs": data.slabs}
+    return Solid(points, tets, "concave", a, name, meta, flat)
+
+
+def _slab_alpha(
+    points: np.ndarray, alpha: Any, *, slabs: int, executor: Executor | None
+) -> AlphaComplexData | None:
+    """Slab-wise tetrahedra up to a radius that covers the α wanted; None: use the global way."""
+    fixed = None if isinstance(alpha, str) or hasattr(alpha, "scale") else float(alpha)
+    scale = float(getattr(alpha, "scale", 1.0))
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    spacing = (float(np.prod(np.maximum(hi - lo, 1e-9))) / len(points)) ** (1.0 / 3.0)
+    r = fixed if fixed is not None else 2.0 * spacing * max(scale, 1.0)
+    height = float(hi[2] - lo[2])
+    for _ in range(6):
+        if r * 4 * slabs > height * 2:  # overlaps would dwarf the slabs: one piece is cheaper
+            return None
+        data = slab_complex(points, r, slabs=slabs, executor=executor)
+        if len(data.flat):
+            return None
+        if fixed is not None:
+            return data
+        m = data.point_min_radius()
+        if np.isfinite(m).all():
+            want = resolve_alpha(alpha, float(m.max()))
+            if want <= r:
+                return data
+            r = want
+        else:
+            r *= 2.0
+    return None
+
+
+def hull_solid(
+    points: np.ndarray,
+    hull: Any,
+    *,
+    name: str = "",
+    executor: Executor | None = None,
+    slabs: int | None = None,
+) -> Solid:
+    """The solid a design's ``[hull]`` asks for (``hull.kind``, ``hull.alpha``)."""
+    if hull.kind == "convex":
+        return convex_hull(points, name=name)
+    return alpha_complex(points, hull.alpha, name=name, executor=executor, slabs=slabs)

@@ -1,0 +1,302 @@
+"""The boundary mesh of a solid, made watertight and 2-manifold, and its export.
+
+The boundary of an alpha complex is closed and consistently oriented, but at the default α
+it is usually not a 2-manifold: two tetrahedra meeting along an edge make it shared by four
+faces, two solid cones meeting at a point pinch a vertex. Slicers then warn or "repair".
+
+**Method: topological splitting, no change of α or of the solid.**
+
+1. Around every edge used by 2k > 2 faces, the faces are sorted by angle and each is paired
+   with its neighbour across a *solid* wedge (:func:`fabpore.topology.face_partners`):
+   each solid wedge keeps its own sheet.
+2. Around every vertex, face corners joined through paired edges form fans (umbrellas);
+   each fan gets its own copy of the vertex (:func:`fabpore.topology.umbrellas`). Now every
+   edge has exactly two faces and every vertex one fan.
+3. The copies of a split vertex are moved apart by
+   :data:`~fabpore.constants.MESH_SPLIT_OFFSET` (0.2 µm) along their own sheet (towards the
+   centroid of the fan's rim), so they stay distinct in float32 STL and after any loader's
+   vertex merge. The volume changes by far less than 0.5 % (it is checked).
+
+The result is watertight, 2-manifold and outward-oriented; it is the solid's boundary with
+its pinch points opened by a fraction of a micrometre.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fabpore.constants import MESH_SPLIT_OFFSET
+from fabpore.errors import GeometryError, InputError
+from fabpore.fileio import atomic_write
+from fabpore.solid import Solid
+from fabpore.topology import face_partners, umbrellas
+
+__all__ = [
+    "FORMATS",
+    "boundary_mesh",
+    "check_mesh",
+    "export_mesh",
+    "manifold_surface",
+    "threemf_bytes",
+]
+
+#: Export formats by file suffix → trimesh file type.
+FORMATS = {".stl": "stl", ".3mf": "3mf", ".ply": "ply", ".obj": "obj"}
+
+
+def manifold_surface(
+    points: np.ndarray, faces: np.ndarray, *, offset: float = MESH_SPLIT_OFFSET
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Split non-manifold edges and vertices of a closed oriented triangle set.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    faces : (F, 3) int64
+        Outward-oriented boundary triangles of a solid.
+    offset
+        Distance the copies of a split vertex are moved along their sheet (mm).
+
+    Returns
+    -------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+        Indices into *vertices*; every edge used by exactly two faces.
+    split : int
+        Number of vertices that were split.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return np.zeros((0, 3)), faces, 0
+    partner = face_partners(points, faces, side="solid")
+    if (partner < 0).any():
+        raise GeometryError("mesh", "the boundary is not closed (an edge has an odd face count)")
+    count, label = umbrellas(faces, partner)
+    corner_vertex = faces.ravel()
+    first = np.unique(label, return_index=True)[1]
+    source = corner_vertex[first]
+    verts = points[source].copy()
+    copies = np.bincount(source, minlength=len(points))
+    split = int((copies > 1).sum())
+    if split:
+        moved = copies[source] > 1
+        f = faces
+        rim = (points[f[:, [1, 2, 0]]] + points[f[:, [2, 0, 1]]]).reshape(-1, 3) / 2.0
+        acc = np.zeros((count, 3))
+        np.add.at(acc, label, rim)
+        n = np.bincount(label, minlength=count)[:, None]
+        direction = acc / n - verts
+        norm = np.linalg.norm(direction, axis=1)
+        ok = moved & (norm > 0)
+        verts[ok] += direction[ok] / norm[ok, None] * offset
+    verts, out = _split_repeated_edges(verts, label.reshape(-1, 3), partner, offset)
+    return verts, out, split
+
+
+def _split_repeated_edges(
+    verts: np.ndarray, faces: np.ndarray, partner: np.ndarray, offset: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Subdivide abstract edges that join the same two vertices as another edge.
+
+    A fan around a vertex can touch itself along one of its spokes (the solid wedges of a
+    non-manifold edge are joined again around both ends): the paired sheets are then two
+    distinct edges between the same two vertices. Each extra one gets a midpoint, moved by
+    *offset* into its own solid wedge, and its two faces are split there.
+    """
+    n3 = 3 * len(faces)
+    h = np.arange(n3)
+    sel = partner > h
+    hs = h[sel]
+    nxt = 3 * (hs // 3) + (hs % 3 + 1) % 3
+    corner = faces.ravel()
+    ends = np.sort(np.column_stack([corner[hs], corner[nxt]]), axis=1)
+    _, inv, cnt = np.unique(ends, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    dup = np.flatnonzero(cnt[inv] > 1)
+    if len(dup) == 0:
+        return verts, faces
+    seen: set[int] = set()
+    mid_of: dict[int, int] = {}  # half-edge -> new vertex
+    new = [verts]
+    count = len(verts)
+    for j in dup:
+        if int(inv[j]) not in seen:
+            seen.add(int(inv[j]))
+            continue
+        a, g = int(hs[j]), int(partner[hs[j]])
+        fa, fg = a // 3, g // 3
+        p, q = verts[corner[a]], verts[corner[3 * fa + (a % 3 + 1) % 3]]
+        m = (p + q) / 2.0
+        third = (verts[faces[fa, (a % 3 + 2) % 3]] + verts[faces[fg, (g % 3 + 2) % 3]]) / 2.0
+        d = third - m
+        nd = float(np.linalg.norm(d))
+        if nd > 0:
+            m = m + d / nd * offset
+        new.append(m[None, :])
+        mid_of[a] = mid_of[g] = count
+        count += 1
+    out = [f for f in faces.tolist()]
+    extra: list[list[int]] = []
+    for fi in sorted({he // 3 for he in mid_of}):
+        ring: list[tuple[int, bool]] = []
+        for i in range(3):
+            ring.append((int(faces[fi, i]), False))
+            if 3 * fi + i in mid_of:
+                ring.append((mid_of[3 * fi + i], True))
+        tris = _triangulate_ring(ring)
+        out[fi] = tris[0]
+        extra.extend(tris[1:])
+    return np.vstack(new), np.asarray(out + extra, dtype=np.int64)
+
+
+def _triangulate_ring(ring: list[tuple[int, bool]]) -> list[list[int]]:
+    """Triangles of a triangle whose edges carry midpoints; ring = [(vertex, is_midpoint)]."""
+    tris: list[list[int]] = []
+    ring = list(ring)
+    changed = True
+    while changed and len(ring) > 3:
+        changed = False
+        k = len(ring)
+        for i in range(k):
+            v, mid = ring[i]
+            if not mid and ring[i - 1][1] and ring[(i + 1) % k][1]:
+                tris.append([ring[i - 1][0], v, ring[(i + 1) % k][0]])
+                del ring[i]
+                changed = True
+                break
+    start = next((i for i, (_, mid) in enumerate(ring) if mid), 0)
+    ring = ring[start:] + ring[:start]
+    for i in range(1, len(ring) - 1):
+        tris.append([ring[0][0], ring[i][0], ring[i + 1][0]])
+    return tris
+
+
+def boundary_mesh(solid: Solid) -> Any:
+    """The solid's boundary as a watertight, 2-manifold, outward-oriented ``trimesh.Trimesh``.
+
+    ``mesh.metadata`` holds ``split_vertices``: how many vertices had to be split.
+    """
+    import trimesh
+
+    verts, faces, split = manifold_surface(solid.points, solid.boundary_faces)
+    used = np.unique(faces)
+    remap = np.full(len(verts), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    mesh = trimesh.Trimesh(verts[used], remap[faces], process=False, validate=False)
+    mesh.metadata["split_vertices"] = split
+    mesh.metadata["name"] = solid.name
+    return mesh
+
+
+def check_mesh(mesh: Any) -> dict[str, Any]:
+    """The checks a slicer cares about.
+
+    Returns
+    -------
+    dict
+        ``watertight``, ``winding_consistent``, ``is_volume`` (trimesh), ``edge_use_2``
+        (every edge used by exactly two faces), ``manifold_vertices`` (one fan per vertex),
+        ``volume`` (mm³).
+    """
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    edge2 = bool(len(counts) and (counts == 2).all())
+    manifold_v = False
+    if edge2:
+        partner = face_partners(np.asarray(mesh.vertices), faces, side="solid")
+        count, _ = umbrellas(faces, partner)
+        manifold_v = count == len(np.unique(faces))
+    return {
+        "watertight": bool(mesh.is_watertight),
+        "winding_consistent": bool(mesh.is_winding_consistent),
+        "is_volume": bool(mesh.is_volume),
+        "edge_use_2": edge2,
+        "manifold_vertices": bool(manifold_v),
+        "volume": float(mesh.volume),
+    }
+
+
+def export_mesh(solid: Solid, path: str | os.PathLike[str]) -> Any:
+    """Write the solid's manifold boundary mesh to *path* (.stl binary, .3mf, .ply, .obj).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        The mesh written.
+    """
+    p = Path(path)
+    kind = FORMATS.get(p.suffix.lower())
+    if kind is None:
+        raise InputError(str(p), f"unknown mesh format {p.suffix!r}; use one of {sorted(FORMATS)}")
+    if len(solid.tets) == 0:
+        raise GeometryError(solid.name or "model", "the solid is empty: there is no mesh to write")
+    mesh = boundary_mesh(solid)
+    if kind == "3mf":
+        data = threemf_bytes(mesh.vertices, mesh.faces, name=solid.name or "part")
+    else:
+        data = mesh.export(file_type=kind)
+        if isinstance(data, str):
+            data = data.encode("utf-8")
+    with atomic_write(p, "wb") as f:
+        f.write(data)
+    return mesh
+
+
+_3MF_TYPES = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
+    '<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">'
+    '<Default Extension="rels" '
+    'ContentType="application/vnd.openxmlformats-package.relationships+xml"/>'
+    '<Default Extension="model" '
+    'ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/>'
+    "</Types>"
+)
+_3MF_RELS = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
+    '<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
+    '<Relationship Target="/3D/3dmodel.model" Id="rel0" '
+    'Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/>'
+    "</Relationships>"
+)
+
+
+def threemf_bytes(vertices: np.ndarray, faces: np.ndarray, *, name: str = "part") -> bytes:
+    """A 3MF package (core specification, millimetres) holding one mesh object.
+
+    Written directly (zip + XML), so no XML library is needed. Coordinates keep 9
+    significant digits, far below the 0.2 µm split offset.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+    name
+        The object's name.
+    """
+    import io
+    import zipfile
+    from xml.sax.saxutils import quoteattr
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    vx = "".join(f'<vertex x="{a:.9g}" y="{b:.9g}" z="{c:.9g}"/>' for a, b, c in v.tolist())
+    tr = "".join(f'<triangle v1="{a}" v2="{b}" v3="{c}"/>' for a, b, c in f.tolist())
+    model = (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<model unit="millimeter" xml:lang="en-US" '
+        'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">'
+        f'<resources><object id="1" type="model" name={quoteattr(name)}><mesh>'
+        f"<vertices>{vx}</vertices><triangles>{tr}</triangles>"
+        '</mesh></object></resources><build><item objectid="1"/></build></model>'
+    )
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr("[Content_Types].xml", _3MF_TYPES)
+        z.writestr("_rels/.rels", _3MF_RELS)
+        z.writestr("3D/3dmodel.model", model)
+    return buf.getvalue()
