@@ -1,0 +1,929 @@
+"""Toolpaths: a layer's section → the beads that print it (:class:`~fabpore.paths.LayerPlan`).
+
+Per island (each polygon of the section), in print order:
+
+1. **Perimeters** by inward offsets with the flow model of PrusaSlicer/Slic3r
+   (``Flow.cpp``, ``PerimeterGenerator::process_classic``): a bead of width *w* and height *h*
+   has the cross-section ``h·(w − h(1 − π/4))`` and neighbouring beads are ``s = w − h(1 − π/4)``
+   apart. Loop 0 (``"outer"``) runs ``w/2`` inside the section's edge, loop *k* ``w/2 + k·s``.
+   A loop exists only where its region is at least one spacing wide (an opening, PrusaSlicer's
+   ``offset2``), so loops collapse cleanly in narrow parts. Inner loops are printed first and the
+   outer loop last unless ``external_last=False``; contours run counter-clockwise, holes clockwise.
+2. **Thin walls** (``"thin"``): what the outer loop cannot reach — parts narrower than
+   ``w + s`` (about two lines) — is printed as single beads along its medial axis (Voronoi
+   diagram of the densified boundary, spurs pruned), each segment as wide as the wall there,
+   clamped to ``[min_width, max_width]``. Only parts narrower than ``min_width`` are dropped;
+   their area is :attr:`LayerPlan.dropped_area`. Gaps between loops wider than ``min_width``
+   get medial beads too (PrusaSlicer's gap fill).
+3. **Infill**: rectilinear lines ``s / density`` apart at ``infill_angle`` (the caller alternates
+   it by layer), joined into zigzags where the next line starts close by inside the region;
+   ``"solid"`` (density 1) where the layer is a top/bottom layer.
+
+Islands and the beads of each group are chained by nearest neighbour from the nozzle's
+position. Seams: ``"aligned"`` — the vertex nearest ``seam_point`` (default: the rear, +y);
+``"nearest"`` — nearest the nozzle; ``"random"`` — drawn from ``rng``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import numpy as np
+import shapely
+
+from fabpore.constants import (
+    TOOLPATH_ARC_SEGMENTS,
+    TOOLPATH_MIN_BEAD_FRACTION,
+    TOOLPATH_MIN_FEATURE_FRACTION,
+    TOOLPATH_MITRE_LIMIT,
+    TOOLPATH_RESOLUTION,
+)
+from fabpore.errors import InputError
+from fabpore.paths import Bead, LayerPlan
+
+__all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
+
+SEAMS = ("aligned", "nearest", "random", "rear")
+_ROUND = {"join_style": "round", "quad_segs": TOOLPATH_ARC_SEGMENTS}
+_MITRE = {"join_style": "mitre", "mitre_limit": TOOLPATH_MITRE_LIMIT}
+_EMPTY = shapely.Polygon()
+
+
+# --------------------------------------------------------------------------- flow model
+
+
+def flow_spacing(width: float, height: float) -> float:
+    """Centre-to-centre spacing of neighbouring beads: ``w − h(1 − π/4)`` (mm)."""
+    return float(width) - float(height) * (1.0 - math.pi / 4.0)
+
+
+def flow_area(width: float | np.ndarray, height: float) -> float | np.ndarray:
+    """Cross-section of a bead, a rectangle with semicircular ends: ``h(w − h(1 − π/4))`` (mm²).
+
+    Parameters
+    ----------
+    width : float or (s,) float64
+        Bead width(s), mm.
+    height : float
+        Layer height, mm.
+    """
+    return float(height) * (np.asarray(width, dtype=np.float64) - height * (1.0 - math.pi / 4.0))
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def plan_layer(
+    region: Any,
+    *,
+    index: int,
+    z: float,
+    height: float,
+    line_width: float,
+    perimeters: int = 2,
+    infill: float = 0.0,
+    infill_angle: float = 45.0,
+    solid_infill: bool = False,
+    solid_region: Any = None,
+    seam: str = "aligned",
+    seam_point: tuple[float, float] | None = None,
+    min_width: float | None = None,
+    min_bead: float | None = None,
+    max_width: float | None = None,
+    rng: np.random.Generator | None = None,
+    start: tuple[float, float] | None = None,
+    external_last: bool = True,
+    resolution: float = TOOLPATH_RESOLUTION,
+    solid: bool | None = None,
+) -> LayerPlan:
+    """Plan one layer: perimeters, thin walls, gap fill, infill, ordered, seams placed.
+
+    Parameters
+    ----------
+    region : shapely Polygon or MultiPolygon
+        The layer's section in bed coordinates (mm); may be empty.
+    index : int
+        Layer number, 0-based.
+    z : float
+        Top of the layer (nozzle height), mm.
+    height : float
+        Layer thickness *h*, mm, > 0.
+    line_width : float
+        Extrusion width *w*, mm, > *h*(1 − π/4).
+    perimeters : int
+        Number of loops, ≥ 0.
+    infill : float
+        Sparse infill density in [0, 1] (1 = lines one spacing apart).
+    infill_angle : float
+        Direction of the infill lines, degrees from +x.
+    solid_infill : bool
+        Fill the whole interior solid (a top/bottom layer).
+    solid_region : shapely geometry, optional
+        Fill only this part of the interior solid (the rest gets sparse infill).
+    seam : {"aligned", "nearest", "random", "rear"}
+        Where loops start (see the module docstring).
+    seam_point : (2,) float, optional
+        The point seams are aligned to; default: far behind the part (+y), i.e. ``"rear"``.
+    min_width : float, optional
+        Narrowest feature printed (mm): a thin part narrower than this everywhere is dropped and
+        its area reported in ``dropped_area``. Default ``w`` ×
+        :data:`~fabpore.constants.TOOLPATH_MIN_FEATURE_FRACTION`.
+    min_bead : float, optional
+        Narrowest bead extruded (mm): thinner features that are not dropped are widened to it
+        (PrusaSlicer Arachne's ``min_feature_size`` / ``min_bead_width`` pair). Default ``w`` ×
+        :data:`~fabpore.constants.TOOLPATH_MIN_BEAD_FRACTION`, at least ``min_width``.
+    max_width : float, optional
+        Widest single bead (mm); default ``w + s``.
+    rng : numpy.random.Generator, optional
+        Source of random seams; default ``numpy.random.default_rng(index)``.
+    start : (2,) float, optional
+        Nozzle position before the layer (for nearest-neighbour ordering).
+    external_last : bool
+        Print the outer loop after the inner ones (default, as PrusaSlicer and Cura).
+    resolution : float
+        Path simplification tolerance, mm.
+    solid : bool, optional
+        Alias of ``solid_infill``.
+
+    Returns
+    -------
+    LayerPlan
+    """
+    if solid is not None:
+        solid_infill = bool(solid) or solid_infill
+    w, h = float(line_width), float(height)
+    if not (h > 0 and math.isfinite(h)):
+        raise InputError(f"layer {index}", f"layer height must be > 0, got {height!r}")
+    s = flow_spacing(w, h)
+    if not (s > 0 and math.isfinite(w)):
+        raise InputError(
+            f"layer {index}", f"line width {w!r} too small for layer height {h!r} (spacing ≤ 0)"
+        )
+    if perimeters < 0:
+        raise InputError(f"layer {index}", f"perimeters must be ≥ 0, got {perimeters!r}")
+    if not 0.0 <= float(infill) <= 1.0:
+        raise InputError(f"layer {index}", f"infill must be in [0, 1], got {infill!r}")
+    if seam not in SEAMS:
+        raise InputError(f"layer {index}", f"seam must be one of {SEAMS}, got {seam!r}")
+    wmin = w * TOOLPATH_MIN_FEATURE_FRACTION if min_width is None else float(min_width)
+    wbead = max(wmin, w * TOOLPATH_MIN_BEAD_FRACTION if min_bead is None else float(min_bead))
+    wmax = w + s if max_width is None else float(max_width)
+    rng = np.random.default_rng(index) if rng is None else rng
+    polys = _polygons(region)
+    area = float(sum(p.area for p in polys))
+    if not polys:
+        return LayerPlan(index, float(z), h, region, (), area, 0.0)
+    ctx = _Ctx(
+        w=w,
+        h=h,
+        s=s,
+        wmin=wmin,
+        wbead=wbead,
+        wmax=wmax,
+        seam=seam,
+        seam_point=seam_point,
+        rng=rng,
+        res=float(resolution),
+        external_last=external_last,
+    )
+    fill: Any = None
+    if solid_infill:
+        fill = "all"
+    elif solid_region is not None and not solid_region.is_empty:
+        fill = solid_region
+    islands_raw = []
+    dropped = 0.0
+    for poly in polys:
+        groups, drop = _plan_island(
+            poly,
+            ctx,
+            perimeters=int(perimeters),
+            density=float(infill),
+            angle=infill_angle,
+            solid=fill,
+        )
+        dropped += drop
+        islands_raw.append((poly, groups))
+    # Order islands by nearest neighbour, then the beads inside each.
+    pos = np.array(start, dtype=np.float64) if start is not None else None
+    order = _island_order([p for p, _ in islands_raw], pos)
+    islands: list[tuple[Bead, ...]] = []
+    for i in order:
+        beads: list[Bead] = []
+        for group in islands_raw[i][1]:
+            placed, pos = _order_group(group, pos, ctx)
+            beads.extend(placed)
+        if beads:
+            islands.append(tuple(beads))
+    return LayerPlan(index, float(z), h, region, tuple(islands), area, float(dropped))
+
+
+def plan_layers(
+    sections: Sequence[Any],
+    tops: Sequence[float] | np.ndarray,
+    *,
+    z0: float = 0.0,
+    line_width: float,
+    perimeters: int = 2,
+    infill: float = 0.0,
+    infill_angle: float = 45.0,
+    top_layers: int = 0,
+    bottom_layers: int = 0,
+    seam: str = "aligned",
+    seam_point: tuple[float, float] | None = None,
+    min_width: float | None = None,
+    min_bead: float | None = None,
+    max_width: float | None = None,
+    seed: int = 0,
+    external_last: bool = True,
+    resolution: float = TOOLPATH_RESOLUTION,
+) -> Iterator[LayerPlan]:
+    """Plan every layer, lazily (one :class:`LayerPlan` at a time).
+
+    Solid layers: a layer is filled solid where its section is not covered by the sections of
+    all ``top_layers`` layers above it or of all ``bottom_layers`` below it (the part's own top
+    and bottom, and the ceilings and floors of pores and overhangs — as PrusaSlicer does); layers
+    beyond the part count as empty, so the first ``bottom_layers`` and last ``top_layers`` layers
+    are solid throughout. ``0`` leaves the pores open through the faces. The infill direction
+    turns by 90° every layer.
+
+    Parameters
+    ----------
+    sections : sequence of shapely geometry, length L
+        Section of each layer (from :func:`fabpore.slicer.slice_solid`), bed coordinates.
+    tops : (L,) float
+        Top of each layer (nozzle z), ascending, mm; layer thickness is ``diff(tops, prepend=z0)``.
+    z0 : float
+        Bed height under layer 0 (mm).
+    line_width, perimeters, infill, infill_angle, seam, seam_point, min_width, min_bead, max_width,
+    external_last, resolution :
+        As :func:`plan_layer`.
+    top_layers, bottom_layers : int
+        Solid layer counts, ≥ 0.
+    seed : int
+        Seed of the random seams (``numpy.random.default_rng(seed)``, one stream for the part).
+
+    Yields
+    ------
+    LayerPlan
+        In layer order; each starts where the previous one ended.
+    """
+    tops = np.asarray(tops, dtype=np.float64).reshape(-1)
+    if len(tops) != len(sections):
+        raise InputError("plan_layers", f"{len(sections)} sections for {len(tops)} layer tops")
+    if top_layers < 0 or bottom_layers < 0:
+        raise InputError("plan_layers", "top_layers and bottom_layers must be ≥ 0")
+    heights = np.diff(tops, prepend=float(z0))
+    rng = np.random.default_rng(seed)
+    pos: tuple[float, float] | None = None
+    L = len(tops)
+    for i in range(L):
+        region = sections[i]
+        solid_region = None
+        if (top_layers or bottom_layers) and not region.is_empty:
+            solid_region = _solid_region(sections, i, top_layers, bottom_layers)
+        full = solid_region is not None and solid_region.area >= region.area * (1 - 1e-9)
+        plan = plan_layer(
+            region,
+            index=i,
+            z=float(tops[i]),
+            height=float(heights[i]),
+            line_width=line_width,
+            perimeters=perimeters,
+            infill=infill,
+            infill_angle=float(infill_angle) + 90.0 * (i % 2),
+            solid_infill=bool(full),
+            solid_region=None if full else solid_region,
+            seam=seam,
+            seam_point=seam_point,
+            min_width=min_width,
+            min_bead=min_bead,
+            max_width=max_width,
+            rng=rng,
+            start=pos,
+            external_last=external_last,
+            resolution=resolution,
+        )
+        end = _plan_end(plan)
+        if end is not None:
+            pos = end
+        yield plan
+
+
+def bead_coverage(beads: Sequence[Bead], *, cap_style: str = "flat") -> Any:
+    """Area covered by beads: each segment buffered by half its width, unioned.
+
+    Parameters
+    ----------
+    beads : sequence of Bead
+    cap_style : {"flat", "round"}
+        Segment ends; ``"round"`` is the shape a real bead leaves at a corner or an end.
+
+    Returns
+    -------
+    shapely geometry
+    """
+    segs, half = [], []
+    for b in beads:
+        pts = np.vstack([b.xy, b.xy[:1]]) if b.closed else b.xy
+        segs.append(np.stack([pts[:-1], pts[1:]], axis=1))
+        half.append(0.5 * b.width)
+    if not segs:
+        return shapely.Polygon()
+    seg = np.concatenate(segs)
+    hw = np.concatenate(half)
+    lines = shapely.linestrings(seg.reshape(-1, 2), indices=np.repeat(np.arange(len(seg)), 2))
+    pieces = shapely.buffer(lines, hw, cap_style=cap_style, quad_segs=4)
+    return shapely.union_all(pieces)
+
+
+# --------------------------------------------------------------------------- internals
+
+
+class _Ctx:
+    __slots__ = (
+        "external_last",
+        "h",
+        "res",
+        "rng",
+        "s",
+        "seam",
+        "seam_point",
+        "w",
+        "wbead",
+        "wmax",
+        "wmin",
+    )
+
+    def __init__(self, **kw: Any) -> None:
+        for k, v in kw.items():
+            setattr(self, k, v)
+
+
+def _polygons(region: Any) -> list[Any]:
+    """The non-empty polygons of a geometry (made valid first)."""
+    if region is None or region.is_empty:
+        return []
+    if not region.is_valid:
+        region = shapely.make_valid(region)
+    parts = shapely.get_parts(region)
+    out = []
+    for p in parts:
+        if isinstance(p, shapely.Polygon):
+            if not p.is_empty and p.area > 0:
+                out.append(p)
+        elif isinstance(p, shapely.MultiPolygon | shapely.GeometryCollection):
+            out.extend(_polygons(p))
+    return out
+
+
+def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any:
+    region = sections[i]
+    L = len(sections)
+    exposed = []
+    for count, step in ((top, 1), (bottom, -1)):
+        if count <= 0:
+            continue
+        others = [i + step * k for k in range(1, count + 1)]
+        if any(j < 0 or j >= L for j in others):
+            return region
+        cover = shapely.intersection_all([sections[j] for j in others])
+        exposed.append(shapely.difference(region, cover))
+    return shapely.union_all(exposed) if exposed else None
+
+
+def _rings_of(geom: Any, res: float) -> list[tuple[np.ndarray, bool]]:
+    """Closed rings (without the repeated vertex) of a polygonal geometry: (xy, is_hole).
+
+    Contours counter-clockwise, holes clockwise.
+    """
+    out = []
+    for p in _polygons(geom):
+        if res > 0:
+            p = p.simplify(res, preserve_topology=True)
+            if p.is_empty:
+                continue
+        p = shapely.orient_polygons(p)
+        for ring, hole in [(p.exterior, False), *[(r, True) for r in p.interiors]]:
+            xy = np.asarray(ring.coords)[:-1]
+            if len(xy) >= 3:
+                out.append((xy, hole))
+    return out
+
+
+def _plan_island(
+    poly: Any, ctx: _Ctx, *, perimeters: int, density: float, angle: float, solid: Any
+) -> tuple[list[list[Bead]], float]:
+    """Beads of one island in groups (each group ordered later), and the dropped area."""
+    w, s = ctx.w, ctx.s
+    loops: list[Any] = []
+    for k in range(perimeters):
+        d = w / 2 + k * s
+        a_k = poly.buffer(-(d + s / 2), **_MITRE).buffer(s / 2, **_MITRE)
+        if a_k.is_empty:
+            break
+        loops.append(a_k)
+    # Thin walls: what the outer loop cannot reach.
+    if loops:
+        reach = loops[0].buffer(w / 2, **_MITRE)
+        thin = poly.difference(reach)
+    elif perimeters == 0:
+        thin = _EMPTY
+    else:
+        thin = poly
+    dropped = 0.0
+    thin_beads: list[Bead] = []
+    if not thin.is_empty:
+        thin_beads, dropped = _thin_walls(thin, ctx)
+    # Gap fill between consecutive loops.
+    gap_beads: list[Bead] = []
+    for k in range(1, len(loops) + 1):
+        outer = loops[k - 1].buffer(-s / 2, **_MITRE)
+        if k < len(loops):
+            inner = loops[k].buffer(s / 2, **_MITRE)
+        elif k < perimeters:
+            inner = _EMPTY  # the next loop collapsed: what remains is a gap
+        else:
+            break
+        gap = outer.difference(inner) if not inner.is_empty else outer
+        if gap.is_empty:
+            continue
+        gap = gap.buffer(-ctx.wbead / 2, **_ROUND).buffer(ctx.wbead / 2, **_ROUND)
+        if not gap.is_empty:
+            gap_beads.extend(_medial_beads(gap, ctx, widen=w - s, kind="thin"))
+    # Infill inside the last loop (or the whole island without loops).
+    infill_beads: list[Bead] = []
+    if perimeters == 0:
+        inner_region = poly.buffer(-w / 2, **_MITRE)
+    elif len(loops) == perimeters:
+        inner_region = loops[-1].buffer(-s, **_MITRE)
+    else:
+        inner_region = _EMPTY
+    if not inner_region.is_empty:
+        solid_part = _EMPTY
+        if solid == "all":
+            solid_part = inner_region
+        elif solid is not None:
+            solid_part = inner_region.intersection(solid.buffer(s, **_ROUND))
+            solid_part = solid_part.buffer(-s / 2, **_ROUND).buffer(s / 2, **_ROUND)
+        if not solid_part.is_empty:
+            infill_beads += _rectilinear(solid_part, s, angle, w, "solid", ctx)
+            sparse = inner_region.difference(solid_part)
+        else:
+            sparse = inner_region
+        if density > 0 and not sparse.is_empty:
+            infill_beads += _rectilinear(sparse, s / density, angle, w, "infill", ctx)
+    # Loops as beads, grouped by depth.
+    loop_groups: list[list[Bead]] = []
+    for k, a_k in enumerate(loops):
+        kind = "outer" if k == 0 else "inner"
+        group = [Bead(kind, xy, True, np.full(len(xy), w)) for xy, _hole in _rings_of(a_k, ctx.res)]
+        loop_groups.append(group)
+    if ctx.external_last:
+        loop_groups = loop_groups[1:][::-1] + loop_groups[:1]
+    groups = [g for g in [*loop_groups, thin_beads, gap_beads, infill_beads] if g]
+    return groups, dropped
+
+
+def _thin_walls(thin: Any, ctx: _Ctx) -> tuple[list[Bead], float]:
+    """Single beads for the parts of an island the outer loop cannot reach; dropped area.
+
+    A part is dropped only if it is narrower than ``min_width`` everywhere (no disc of that
+    diameter fits in it); the others get medial beads whose widths are clamped to
+    ``[min_bead, max_width]``. The dropped area is the area of the dropped parts (and of any
+    printable part the medial axis gave no bead).
+    """
+    parts = np.array(_polygons(thin), dtype=object)
+    if len(parts) == 0:
+        return [], 0.0
+    core = shapely.buffer(parts, -ctx.wmin / 2, quad_segs=2)
+    b = shapely.bounds(parts)
+    big = np.hypot(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]) >= ctx.w
+    fits = ~shapely.is_empty(core) & big
+    dropped = float(shapely.area(parts[~fits]).sum())
+    if not fits.any():
+        return [], dropped
+    keep = parts[fits]
+    beads = _medial_beads(
+        shapely.multipolygons(list(keep)), ctx, widen=0.0, kind="thin", clamp=True
+    )
+    if beads:
+        starts = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in beads]))
+        tree = shapely.STRtree(keep)
+        hit = np.unique(tree.query(shapely.buffer(starts, ctx.wmax), predicate="intersects")[1])
+        missed = np.setdiff1d(np.arange(len(keep)), hit)
+        dropped += float(shapely.area(keep[missed]).sum())
+    else:
+        dropped += float(shapely.area(keep).sum())
+    return beads, dropped
+
+
+def _medial_beads(
+    poly: Any, ctx: _Ctx, *, widen: float, kind: str, clamp: bool = False
+) -> list[Bead]:
+    """Single beads along the medial axis of a narrow (Multi)Polygon.
+
+    Each segment's width is the local width of ``poly`` (twice the distance to its boundary)
+    plus ``widen``, clamped to ``[wmin, wmax]``. Without ``clamp``, segments narrower than
+    ``wmin`` are cut out; with it, a path is kept whole when it is ``wmin`` wide somewhere.
+    """
+    paths = medial_axis(poly, step=max(min(ctx.wbead, ctx.w) / 2, 1e-3), prune=ctx.w / 2)
+    out: list[Bead] = []
+    for xy, wv in paths:
+        if ctx.res > 0 and len(xy) > 2:
+            keep = _simplify_index(xy, ctx.res)
+            xy, wv = xy[keep], wv[keep]
+        wseg = 0.5 * (wv[1:] + wv[:-1]) + widen
+        ok = wseg >= ctx.wmin
+        if clamp:
+            ok[:] = True
+        wseg = np.clip(wseg, ctx.wbead, ctx.wmax)
+        idx = np.nonzero(ok)[0]
+        if len(idx) == 0:
+            continue
+        runs = np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1)
+        for r in runs:
+            pts = xy[r[0] : r[-1] + 2].copy()
+            ww = wseg[r].copy()
+            pts = _extend_ends(pts, ww, poly)
+            if np.sum(np.hypot(*np.diff(pts, axis=0).T)) < ctx.wbead:
+                continue
+            out.append(Bead(kind, pts, False, ww))
+    return out
+
+
+def _simplify_index(xy: np.ndarray, tol: float) -> np.ndarray:
+    """Indices of the vertices Douglas–Peucker keeps (tolerance ``tol``), ends included."""
+    keep = np.zeros(len(xy), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(xy) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        p, q = xy[i], xy[j]
+        v = q - p
+        n = math.hypot(*v)
+        seg = xy[i + 1 : j] - p
+        if n > 0:
+            dist = np.abs(seg[:, 0] * v[1] - seg[:, 1] * v[0]) / n
+        else:
+            dist = np.hypot(seg[:, 0], seg[:, 1])
+        k = int(np.argmax(dist))
+        if dist[k] > tol:
+            m = i + 1 + k
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+    return np.nonzero(keep)[0]
+
+
+def _extend_ends(pts: np.ndarray, ww: np.ndarray, poly: Any) -> np.ndarray:
+    """Lengthen an open path by half its end width at each end where that stays inside."""
+    out = pts.copy()
+    for end, nb, wi in ((0, 1, ww[0]), (-1, -2, ww[-1])):
+        v = out[end] - out[nb]
+        n = math.hypot(*v)
+        if n <= 0:
+            continue
+        for f in (1.0, 0.999, 0.75, 0.5, 0.25):
+            p = out[end] + v / n * (0.5 * wi * f)
+            if shapely.intersects_xy(poly, p[0], p[1]):
+                out[end] = p
+                break
+    return out
+
+
+def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Approximate medial axis of a (Multi)Polygon as polylines with local widths.
+
+    The boundary is densified to ``step``; the circumcentres of its Delaunay triangles that lie
+    inside the polygon are the Voronoi vertices of the samples (medial-axis points), joined
+    where their triangles are neighbours; twice a triangle's circumradius is the local width.
+    Leaf branches shorter than ``prune`` (spurs to corners) are removed.
+
+    Parameters
+    ----------
+    poly : shapely.Polygon or MultiPolygon
+    step : float
+        Boundary sampling distance, mm.
+    prune : float
+        Spurs shorter than this are pruned, mm.
+
+    Returns
+    -------
+    list of ((k, 2) float64, (k,) float64)
+        Polyline vertices and the local width at each, k ≥ 2.
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    dense = shapely.segmentize(poly, step)
+    pts = np.unique(shapely.get_coordinates(dense.boundary), axis=0)
+    if len(pts) < 4:
+        return []
+    try:
+        tri = Delaunay(pts)
+    except (QhullError, ValueError):
+        return []
+    P = pts[tri.simplices]
+    a = P[:, 1] - P[:, 0]
+    b = P[:, 2] - P[:, 0]
+    d = 2.0 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    ok = np.abs(d) > 1e-300
+    d = np.where(ok, d, 1.0)
+    a2 = np.sum(a * a, axis=1)
+    b2 = np.sum(b * b, axis=1)
+    ux = (b[:, 1] * a2 - a[:, 1] * b2) / d
+    uy = (a[:, 0] * b2 - b[:, 0] * a2) / d
+    cc = P[:, 0] + np.stack([ux, uy], axis=1)
+    rad = np.hypot(ux, uy)
+    shapely.prepare(poly)
+    inside = ok & shapely.contains_xy(poly, cc[:, 0], cc[:, 1])
+    nb = tri.neighbors
+    t = np.arange(len(nb))
+    edges = []
+    for k in range(3):
+        u = nb[:, k]
+        m = (u > t) & inside & inside[np.maximum(u, 0)]
+        edges.append(np.stack([t[m], u[m]], axis=1))
+    e = np.concatenate(edges)
+    if len(e) == 0:
+        return []
+    paths = _prune_and_chain(cc, e, prune, 2.0 * rad)
+    return [(cc[p], 2.0 * rad[p]) for p in paths if len(p) >= 2]
+
+
+def _prune_and_chain(
+    nodes: np.ndarray, edges: np.ndarray, prune: float, width: np.ndarray
+) -> list[np.ndarray]:
+    """Chain medial edges into polylines between junctions, leaf spurs removed.
+
+    A leaf branch is a spur (to a corner) when it is shorter than ``prune`` or than the local
+    width at its junction (a corner of ≥ 60° throws a spur shorter than that); two passes.
+    """
+    from collections import defaultdict
+
+    adj: dict[int, set[int]] = defaultdict(set)
+    for a, b in edges.tolist():
+        adj[a].add(b)
+        adj[b].add(a)
+
+    def branches() -> list[list[int]]:
+        seen: set[tuple[int, int]] = set()
+        out: list[list[int]] = []
+        ends = [n for n, nb in adj.items() if len(nb) != 2]
+        for n0 in ends:
+            for n1 in list(adj[n0]):
+                if (n0, n1) in seen:
+                    continue
+                path = [n0, n1]
+                seen.add((n0, n1))
+                seen.add((n1, n0))
+                while len(adj[path[-1]]) == 2:
+                    a, b = adj[path[-1]]
+                    nxt = a if a != path[-2] else b
+                    if (path[-1], nxt) in seen:
+                        break
+                    seen.add((path[-1], nxt))
+                    seen.add((nxt, path[-1]))
+                    path.append(nxt)
+                out.append(path)
+        # pure cycles (no junction or end)
+        for n0, nb in list(adj.items()):
+            for n1 in nb:
+                if (n0, n1) not in seen:
+                    path = [n0, n1]
+                    seen.add((n0, n1))
+                    seen.add((n1, n0))
+                    while True:
+                        a, b = adj[path[-1]]
+                        nxt = a if a != path[-2] else b
+                        if (path[-1], nxt) in seen:
+                            path.append(nxt)
+                            break
+                        seen.add((path[-1], nxt))
+                        seen.add((nxt, path[-1]))
+                        path.append(nxt)
+                    out.append(path)
+        return out
+
+    def length(path: list[int]) -> float:
+        p = nodes[path]
+        return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+    for _ in range(2):
+        removed = False
+        deg = {n: len(nb) for n, nb in adj.items()}
+        for path in branches():
+            leaf = deg[path[0]] == 1 or deg[path[-1]] == 1
+            junction = deg[path[0]] > 2 or deg[path[-1]] > 2
+            jw = width[path[0]] if deg[path[0]] > 2 else width[path[-1]]
+            if leaf and junction and length(path) < max(prune, jw):
+                for a, b in itertools.pairwise(path):
+                    adj[a].discard(b)
+                    adj[b].discard(a)
+                removed = True
+        for n in [n for n, nb in adj.items() if not nb]:
+            del adj[n]
+        if not removed:
+            break
+    return [np.asarray(p) for p in branches() if len(p) >= 2]
+
+
+def _rectilinear(
+    region: Any, spacing: float, angle: float, width: float, kind: str, ctx: _Ctx
+) -> list[Bead]:
+    """Parallel lines ``spacing`` apart at ``angle``°, clipped to region, joined into zigzags.
+
+    The lines sit on a grid fixed in bed coordinates (through the origin), so layers line up.
+    """
+    if region.is_empty or spacing <= 0:
+        return []
+    t = math.radians(angle)
+    c, sn = math.cos(t), math.sin(t)
+    # Edges of every ring, rotated by −angle (scan lines become horizontal).
+    rings = shapely.get_rings(shapely.get_parts(region))
+    xy = shapely.get_coordinates(rings)
+    cnt = shapely.get_num_coordinates(rings)
+    rx = xy[:, 0] * c + xy[:, 1] * sn
+    ry = -xy[:, 0] * sn + xy[:, 1] * c
+    last = np.cumsum(cnt) - 1
+    valid = np.ones(len(xy), dtype=bool)
+    valid[last] = False  # no edge from a ring's closing vertex to the next ring
+    i0 = np.nonzero(valid)[0]
+    x0, y0, x1, y1 = rx[i0], ry[i0], rx[i0 + 1], ry[i0 + 1]
+    lo = np.minimum(y0, y1)
+    hi = np.maximum(y0, y1)
+    k0 = np.ceil(lo / spacing).astype(np.int64)
+    k1 = np.ceil(hi / spacing).astype(np.int64)  # lines lo <= y < hi (half-open)
+    n = np.maximum(k1 - k0, 0)
+    e = np.repeat(np.arange(len(i0)), n)
+    if len(e) == 0:
+        return []
+    k = k0[e] + (np.arange(len(e)) - np.repeat(np.cumsum(n) - n, n))
+    yk = k * spacing
+    xk = x0[e] + (yk - y0[e]) * (x1[e] - x0[e]) / (y1[e] - y0[e])
+    o = np.lexsort((xk, k))
+    k, xk, yk = k[o], xk[o], yk[o]
+    # Even–odd pairing along each scan line.
+    start = np.r_[True, k[1:] != k[:-1]]
+    rank = np.arange(len(k)) - np.maximum.accumulate(np.where(start, np.arange(len(k)), 0))
+    left = np.nonzero(rank % 2 == 0)[0]
+    left = left[(left + 1 < len(k))]
+    left = left[k[left + 1] == k[left]]
+    xa, xb, yy, line = xk[left], xk[left + 1], yk[left], k[left]
+    good = xb - xa > 1e-9
+    xa, xb, yy, line = xa[good], xb[good], yy[good], line[good]
+    if len(xa) == 0:
+        return []
+    a = np.stack([xa * c - yy * sn, xa * sn + yy * c], axis=1)
+    b = np.stack([xb * c - yy * sn, xb * sn + yy * c], axis=1)
+    grown = region.buffer(1e-6 + 1e-3 * spacing)
+    shapely.prepare(grown)
+    return _chain_lines(a, b, line, spacing, width, kind, grown)
+
+
+def _chain_lines(
+    a: np.ndarray,
+    b: np.ndarray,
+    line: np.ndarray,
+    spacing: float,
+    width: float,
+    kind: str,
+    inside: Any,
+) -> list[Bead]:
+    """Chain segments (a_i → b_i) on scan lines ``line_i`` into zigzag beads.
+
+    From the end of the current bead, the nearest free segment end on the same or a
+    neighbouring scan line is appended when it is within two spacings and the connector stays
+    inside the region; otherwise a new bead starts at the nearest free segment.
+    """
+    n = len(a)
+    used = np.zeros(n, dtype=bool)
+    by_line: dict[int, list[int]] = {}
+    for i, k in enumerate(line.tolist()):
+        by_line.setdefault(k, []).append(i)
+    beads: list[Bead] = []
+    link = 2.0 * spacing
+    cur = 0
+    while True:
+        path = [a[cur], b[cur]]
+        used[cur] = True
+        k = int(line[cur])
+        while True:
+            cand = [i for kk in (k - 1, k, k + 1) for i in by_line.get(kk, ()) if not used[i]]
+            if not cand:
+                break
+            c = np.array(cand)
+            end = path[-1]
+            da = np.hypot(*(a[c] - end).T)
+            db = np.hypot(*(b[c] - end).T)
+            ia, ib = int(np.argmin(da)), int(np.argmin(db))
+            if da[ia] <= db[ib]:
+                j, dist, flip = int(c[ia]), da[ia], False
+            else:
+                j, dist, flip = int(c[ib]), db[ib], True
+            if dist > link:
+                break
+            p, q = (b[j], a[j]) if flip else (a[j], b[j])
+            if dist > 1e-9 and not inside.covers(shapely.LineString([end, p])):
+                break
+            path += [p, q]
+            used[j] = True
+            k = int(line[j])
+        xy = np.array(path)
+        beads.append(Bead(kind, xy, False, np.full(len(xy) - 1, width)))
+        free = np.nonzero(~used)[0]
+        if len(free) == 0:
+            break
+        end = path[-1]
+        dist = np.minimum(np.hypot(*(a[free] - end).T), np.hypot(*(b[free] - end).T))
+        cur = int(free[np.argmin(dist)])
+    return beads
+
+
+def _island_order(polys: list[Any], pos: np.ndarray | None) -> list[int]:
+    """Nearest-neighbour order of islands from the nozzle position."""
+    n = len(polys)
+    if n <= 1:
+        return list(range(n))
+    arr = np.array(polys, dtype=object)
+    left = list(range(n))
+    order: list[int] = []
+    if pos is None:
+        b = shapely.bounds(arr)
+        first = int(np.lexsort((b[:, 0], b[:, 1]))[0])
+    else:
+        first = int(np.argmin(shapely.distance(arr, shapely.Point(pos))))
+    order.append(first)
+    left.remove(first)
+    cur = polys[first]
+    while left:
+        d = shapely.distance(arr[left], shapely.centroid(cur))
+        nxt = left[int(np.argmin(d))]
+        order.append(nxt)
+        left.remove(nxt)
+        cur = polys[nxt]
+    return order
+
+
+def _seam_index(xy: np.ndarray, pos: np.ndarray | None, ctx: _Ctx) -> int:
+    if ctx.seam == "random":
+        return int(ctx.rng.integers(len(xy)))
+    if ctx.seam == "nearest" and pos is not None:
+        return int(np.argmin(np.hypot(*(xy - pos).T)))
+    if ctx.seam in ("aligned", "nearest") and ctx.seam_point is not None:
+        sp = np.asarray(ctx.seam_point, dtype=np.float64)
+        return int(np.argmin(np.hypot(*(xy - sp).T)))
+    # rear: largest y, then smallest x
+    return int(np.lexsort((xy[:, 0], -xy[:, 1]))[0])
+
+
+def _order_group(
+    group: list[Bead], pos: np.ndarray | None, ctx: _Ctx
+) -> tuple[list[Bead], np.ndarray | None]:
+    """Nearest-neighbour order inside a group; loops rotated to their seams, paths flipped."""
+    n = len(group)
+    closed = np.array([b.closed for b in group])
+    first = np.array([b.xy[0] for b in group])
+    last = np.array([b.xy[-1] for b in group])
+    if closed.any():
+        verts = np.concatenate([b.xy for b in group])
+        owner = np.repeat(np.arange(n), [len(b.xy) for b in group])
+    left = np.ones(n, dtype=bool)
+    out: list[Bead] = []
+    for _ in range(n):
+        if pos is None:
+            j = int(np.argmax(left))
+        else:
+            d = np.minimum(np.hypot(*(first - pos).T), np.hypot(*(last - pos).T))
+            if closed.any():
+                dv = np.hypot(*(verts - pos).T)
+                dl = np.full(n, np.inf)
+                np.minimum.at(dl, owner, dv)
+                d = np.where(closed, dl, d)
+            d[~left] = np.inf
+            j = int(np.argmin(d))
+        left[j] = False
+        b = group[j]
+        if b.closed:
+            k = _seam_index(b.xy, pos, ctx)
+            xy = np.roll(b.xy, -k, axis=0)
+            b = Bead(b.kind, xy, True, np.roll(b.width, -k))
+            pos = xy[0]
+        else:
+            if pos is not None and math.dist(b.xy[-1], pos) < math.dist(b.xy[0], pos):
+                b = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
+            pos = b.xy[-1]
+        out.append(b)
+    return out, pos
+
+
+def _plan_end(plan: LayerPlan) -> tuple[float, float] | None:
+    if not plan.islands:
+        return None
+    b = plan.islands[-1][-1]
+    p = b.xy[0] if b.closed else b.xy[-1]
+    return float(p[0]), float(p[1])

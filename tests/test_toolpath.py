@@ -1,0 +1,300 @@
+"""Toolpaths: flow model, perimeters, thin walls, infill, ordering, seams and fidelity."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from scipy.spatial import Delaunay
+
+from fabpore import slicer, toolpath
+from fabpore.design import load_design
+from fabpore.errors import InputError
+from fabpore.paths import BEAD_KINDS, LayerPlan
+from fabpore.solid import Solid
+
+W, H = 0.45, 0.2
+S = W - H * (1 - math.pi / 4)
+
+
+def circumradii(P: np.ndarray, T: np.ndarray) -> np.ndarray:
+    p = P[T]
+    a = p[:, 1:] - p[:, :1]
+    rhs = 0.5 * np.sum(a * a, axis=2)
+    det = np.linalg.det(a)
+    ok = np.abs(det) > 1e-12
+    c = np.zeros((len(T), 3))
+    c[ok] = np.linalg.solve(a[ok], rhs[ok][..., None])[..., 0]
+    rad = np.linalg.norm(c, axis=1)
+    rad[~ok] = np.inf
+    return rad
+
+
+def design_solid(name: str) -> Solid:
+    """The built-in design's cloud → alpha complex at α_cover (every point in a kept tet)."""
+    part = load_design(name).parts()[0]
+    P = part.cloud.points
+    T = Delaunay(P).simplices.astype(np.int64)
+    rad = circumradii(P, T)
+    mins = np.full(len(P), np.inf)
+    for k in range(4):
+        np.minimum.at(mins, T[:, k], rad)
+    alpha = float(mins.max())
+    return Solid(P, T[rad <= alpha], "concave", alpha)
+
+
+_CACHE: dict[str, tuple] = {}
+
+
+def sliced(name: str):
+    if name not in _CACHE:
+        s = design_solid(name)
+        z0, z1 = s.bounds[:, 2]
+        tops, mids = slicer.layer_levels(z0, z1, layer_height=H)
+        _CACHE[name] = (tops, slicer.slice_solid(s, mids), z0)
+    return _CACHE[name]
+
+
+def beads_of(plan: LayerPlan):
+    return [b for isl in plan.islands for b in isl]
+
+
+def coverage(plan: LayerPlan):
+    return toolpath.bead_coverage(beads_of(plan), cap_style="round")
+
+
+def iou(a, b) -> float:
+    u = shapely.union(a, b).area
+    return shapely.intersection(a, b).area / u if u > 0 else 1.0
+
+
+def plan(region, **kw) -> LayerPlan:
+    args = dict(index=0, z=H, height=H, line_width=W)
+    args.update(kw)
+    return toolpath.plan_layer(region, **args)
+
+
+def check_contract(p: LayerPlan) -> None:
+    for b in beads_of(p):
+        assert b.kind in BEAD_KINDS
+        assert b.xy.ndim == 2 and b.xy.shape[1] == 2 and len(b.xy) >= 2
+        assert len(b.width) == (len(b.xy) if b.closed else len(b.xy) - 1)
+        assert np.all(np.isfinite(b.xy)) and np.all(b.width > 0)
+
+
+# --------------------------------------------------------------------------- flow model
+
+
+def test_flow_model_matches_prusaslicer():
+    assert toolpath.flow_spacing(0.45, 0.2) == pytest.approx(0.407080, abs=1e-6)
+    assert toolpath.flow_area(0.45, 0.2) == pytest.approx(0.081416, abs=1e-6)
+    # (w − h)·h + π(h/2)²
+    assert toolpath.flow_area(0.45, 0.2) == pytest.approx(0.25 * 0.2 + math.pi * 0.01)
+
+
+# --------------------------------------------------------------------------- perimeters
+
+
+def test_square_perimeters_offsets_order_and_orientation():
+    sq = shapely.box(0, 0, 20, 20)
+    p = plan(sq, perimeters=3)
+    check_contract(p)
+    (island,) = p.islands
+    kinds = [b.kind for b in island]
+    assert kinds == ["inner", "inner", "outer"]  # inner loops first, outer last
+    for b, d in zip(island, [W / 2 + 2 * S, W / 2 + S, W / 2], strict=True):
+        assert b.closed
+        x0, y0 = b.xy.min(axis=0)
+        x1, y1 = b.xy.max(axis=0)
+        assert (x0, y0, x1, y1) == pytest.approx((d, d, 20 - d, 20 - d), abs=1e-9)
+        assert shapely.LinearRing(b.xy).is_ccw
+        assert np.all(b.width == W)
+    assert p.dropped_area == 0.0
+    assert p.section_area == pytest.approx(400.0)
+    # outer loop first
+    p2 = plan(sq, perimeters=2, external_last=False)
+    assert [b.kind for b in p2.islands[0]] == ["outer", "inner"]
+
+
+def test_holes_run_clockwise_and_survive():
+    ring = shapely.Point(0, 0).buffer(20, 64).difference(shapely.Point(0, 0).buffer(10, 64))
+    p = plan(ring, perimeters=2)
+    loops = [b for b in beads_of(p) if b.closed]
+    assert len(loops) == 4
+    ccw = [shapely.LinearRing(b.xy).is_ccw for b in loops]
+    assert sorted(ccw) == [False, False, True, True]
+    for b in loops:
+        r = np.hypot(*b.xy.T)
+        hole = not shapely.LinearRing(b.xy).is_ccw
+        assert (r.min() > 10) if hole else (r.max() < 20)
+    assert not coverage(p).covers(shapely.Point(0, 0))
+
+
+def test_seams_aligned_nearest_random():
+    sq = shapely.box(0, 0, 20, 20)
+    a = plan(sq, perimeters=1, seam="aligned", seam_point=(20.0, 0.0))
+    assert a.islands[0][0].xy[0] == pytest.approx([20 - W / 2, W / 2])
+    r = plan(sq, perimeters=1, seam="rear")
+    assert r.islands[0][0].xy[0][1] == pytest.approx(20 - W / 2)
+    n = plan(sq, perimeters=1, seam="nearest", start=(0.0, 0.0))
+    assert n.islands[0][0].xy[0] == pytest.approx([W / 2, W / 2])
+    g1 = plan(sq, perimeters=1, seam="random", rng=np.random.default_rng(5))
+    g2 = plan(sq, perimeters=1, seam="random", rng=np.random.default_rng(5))
+    assert np.array_equal(g1.islands[0][0].xy, g2.islands[0][0].xy)
+
+
+def test_islands_nearest_neighbour_order():
+    boxes = shapely.MultiPolygon([shapely.box(x, 0, x + 5, 5) for x in (0, 40, 10, 30, 20)])
+    p = plan(boxes, perimeters=1, start=(-5.0, 2.5))
+    xs = [isl[0].xy[:, 0].min() for isl in p.islands]
+    assert xs == sorted(xs)
+
+
+# --------------------------------------------------------------------------- thin walls
+
+
+@pytest.mark.parametrize("width", [0.3, 0.6, 0.8])
+def test_thin_strip_is_one_bead_of_its_width(width):
+    strip = shapely.box(0, 0, 20, width)
+    p = plan(strip, perimeters=2)
+    check_contract(p)
+    thin = [b for b in beads_of(p) if b.kind == "thin"]
+    assert len(thin) == 1 and not thin[0].closed
+    lw = thin[0].segment_lengths
+    assert np.sum(lw * thin[0].width) / np.sum(lw) == pytest.approx(width, abs=0.02)
+    assert np.sum(lw) == pytest.approx(20.0, abs=0.5)
+    assert p.dropped_area == pytest.approx(0.0, abs=1e-9)
+    assert iou(coverage(p), strip) > 0.9
+
+
+def test_narrower_than_bead_is_widened_and_narrower_than_min_width_dropped():
+    p = plan(shapely.box(0, 0, 10, 0.1), perimeters=2)
+    (b,) = beads_of(p)
+    assert b.kind == "thin" and np.all(b.width == pytest.approx(W / 3))
+    assert p.dropped_area == 0.0
+    sliver = shapely.box(0, 0, 10, 0.01)
+    p = plan(sliver, perimeters=2)
+    assert p.islands == () and p.dropped_area == pytest.approx(sliver.area)
+    p = plan(sliver, perimeters=2, min_width=0.005)
+    assert len(beads_of(p)) == 1 and p.dropped_area == 0.0
+
+
+def test_wall_between_one_and_two_lines_has_one_loop_and_gap_fill():
+    wall = shapely.box(0, 0, 30, 1.2)  # loop 0 fits, loop 1 does not: a gap in the middle
+    p = plan(wall, perimeters=2)
+    kinds = [b.kind for b in beads_of(p)]
+    assert kinds.count("outer") == 1 and "thin" in kinds
+    assert iou(coverage(p), wall) > 0.95
+
+
+# --------------------------------------------------------------------------- degenerate
+
+
+def test_degenerate_regions():
+    for g in (shapely.Polygon(), shapely.MultiPolygon(), shapely.GeometryCollection()):
+        p = plan(g)
+        assert p.islands == () and p.section_area == 0.0 and p.dropped_area == 0.0
+    tiny = shapely.box(5, 5, 5.1, 5.1)
+    p = plan(tiny)
+    check_contract(p)
+    assert p.section_area == pytest.approx(0.01)
+    assert p.dropped_area + coverage(p).intersection(tiny).area >= 0.0099
+    # a zero-area triangle and an invalid bow-tie
+    flat = shapely.Polygon([(0, 0), (1, 0), (2, 0)])
+    assert plan(flat).islands == ()
+    bow = shapely.Polygon([(0, 0), (10, 10), (10, 0), (0, 10)])
+    check_contract(plan(bow, infill=0.5))
+    with pytest.raises(InputError):
+        plan(tiny, height=0.0)
+    with pytest.raises(InputError):
+        plan(tiny, infill=1.5)
+    with pytest.raises(InputError):
+        plan(tiny, seam="front")
+
+
+# --------------------------------------------------------------------------- infill
+
+
+def test_full_infill_covers_and_alternates():
+    sq = shapely.box(0, 0, 20, 20)
+    a = plan(sq, infill=1.0, infill_angle=45.0)
+    b = plan(sq, infill=1.0, infill_angle=135.0)
+    for p in (a, b):
+        check_contract(p)
+        assert iou(coverage(p), sq) > 0.98
+    da = next(b_ for b_ in beads_of(a) if b_.kind == "infill")
+    db = next(b_ for b_ in beads_of(b) if b_.kind == "infill")
+    va = da.xy[1] - da.xy[0]
+    vb = db.xy[1] - db.xy[0]
+    assert abs(np.dot(va, vb)) < 1e-6 * np.linalg.norm(va) * np.linalg.norm(vb)
+    # zigzag: a 20 mm square is one or two infill beads, not one per line
+    assert len([b_ for b_ in beads_of(a) if b_.kind == "infill"]) <= 2
+    # sparse infill: line count scales with density
+    c = plan(sq, infill=0.25, infill_angle=0.0)
+    ys = {round(float(y), 6) for b_ in beads_of(c) if b_.kind == "infill" for y in b_.xy[:, 1]}
+    assert len(ys) == pytest.approx(18.0 / (S / 0.25), abs=2)
+
+
+def test_solid_layers_top_and_bottom():
+    sq = shapely.box(0, 0, 10, 10)
+    secs = [sq] * 6
+    tops = H * np.arange(1, 7)
+    plans = list(
+        toolpath.plan_layers(secs, tops, line_width=W, top_layers=2, bottom_layers=1, infill=0.0)
+    )
+    solid = ["solid" in {b.kind for b in beads_of(p)} for p in plans]
+    assert solid == [True, False, False, False, True, True]
+    assert [p.index for p in plans] == list(range(6))
+    assert [p.height for p in plans] == pytest.approx([H] * 6)
+    # pore ceilings are solid too: a hole that closes above layer 2
+    holed = sq.difference(shapely.box(3, 3, 7, 7))
+    secs = [holed, holed, holed, sq, sq, sq]
+    plans = list(toolpath.plan_layers(secs, tops, line_width=W, top_layers=0, bottom_layers=1))
+    assert "solid" in {b.kind for b in beads_of(plans[3])}
+    assert "solid" not in {b.kind for b in beads_of(plans[4])}
+
+
+def test_plan_layers_is_lazy():
+    gen = toolpath.plan_layers([shapely.box(0, 0, 5, 5)] * 3, [0.2, 0.4, 0.6], line_width=W)
+    assert next(gen).index == 0
+    with pytest.raises(InputError):
+        list(toolpath.plan_layers([shapely.box(0, 0, 1, 1)], [0.2, 0.4], line_width=W))
+
+
+# --------------------------------------------------------------------------- fidelity
+
+
+@pytest.mark.parametrize("name", ["fig3a", "fig3b"])
+def test_bead_coverage_matches_section_and_keeps_pores(name):
+    tops, secs, _z0 = sliced(name)
+    idx = range(3, len(secs), 37)
+    plans = [
+        toolpath.plan_layer(secs[i], index=i, z=tops[i], height=H, line_width=W, infill=1.0)
+        for i in idx
+    ]
+    for i, p in zip(idx, plans, strict=True):
+        cov = coverage(p)
+        region = secs[i]
+        assert iou(cov, region) >= 0.9, (name, i)
+        # every pore (hole) big enough to print around is still open in the print
+        for poly in getattr(region, "geoms", [region]):
+            for ring in poly.interiors:
+                hole = shapely.Polygon(ring)
+                if hole.buffer(-W).is_empty:
+                    continue
+                assert not cov.covers(hole.point_on_surface()), (name, i)
+        assert p.dropped_area <= 0.01 * p.section_area
+
+
+def test_thin_walled_fig5_drops_under_five_percent():
+    tops, secs, z0 = sliced("fig5")
+    plans = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, perimeters=2))
+    area = sum(p.section_area for p in plans)
+    dropped = sum(p.dropped_area for p in plans)
+    assert area > 0
+    assert dropped < 0.05 * area
+    assert sum(len(beads_of(p)) for p in plans) > 0
+    for p in plans:
+        check_contract(p)
