@@ -22,10 +22,13 @@ from fabpore.errors import FabporeError
 COMMANDS: tuple[str, ...] = (
     "list",
     "cloud",
+    "model",
+    "info",
     "gcode",
     "preview",
     "sweep",
     "print-now",
+    "emulate",
     "ports",
 )
 

@@ -1,0 +1,1379 @@
+"""A Marlin 2.1 firmware model: bytes arriving at time *t* in, timed reply lines out.
+
+Pure: no I/O, no threads, no clock of its own. The caller hands in received bytes with their
+arrival times (:meth:`Firmware.receive`) and advances simulated time (:meth:`Firmware.run_until`);
+reply lines collect in :attr:`Firmware.out` as ``(emit_time, bytes)``. The wire (baud, latency)
+is not modelled here but in :mod:`fabpore.emulator.link`.
+
+What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``,
+``feature/e_parser.h`` and ``core/language.h``:
+
+* Line reading: EOL ``\\n`` or ``\\r``; ``;`` comments dropped before the checksum check;
+  backspace (0x08) erases; at most 95 characters stored (the rest, ``*cs`` included, is lost);
+  empty lines get no ``ok``; leading spaces skipped; ``N`` must start the line; ``M110`` anywhere
+  takes its number from the next ``N``; the line-number check comes before the checksum check;
+  a line numbered ``last_N`` or ``last_N-1`` is dropped silently (a resend already in transit).
+* Errors: ``Error:<msg><last_N>``, the whole RX buffer flushed (bytes still in flight later
+  produce the error again), ``Resend: <last_N+1>`` and ``ok`` (``resend_ok=0``: no ``ok``).
+* A ``bufsize``-slot command ring (the executing command keeps its slot), an ``rx``-byte RX
+  buffer that holds ``rx-1`` bytes while the ring is full and drops the rest, a ``planner``-block
+  planner holding ``planner-1`` moves whose ``ok`` waits while it is full; move times are
+  trapezoids from feedrate, acceleration and a jerk speed at both ends (no look-ahead).
+* ``ok`` when a command has been executed; ``ADVANCED_OK`` ``ok N<n> P<free> B<free>``.
+* Heaters: first order (full power towards a ceiling while heating, exponential cooling),
+  ``M104/M109/M140/M190`` (1 s reports with ``W:``, residency 10 s), ``M105``, ``M155``.
+* ``echo:busy: processing`` every ``M113`` seconds (2) while a command takes longer.
+* The emergency parser (``M108``, ``M112``, ``M410``) acts as bytes arrive, even when the ring is
+  full; ``M112``/``kill``: ``Error:Printer halted. kill() called!`` then silence.
+* Faults (seeded, each from its own random stream): ``noise_in``, ``noise_out``, ``drop_ok``,
+  ``spurious_resend``, ``busy`` bursts, and ``kill``/``thermal``/``disconnect``/``stall`` at the
+  L-th command: the fault fires when the firmware is about to execute that command, so after
+  ``kill@L`` exactly ``L-1`` commands have been executed.
+
+Not modelled: SD card, arcs (``G2/G3`` are unknown commands, as with ``ARC_SUPPORT`` off),
+``G20/G21``, paren comments and quoted strings (off in the default configuration), the
+Stopped state, look-ahead junction speeds, a blocking TX buffer.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import re
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import reduce
+from operator import xor
+from typing import Any
+
+from fabpore.emulator.options import Fault
+
+INF = math.inf
+
+# Strings from Marlin src/core/language.h (hosts look for them: never change them).
+STR_OK = b"ok"
+STR_RESEND = b"Resend: "
+STR_ERR_LINE_NO = b"Line Number is not Last Line Number+1, Last Line: "
+STR_ERR_CHECKSUM_MISMATCH = b"checksum mismatch, Last Line: "
+STR_ERR_NO_CHECKSUM = b"No Checksum with line number, Last Line: "
+STR_ERR_KILLED = b"Printer halted. kill() called!"
+STR_BUSY_PROCESSING = b"busy: processing"
+STR_UNKNOWN_COMMAND = b'Unknown command: "'
+STR_THERMAL_RUNAWAY = b"Thermal Runaway"
+STR_STOPPED_HEATER = b", system stopped! Heater_ID: "
+M112_KILL_STR = b"M112 Shutdown"
+
+VERSION = "2.1.2.4"
+FIRMWARE_NAME = (
+    f"FIRMWARE_NAME:Marlin {VERSION} (Jun 10 2024 12:00:00) "
+    "SOURCE_CODE_URL:github.com/MarlinFirmware/Marlin PROTOCOL_VERSION:1.0 "
+    "MACHINE_TYPE:fabpore marlinsim EXTRUDER_COUNT:1 UUID:cede2a2f-41a2-4748-9b12-c55c62f367ff"
+)
+#: ``Cap:`` lines of M115, in Marlin's order.
+CAPABILITIES: tuple[tuple[str, int], ...] = (
+    ("SERIAL_XON_XOFF", 0),
+    ("BINARY_FILE_TRANSFER", 0),
+    ("EEPROM", 0),
+    ("VOLUMETRIC", 1),
+    ("AUTOREPORT_POS", 0),
+    ("AUTOREPORT_TEMP", 1),
+    ("PROGRESS", 0),
+    ("PRINT_JOB", 1),
+    ("AUTOLEVEL", 1),
+    ("RUNOUT", 0),
+    ("Z_PROBE", 1),
+    ("LEVELING_DATA", 0),
+    ("BUILD_PERCENT", 0),
+    ("SOFTWARE_POWER", 0),
+    ("TOGGLE_LIGHTS", 0),
+    ("CASE_LIGHT_BRIGHTNESS", 0),
+    ("EMERGENCY_PARSER", 1),
+    ("HOST_ACTION_COMMANDS", 0),
+    ("PROMPT_SUPPORT", 0),
+    ("SDCARD", 0),
+    ("REPEAT", 0),
+    ("SD_WRITE", 0),
+    ("AUTOREPORT_SD_STATUS", 0),
+    ("LONG_FILENAME", 0),
+    ("THERMAL_PROTECTION", 1),
+    ("MOTION_MODES", 0),
+    ("ARCS", 0),
+    ("BABYSTEPPING", 0),
+    ("CHAMBER_TEMPERATURE", 0),
+    ("COOLER_TEMPERATURE", 0),
+    ("MEATPACK", 0),
+)
+BOOT_LINES: tuple[bytes, ...] = (
+    b"start",
+    b"echo: External Reset",
+    f"Marlin {VERSION}".encode(),
+    b"echo: Last Updated: 2024-06-10 | Author: (fabpore, marlinsim)",
+    b"echo: Compiled: Jun 10 2024",
+    b"echo: Free Memory: 4096  PlannerBufferBytes: 1152",
+    b"echo:Hardcoded Default Settings Loaded",
+)
+
+
+@dataclass(frozen=True)
+class MarlinConfig:
+    """The firmware's configuration (Configuration.h numbers and the fault settings).
+
+    Lengths in mm, speeds in mm/s, accelerations in mm/s², times in seconds, temperatures in °C.
+    Axis tuples are ``(X, Y, Z, E)``.
+    """
+
+    bufsize: int = 4
+    rx: int = 128
+    planner: int = 16
+    advanced_ok: bool = False
+    resend_ok: bool = True
+    noise_in: float = 0.0
+    noise_out: float = 0.0
+    drop_ok: float = 0.0
+    spurious_resend: float = 0.0
+    busy: float = 0.0
+    busy_time: float = 5.0
+    faults: tuple[Fault, ...] = ()
+    seed: int = 0
+    boot: float = 0.0
+    cmd_time: float = 0.0002
+    max_cmd_size: int = 96
+    keepalive: float = 2.0
+    max_feedrate: tuple[float, float, float, float] = (300.0, 300.0, 5.0, 25.0)
+    acceleration: float = 3000.0
+    jerk: tuple[float, float, float, float] = (10.0, 10.0, 0.3, 5.0)
+    default_feedrate: float = 50.0
+    homing_feedrate: tuple[float, float, float] = (50.0, 50.0, 4.0)
+    g29_time: float = 20.0
+    steps_per_mm: tuple[float, float, float, float] = (80.0, 80.0, 400.0, 93.0)
+    ambient: float = 21.0
+    hotend: tuple[float, float, float] = (400.0, 60.0, 60.0)  # ceiling, tau heat, tau cool
+    bed: tuple[float, float, float] = (150.0, 150.0, 300.0)
+    temp_window: float = 1.0
+    temp_residency: float = 10.0
+    bed_window: float = 1.0
+    bed_residency: float = 10.0
+
+
+class Heater:
+    """A heater with a first-order response, evaluated in closed form at any time.
+
+    Heating runs at full power towards ``ceiling`` (time constant ``tau_heat``) until the
+    target is reached, then holds it; cooling decays towards ambient (``tau_cool``).
+    """
+
+    def __init__(self, ambient: float, ceiling: float, tau_heat: float, tau_cool: float) -> None:
+        self.ambient = ambient
+        self.ceiling = ceiling
+        self.tau_heat = tau_heat
+        self.tau_cool = tau_cool
+        self.t0 = 0.0
+        self.temp0 = ambient
+        self.target = 0.0
+
+    def set_target(self, t: float, target: float) -> None:
+        """Set the target at time *t* (0 = off); the course restarts from the temperature now."""
+        self.temp0 = self.temp(t)
+        self.t0 = t
+        self.target = min(max(target, 0.0), self.ceiling - 1.0)
+
+    def _hit_time(self) -> float:
+        """Seconds after t0 at which the target is reached (inf if never)."""
+        T0, tg, amb = self.temp0, self.target, self.ambient
+        if tg > T0:
+            return self.tau_heat * math.log((self.ceiling - T0) / (self.ceiling - tg))
+        if tg < T0 and tg > amb:
+            return self.tau_cool * math.log((T0 - amb) / (tg - amb))
+        if tg == T0:
+            return 0.0
+        return INF
+
+    def temp(self, t: float) -> float:
+        """Temperature at time *t* (°C)."""
+        dt = t - self.t0
+        T0, tg = self.temp0, self.target
+        if tg == T0 or dt <= 0:
+            return T0
+        if dt >= self._hit_time():
+            return tg
+        if tg > T0:
+            return self.ceiling - (self.ceiling - T0) * math.exp(-dt / self.tau_heat)
+        return self.ambient + (T0 - self.ambient) * math.exp(-dt / self.tau_cool)
+
+    def time_at(self, level: float) -> float:
+        """The time at which the current course first reaches *level* (inf if it never does)."""
+        T0, tg = self.temp0, self.target
+        if tg >= T0:
+            if level <= T0:
+                return self.t0
+            if level > tg:
+                return INF
+            return self.t0 + self.tau_heat * math.log((self.ceiling - T0) / (self.ceiling - level))
+        if level >= T0:
+            return self.t0
+        floor = max(tg, self.ambient)
+        if level < floor or (level == floor and tg <= self.ambient):
+            return INF
+        return self.t0 + self.tau_cool * math.log((T0 - self.ambient) / (level - self.ambient))
+
+    def power(self, t: float) -> int:
+        """Heater PWM as Marlin prints it after ``@:`` (0..127)."""
+        if self.target <= 0:
+            return 0
+        temp = self.temp(t)
+        if temp < self.target - 0.5:
+            return 127
+        if temp > self.target + 0.5:
+            return 0
+        return round(127 * (self.target - self.ambient) / (self.ceiling - self.ambient))
+
+
+# Emergency parser states (feature/e_parser.h).
+_EP_RESET, _EP_N, _EP_M, _EP_M1, _EP_M10, _EP_M11, _EP_M4, _EP_M41 = range(8)
+_EP_M108, _EP_M112, _EP_M410, _EP_IGNORE = range(8, 12)
+_EP_FINAL = {_EP_M108: "M108", _EP_M112: "M112", _EP_M410: "M410"}
+_EP_NEXT = {
+    (_EP_M1, 48): _EP_M10,
+    (_EP_M1, 49): _EP_M11,
+    (_EP_M10, 56): _EP_M108,
+    (_EP_M11, 50): _EP_M112,
+    (_EP_M4, 49): _EP_M41,
+    (_EP_M41, 48): _EP_M410,
+}
+# A line that leaves the parser in a prefix state at its EOL, which makes it skip the next line.
+_EP_PREFIX_LAST = re.compile(rb" *N[0-9 \-]*[\r\n]")
+_DIGITS_N = frozenset(b"0123456789- ")
+
+
+class EmergencyParser:
+    """Marlin's emergency parser: sees every received byte, fires M108/M112/M410 at the EOL."""
+
+    def __init__(self) -> None:
+        self.state = _EP_RESET
+
+    def feed(self, data: bytes) -> list[tuple[int, str]]:
+        """Feed bytes; returns ``(index of the EOL byte, "M112")`` for each command that fired."""
+        if self.state == _EP_RESET and b"M" not in data:
+            n = len(data)
+            if data.find(b"\n") == n - 1 and b"\r" not in data:  # one whole line
+                if _EP_PREFIX_LAST.match(data) is None:
+                    return []
+                return self._run(data)
+            # Nothing can fire (every command needs an 'M'); only the state at the end matters.
+            # Each EOL resets, unless it ends a prefix line ("N12"), which makes the parser
+            # skip the next line; that needs the slow path only if the last line is one.
+            k = max(data.rfind(b"\n"), data.rfind(b"\r"))
+            if k < 0:
+                return self._run(data)
+            j = max(data.rfind(b"\n", 0, k), data.rfind(b"\r", 0, k))
+            if _EP_PREFIX_LAST.match(data, j + 1) is not None:
+                return self._run(data)
+            if k == n - 1:
+                return []
+            fired = self._run(data[k + 1 :])
+            return [(i + k + 1, c) for i, c in fired]
+        return self._run(data)
+
+    def _run(self, data: bytes) -> list[tuple[int, str]]:
+        st = self.state
+        fired: list[tuple[int, str]] = []
+        for i, c in enumerate(data):
+            eol = c == 10 or c == 13
+            if st == _EP_RESET:
+                if c == 32 or eol:
+                    continue
+                st = _EP_N if c == 78 else _EP_M if c == 77 else _EP_IGNORE
+            elif st == _EP_N:
+                if c == 77:
+                    st = _EP_M
+                elif c not in _DIGITS_N:
+                    st = _EP_IGNORE
+            elif st == _EP_M:
+                if c == 49:
+                    st = _EP_M1
+                elif c == 52:
+                    st = _EP_M4
+                elif c != 32:
+                    st = _EP_IGNORE
+            elif st == _EP_IGNORE:
+                if eol:
+                    st = _EP_RESET
+            elif st in _EP_FINAL:
+                if eol:
+                    fired.append((i, _EP_FINAL[st]))
+                    st = _EP_RESET
+            else:
+                st = _EP_NEXT.get((st, c), _EP_IGNORE)
+        self.state = st
+        return fired
+
+
+_STRTOL = re.compile(rb"[ \t\n\v\f\r]*([+-]?[0-9]+)")
+_NSKIP = re.compile(rb"[Nn][-+0-9][0-9]* *")
+_ADV_N = re.compile(rb"N([-+0-9]*)")
+_CODE = re.compile(r" *([0-9]+)(?:\.[0-9])?")
+_PARAMS = re.compile(r"([A-Z]) *([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+))?")
+_LONG_MAX = 2**31 - 1
+
+
+def strtol(data: bytes, pos: int) -> int:
+    """C ``strtol(data + pos, NULL, 10)`` for a 32-bit long (0 when there are no digits)."""
+    m = _STRTOL.match(data, pos)
+    if m is None:
+        return 0
+    return max(-_LONG_MAX - 1, min(_LONG_MAX, int(m.group(1))))
+
+
+def stored_line(raw: bytes, max_cmd_size: int = 96) -> bytes:
+    """What ``process_stream_char`` stores of one raw line (without its EOL).
+
+    Drops a ``;`` comment, applies backspaces, keeps at most ``max_cmd_size - 1`` bytes.
+
+    Examples
+    --------
+    >>> stored_line(b"G1 X1 ; move")
+    b'G1 X1 '
+    """
+    limit = max_cmd_size - 1
+    if b";" not in raw and b"\x08" not in raw:
+        return raw[:limit]
+    buf = bytearray()
+    for c in raw:
+        if c == 59:  # ';' starts an end-of-line comment
+            break
+        if c == 8:
+            if buf:
+                del buf[-1]
+        else:
+            buf.append(c)
+            if len(buf) >= limit:
+                break
+    return bytes(buf)
+
+
+def checksum(data: bytes) -> int:
+    """XOR of all bytes (the Marlin/RepRap line checksum)."""
+    return reduce(xor, data, 0)
+
+
+def _move_time(dist: float, v: float, a: float, v0: float) -> float:
+    """Duration of a trapezoid: *dist*, cruise *v*, acceleration *a*, entry = exit = *v0*."""
+    if v0 >= v:
+        return dist / v
+    d_acc = (v * v - v0 * v0) / (2.0 * a)
+    if 2.0 * d_acc <= dist:
+        return 2.0 * (v - v0) / a + (dist - 2.0 * d_acc) / v
+    vp = math.sqrt(v0 * v0 + a * dist)
+    return 2.0 * (vp - v0) / a
+
+
+_OK = object()  # reply marker: the normal ok (plain or ADVANCED_OK)
+_KIND_OTHER, _KIND_MOVE, _KIND_SYNC, _KIND_HEAT = range(4)
+
+Handler = Callable[[str, float], float]
+
+
+class Firmware:
+    """The firmware model. Times are seconds on the caller's clock.
+
+    Parameters
+    ----------
+    config : MarlinConfig
+        Buffer sizes, machine numbers and faults.
+    start : float
+        Time of power-on; ``start`` is printed ``config.boot`` seconds later.
+
+    Notes
+    -----
+    Causality: :meth:`receive` must be given arrival times ``>= now`` (the time reached by
+    :meth:`run_until`). Everything else is a pure function of the inputs and ``config.seed``.
+    """
+
+    def __init__(self, config: MarlinConfig | None = None, *, start: float = 0.0) -> None:
+        cfg = config or MarlinConfig()
+        self.cfg = cfg
+        self.now = start
+        #: Reply lines ``(emit time, bytes ending in b"\\n")``; the caller drains it.
+        self.out: list[tuple[float, bytes]] = []
+        self._buf = bytearray()
+        self._rpos = 0
+        self._segs: deque[list[Any]] = deque()
+        self._blocked = False
+        self._ring: deque[tuple[int | None, str, bytes | None]] = deque()
+        self._bufsize = cfg.bufsize
+        self._rx_hold = cfg.rx - 1
+        self._plan_cap = cfg.planner - 1
+        self._ct = cfg.cmd_time
+        self.last_n = 0
+        self._ep = EmergencyParser()
+        self._ep_events: deque[tuple[float, str]] = deque()
+        # state
+        self.pos = [0.0, 0.0, 0.0, 0.0]
+        self.extruded = 0.0
+        self.feedrate = cfg.default_feedrate
+        self.feed_percent = 100.0
+        self.accel = cfg.acceleration
+        self.rel = [False, False, False, False]
+        self.fan = 0
+        self.hotend = Heater(cfg.ambient, *cfg.hotend)
+        self.bed = Heater(cfg.ambient, *cfg.bed)
+        self._blocks: deque[tuple[float, ...]] = deque()
+        self._keepalive = cfg.keepalive
+        # executor
+        self._cur: tuple[int | None, str, bytes | None] | None = None
+        self._reply: Any = _OK
+        self._kind = _KIND_OTHER
+        self._own = 0.0
+        self._heat: Heater | None = None
+        self._heat_res = 0.0
+        self._heat_in_window = INF
+        # timers
+        self._t_reader = INF
+        self._t_exec = INF
+        self._t_ep = INF
+        self._boot_time = start + cfg.boot
+        self._boot_at = self._boot_time
+        self._frozen_until = -INF
+        self._unfreeze_at = INF
+        self._busy_next = INF
+        self._report_next = INF
+        self._auto_next = INF
+        self._auto_interval = 0.0
+        self._t_timer = self._boot_at
+        # faults
+        self._faults: dict[int, list[Fault]] = {}
+        for f in cfg.faults:
+            self._faults.setdefault(f.line, []).append(f)
+        seed = cfg.seed
+        self._rng_in = random.Random(f"marlinsim/{seed}/noise_in")
+        self._rng_out = random.Random(f"marlinsim/{seed}/noise_out")
+        self._rng_drop = random.Random(f"marlinsim/{seed}/drop_ok")
+        self._rng_resend = random.Random(f"marlinsim/{seed}/spurious_resend")
+        self._rng_busy = random.Random(f"marlinsim/{seed}/busy")
+        self._plain_out = cfg.noise_out == 0 and cfg.drop_ok == 0
+        # outcome
+        self.halted = False
+        self.killed = False
+        self.halt_reason: str | None = None
+        self.disconnect_time = INF
+        self.lines_executed = 0
+        self.exec_numbers: list[int | None] = []
+        self.exec_texts: list[str] = []
+        self.stats = {
+            "errors": 0,
+            "resends": 0,
+            "duplicates_ignored": 0,
+            "rx_dropped": 0,
+            "rx_flushed": 0,
+            "corrupted_in": 0,
+            "garbled_out": 0,
+            "oks_dropped": 0,
+            "spurious_resends": 0,
+            "busy_bursts": 0,
+            "unknown_commands": 0,
+        }
+        self.lines_received = 0
+        self._fast_len = cfg.max_cmd_size - 1
+        self._spurious = cfg.spurious_resend > 0
+        self._fast: dict[str, Handler] = {}
+        self._codes: dict[tuple[str, int], Handler] = {}
+        self._register()
+
+    # ------------------------------------------------------------------ input
+
+    def receive(self, data: bytes, t0: float, tb: float = 0.0) -> None:
+        """Bytes reaching the firmware: byte *k* has fully arrived at ``t0 + (k + 1) * tb``."""
+        if self.halted or not data:
+            return
+        if t0 + tb < self._boot_time:  # the board is still resetting: early bytes are lost
+            if tb <= 0:
+                return
+            k = max(0, math.ceil((self._boot_time - t0) / tb - 1 - 1e-9))
+            data = data[k:]
+            t0 += k * tb
+            if not data:
+                return
+        if self.cfg.noise_in > 0:
+            data = self._corrupt_in(data)
+        for i, cmd in self._ep.feed(data):
+            self._ep_events.append((t0 + (i + 1) * tb, cmd))
+            if self._t_ep == INF:
+                self._t_ep = self._ep_events[0][0]
+        start = len(self._buf)
+        self._buf += data
+        segs = self._segs
+        if segs and tb > 0 and segs[-1][3] == tb and segs[-1][1] == start:
+            last = segs[-1]
+            if abs(last[2] + (last[1] - last[0]) * tb - t0) <= 1e-9:
+                last[1] = start + len(data)
+                data = b""
+        if data:
+            segs.append([start, start + len(data), t0, tb])
+        if not self._blocked:
+            first = t0 + tb
+            if first < self._t_reader:
+                self._t_reader = first if first > self.now else self.now
+
+    def _corrupt_in(self, data: bytes) -> bytes:
+        rng, p = self._rng_in, self.cfg.noise_in
+        out = bytearray()
+        start = 0
+        n = len(data)
+        while start < n:
+            nl = data.find(b"\n", start)
+            cr = data.find(b"\r", start, nl if nl >= 0 else n)
+            end = cr if cr >= 0 else nl
+            end = n if end < 0 else end + 1
+            seg = bytearray(data[start:end])
+            start = end
+            if rng.random() < p:
+                self.stats["corrupted_in"] += 1
+                i = rng.randrange(len(seg))
+                if rng.random() < 0.5:
+                    seg[i] ^= 1 << rng.randrange(7)
+                else:
+                    del seg[i]
+            out += seg
+        return bytes(out)
+
+    def _arrival(self, i: int) -> float:
+        for s in self._segs:
+            if i < s[1]:
+                return s[2] + (i - s[0] + 1) * s[3]
+        return INF
+
+    def _arrived_end(self, t: float) -> int:
+        """Index one past the last byte (from the reader position on) that has arrived by *t*."""
+        for s in self._segs:
+            s0, s1, t0, tb = s
+            if s1 <= self._rpos:
+                continue
+            if tb == 0:
+                if t0 > t:
+                    return max(s0, self._rpos)
+                continue
+            if t0 + (s1 - s0) * tb <= t + 1e-12:
+                continue
+            k = int((t - t0) / tb + 1e-9)
+            return max(s0 + max(k, 0), self._rpos)
+        return len(self._buf)
+
+    def _drop_arrived(self, t: float, keep: int) -> int:
+        """Drop the bytes that arrived by *t*, after the first *keep* ones (RX overflow/flush)."""
+        a = self._rpos + keep
+        b = self._arrived_end(t)
+        if b <= a:
+            return 0
+        del self._buf[a:b]
+        n = b - a
+        segs: deque[list[Any]] = deque()
+        for s0, s1, t0, tb in self._segs:
+            if s1 <= a:
+                segs.append([s0, s1, t0, tb])
+            elif s0 >= b:
+                segs.append([s0 - n, s1 - n, t0, tb])
+            else:
+                if s0 < a:
+                    segs.append([s0, a, t0, tb])
+                if s1 > b:
+                    segs.append([a, a + s1 - b, t0 + (b - s0) * tb, tb])
+        self._segs.clear()
+        self._segs.extend(segs)
+        return n
+
+    # ------------------------------------------------------------------ time
+
+    def next_event_time(self) -> float:
+        """The earliest time something is due inside the firmware (inf if nothing ever will be)."""
+        if self.halted:
+            return INF
+        return min(self._t_ep, self._t_exec, self._t_reader, self._t_timer)
+
+    def run_until(self, t_end: float, *, stop_on_output: bool = False) -> None:
+        """Process everything due up to *t_end* (or until a reply is emitted, if asked)."""
+        out = self.out
+        n0 = len(out)
+        while not self.halted:
+            t = self._t_ep
+            if self._t_exec < t:
+                t = self._t_exec
+            if self._t_reader < t:
+                t = self._t_reader
+            if self._t_timer < t:
+                t = self._t_timer
+            if t > t_end or t == INF:
+                break
+            self.now = t
+            if self._t_ep <= t:
+                self._emergency(t)
+                if self.halted:
+                    break
+            if self._t_exec <= t:
+                self._complete(t)
+            if self._t_timer <= t:
+                self._timers(t)
+            if self._t_reader <= t and not self.halted:
+                self._read(t)
+            if self._cur is None and self._ring and not self.halted:
+                self._start(t)
+            if stop_on_output and len(out) > n0:
+                return
+        if t_end > self.now and t_end != INF:
+            self.now = t_end
+
+    # ------------------------------------------------------------------ output
+
+    def _emit(self, t: float, line: bytes) -> None:
+        if self._plain_out:
+            self.out.append((t, line))
+            return
+        drop = self.cfg.drop_ok
+        if drop > 0 and line.startswith(b"ok") and self._rng_drop.random() < drop:
+            self.stats["oks_dropped"] += 1
+            return
+        if self.cfg.noise_out > 0 and self._rng_out.random() < self.cfg.noise_out:
+            line = self._garble(line)
+        self.out.append((t, line))
+
+    def _garble(self, line: bytes) -> bytes:
+        rng = self._rng_out
+        self.stats["garbled_out"] += 1
+        body = bytearray(line[:-1])
+        if not body:
+            return line
+        i = rng.randrange(len(body))
+        op = rng.random()
+        digits = [j for j, c in enumerate(body) if 48 <= c <= 57]
+        if digits and op < 0.3:
+            j = rng.choice(digits)
+            body[j] = 48 + (body[j] - 48 + rng.randrange(1, 10)) % 10
+        elif op < 0.65:
+            body[i] = rng.randrange(33, 127)
+        else:
+            del body[i]
+        return bytes(body) + b"\n"
+
+    def _temps(self, t: float) -> bytes:
+        h, b = self.hotend, self.bed
+        return b" T:%.2f /%.2f B:%.2f /%.2f @:%d B@:%d" % (
+            h.temp(t),
+            h.target,
+            b.temp(t),
+            b.target,
+            h.power(t),
+            b.power(t),
+        )
+
+    # ------------------------------------------------------------------ reader
+
+    def _read(self, t: float) -> None:
+        if t < self._frozen_until:
+            self._blocked = True
+            self._t_reader = INF
+            return
+        if self._blocked:
+            self._blocked = False
+            self.stats["rx_dropped"] += self._drop_arrived(t, self._rx_hold)
+        ring = self._ring
+        buf = self._buf
+        bufsize = self._bufsize
+        segs = self._segs
+        while len(ring) < bufsize:
+            rpos = self._rpos
+            nl = buf.find(b"\n", rpos)
+            if nl < 0:
+                eol = buf.find(b"\r", rpos)
+                if eol < 0:
+                    self._t_reader = INF
+                    return
+            else:
+                eol = buf.find(b"\r", rpos, nl)
+                if eol < 0:
+                    eol = nl
+            s = segs[0]
+            ta = s[2] + (eol - s[0] + 1) * s[3] if eol < s[1] else self._arrival(eol)
+            if ta > t:
+                self._t_reader = ta
+                return
+            raw = bytes(buf[rpos:eol])
+            self._rpos = eol + 1
+            while segs and segs[0][1] <= eol + 1:
+                segs.popleft()
+            if not segs:
+                del buf[:]
+                self._rpos = 0
+            elif self._rpos > 65536:
+                self._compact()
+                buf = self._buf
+            self._line(raw, t)
+            if not segs:
+                self._t_reader = INF
+                return
+        self._blocked = True
+        self._t_reader = INF
+
+    def _compact(self) -> None:
+        k = self._rpos
+        del self._buf[:k]
+        for s in self._segs:
+            s[0] -= k
+            s[1] -= k
+        self._rpos = 0
+
+    def _line(self, raw: bytes, t: float) -> None:
+        """One complete line, as ``get_serial_commands()`` handles it at its EOL."""
+        # Fast path: a plain, well-formed, in-sequence numbered line ("N12 G1 X1*34").
+        if (
+            raw[:1] == b"N"
+            and len(raw) < self._fast_len
+            and b";" not in raw
+            and b"\x08" not in raw
+            and b"\0" not in raw
+            and b"M110" not in raw
+        ):
+            sp = raw.find(b" ")
+            apos = raw.find(b"*")
+            if 1 < sp < apos and raw.find(b"*", apos + 1) < 0:
+                digits = raw[1:sp]
+                tail = raw[apos + 1 :]
+                if (
+                    digits.isdigit()
+                    and tail.isdigit()
+                    and len(tail) < 9
+                    and len(digits) < 10
+                    and int(digits) == self.last_n + 1
+                    and int(tail) == reduce(xor, raw[:apos], 0)
+                    and not self._spurious
+                ):
+                    self.lines_received += 1
+                    self.last_n = n = self.last_n + 1
+                    p = raw[sp + 1 : apos]
+                    if p[:1] == b" ":
+                        p = p.lstrip(b" ")
+                    if p[-1:] == b" ":
+                        p = p.rstrip(b" ")
+                    adv = _ADV_N.match(raw).group(1) if self.cfg.advanced_ok else None  # type: ignore[union-attr]
+                    self._ring.append((n, p.decode("latin-1"), adv))
+                    return
+        if len(raw) >= self.cfg.max_cmd_size - 1 or b";" in raw or b"\x08" in raw:
+            raw = stored_line(raw, self.cfg.max_cmd_size)
+        if not raw:
+            return  # empty line: no ok
+        self.lines_received += 1
+        if b"\0" in raw:
+            raw = raw[: raw.index(b"\0")]
+        cmd = raw.lstrip(b" ") if raw[:1] == b" " else raw
+        n: int | None = None
+        if cmd[:1] == b"N":
+            m110 = b"M110" in cmd
+            npos = 0
+            if m110:
+                j = cmd.find(b"N", 4)
+                if j >= 0:
+                    npos = j
+            sp = cmd.find(b" ", npos)
+            digits = cmd[npos + 1 : sp]
+            gn = int(digits) if sp > 0 and digits.isdigit() else strtol(cmd, npos + 1)
+            last = self.last_n
+            if gn != last + 1 and not m110:
+                if last - 1 <= gn <= last:
+                    self.stats["duplicates_ignored"] += 1
+                    return
+                self._line_error(STR_ERR_LINE_NO, t)
+                return
+            apos = cmd.rfind(b"*")
+            if apos < 0:
+                self._line_error(STR_ERR_NO_CHECKSUM, t)
+                return
+            tail = cmd[apos + 1 :]
+            cs = int(tail) if tail.isdigit() and len(tail) < 9 else strtol(cmd, apos + 1)
+            if cs != reduce(xor, cmd[:apos], 0):
+                self._line_error(STR_ERR_CHECKSUM_MISMATCH, t)
+                return
+            if self.cfg.spurious_resend > 0 and (
+                self._rng_resend.random() < self.cfg.spurious_resend
+            ):
+                self.stats["spurious_resends"] += 1
+                self._line_error(STR_ERR_CHECKSUM_MISMATCH, t)
+                return
+            self.last_n = gn
+            n = gn
+        # The parser's view: N<n> and spaces skipped, '*' and the spaces before it cut off.
+        p = cmd
+        if p[:1] in (b"N", b"n"):
+            m = _NSKIP.match(p)
+            if m is not None:
+                p = p[m.end() :]
+        k = p.find(b"*", 1)
+        if k >= 0:
+            p = p[:k].rstrip(b" ")
+        adv = None
+        if self.cfg.advanced_ok and raw[:1] == b"N":
+            adv = _ADV_N.match(raw).group(1)  # type: ignore[union-attr]
+        self._ring.append((n, p.decode("latin-1"), adv))
+
+    def _line_error(self, msg: bytes, t: float) -> None:
+        self.stats["errors"] += 1
+        self.stats["resends"] += 1
+        last = self.last_n
+        self._emit(t, b"Error:%s%d\n" % (msg, last))
+        self.stats["rx_flushed"] += self._drop_arrived(t, 0)
+        self._emit(t, b"Resend: %d\n" % (last + 1))
+        if self.cfg.resend_ok:
+            self._emit(t, b"ok\n")
+
+    # ------------------------------------------------------------------ executor
+
+    def _start(self, t: float) -> None:
+        if t < self._frozen_until:
+            return
+        entry = self._ring[0]
+        k = self.lines_executed + 1
+        if k in self._faults and self._fault(k, t):
+            return
+        text = entry[1]
+        head, _, args = text.partition(" ")
+        h = self._fast.get(head)
+        self._reply = _OK
+        self._kind = _KIND_OTHER
+        if h is None:
+            h, args = self._resolve(text)
+        done = h(args, t)
+        if self.halted:
+            return
+        if self.cfg.busy > 0 and self._rng_busy.random() < self.cfg.busy:
+            self.stats["busy_bursts"] += 1
+            done += self.cfg.busy_time
+        self._cur = entry
+        self._t_exec = done
+        ka = self._keepalive
+        if ka > 0 and done - t > ka:
+            self._busy_next = t + ka
+            if self._busy_next < self._t_timer:
+                self._t_timer = self._busy_next
+
+    def _complete(self, t: float) -> None:
+        entry = self._cur
+        assert entry is not None
+        reply = self._reply
+        if reply is _OK:
+            if self.cfg.advanced_ok:
+                self._purge(t)
+                adv = entry[2]
+                nn = b" N" + adv if adv is not None else b""
+                reply = b"ok%s P%d B%d\n" % (
+                    nn,
+                    max(0, self._plan_cap - len(self._blocks)),
+                    self._bufsize - len(self._ring),
+                )
+            else:
+                reply = b"ok\n"
+        self._ring.popleft()
+        self._cur = None
+        self._t_exec = INF
+        self.exec_numbers.append(entry[0])
+        self.exec_texts.append(entry[1])
+        self.lines_executed += 1
+        if reply:
+            if self._plain_out:
+                self.out.append((t, reply))
+            else:
+                self._emit(t, reply)
+        if self._busy_next != INF or self._report_next != INF:
+            self._busy_next = INF
+            self._report_next = INF
+            self._retimer()
+        self._heat = None
+        if self._blocked:
+            self._t_reader = t
+
+    def _fault(self, k: int, t: float) -> bool:
+        """Fire the faults scheduled for command *k*; True if the command must not start now."""
+        for f in self._faults.pop(k):
+            if f.kind == "kill":
+                self._kill(t, "kill", [b"Error:" + STR_ERR_KILLED])
+                return True
+            if f.kind == "thermal":
+                self._kill(
+                    t,
+                    "thermal runaway",
+                    [
+                        b"Error:" + STR_THERMAL_RUNAWAY + STR_STOPPED_HEATER + b"0",
+                        b"Error:" + STR_ERR_KILLED,
+                    ],
+                )
+                return True
+            if f.kind == "disconnect":
+                self.halted = True
+                self.halt_reason = "disconnect"
+                self.disconnect_time = t
+                return True
+            if f.kind == "stall":
+                self._frozen_until = t + f.seconds
+                self._unfreeze_at = t + f.seconds
+                self._retimer()
+                return True
+        return False
+
+    def _kill(self, t: float, reason: str, lines: list[bytes]) -> None:
+        for line in lines:
+            self._emit(t, line + b"\n")
+        self.hotend.set_target(t, 0)
+        self.bed.set_target(t, 0)
+        self.halted = True
+        self.killed = True
+        self.halt_reason = reason
+
+    def _emergency(self, t: float) -> None:
+        ev = self._ep_events
+        while ev and ev[0][0] <= t:
+            cmd = ev.popleft()[1]
+            if cmd == "M112":
+                self._kill(t, "M112", [b"echo:" + M112_KILL_STR, b"Error:" + STR_ERR_KILLED])
+                return
+            if cmd == "M108":
+                if self._cur is not None and self._kind == _KIND_HEAT and self._t_exec > t:
+                    self._t_exec = t
+            elif cmd == "M410":
+                self._quickstop(t)
+        self._t_ep = ev[0][0] if ev else INF
+
+    def _quickstop(self, t: float) -> None:
+        bl = self._blocks
+        self._purge(t)
+        if bl:
+            b0 = bl[0]
+            start, end = b0[6:10], b0[2:6]
+            if b0[0] < t < b0[1]:
+                f = (t - b0[0]) / (b0[1] - b0[0])
+                here = [s + (e - s) * f for s, e in zip(start, end, strict=True)]
+            else:
+                here = list(start)
+            self.extruded += here[3] - self.pos[3]
+            self.pos = here
+            bl.clear()
+        if self._cur is not None and self._t_exec > t:
+            if self._kind == _KIND_MOVE:
+                self._t_exec = t
+            elif self._kind == _KIND_SYNC:
+                self._t_exec = min(self._t_exec, t + self._own)
+
+    # ------------------------------------------------------------------ timers
+
+    def _retimer(self) -> None:
+        self._t_timer = min(
+            self._boot_at, self._unfreeze_at, self._busy_next, self._report_next, self._auto_next
+        )
+
+    def _timers(self, t: float) -> None:
+        if self._boot_at <= t:
+            self._boot_at = INF
+            for line in BOOT_LINES:
+                self._emit(t, line + b"\n")
+        if self._unfreeze_at <= t:
+            self._unfreeze_at = INF
+            if self._blocked:
+                self._t_reader = t
+        frozen = t < self._frozen_until
+        if self._busy_next <= t:
+            if frozen:
+                self._busy_next = self._frozen_until
+            elif self._cur is not None and t < self._t_exec:
+                self._emit(t, b"echo:" + STR_BUSY_PROCESSING + b"\n")
+                self._busy_next = t + self._keepalive if self._keepalive > 0 else INF
+            else:
+                self._busy_next = INF
+        if self._report_next <= t:
+            if self._cur is not None and t < self._t_exec and self._heat is not None:
+                self._emit(t, self._temps(t) + self._wait_suffix(t))
+                self._report_next = t + 1.0
+            else:
+                self._report_next = INF
+        if self._auto_next <= t:
+            if frozen:
+                self._auto_next = self._frozen_until
+            else:
+                self._emit(t, self._temps(t) + b"\n")
+                self._auto_next = t + self._auto_interval
+        self._retimer()
+
+    def _wait_suffix(self, t: float) -> bytes:
+        if self._heat_in_window <= t:
+            left = int(self._heat_res - (t - self._heat_in_window))
+            return b" W:%d\n" % max(left, 0)
+        return b" W:?\n"
+
+    # ------------------------------------------------------------------ commands
+
+    def _register(self) -> None:
+        table: dict[tuple[str, int], Handler] = {
+            ("G", 0): self._g1,
+            ("G", 1): self._g1,
+            ("G", 4): self._g4,
+            ("G", 28): self._g28,
+            ("G", 29): self._g29,
+            ("G", 90): self._g90,
+            ("G", 91): self._g91,
+            ("G", 92): self._g92,
+            ("M", 82): self._m82,
+            ("M", 83): self._m83,
+            ("M", 104): self._m104,
+            ("M", 105): self._m105,
+            ("M", 106): self._m106,
+            ("M", 107): self._m107,
+            ("M", 108): self._nop,
+            ("M", 109): self._m109,
+            ("M", 110): self._m110,
+            ("M", 112): self._m112,
+            ("M", 113): self._m113,
+            ("M", 114): self._m114,
+            ("M", 115): self._m115,
+            ("M", 117): self._nop,
+            ("M", 118): self._m118,
+            ("M", 140): self._m140,
+            ("M", 155): self._m155,
+            ("M", 190): self._m190,
+            ("M", 204): self._m204,
+            ("M", 220): self._m220,
+            ("M", 400): self._m400,
+            ("M", 410): self._m410,
+        }
+        for code in (17, 18, 84, 75, 76, 77, 92, 201, 203, 205, 221, 999):
+            table[("M", code)] = self._nop
+        self._codes = table
+        self._fast = {f"{letter}{code}": h for (letter, code), h in table.items()}
+
+    def _resolve(self, text: str) -> tuple[Handler, str]:
+        """Marlin's parser for anything the fast path does not know: letter, code, arguments."""
+        letter = text[:1].upper()
+        if letter in ("G", "M"):
+            m = _CODE.match(text, 1)
+            if m is not None:
+                h = self._codes.get((letter, int(m.group(1))))
+                if h is not None:
+                    return h, text[m.end() :]
+        elif letter == "T":
+            return self._tool, text[1:]
+        return self._unknown, text
+
+    def _unknown(self, text: str, t: float) -> float:
+        self.stats["unknown_commands"] += 1
+        self._emit(t, b"echo:" + STR_UNKNOWN_COMMAND + text.encode("latin-1") + b'"\n')
+        return t + self._ct
+
+    def _nop(self, args: str, t: float) -> float:
+        return t + self._ct
+
+    def _tool(self, args: str, t: float) -> float:
+        m = _STRTOL.match(args.encode("latin-1"))
+        n = int(m.group(1)) if m else 0
+        if n != 0:
+            self._emit(t, b"echo:T%d Invalid extruder\n" % n)
+        return t + self._ct
+
+    def _purge(self, t: float) -> None:
+        bl = self._blocks
+        while bl and bl[0][1] <= t:
+            bl.popleft()
+
+    def _planner_end(self) -> float:
+        return self._blocks[-1][1] if self._blocks else -INF
+
+    def _g1(self, args: str, t: float) -> float:
+        pos = self.pos
+        x, y, z, e = pos
+        rel = self.rel
+        try:
+            for w in args.split():
+                c = w[0]
+                if c == "X":
+                    x = x + float(w[1:]) if rel[0] else float(w[1:])
+                elif c == "Y":
+                    y = y + float(w[1:]) if rel[1] else float(w[1:])
+                elif c == "E":
+                    e = e + float(w[1:]) if rel[3] else float(w[1:])
+                elif c == "Z":
+                    z = z + float(w[1:]) if rel[2] else float(w[1:])
+                elif c == "F":
+                    f = float(w[1:])
+                    if f > 0:
+                        self.feedrate = f / 60.0
+            if not math.isfinite(x + y + z + e):
+                raise ValueError
+        except ValueError:
+            x, y, z, e = self._g1_params(args)
+        dx, dy, dz, de = x - pos[0], y - pos[1], z - pos[2], e - pos[3]
+        self.pos = [x, y, z, e]
+        self.extruded += de
+        t_ready = t + self._ct
+        e_only = False
+        if dz:
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        elif dx or dy:
+            dist = math.sqrt(dx * dx + dy * dy)
+        elif de:
+            dist = abs(de)
+            e_only = True
+        else:
+            return t_ready
+        cfg = self.cfg
+        vmax = cfg.max_feedrate
+        v = self.feedrate * self.feed_percent * 0.01
+        if e_only:
+            v = min(v, vmax[3])
+            v0 = cfg.jerk[3]
+        else:
+            if de and v * abs(de) > vmax[3] * dist:
+                v = vmax[3] * dist / abs(de)
+            if dz and v * abs(dz) > vmax[2] * dist:
+                v = vmax[2] * dist / abs(dz)
+            if abs(dx) * v > vmax[0] * dist:
+                v = vmax[0] * dist / abs(dx)
+            if abs(dy) * v > vmax[1] * dist:
+                v = vmax[1] * dist / abs(dy)
+            v0 = cfg.jerk[2] if not (dx or dy) else cfg.jerk[0]
+        dur = _move_time(dist, v, self.accel, v0 if v0 < v else v)
+        bl = self._blocks
+        while bl and bl[0][1] <= t_ready:
+            bl.popleft()
+        n = len(bl)
+        cap = self._plan_cap
+        done = bl[n - cap][1] if n >= cap else t_ready
+        begin = bl[-1][1] if bl and bl[-1][1] > done else done
+        bl.append((begin, begin + dur, x, y, z, e, pos[0], pos[1], pos[2], pos[3]))
+        self._kind = _KIND_MOVE
+        return done
+
+    def _g1_params(self, args: str) -> tuple[float, float, float, float]:
+        """Marlin's parameter rules for what the fast split in :meth:`_g1` cannot take."""
+        x, y, z, e = self.pos
+        rel = self.rel
+        for letter, v in _PARAMS.findall(args):
+            if not v:
+                continue
+            if letter == "X":
+                x = x + float(v) if rel[0] else float(v)
+            elif letter == "Y":
+                y = y + float(v) if rel[1] else float(v)
+            elif letter == "E":
+                e = e + float(v) if rel[3] else float(v)
+            elif letter == "Z":
+                z = z + float(v) if rel[2] else float(v)
+            elif letter == "F":
+                f = float(v)
+                if f > 0:
+                    self.feedrate = f / 60.0
+        return x, y, z, e
+
+    def _sync(self, t: float, own: float) -> float:
+        self._kind = _KIND_SYNC
+        self._own = own
+        return max(t + self._ct, self._planner_end()) + own
+
+    def _g4(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        dwell = 0.0
+        if p.get("P"):
+            dwell = float(p["P"]) / 1000.0
+        if p.get("S"):
+            dwell = float(p["S"])
+        return self._sync(t, max(dwell, 0.0))
+
+    def _g28(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        axes = [i for i, a in enumerate("XYZ") if a in p] or [0, 1, 2]
+        hf = self.cfg.homing_feedrate
+        dur = sum(abs(self.pos[i]) / hf[i] + 1.0 for i in axes)
+        for i in axes:
+            self.pos[i] = 0.0
+        return self._sync(t, dur)
+
+    def _g29(self, args: str, t: float) -> float:
+        return self._sync(t, self.cfg.g29_time)
+
+    def _g90(self, args: str, t: float) -> float:
+        self.rel = [False, False, False, False]
+        return t + self._ct
+
+    def _g91(self, args: str, t: float) -> float:
+        self.rel = [True, True, True, True]
+        return t + self._ct
+
+    def _m82(self, args: str, t: float) -> float:
+        self.rel[3] = False
+        return t + self._ct
+
+    def _m83(self, args: str, t: float) -> float:
+        self.rel[3] = True
+        return t + self._ct
+
+    def _g92(self, args: str, t: float) -> float:
+        for letter, v in _PARAMS.findall(args):
+            i = "XYZE".find(letter)
+            if i >= 0 and v:
+                self.pos[i] = float(v)
+        return t + self._ct
+
+    def _m104(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        if p.get("S"):
+            self.hotend.set_target(t, float(p["S"]))
+        return t + self._ct
+
+    def _m140(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        if p.get("S"):
+            self.bed.set_target(t, float(p["S"]))
+        return t + self._ct
+
+    def _m105(self, args: str, t: float) -> float:
+        done = t + self._ct
+        self._reply = STR_OK + self._temps(done) + b"\n"
+        return done
+
+    def _m106(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        self.fan = max(0, min(255, round(float(p["S"])))) if p.get("S") else 255
+        return t + self._ct
+
+    def _m107(self, args: str, t: float) -> float:
+        self.fan = 0
+        return t + self._ct
+
+    def _heat_wait(self, heater: Heater, args: str, t: float, window: float, res: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        done = t + self._ct
+        no_wait_for_cooling = bool(p.get("S"))
+        if p.get("S") or p.get("R"):
+            heater.set_target(t, float(p.get("S") or p.get("R") or 0))
+        else:
+            return done
+        target = heater.target
+        temp = heater.temp(t)
+        if temp > target and no_wait_for_cooling:
+            return done
+        if target <= 0:
+            return done
+        if abs(temp - target) <= window:
+            in_window = t
+        else:
+            level = target - window if temp < target else target + window
+            in_window = max(heater.time_at(level), t)
+        if in_window == INF:
+            in_window = t + 3600.0 * 24
+        self._kind = _KIND_HEAT
+        self._heat = heater
+        self._heat_in_window = in_window
+        self._heat_res = res
+        self._report_next = t
+        self._t_timer = t
+        return max(done, in_window + res)
+
+    def _m109(self, args: str, t: float) -> float:
+        cfg = self.cfg
+        return self._heat_wait(self.hotend, args, t, cfg.temp_window, cfg.temp_residency)
+
+    def _m190(self, args: str, t: float) -> float:
+        cfg = self.cfg
+        return self._heat_wait(self.bed, args, t, cfg.bed_window, cfg.bed_residency)
+
+    def _m110(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        if p.get("N"):
+            self.last_n = int(float(p["N"]))
+        return t + self._ct
+
+    def _m112(self, args: str, t: float) -> float:
+        self._kill(t, "M112", [b"echo:" + M112_KILL_STR, b"Error:" + STR_ERR_KILLED])
+        return t
+
+    def _m113(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        if p.get("S"):
+            self._keepalive = max(0.0, min(60.0, float(p["S"])))
+        else:
+            self._emit(t, b"echo:M113 S%d\n" % round(self._keepalive))
+        return t + self._ct
+
+    def _m114(self, args: str, t: float) -> float:
+        x, y, z, e = self.pos
+        sp = self.cfg.steps_per_mm
+        self._emit(
+            t,
+            b"X:%.2f Y:%.2f Z:%.2f E:%.2f Count X:%d Y:%d Z:%d\n"
+            % (x, y, z, e, round(x * sp[0]), round(y * sp[1]), round(z * sp[2])),
+        )
+        return t + self._ct
+
+    def _m115(self, args: str, t: float) -> float:
+        self._emit(t, FIRMWARE_NAME.encode() + b"\n")
+        for name, value in CAPABILITIES:
+            self._emit(t, b"Cap:%s:%d\n" % (name.encode(), value))
+        return t + self._ct
+
+    def _m118(self, args: str, t: float) -> float:
+        text = args
+        prefix = b""
+        while True:
+            head, _, rest = text.partition(" ")
+            if head in ("E1", "A1") or (head[:1] == "P" and head[1:].isdigit()):
+                prefix += {"E1": b"echo:", "A1": b"//"}.get(head, b"")
+                text = rest
+            else:
+                break
+        self._emit(t, prefix + text.encode("latin-1") + b"\n")
+        return t + self._ct
+
+    def _m155(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        if p.get("S") is not None and p.get("S") != "":
+            s = max(0.0, min(60.0, float(p["S"])))
+            self._auto_interval = float(int(s))
+            self._auto_next = t + self._auto_interval if self._auto_interval > 0 else INF
+            self._retimer()
+        return t + self._ct
+
+    def _m204(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        for key in ("S", "P"):
+            if p.get(key) and float(p[key]) > 0:
+                self.accel = float(p[key])
+        return t + self._ct
+
+    def _m220(self, args: str, t: float) -> float:
+        p = dict(_PARAMS.findall(args))
+        if p.get("S") and float(p["S"]) > 0:
+            self.feed_percent = float(p["S"])
+        return t + self._ct
+
+    def _m400(self, args: str, t: float) -> float:
+        return self._sync(t, 0.0)
+
+    def _m410(self, args: str, t: float) -> float:
+        self._quickstop(t)
+        return t + self._ct
+
+    # ------------------------------------------------------------------ report
+
+    def report(self, t: float | None = None) -> dict[str, Any]:
+        """State and counters at time *t* (default: the firmware's current time)."""
+        t = self.now if t is None else t
+        return {
+            "lines_executed": self.lines_executed,
+            "seconds": t,
+            "position": [round(v, 6) for v in self.pos[:3]],
+            "e": round(self.extruded, 6),
+            "e_position": round(self.pos[3], 6),
+            "hotend": round(self.hotend.temp(t), 2),
+            "hotend_target": self.hotend.target,
+            "bed": round(self.bed.temp(t), 2),
+            "bed_target": self.bed.target,
+            "fan": self.fan,
+            "killed": self.killed,
+            "halt_reason": self.halt_reason,
+            "last_line": self.last_n,
+            "lines_received": self.lines_received,
+            "motion_end": max(self._planner_end(), 0.0),
+            **self.stats,
+        }

@@ -1,0 +1,225 @@
+"""Emulator options: one frozen dataclass parsed from a ``marlinsim://`` query or CLI flags.
+
+The same table (``OPTIONS``) drives the URL handler, ``fabpore emulate`` and the docs, so the
+three never drift apart. Every value is checked; an unknown option or a bad value raises
+:class:`~fabpore.errors.InputError` naming the option.
+"""
+
+from __future__ import annotations
+
+import math
+import urllib.parse
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from fabpore.errors import InputError
+
+FAULT_KINDS = ("kill", "thermal", "disconnect", "stall")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A scheduled fault: fires when the firmware is about to execute its ``line``-th command.
+
+    ``kind`` is one of ``kill``, ``thermal``, ``disconnect``, ``stall``; ``seconds`` is the
+    length of a stall (0 for the others).
+    """
+
+    kind: str
+    line: int
+    seconds: float = 0.0
+
+    def __str__(self) -> str:
+        return f"{self.kind}@{self.line}" + (f":{self.seconds:g}" if self.kind == "stall" else "")
+
+
+@dataclass(frozen=True)
+class EmulatorOptions:
+    """Every ``marlinsim://`` option with its default (see :data:`OPTIONS` for the meaning)."""
+
+    clock: str = "virtual"
+    baud: int = 250000
+    latency: float = 0.0
+    bufsize: int = 4
+    rx: int = 128
+    planner: int = 16
+    advanced_ok: bool = False
+    resend_ok: bool = True
+    noise_in: float = 0.0
+    noise_out: float = 0.0
+    drop_ok: float = 0.0
+    spurious_resend: float = 0.0
+    busy: float = 0.0
+    busy_time: float = 5.0
+    fault: tuple[Fault, ...] = field(default=())
+    seed: int = 0
+    log: str | None = None
+    boot: float = 0.0
+    cmd_time: float = 0.0002
+
+
+#: option name → (kind, help). Kinds: int>=0, int>=1, int>=2, float>=0, prob, bool, clock,
+#: faults, path.
+OPTIONS: dict[str, tuple[str, str]] = {
+    "clock": ("clock", "virtual (simulated time, as fast as the CPU) or real"),
+    "baud": ("int>=0", "link speed, 8N1 (10 bits a byte); 0 = no wire limit"),
+    "latency": ("float>=0", "one-way delay in seconds added to each direction"),
+    "bufsize": ("int>=2", "command slots (Marlin BUFSIZE)"),
+    "rx": ("int>=2", "RX buffer bytes (RX_BUFFER_SIZE; holds rx-1, excess bytes are dropped)"),
+    "planner": ("int>=2", "planner blocks (BLOCK_BUFFER_SIZE; holds planner-1 moves)"),
+    "advanced_ok": ("bool", "1 = 'ok N<n> P<p> B<b>' (ADVANCED_OK)"),
+    "resend_ok": ("bool", "1 = Marlin 2.1 ('Resend:' then 'ok'); 0 = 2.0.9 (no 'ok')"),
+    "noise_in": ("prob", "chance that a received line is corrupted (a bit flipped or a byte lost)"),
+    "noise_out": ("prob", "chance that a reply line is garbled (e.g. 'o3' for 'ok')"),
+    "drop_ok": ("prob", "chance that an 'ok' is lost"),
+    "spurious_resend": (
+        "prob",
+        "chance that a correct numbered line is refused as a checksum mismatch",
+    ),
+    "busy": ("prob", "chance that a command runs into a busy burst ('echo:busy: processing')"),
+    "busy_time": ("float>=0", "length in seconds of a busy burst"),
+    "fault": (
+        "faults",
+        "kill@L, thermal@L, disconnect@L, stall@L:S (comma-separated, several allowed): "
+        "when the firmware is about to execute its L-th command",
+    ),
+    "seed": ("int>=0", "seed of every random choice"),
+    "log": ("path", "file that receives each executed command, one a line (written on close)"),
+    "boot": ("float>=0", "seconds from open to 'start'; bytes arriving earlier are lost"),
+    "cmd_time": ("float>=0", "firmware time to parse and plan one command, seconds"),
+}
+
+_BOOL = {"1": True, "0": False, "true": True, "false": False, "yes": True, "no": False}
+
+
+def parse_faults(text: str, *, where: str = "fault") -> tuple[Fault, ...]:
+    """Parse ``kill@5,stall@10:2.5`` into faults.
+
+    Examples
+    --------
+    >>> parse_faults("kill@5,stall@10:2.5")
+    (Fault(kind='kill', line=5, seconds=0.0), Fault(kind='stall', line=10, seconds=2.5))
+    """
+    out: list[Fault] = []
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        kind, at, rest = item.partition("@")
+        if not at or kind not in FAULT_KINDS:
+            raise InputError(
+                where,
+                f"{item!r} is not a fault; expected kill@L, thermal@L, disconnect@L or stall@L:S",
+            )
+        line_s, colon, secs_s = rest.partition(":")
+        try:
+            line = int(line_s)
+        except ValueError:
+            raise InputError(where, f"{item!r}: line {line_s!r} is not an integer") from None
+        if line < 1:
+            raise InputError(where, f"{item!r}: line must be >= 1")
+        seconds = 0.0
+        if kind == "stall":
+            try:
+                seconds = float(secs_s)
+            except ValueError:
+                raise InputError(
+                    where, f"{item!r}: stall needs seconds, e.g. stall@{line}:2.5"
+                ) from None
+            if not (seconds > 0 and math.isfinite(seconds)):
+                raise InputError(where, f"{item!r}: stall seconds must be > 0")
+        elif colon:
+            raise InputError(where, f"{item!r}: only stall takes ':SECONDS'")
+        out.append(Fault(kind, line, seconds))
+    return tuple(out)
+
+
+def convert(name: str, value: str) -> Any:
+    """Convert and check one option given as text; raises :class:`InputError` naming it."""
+    if name not in OPTIONS:
+        raise InputError(
+            "marlinsim", f"unknown option {name!r} (known: {', '.join(sorted(OPTIONS))})"
+        )
+    kind = OPTIONS[name][0]
+    where = f"marlinsim option {name!r}"
+    v = value.strip()
+    try:
+        if kind == "clock":
+            if v not in ("virtual", "real"):
+                raise ValueError("expected 'virtual' or 'real'")
+            return v
+        if kind == "bool":
+            if v.lower() not in _BOOL:
+                raise ValueError("expected 0 or 1")
+            return _BOOL[v.lower()]
+        if kind == "faults":
+            return parse_faults(v, where=where)
+        if kind == "path":
+            if not v:
+                raise ValueError("expected a file path")
+            return value
+        if kind.startswith("int"):
+            n = int(v)
+            low = int(kind[-1])
+            if n < low:
+                raise ValueError(f"must be >= {low}")
+            return n
+        x = float(v)
+        if not math.isfinite(x) or x < 0:
+            raise ValueError("must be a finite number >= 0")
+        if kind == "prob" and x > 1:
+            raise ValueError("must be a probability in [0, 1]")
+        return x
+    except ValueError as e:
+        raise InputError(where, f"{value!r}: {e}") from None
+
+
+def from_pairs(pairs: list[tuple[str, str]]) -> EmulatorOptions:
+    """Build options from ``(name, text)`` pairs; ``fault`` may repeat (the faults add up)."""
+    values: dict[str, Any] = {}
+    faults: list[Fault] = []
+    for name, text in pairs:
+        v = convert(name, text)
+        if name == "fault":
+            faults.extend(v)
+        else:
+            values[name] = v
+    values["fault"] = tuple(faults)
+    return EmulatorOptions(**values)
+
+
+def from_url(url: str) -> EmulatorOptions:
+    """Parse ``marlinsim://?baud=115200&seed=3`` into options.
+
+    Examples
+    --------
+    >>> from_url("marlinsim://?baud=0&fault=kill@3").fault
+    (Fault(kind='kill', line=3, seconds=0.0),)
+    """
+    parts = urllib.parse.urlsplit(url)
+    if parts.scheme.lower() != "marlinsim":
+        raise InputError("marlinsim", f"not a marlinsim:// URL: {url!r}")
+    if parts.netloc or parts.path not in ("", "/"):
+        raise InputError(
+            "marlinsim", f"options go in the query string (marlinsim://?baud=0), got {url!r}"
+        )
+    try:
+        pairs = urllib.parse.parse_qsl(parts.query, keep_blank_values=True, strict_parsing=False)
+    except ValueError as e:
+        raise InputError("marlinsim", f"bad query string {parts.query!r}: {e}") from None
+    return from_pairs(pairs)
+
+
+def to_query(options: EmulatorOptions) -> str:
+    """The query string of the options that differ from the defaults (round-trips with from_url)."""
+    default = EmulatorOptions()
+    items = []
+    for f in fields(options):
+        v = getattr(options, f.name)
+        if v == getattr(default, f.name):
+            continue
+        if f.name == "fault":
+            v = ",".join(str(x) for x in v)
+        elif isinstance(v, bool):
+            v = int(v)
+        items.append((f.name, str(v)))
+    return urllib.parse.urlencode(items)

@@ -1,0 +1,581 @@
+"""The Marlin firmware model, driven directly (no port): tables of exact wire strings."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+
+from fabpore.emulator.firmware import (
+    BOOT_LINES,
+    CAPABILITIES,
+    FIRMWARE_NAME,
+    EmergencyParser,
+    Firmware,
+    Heater,
+    MarlinConfig,
+    checksum,
+    stored_line,
+    strtol,
+)
+from fabpore.emulator.options import Fault
+
+TEMPS_IDLE = b" T:21.00 /0.00 B:21.00 /0.00 @:0 B@:0"
+
+
+def num(n: int, cmd: str) -> bytes:
+    """A numbered, checksummed line as a host sends it."""
+    body = f"N{n} {cmd}"
+    return f"{body}*{checksum(body.encode())}\n".encode()
+
+
+def booted(**cfg) -> Firmware:
+    """A firmware past its boot lines, at t = 0."""
+    fw = Firmware(MarlinConfig(**cfg))
+    fw.run_until(0.0)
+    assert [line for _, line in fw.out] == [b + b"\n" for b in BOOT_LINES]
+    fw.out.clear()
+    return fw
+
+
+def exchange(fw: Firmware, data: bytes, *, settle: float = 60.0) -> list[bytes]:
+    """Send *data* at the firmware's current time; the reply lines (no newline) within *settle* s."""
+    t = fw.now
+    fw.receive(data, t)
+    fw.run_until(t + settle)
+    lines = [line.rstrip(b"\n") for _, line in fw.out]
+    fw.out.clear()
+    return lines
+
+
+def timed(fw: Firmware, data: bytes, *, settle: float = 60.0) -> list[tuple[float, bytes]]:
+    t = fw.now
+    fw.receive(data, t)
+    fw.run_until(t + settle)
+    out = [(te - t, line.rstrip(b"\n")) for te, line in fw.out]
+    fw.out.clear()
+    return out
+
+
+# ---------------------------------------------------------------- pure helpers
+
+
+@pytest.mark.parametrize(
+    ("line", "cs"),
+    [
+        (b"N0 M110 N0", 125),  # the hello every host sends
+        (b"N1 G28", 18),  # OctoPrint on the wire
+        (b"N2 G1 X10 Y10 F3000", 78),
+        (b"N4 G1 X20 Y20 E2", 122),
+        (b"N-1 M110 N-1", 125),  # Printrun's hello
+    ],
+)
+def test_checksum_of_real_lines(line, cs):
+    assert checksum(line) == cs
+
+
+@pytest.mark.parametrize(
+    ("raw", "stored"),
+    [
+        (b"G1 X1 ; move", b"G1 X1 "),
+        (b";only a comment", b""),
+        (b"G1 X1\x08\x082", b"G1 2"),
+        (b"M117 " + b"x" * 200, (b"M117 " + b"x" * 200)[:95]),
+        (b"N1 G1 X1*99 ; tail", b"N1 G1 X1*99 "),
+    ],
+)
+def test_stored_line(raw, stored):
+    assert stored_line(raw) == stored
+
+
+@pytest.mark.parametrize(
+    ("data", "pos", "value"),
+    [(b"N12 G1", 1, 12), (b"N G1", 1, 0), (b"*  -7", 1, -7), (b"N99999999999", 1, 2**31 - 1)],
+)
+def test_strtol(data, pos, value):
+    assert strtol(data, pos) == value
+
+
+# ---------------------------------------------------------------- line protocol
+
+CS_BAD = b"N1 G1 X1*99\n"  # the right checksum is 97
+
+
+@pytest.mark.parametrize(
+    ("name", "sent", "replies"),
+    [
+        ("numbered ok", num(1, "G1 X1"), [b"ok"]),
+        ("unnumbered ok", b"G1 X1\n", [b"ok"]),
+        (
+            "checksum mismatch",
+            CS_BAD,
+            [b"Error:checksum mismatch, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        (
+            "line number skipped",
+            num(2, "G1 X1"),
+            [b"Error:Line Number is not Last Line Number+1, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        (
+            "no checksum",
+            b"N1 G1 X1\n",
+            [b"Error:No Checksum with line number, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        (
+            "line number checked before checksum",
+            b"N7 G1 X1*0\n",
+            [b"Error:Line Number is not Last Line Number+1, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        (
+            "line number checked before missing checksum",
+            b"N7 G1 X1\n",
+            [b"Error:Line Number is not Last Line Number+1, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        ("duplicate of the last line is dropped silently", num(0, "G1 X1"), []),
+        ("the line before that too", num(-1, "G1 X1"), []),
+        ("blank line: no ok", b"\n", []),
+        ("comment-only line: no ok", b"; just a comment\n", []),
+        ("CR LF is one line plus an empty one", b"M400\r\n", [b"ok"]),
+        ("CR alone ends a line", b"M400\r", [b"ok"]),
+        ("leading spaces", b"   M105\n", [b"ok" + TEMPS_IDLE]),
+        ("leading spaces before N", b"  " + num(1, "M400"), [b"ok"]),
+        (
+            "comment stripped before the checksum",
+            num(1, "G1 X1").rstrip(b"\n") + b" ; comment\n",
+            [b"ok"],
+        ),
+        (
+            "checksum inside a comment is no checksum",
+            b"N1 G1 X1 ;*99\n",
+            [b"Error:No Checksum with line number, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        (
+            "a long numbered line loses its checksum",
+            num(1, "M117 " + "x" * 100),
+            [b"Error:No Checksum with line number, Last Line: 0", b"Resend: 1", b"ok"],
+        ),
+        ("lowercase n is not a line number", b"n5 M400\n", [b"ok"]),
+        ("unknown command", b"M9999\n", [b'echo:Unknown command: "M9999"', b"ok"]),
+        ("unknown with arguments", b"G2 X1 Y1\n", [b'echo:Unknown command: "G2 X1 Y1"', b"ok"]),
+        ("unknown numbered", num(1, "M9999"), [b'echo:Unknown command: "M9999"', b"ok"]),
+        ("not a command at all", b"hello\n", [b'echo:Unknown command: "hello"', b"ok"]),
+        ("M105", b"M105\n", [b"ok" + TEMPS_IDLE]),
+        ("M105 numbered", num(1, "M105"), [b"ok" + TEMPS_IDLE]),
+        ("M114", b"M114\n", [b"X:0.00 Y:0.00 Z:0.00 E:0.00 Count X:0 Y:0 Z:0", b"ok"]),
+        ("M118", b"M118 E1 hello\n", [b"echo:hello", b"ok"]),
+        ("T0", b"T0\n", [b"ok"]),
+        ("T1", b"T1\n", [b"echo:T1 Invalid extruder", b"ok"]),
+        ("no-space parameters", b"G1X10Y10F3000\n", [b"ok"]),
+        ("M113 query", b"M113\n", [b"echo:M113 S2", b"ok"]),
+    ],
+)
+def test_line_protocol(name, sent, replies):
+    fw = booted()
+    assert exchange(fw, sent) == replies, name
+
+
+def test_resend_without_ok_in_2_0_9_mode():
+    fw = booted(resend_ok=False)
+    assert exchange(fw, CS_BAD) == [b"Error:checksum mismatch, Last Line: 0", b"Resend: 1"]
+
+
+def test_sequence_and_resend_recovery():
+    fw = booted()
+    assert exchange(fw, num(0, "M110 N0")) == [b"ok"]
+    assert exchange(fw, num(1, "G28")) == [b"echo:busy: processing", b"ok"]
+    assert exchange(fw, b"N2 G1 X10 Y10 F3000*78\n") == [b"ok"]
+    assert exchange(fw, b"N3 G1 X20*0\n") == [
+        b"Error:checksum mismatch, Last Line: 2",
+        b"Resend: 3",
+        b"ok",
+    ]
+    assert exchange(fw, num(3, "G1 X20")) == [b"ok"]
+    assert fw.last_n == 3
+    assert list(zip(fw.exec_numbers, fw.exec_texts, strict=True)) == [
+        (0, "M110 N0"),
+        (1, "G28"),
+        (2, "G1 X10 Y10 F3000"),
+        (3, "G1 X20"),
+    ]
+
+
+def test_flush_then_every_line_in_flight_errs_again():
+    fw = booted()
+    # A burst: the bad line and two good ones arrive together; the error flushes the rest.
+    burst = b"N1 G1 X1*0\n" + num(2, "G1 X2") + num(3, "G1 X3")
+    assert exchange(fw, burst, settle=0.01) == [
+        b"Error:checksum mismatch, Last Line: 0",
+        b"Resend: 1",
+        b"ok",
+    ]
+    assert fw.stats["rx_flushed"] == len(num(2, "G1 X2") + num(3, "G1 X3"))
+    # Lines still in flight arrive after the flush: each one errs and asks again.
+    for n in (4, 5):
+        assert exchange(fw, num(n, f"G1 X{n}"), settle=0.01) == [
+            b"Error:Line Number is not Last Line Number+1, Last Line: 0",
+            b"Resend: 1",
+            b"ok",
+        ]
+    assert fw.lines_executed == 0
+    assert exchange(fw, num(1, "G1 X1")) == [b"ok"]
+
+
+def test_truncation_of_an_unnumbered_line():
+    fw = booted()
+    assert exchange(fw, b"M117 " + b"y" * 200 + b"\n") == [b"ok"]
+    assert fw.exec_texts == [("M117 " + "y" * 200)[:95]]
+
+
+@pytest.mark.parametrize(
+    ("lines", "next_ok", "next_bad"),
+    [
+        ([num(0, "M110 N0")], 1, 2),
+        ([b"M110 N41\n"], 42, 41 + 3),
+        ([num(7, "M110 N100")], 101, 7),  # the number comes from the N after M110
+        ([b"N-1 M110 N-1*125\n"], 0, 1),  # Printrun's hello
+    ],
+)
+def test_m110(lines, next_ok, next_bad):
+    fw = booted()
+    for line in lines:
+        assert exchange(fw, line) == [b"ok"]
+    assert exchange(fw, num(next_bad, "M400"))[0].startswith(b"Error:Line Number")
+    assert exchange(fw, num(next_ok, "M400")) == [b"ok"]
+
+
+def test_m110_executed_late_resets_the_counter_again():
+    # Marlin sets last_N when M110 is read AND when it is executed: lines read in between
+    # are checked against the old count. A host must wait for M110's ok.
+    fw = booted()
+    fw.receive(num(1, "G4 S1"), 0.0)
+    fw.receive(b"M110 N50\n" + num(2, "M400"), 0.0)
+    fw.run_until(10.0)
+    assert [line for _, line in fw.out] == [b"ok\n", b"ok\n", b"ok\n"]
+    assert fw.last_n == 50
+
+
+def test_m115():
+    fw = booted()
+    lines = exchange(fw, b"M115\n")
+    assert lines[0] == FIRMWARE_NAME.encode()
+    assert lines[0].startswith(b"FIRMWARE_NAME:Marlin 2.1")
+    caps = dict(line.split(b":")[1:] for line in lines[1:-1])
+    assert caps[b"AUTOREPORT_TEMP"] == b"1"
+    assert caps[b"EMERGENCY_PARSER"] == b"1"
+    assert len(caps) == len(CAPABILITIES)
+    assert lines[-1] == b"ok"
+
+
+def test_advanced_ok():
+    fw = booted(advanced_ok=True)
+    assert exchange(fw, num(1, "G1 X10 F600")) == [b"ok N1 P14 B3"]
+    assert exchange(fw, b"M400\n") == [b"ok P15 B3"]
+    assert exchange(fw, b"  " + num(2, "M400")) == [b"ok P15 B3"]  # buffer starts with ' '
+    assert exchange(fw, b"M105\n") == [b"ok" + TEMPS_IDLE]  # M105 has its own ok
+    assert exchange(fw, b"N3 M400*0\n")[-1] == b"ok"  # the ok after Resend is plain
+
+
+# ---------------------------------------------------------------- timing: planner, ring, RX
+
+
+def test_move_time_is_a_trapezoid():
+    fw = booted()
+    # 100 mm at 100 mm/s, 3000 mm/s², jerk 10 mm/s at both ends.
+    v, a, v0, d = 100.0, 3000.0, 10.0, 100.0
+    d_acc = (v * v - v0 * v0) / (2 * a)
+    expected = 2 * (v - v0) / a + (d - 2 * d_acc) / v
+    out = timed(fw, b"G1 X100 F6000\nM400\n")
+    assert out[0] == (pytest.approx(0.0002), b"ok")
+    assert out[1][1] == b"ok"
+    assert out[1][0] == pytest.approx(0.0002 + expected, abs=1e-9)  # M400: when motion ends
+    # A short move never reaches cruise: a triangle.
+    fw = booted()
+    out = timed(fw, b"G1 X0.1 F6000\nM400\n")
+    vp = math.sqrt(v0 * v0 + a * 0.1)
+    assert out[1][0] == pytest.approx(0.0002 + 2 * (vp - v0) / a, abs=1e-9)
+
+
+def pump(fw: Firmware, lines: list[bytes], window: int) -> list[float]:
+    """A send-ahead host in model time: keeps *window* lines in flight; returns the ok times."""
+    sent = 0
+    oks: list[float] = []
+    t = fw.now
+    while len(oks) < len(lines):
+        while sent < len(lines) and sent - len(oks) < window:
+            fw.receive(lines[sent], t)
+            sent += 1
+        fw.run_until(t + 3600.0, stop_on_output=True)
+        for te, line in fw.out:
+            assert line == b"ok\n"
+            oks.append(te)
+        fw.out.clear()
+        t = fw.now
+    return oks
+
+
+def test_full_planner_holds_the_ok_of_a_move():
+    fw = booted()
+    moves = [b"G1 X%d F600\n" % (10 * (i + 1)) for i in range(20)]  # ~1 s each
+    oks = pump(fw, moves, window=4)
+    assert len(oks) == 20 and fw.stats["rx_dropped"] == 0
+    assert oks[14] < 0.01  # 15 moves fit the planner (BLOCK_BUFFER_SIZE - 1)
+    assert oks[15] > 1.0  # the 16th waits until the first block is done, …
+    assert oks[16] - oks[15] == pytest.approx(oks[17] - oks[16], rel=1e-6)
+    assert oks[16] - oks[15] == pytest.approx(1.0 + 2 * 0.0 + (10 - 10) / 3000, abs=0.01)
+
+
+def test_rx_overflow_drops_bytes_while_the_ring_is_full():
+    fw = booted()
+    hold = b"G4 S10\n"
+    filler = b"".join(b"M400 ; pad %03d\n" % i for i in range(30))  # 15 bytes a line
+    fw.receive(hold + b"M400\n" * 3 + filler, 0.0)
+    fw.run_until(30.0)
+    oks = [line for _, line in fw.out if line == b"ok\n"]
+    # ring: G4 + 3 × M400; RX: 127 bytes = 8 whole lines + 7 bytes; the rest is lost.
+    assert fw.stats["rx_dropped"] == len(filler) - 127
+    assert len(oks) == 4 + 8  # the 7 bytes of the 9th line never see their EOL
+    assert fw.lines_executed == 12
+
+
+def test_busy_every_two_seconds_and_m113():
+    fw = booted()
+    out = timed(fw, b"G4 S5\n")
+    assert out == [
+        (pytest.approx(2.0), b"echo:busy: processing"),
+        (pytest.approx(4.0), b"echo:busy: processing"),
+        (pytest.approx(5.0002), b"ok"),
+    ]
+    assert exchange(fw, b"M113 S1\n") == [b"ok"]
+    assert [line for _, line in timed(fw, b"G4 P2500\n")] == [
+        b"echo:busy: processing",
+        b"echo:busy: processing",
+        b"ok",
+    ]
+    assert exchange(fw, b"M113 S0\n") == [b"ok"]
+    assert exchange(fw, b"G4 S5\n") == [b"ok"]
+
+
+@pytest.mark.parametrize("cmd", [b"G28", b"G29", b"M400"])
+def test_busy_during_long_commands(cmd):
+    fw = booted()
+    exchange(fw, b"G1 X200 F600\n", settle=0.01)  # 20 s of motion for M400 to wait on
+    lines = exchange(fw, cmd + b"\n", settle=120.0)
+    assert lines[-1] == b"ok"
+    assert set(lines[:-1]) == {b"echo:busy: processing"}
+    assert len(lines) > 1
+
+
+# ---------------------------------------------------------------- temperatures
+
+
+def test_heater_first_order():
+    h = Heater(21.0, 400.0, 60.0, 60.0)
+    h.set_target(0.0, 210.0)
+    t_hit = 60.0 * math.log((400 - 21) / (400 - 210))
+    assert h.temp(t_hit / 2) == pytest.approx(400 - 379 * math.exp(-t_hit / 120))
+    assert h.temp(t_hit + 1) == 210.0
+    assert h.time_at(209.0) == pytest.approx(60.0 * math.log(379 / 191))
+    h.set_target(t_hit + 1, 0.0)
+    assert h.temp(t_hit + 61) == pytest.approx(21 + 189 * math.exp(-1))
+
+
+def test_m109_reports_once_a_second_then_ok():
+    fw = booted()
+    out = timed(fw, b"M109 S200\n", settle=200.0)
+    reports = [(t, line) for t, line in out if line.startswith(b" T:")]
+    assert reports[0] == (0.0, b" T:21.00 /200.00 B:21.00 /0.00 @:127 B@:0 W:?")
+    gaps = {round(b[0] - a[0], 6) for a, b in itertools.pairwise(reports)}
+    assert gaps == {1.0}
+    t_window = 60.0 * math.log((400 - 21) / (400 - 199))
+    ok_t = next(t for t, line in out if line == b"ok")
+    assert ok_t == pytest.approx(t_window + 10.0)
+    waits = [line.rsplit(b"W:", 1)[1] for _, line in reports]
+    assert waits[-1] == b"0"
+    assert b"9" in waits and b"?" in waits
+    assert all(line[:9] == b"echo:busy" for _, line in out if not line.startswith((b" T", b"ok")))
+    assert exchange(fw, b"M105\n") == [b"ok T:200.00 /200.00 B:21.00 /0.00 @:60 B@:0"]
+
+
+def test_m190_and_m140_m104():
+    fw = booted()
+    assert exchange(fw, b"M140 S60\n", settle=0.01) == [b"ok"]
+    assert exchange(fw, b"M104 S210\n", settle=0.01) == [b"ok"]
+    lines = exchange(fw, b"M190 S60\n", settle=600)
+    assert lines[-1] == b"ok"
+    assert lines[0].startswith(b" T:") and b" /60.00 " in lines[0] and lines[0].endswith(b"W:?")
+    assert exchange(fw, b"M105\n") == [b"ok T:210.00 /210.00 B:60.00 /60.00 @:63 B@:38"]
+
+
+def test_m109_s_does_not_wait_for_cooling_but_r_does():
+    fw = booted()
+    exchange(fw, b"M109 S200\n", settle=200)
+    assert exchange(fw, b"M109 S150\n", settle=0.01) == [b"ok"]
+    fw2 = booted()
+    exchange(fw2, b"M109 S200\n", settle=200)
+    lines = exchange(fw2, b"M109 R150\n", settle=0.5)
+    assert lines and lines[0].endswith(b"W:?")
+
+
+def test_m155_autoreport():
+    fw = booted()
+    out = timed(fw, b"M155 S2\n", settle=7.0)
+    assert out[0] == (pytest.approx(0.0002), b"ok")
+    assert [round(t, 4) for t, _ in out[1:]] == [2.0, 4.0, 6.0]
+    assert {line for _, line in out[1:]} == {TEMPS_IDLE}
+    exchange(fw, b"M155 S0\n", settle=1.0)
+    assert exchange(fw, b"M400\n", settle=10.0) == [b"ok"]
+
+
+# ---------------------------------------------------------------- emergency, kill, state
+
+
+def test_m112_kills_and_then_silence():
+    fw = booted()
+    assert exchange(fw, b"M112\n") == [
+        b"echo:M112 Shutdown",
+        b"Error:Printer halted. kill() called!",
+    ]
+    assert fw.killed and fw.halt_reason == "M112"
+    assert exchange(fw, b"M105\n") == []
+
+
+def test_m112_jumps_a_full_ring():
+    fw = booted()
+    pump(fw, [b"G1 X%d F60\n" % (i + 1) for i in range(15)], window=4)  # planner full
+    fw.receive(b"".join(b"G1 X%d\n" % (i + 16) for i in range(5)), fw.now)  # ring full + RX
+    fw.run_until(0.1)
+    assert len(fw._ring) == 4 and fw.out == []
+    fw.receive(num(5, "M112"), 0.2)  # even numbered, while nothing is read from RX
+    fw.run_until(0.3)
+    assert [line for _, line in fw.out] == [
+        b"echo:M112 Shutdown\n",
+        b"Error:Printer halted. kill() called!\n",
+    ]
+    assert fw.out[0][0] == pytest.approx(0.2)
+
+
+def test_m108_ends_a_heating_wait():
+    fw = booted()
+    fw.receive(b"M109 S200\n", 0.0)
+    fw.run_until(2.5)
+    fw.out.clear()
+    fw.receive(b"M108\n", 2.5)
+    fw.run_until(3.0)
+    assert fw.out[-2:] == [(2.5, b"ok\n"), (pytest.approx(2.5002), b"ok\n")]
+
+
+def test_m410_quickstop_clears_the_planner():
+    fw = booted()
+    fw.receive(b"G1 X100 F600\nG1 X200\nM400\n", 0.0)
+    fw.run_until(5.0)
+    fw.receive(b"M410\n", 5.0)
+    fw.run_until(5.01)
+    assert fw.pos[0] == pytest.approx(50.0, abs=0.5)
+    oks = [te for te, line in fw.out if line == b"ok\n"]
+    assert oks == [0.0002, 0.0004, 5.0, pytest.approx(5.0002)]  # M400 released at once
+
+
+@pytest.mark.parametrize(
+    ("lines", "pos", "extruded"),
+    [
+        ([b"G1 X10 Y20 Z0.3 E5 F1200"], [10, 20, 0.3], 5.0),
+        ([b"G91", b"G1 X10 E1", b"G1 X10 E1"], [20, 0, 0], 2.0),
+        ([b"M83", b"G1 X1 E1", b"G1 X2 E1"], [2, 0, 0], 2.0),
+        ([b"G1 E5", b"G92 E0", b"G1 E2"], [0, 0, 0], 7.0),
+        ([b"M83", b"G90", b"G1 E3", b"G1 E3"], [0, 0, 0], 3.0),  # G90 clears E-relative too
+        ([b"G1 X5 Y5", b"G28 X"], [0, 5, 0], 0.0),
+        ([b"G1 X5 Y5 Z5", b"G28"], [0, 0, 0], 0.0),
+        ([b"G1 X5", b"G92 X0", b"G1 X1"], [1, 0, 0], 0.0),
+    ],
+)
+def test_positioning(lines, pos, extruded):
+    fw = booted()
+    exchange(fw, b"\n".join(lines) + b"\n", settle=120)
+    rep = fw.report()
+    assert rep["position"] == pytest.approx(pos)
+    assert rep["e"] == pytest.approx(extruded)
+
+
+def test_fan_and_report_keys():
+    fw = booted()
+    exchange(fw, b"M106 S128\n")
+    assert fw.report()["fan"] == 128
+    exchange(fw, b"M106\n")
+    assert fw.report()["fan"] == 255
+    exchange(fw, b"M107\n")
+    rep = fw.report()
+    assert rep["fan"] == 0
+    for key in ("lines_executed", "seconds", "position", "e", "hotend", "bed", "killed"):
+        assert key in rep
+    assert rep["halt_reason"] is None
+
+
+# ---------------------------------------------------------------- faults at line L
+
+
+@pytest.mark.parametrize(
+    ("fault", "tail", "executed", "reason"),
+    [
+        ("kill", [b"Error:Printer halted. kill() called!"], 2, "kill"),
+        (
+            "thermal",
+            [
+                b"Error:Thermal Runaway, system stopped! Heater_ID: 0",
+                b"Error:Printer halted. kill() called!",
+            ],
+            2,
+            "thermal runaway",
+        ),
+        ("disconnect", [], 2, "disconnect"),
+    ],
+)
+def test_fault_at_line(fault, tail, executed, reason):
+    fw = booted(faults=(Fault(fault, 3),))
+    lines = exchange(fw, b"M400\n" * 5)
+    assert lines == [b"ok", b"ok", *tail]
+    assert fw.lines_executed == executed
+    assert fw.halt_reason == reason
+    assert fw.killed == (fault != "disconnect")
+
+
+def test_stall_at_line():
+    fw = booted(faults=(Fault("stall", 2, 5.0),))
+    out = timed(fw, b"M400\nM400\nM400\n")
+    assert [line for _, line in out] == [b"ok"] * 3
+    assert out[0][0] == pytest.approx(0.0002)
+    assert out[1][0] == pytest.approx(5.0004)  # silence for 5 s before command 2
+
+
+def test_stall_blocks_reading_so_rx_overflows():
+    fw = booted(faults=(Fault("stall", 1, 5.0),))
+    fw.receive(b"".join(b"M400 ; pad %03d\n" % i for i in range(20)), 0.0)
+    fw.run_until(10.0)
+    assert fw.stats["rx_dropped"] == 20 * 15 - 4 * 15 - 127  # 4 lines were in the ring
+
+
+# ---------------------------------------------------------------- emergency parser
+
+
+@pytest.mark.parametrize(
+    ("stream", "fired"),
+    [
+        (b"M112\n", ["M112"]),
+        (b"N5 M112*11\n", ["M112"]),
+        (b"N5 M 112\n", ["M112"]),
+        (b"M108\nM410\n", ["M108", "M410"]),
+        (b"G1 M112\n", []),
+        (b"N12\nM112\n", []),  # a line ending in a prefix state makes it skip the next line
+        (b"M1120\n", ["M112"]),  # trailing characters are ignored
+        (b"M105\n", []),
+    ],
+)
+def test_emergency_parser(stream, fired):
+    ep = EmergencyParser()
+    assert [cmd for _, cmd in ep.feed(stream)] == fired
+    # byte by byte gives the same
+    ep = EmergencyParser()
+    got = []
+    for i in range(len(stream)):
+        got += [cmd for _, cmd in ep.feed(stream[i : i + 1])]
+    assert got == fired
