@@ -22,8 +22,6 @@ from fabpore.errors import FabporeError
 COMMANDS: tuple[str, ...] = (
     "list",
     "cloud",
-    "model",
-    "info",
     "gcode",
     "preview",
     "sweep",
