@@ -83,3 +83,5 @@ MESH_VOLUME_RTOL = 5e-3
 DETAILED_MAX_VOXELS = 3_000_000
 #: Mitre limit of perimeter offsets (sharp corners kept up to this × the offset; PrusaSlicer: 3).
 TOOLPATH_MITRE_LIMIT = 3.0
+#: Preview: a dropped area below this × the section area is rounding, not marked.
+PREVIEW_DROPPED_RTOL = 1e-9

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from fabpore.constants import PREVIEW_Z_TOL
+from fabpore.constants import PREVIEW_DROPPED_RTOL, PREVIEW_Z_TOL
 from fabpore.errors import InputError
 
 #: The views of a design, in the order ``--help`` lists them.
@@ -406,7 +406,7 @@ def solid_infos(parts: Sequence[Any], solids: Sequence[Any]) -> list[SolidInfo]:
 
     out = []
     for part, solid in zip(parts, solids, strict=True):
-        m = metrics.part_metrics(solid, part)
+        m = metrics.part_metrics(solid, part.envelope, layers=part.cloud.n_layers)
         out.append(
             SolidInfo(
                 name=part.name,
@@ -496,17 +496,65 @@ def _travels_between(strokes: Sequence[Stroke]) -> np.ndarray:
     return np.array(out, dtype=float).reshape(-1, 2, 2)
 
 
-def plan_picture(plan: Any, *, title: str = "", min_width: float | None = None) -> LayerPicture:
+def dropped_geometry(region: Any, *, min_width: float, min_size: float) -> Any:
+    """Where a section is too narrow or too small to print (the toolpath's dropped parts).
+
+    The toolpath stage reports only the dropped *area*; this locates it the same way: the
+    parts of *region* narrower than *min_width* (what an opening by ``min_width / 2`` removes)
+    and the islands whose bounding-box diagonal is below *min_size*.
+
+    Parameters
+    ----------
+    region : shapely Polygon or MultiPolygon
+    min_width, min_size : float
+        mm.
+
+    Returns
+    -------
+    shapely geometry or None
+    """
+    import shapely
+
+    if region is None or region.is_empty:
+        return None
+    r = min_width / 2
+    opened = region.buffer(-r, join_style="mitre").buffer(r, join_style="mitre")
+    narrow = [
+        p for p in _polygons_of(region.difference(opened)) if p.area > min_width**2
+    ]  # not the crumbs the opening leaves at sharp corners
+    parts = [*narrow]
+    for poly in _polygons_of(region):
+        x0, y0, x1, y1 = poly.bounds
+        if math.hypot(x1 - x0, y1 - y0) < min_size:
+            parts.append(poly)
+    if not parts:
+        return None
+    out = shapely.union_all(parts)
+    return None if out.is_empty or out.area <= 0 else out
+
+
+def _polygons_of(geom: Any) -> list[Any]:
+    """The polygons of any shapely geometry (collections flattened)."""
+    if geom is None or geom.is_empty:
+        return []
+    if geom.geom_type == "Polygon":
+        return [geom]
+    return [p for g in getattr(geom, "geoms", []) for p in _polygons_of(g)]
+
+
+def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None) -> LayerPicture:
     """The picture of a :class:`~fabpore.paths.LayerPlan`.
 
     Parameters
     ----------
     plan : LayerPlan
     title : str
-    min_width : float, optional
-        Narrowest printable width (mm) used to locate the dropped area when the plan has some;
-        default: the narrowest bead width of the plan.
+    line_width : float, optional
+        The job's line width (mm), to locate the dropped area when the plan reports some
+        (see :func:`dropped_geometry`); default: the widest bead of the plan.
     """
+    from fabpore.constants import TOOLPATH_MIN_FEATURE_FRACTION
+
     strokes = []
     widths = []
     for island in plan.islands:
@@ -518,14 +566,17 @@ def plan_picture(plan: Any, *, title: str = "", min_width: float | None = None) 
             strokes.append(Stroke(bead.kind if bead.kind in COLOURS else "other", xy, w.copy()))
             widths.append(w)
     dropped = None
-    if plan.dropped_area > 0 and plan.region is not None and not plan.region.is_empty:
-        if min_width is None:
-            min_width = float(np.min(np.concatenate(widths))) if widths else 0.0
-        if min_width > 0:
-            opened = plan.region.buffer(-min_width / 2).buffer(min_width / 2)
-            dropped = plan.region.difference(opened)
-            if dropped.is_empty or dropped.area <= 1e-9:
-                dropped = None
+    dropped_area = float(plan.dropped_area)
+    if dropped_area <= PREVIEW_DROPPED_RTOL * max(float(plan.section_area), 1.0):
+        dropped_area = 0.0
+    if dropped_area > 0:
+        if line_width is None:
+            line_width = float(np.max(np.concatenate(widths))) if widths else _FALLBACK_WIDTH
+        dropped = dropped_geometry(
+            plan.region,
+            min_width=line_width * TOOLPATH_MIN_FEATURE_FRACTION,
+            min_size=line_width,
+        )
     return LayerPicture(
         title=title,
         z=float(plan.z),
@@ -533,7 +584,7 @@ def plan_picture(plan: Any, *, title: str = "", min_width: float | None = None) 
         travels=_travels_between(strokes),
         region=plan.region,
         dropped=dropped,
-        dropped_area=float(plan.dropped_area),
+        dropped_area=dropped_area,
     )
 
 
@@ -583,7 +634,8 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> None:
                     edgecolor=COLOURS["dropped"],
                     hatch="////",
                     alpha=0.8,
-                    lw=0.5,
+                    lw=1.5,  # slivers narrower than a pixel stay visible
+                    zorder=5,
                 )
             )
     if pic.dropped_area > 0:
@@ -893,7 +945,7 @@ def design_figure(
             k = pick_layer(job.tops, layer=layer, z=z, where=job.name)
             plan = plan_of_layer(job, k)
             title = f"{job.name}: layer {k} / {job.layers - 1}, z = {job.tops[k]:.3g} mm"
-            pics.append(plan_picture(plan, title=title))
+            pics.append(plan_picture(plan, title=title, line_width=job.settings.line_width))
     if need_solids:
         from fabpore.model import build_solids
 

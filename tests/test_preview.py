@@ -181,6 +181,40 @@ def test_read_square_absolute_e(tmp_path):
     assert 0.4 < g.width < 0.5  # 0.665 mm of 1.75 filament over 20 mm at 0.2 mm: ≈ 0.44 mm
 
 
+PRUSA = """\
+M83
+G1 Z.2 F720
+G1 X1 Y1 F9000
+;LAYER_CHANGE
+;Z:0.2
+;HEIGHT:0.2
+G1 X10 Y10
+;TYPE:External perimeter
+;WIDTH:0.45
+G1 X20 Y10 E.33
+G1 E-.8
+G1 X10 Y12
+G1 E.8
+;TYPE:Perimeter
+G1 X20 Y12 E.33
+;LAYER_CHANGE
+;Z:0.4
+G1 Z.4
+;TYPE:Solid infill
+G1 X20 Y14 E.066
+"""
+
+
+def test_read_prusaslicer_style(tmp_path):
+    g = pv.read_gcode_layers(write(tmp_path, "p.gcode", PRUSA))
+    assert [round(layer.z, 6) for layer in g.layers] == [0.2, 0.4]
+    pic = pv.gcode_picture(g, 0)
+    assert [s.kind for s in pic.strokes] == ["outer", "inner"]
+    assert len(pic.travels) == 1
+    assert np.allclose(pic.travels[0], [[20, 10], [10, 12]])
+    assert [s.kind for s in pv.gcode_picture(g, 1).strokes] == ["solid"]
+
+
 def test_read_relative_e_and_no_layer_comments(tmp_path):
     text = "M83\nG1 Z0.3\nG1 X0 Y0\nG1 X10 Y0 E0.5\nG1 Z0.6\nG1 X10 Y10 E0.5\nG1 Z0.9\nG1 X0 Y0\n"
     g = pv.read_gcode_layers(write(tmp_path, "r.gcode", text))
@@ -234,7 +268,8 @@ def test_square_perimeter_lands_where_it_should(tmp_path):
 def _plan() -> LayerPlan:
     ring = shapely.Polygon(
         [(0, 0), (30, 0), (30, 20), (0, 20)], [[(5, 5), (25, 5), (25, 15), (5, 15)]]
-    ).union(shapely.box(30, 9.9, 40, 10.1))  # a 0.2 mm sliver: too narrow to print
+    ).union(shapely.box(30, 9.995, 40, 10.005))  # a 0.01 mm sliver: too narrow to print
+    ring = ring.union(shapely.box(35, 15, 35.2, 15.2))  # an island too small to print
     outer = Bead(
         "outer",
         np.array([[0.2, 0.2], [29.8, 0.2], [29.8, 19.8], [0.2, 19.8]]),
@@ -249,15 +284,15 @@ def _plan() -> LayerPlan:
     )
     infill = Bead("infill", np.array([[2, 2], [3, 18]]), False, np.array([0.45]))
     thin = Bead("thin", np.array([[27, 6], [27, 14]]), False, np.array([0.3]))
-    return LayerPlan(3, 0.8, 0.2, ring, ((outer, inner, infill, thin),), ring.area, 2.0)
+    return LayerPlan(3, 0.8, 0.2, ring, ((outer, inner, infill, thin),), ring.area, 0.14)
 
 
 def test_layer_picture_colours_and_dropped_area():
-    pic = pv.plan_picture(_plan(), title="test", min_width=0.4)
+    pic = pv.plan_picture(_plan(), title="test", line_width=0.45)
     assert [s.kind for s in pic.strokes] == ["outer", "inner", "infill", "thin"]
     assert len(pic.travels) == 3
     assert np.allclose(pic.strokes[0].xy[0], pic.strokes[0].xy[-1])  # loops are closed
-    assert pic.dropped is not None and pic.dropped.area == pytest.approx(2.0, rel=0.05)
+    assert pic.dropped is not None and pic.dropped.area == pytest.approx(0.14, rel=0.05)
     fig = pv.new_figure(900, 600)
     ax = fig.add_subplot(1, 1, 1)
     pv.draw_layer(ax, pic)
@@ -273,7 +308,10 @@ def test_layer_picture_colours_and_dropped_area():
     assert np.allclose(pixel(27, 10), to_rgb(pv.COLOURS["thin"]), atol=0.02)
     assert np.allclose(pixel(15, 2.5), section, atol=0.02)  # between the perimeters
     assert is_background(pixel(15, 10))  # the hole
-    assert not np.allclose(pixel(37, 10), section, atol=0.05)  # the sliver is marked
+    pink = np.array(to_rgb(pv.COLOURS["dropped"]))
+    assert np.abs(pixel(37, 10) - pink).max() < 0.15  # the sliver is marked
+    assert np.abs(pixel(35.1, 15.1) - pink).max() < 0.15  # so is the tiny island
+    assert pv.plan_picture(_plan(), line_width=0.45).dropped_area == pytest.approx(0.14)
 
 
 def test_model_panel_per_part():
