@@ -22,6 +22,8 @@ from fabpore.errors import FabporeError
 COMMANDS: tuple[str, ...] = (
     "list",
     "cloud",
+    "model",
+    "info",
     "gcode",
     "preview",
     "sweep",

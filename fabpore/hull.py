@@ -499,7 +499,7 @@ def _slab_alpha(
     r = fixed if fixed is not None else 2.0 * spacing * max(scale, 1.0)
     height = float(hi[2] - lo[2])
     for _ in range(6):
-        if r * 4 * slabs > height * 2:  # overlaps would dwarf the slabs: one piece is cheaper
+        if r * slabs > height:  # overlaps would more than double the slabs: one piece is cheaper
             return None
         data = slab_complex(points, r, slabs=slabs, executor=executor)
         if len(data.flat):

@@ -1,0 +1,333 @@
+"""Metrics of porous solids: what ``fabpore info`` reports.
+
+Exact figures come from the tetrahedra: volume (sum of tetrahedra), surface area (boundary
+faces), bounds, Betti numbers (:mod:`fabpore.topology`), porosity against the part's
+declared envelope, and the watertightness of the exported mesh (:mod:`fabpore.mesh`).
+
+``through_pores`` is b1 minus the tunnels of the envelope: the central bore of an annulus
+counts as one tunnel when the axis of the annulus does not meet the solid (checked exactly:
+no tetrahedron's footprint contains the centre). ``closed_cells`` is b2.
+
+The ``--detailed`` figures (ASTM F2450 vocabulary) come from voxels: the solid is rasterised
+by exact point-in-tetrahedron tests at voxel centres, the pore space is the envelope minus
+the solid.
+
+* interconnectivity = open-pore volume / pore volume, where a pore voxel is *open* when its
+  6-connected pore component reaches the outside of the envelope (the ISO 4590 / gas
+  pycnometry idea of open cells);
+* pore diameter and wall thickness percentiles p10/p50/p90 from the *local thickness* (the
+  diameter of the largest ball inside the phase that contains the voxel, from Euclidean
+  distance transforms; Hildebrand & Rüegsegger 1997);
+* thin_wall_share: the share of solid voxels whose wall thickness is below the line width,
+  the printability warning to read before printing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from fabpore.constants import DETAILED_MAX_VOXELS, MESH_VOLUME_RTOL
+from fabpore.solid import Solid
+
+__all__ = [
+    "axis_meets_solid",
+    "detailed_metrics",
+    "local_thickness",
+    "part_metrics",
+    "radial_extent",
+    "voxelize",
+]
+
+
+def _footprint_distance(points: np.ndarray, tets: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """(M,) distance in xy from *center* (2,) to each tetrahedron's footprint (0 inside)."""
+    p = points[tets][:, :, :2] - center
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    best = np.full(len(tets), np.inf)
+    for i, j in pairs:
+        a, b = p[:, i], p[:, j]
+        ab = b - a
+        den = np.einsum("ij,ij->i", ab, ab)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip(np.where(den > 0, -np.einsum("ij,ij->i", a, ab) / den, 0.0), 0.0, 1.0)
+        q = a + t[:, None] * ab
+        best = np.minimum(best, np.hypot(q[:, 0], q[:, 1]))
+    inside = np.zeros(len(tets), dtype=bool)
+    for i, j, k in [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]:
+        a, b, c = p[:, i], p[:, j], p[:, k]
+
+        def cr(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+        s1, s2, s3 = cr(a, b), cr(b, c), cr(c, a)  # orientation of the origin w.r.t. edges
+        area2 = s1 + s2 + s3  # twice the signed area; ~0 for points on one ray (same θ)
+        scale = (a * a).sum(axis=1) + (b * b).sum(axis=1) + (c * c).sum(axis=1)
+        sg = np.sign(area2)
+        inside |= (np.abs(area2) > 1e-9 * scale) & (s1 * sg >= 0) & (s2 * sg >= 0) & (s3 * sg >= 0)
+    best[inside] = 0.0
+    return best
+
+
+def radial_extent(solid: Solid, center: tuple[float, float]) -> tuple[float, float]:
+    """Smallest and largest distance from the vertical axis through *center* to the solid (mm).
+
+    Exact: the solid is a union of tetrahedra, a tetrahedron's distance to a vertical line is
+    the distance of its footprint (the convex hull of the projected vertices) to the point,
+    and the largest distance is reached at a vertex.
+    """
+    if len(solid.tets) == 0:
+        return (math.nan, math.nan)
+    c = np.asarray(center, dtype=np.float64)
+    r_min = float(_footprint_distance(solid.points, solid.tets, c).min())
+    used = solid.points[np.unique(solid.tets)][:, :2] - c
+    r_max = float(np.hypot(used[:, 0], used[:, 1]).max())
+    return r_min, r_max
+
+
+def axis_meets_solid(solid: Solid, center: tuple[float, float]) -> bool:
+    """True when the vertical line through *center* passes through the solid."""
+    if len(solid.tets) == 0:
+        return False
+    d = _footprint_distance(solid.points, solid.tets, np.asarray(center, dtype=np.float64))
+    return bool((d == 0.0).any())
+
+
+def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = None) -> dict:
+    """The ``info --json`` entry of one part (keys as DESIGN.md lists them).
+
+    Parameters
+    ----------
+    solid : Solid
+    envelope : fabpore.design.Envelope, fabpore.design.Part or None
+        The part's declared envelope (porosity and the bore), or the part itself (its
+        envelope and layer count are used); ``None``: the solid's ``meta["envelope"]``, else
+        the convex hull.
+    layers
+        Number of cloud layers (default: the part's, or ``meta["layers"]``).
+    """
+    if envelope is not None and hasattr(envelope, "envelope"):
+        if layers is None:
+            layers = envelope.cloud.n_layers
+        envelope = envelope.envelope
+    if envelope is None:
+        envelope = solid.meta.get("envelope")
+    if layers is None:
+        layers = solid.meta.get("layers")
+    from fabpore.mesh import boundary_mesh, check_mesh
+    from fabpore.topology import betti
+
+    b = betti(solid)
+    volume = solid.volume
+    env_kind = "convex" if envelope is None else envelope.kind
+    if envelope is None:
+        from scipy.spatial import ConvexHull
+
+        env_volume = float(ConvexHull(solid.points).volume)
+    else:
+        env_volume = float(envelope.volume(solid.points))
+    bore = 0
+    if env_kind == "annulus" and not axis_meets_solid(solid, envelope.center):
+        bore = 1
+    mesh = boundary_mesh(solid)
+    chk = check_mesh(mesh)
+    watertight = bool(
+        chk["watertight"]
+        and chk["winding_consistent"]
+        and chk["edge_use_2"]
+        and chk["manifold_vertices"]
+        and abs(chk["volume"] - volume) <= MESH_VOLUME_RTOL * volume
+    )
+    bounds = solid.bounds
+    return {
+        "name": solid.name,
+        "points": len(solid.points),
+        "layers": layers,
+        "hull": solid.kind,
+        "alpha": solid.alpha,
+        "volume": volume,
+        "area": solid.area,
+        "bounds": bounds.tolist(),
+        "betti": list(b),
+        "through_pores": max(b[1] - bore, 0),
+        "closed_cells": b[2],
+        "porosity": 1.0 - volume / env_volume if env_volume > 0 else None,
+        "envelope": env_kind,
+        "watertight": watertight,
+    }
+
+
+# ---------------------------------------------------------------------------------------
+# Voxels
+
+
+def voxelize(solid: Solid, origin: np.ndarray, shape: tuple[int, int, int], h: float) -> np.ndarray:
+    """Voxel centres inside the solid, by exact point-in-tetrahedron tests.
+
+    Parameters
+    ----------
+    solid : Solid
+    origin : (3,) float
+        Centre of voxel (0, 0, 0).
+    shape : (nx, ny, nz)
+    h
+        Voxel size (mm).
+
+    Returns
+    -------
+    (nx, ny, nz) bool
+    """
+    out = np.zeros(shape, dtype=bool)
+    if len(solid.tets) == 0:
+        return out
+    o = np.asarray(origin, dtype=np.float64)
+    p = solid.points[solid.tets]
+    lo = np.clip(np.ceil((p.min(axis=1) - o) / h - 1e-9).astype(np.int64), 0, None)
+    hi = np.minimum(np.floor((p.max(axis=1) - o) / h + 1e-9).astype(np.int64), np.array(shape) - 1)
+    ext = np.maximum(hi - lo + 1, 0)
+    count = ext.prod(axis=1)
+    t = np.transpose(p[:, 1:] - p[:, :1], (0, 2, 1))  # columns: edges from vertex 0
+    inv = np.linalg.inv(t)
+    eps = 1e-9
+    order = np.flatnonzero(count > 0)
+    start = 0
+    budget = 2_000_000
+    while start < len(order):
+        csum = np.cumsum(count[order[start:]])
+        stop = start + max(1, int(np.searchsorted(csum, budget)))
+        idx = order[start:stop]
+        start = stop
+        c = count[idx]
+        tet = np.repeat(idx, c)
+        k = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
+        e = ext[tet]
+        ix = lo[tet, 0] + k % e[:, 0]
+        iy = lo[tet, 1] + (k // e[:, 0]) % e[:, 1]
+        iz = lo[tet, 2] + k // (e[:, 0] * e[:, 1])
+        x = o + np.column_stack([ix, iy, iz]) * h - p[tet, 0]
+        lam = np.einsum("nij,nj->ni", inv[tet], x)
+        ok = (lam >= -eps).all(axis=1) & (lam.sum(axis=1) <= 1 + eps)
+        out[ix[ok], iy[ok], iz[ok]] = True
+    return out
+
+
+def local_thickness(mask: np.ndarray, h: float) -> np.ndarray:
+    """Local thickness (mm) of each True voxel: the diameter of the largest ball in *mask*
+    that contains it (0 outside the mask).
+
+    Parameters
+    ----------
+    mask : (nx, ny, nz) bool
+    h
+        Voxel size (mm).
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    lt = np.zeros(mask.shape, dtype=np.float64)
+    if not mask.any():
+        return lt
+    d = distance_transform_edt(mask)
+    r_top = float(d.max())
+    levels = []
+    r = 1.0
+    while r <= r_top:
+        levels.append(r)
+        r = max(r + 1.0, r * 1.15) if r < 8 else r * 1.15
+    for r in levels:
+        centres = d >= r
+        if not centres.any():
+            break
+        reach = distance_transform_edt(~centres) <= r
+        lt[reach & mask] = 2.0 * r * h
+    lt[mask & (lt == 0)] = h  # phases thinner than one voxel
+    return lt
+
+
+def _percentiles(v: np.ndarray) -> list[float] | None:
+    if len(v) == 0:
+        return None
+    return [float(x) for x in np.percentile(v, [10, 50, 90])]
+
+
+def detailed_metrics(
+    solid: Solid,
+    envelope: Any = None,
+    *,
+    line_width: float = 0.45,
+    voxel: float | None = None,
+    max_voxels: int = DETAILED_MAX_VOXELS,
+) -> dict:
+    """Voxel figures for ``info --detailed``.
+
+    Parameters
+    ----------
+    solid : Solid
+    envelope : fabpore.design.Envelope or None
+        The pore space is envelope − solid; ``None`` or ``"convex"``: the convex hull.
+    line_width
+        The printer's line width (mm): walls thinner than it are counted in
+        ``thin_wall_share``.
+    voxel
+        Voxel size (mm); default half the line width, grown until the grid has at most
+        *max_voxels* voxels.
+
+    Returns
+    -------
+    dict
+        ``voxel`` (mm), ``voxel_porosity``, ``interconnectivity``, ``open_pore_components``,
+        ``closed_pore_components``, ``pore_diameter`` [p10, p50, p90], ``wall_thickness``
+        [p10, p50, p90], ``thin_wall_share``, ``line_width``.
+    """
+    from scipy import ndimage
+    from scipy.spatial import Delaunay
+
+    pts = solid.points
+    if envelope is not None and envelope.kind == "annulus":
+        cx, cy = envelope.center
+        ro = envelope.r_outer
+        lo = np.array([cx - ro, cy - ro, envelope.z0])
+        hi = np.array([cx + ro, cy + ro, envelope.z1])
+    else:
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+    size = np.maximum(hi - lo, 1e-9)
+    h = voxel if voxel is not None else line_width / 2.0
+    while np.prod(np.ceil(size / h) + 1) > max_voxels:
+        h *= 1.1
+    shape = tuple(int(x) for x in np.ceil(size / h) + 1)
+    origin = lo + (size - (np.array(shape) - 1) * h) / 2.0
+    grid = np.indices(shape).reshape(3, -1).T * h + origin
+    if envelope is not None and envelope.kind == "annulus":
+        r = np.hypot(grid[:, 0] - envelope.center[0], grid[:, 1] - envelope.center[1])
+        env = (r >= envelope.r_inner) & (r <= envelope.r_outer)
+        env &= (grid[:, 2] >= envelope.z0) & (grid[:, 2] <= envelope.z1)
+    else:
+        env = Delaunay(pts).find_simplex(grid) >= 0
+    env = env.reshape(shape)
+    solid_v = voxelize(solid, origin, shape, h)
+    pore = env & ~solid_v
+    # pores reaching the outside of the envelope (or the grid's border) are open
+    outside = ~env
+    pad = np.pad(outside, 1, constant_values=True)
+    touch = ndimage.binary_dilation(pad)[1:-1, 1:-1, 1:-1]
+    lab, nlab = ndimage.label(pore)
+    open_ids = np.unique(lab[touch & pore])
+    open_ids = open_ids[open_ids > 0]
+    pore_n = int(pore.sum())
+    open_n = int(np.isin(lab, open_ids).sum()) if len(open_ids) else 0
+    lt_pore = local_thickness(pore, h)
+    lt_wall = local_thickness(solid_v, h)
+    walls = lt_wall[solid_v]
+    env_n = int(env.sum())
+    return {
+        "voxel": float(h),
+        "voxel_porosity": pore_n / env_n if env_n else None,
+        "interconnectivity": open_n / pore_n if pore_n else None,
+        "open_pore_components": len(open_ids),
+        "closed_pore_components": int(nlab - len(open_ids)),
+        "pore_diameter": _percentiles(lt_pore[pore]),
+        "wall_thickness": _percentiles(walls),
+        "thin_wall_share": float((walls < line_width).mean()) if len(walls) else None,
+        "line_width": float(line_width),
+    }

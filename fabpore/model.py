@@ -1,0 +1,134 @@
+"""From a design to its solids: one :class:`~fabpore.solid.Solid` per part.
+
+A cascade (paper Fig. 6/7) has one part per radius interval; :func:`cascade_clearances`
+measures the radial gap between neighbouring parts exactly (see
+:func:`fabpore.metrics.radial_extent`): the outer part's smallest distance to the axis minus
+the inner part's largest. A positive gap means the parts are separated by a cylindrical
+shell of that thickness, so they cannot intersect.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+from fabpore.errors import GeometryError
+from fabpore.hull import Executor, hull_solid
+from fabpore.metrics import radial_extent
+from fabpore.solid import Solid
+
+__all__ = ["build_solids", "cascade_clearances", "design_info"]
+
+
+def build_solids(
+    design: Any,
+    *,
+    realization: int | None = None,
+    seed: int | None = None,
+    executor: Executor | None = None,
+) -> list[Solid]:
+    """Build the solid of every part of *design*, in the order of its parts.
+
+    Parameters
+    ----------
+    design : fabpore.design.Design
+    realization, seed
+        Override the design's values.
+    executor
+        Runs z-slab tasks of large clouds in parallel (``.map``), see :mod:`fabpore.hull`.
+
+    Returns
+    -------
+    list of Solid
+        ``meta`` also holds ``envelope`` (the part's :class:`~fabpore.design.Envelope`),
+        ``layers``, ``index`` and ``clearance`` (the declared one, or None).
+
+    Raises
+    ------
+    GeometryError
+        Where a part's hull cannot be built (e.g. the degenerate concave hull of a
+        deterministic cloud), named by the design file and ``hull``.
+    """
+    out = []
+    for part in design.parts(realization=realization, seed=seed):
+        try:
+            solid = hull_solid(part.cloud.points, part.hull, name=part.name, executor=executor)
+        except GeometryError as e:
+            where = f"{design.source}: {e.where}"
+            if design.cascade is not None:
+                where += f" (part {part.index}, {part.name})"
+            raise GeometryError(where, e.what) from e
+        solid.meta.update(
+            envelope=part.envelope,
+            layers=part.cloud.n_layers,
+            index=part.index,
+            clearance=part.clearance,
+        )
+        out.append(solid)
+    return out
+
+
+def cascade_clearances(solids: list[Solid]) -> list[dict]:
+    """Radial gaps between neighbouring parts of a cascade (ordered by radius).
+
+    Parameters
+    ----------
+    solids
+        Built by :func:`build_solids`, with ``meta["envelope"]`` (annulus) set.
+
+    Returns
+    -------
+    list of dict
+        One per neighbouring pair: ``outer`` and ``inner`` (part names), ``gap`` (mm):
+        the outer part's smallest radius minus the inner part's largest radius.
+    """
+    if len(solids) < 2:
+        return []
+    env = [s.meta["envelope"] for s in solids]
+    center = env[0].center
+    order = sorted(range(len(solids)), key=lambda i: env[i].r_inner)
+    ext = {i: radial_extent(solids[i], center) for i in order}
+    pairs = []
+    for inner, outer in itertools.pairwise(order):
+        pairs.append(
+            {
+                "outer": solids[outer].name,
+                "inner": solids[inner].name,
+                "gap": ext[outer][0] - ext[inner][1],
+            }
+        )
+    return pairs
+
+
+def design_info(
+    design: Any,
+    *,
+    realization: int | None = None,
+    seed: int | None = None,
+    detailed: bool = False,
+    line_width: float | None = None,
+    executor: Executor | None = None,
+) -> dict:
+    """The ``info --json`` document of a design (keys as DESIGN.md lists them).
+
+    ``detailed`` adds each part's voxel figures under ``"detailed"``
+    (:func:`fabpore.metrics.detailed_metrics`); ``line_width`` defaults to the design's
+    ``[print] line_width``, else 0.45 mm.
+    """
+    from fabpore.metrics import detailed_metrics, part_metrics
+
+    solids = build_solids(design, realization=realization, seed=seed, executor=executor)
+    parts = []
+    lw = line_width or getattr(design.print, "line_width", None) or 0.45
+    for s in solids:
+        entry = part_metrics(s, s.meta["envelope"], layers=s.meta["layers"])
+        if detailed:
+            entry["detailed"] = detailed_metrics(s, s.meta["envelope"], line_width=lw)
+        parts.append(entry)
+    doc: dict = {"design": design.name, "parts": parts}
+    if design.cascade is not None:
+        gaps = cascade_clearances(solids)
+        doc["clearance"] = min(g["gap"] for g in gaps) if gaps else None
+        doc["declared_clearance"] = design.cascade.clearance
+        doc["gaps"] = gaps
+    return doc
