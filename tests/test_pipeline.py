@@ -227,7 +227,9 @@ def test_builtin_designs_slice_and_parse_back(name: str) -> None:
         assert g.bad_lines == []
         bx, by, bz = job.printer.build_volume
         lo, hi = g.bounds
-        assert (lo >= [*job.printer.min_xy, 0] - 1e-6).all() and (hi <= [bx, by, bz]).all()
+        assert (lo >= np.array([*job.printer.min_xy, 0.0]) - 1e-6).all() and (
+            hi <= [bx, by, bz]
+        ).all()
         assert (g.extrusion_bounds[0] >= 0).all() and (g.extrusion_bounds[1] <= [bx, by, bz]).all()
         height = float(np.ptp(np.asarray(job.solids[0].bounds)[:, 2]))
         assert abs(len(g.layers) - height / job.settings.layer_height) <= 1
@@ -246,7 +248,7 @@ def test_builtin_designs_slice_and_parse_back(name: str) -> None:
 
 
 @needs_stages
-@pytest.mark.parametrize("name", ["fig1a", "fig3a"])
+@pytest.mark.parametrize("name", ["fig1a", "fig5"])
 def test_full_infill_deposits_the_solids_volume(name: str) -> None:
     import fabpore
 
@@ -266,8 +268,12 @@ def test_cli_writes_one_file_per_part(tmp_path: Path) -> None:
     files = sorted(p.name for p in tmp_path.iterdir())
     assert files == ["fig6-1.gcode", "fig6-2.gcode", "fig6-3.gcode"]
     assert "layers" in proc.stderr and "filament" in proc.stderr and "dropped" in proc.stderr
-    proc = run_cli("gcode", "fig6", "--nested", "-q", "-o", str(tmp_path / "nested.gcode"))
-    assert proc.returncode == 0 and (tmp_path / "nested.gcode").is_file() and not proc.stderr
+    for path in tmp_path.iterdir():
+        assert int(read_gcode(path, paths=False).header["layers"]) > 0
+    import fabpore
+
+    (nested,) = gcode_jobs(fabpore.load_design("fig6"), SliceOptions(nested=True))
+    assert len(nested.solids) == 3 and nested.name == "fig6"
 
 
 @needs_stages
