@@ -575,7 +575,7 @@ def body_lines(
             stats.dropped_area += float(plan.dropped_area)
             stats.dropped_per_layer.append((k, float(plan.dropped_area)))
         out += [f";LAYER:{k}", f";Z:{fmt(plan.z)}"]
-        if plan.dropped_area > 0:  # thin features below the printable width: say so
+        if plan.dropped_area >= 1e-4:  # thin features below the printable width: say so
             out.append(f";DROPPED:{fmt(plan.dropped_area, 4)} mm2")
         if stats.layers == 2:  # back to the normal temperatures after the first layer
             if m.hotend_temp != m.first_layer_hotend_temp:
