@@ -132,10 +132,25 @@ def new_figure(width_px: int, height_px: int, dpi: float = PREVIEW_DPI) -> Any:
     return fig
 
 
-def figure_png(fig: Any) -> bytes:
-    """Render *fig* to PNG bytes at its own DPI (no tight bounding box: the size is exact)."""
+def figure_png(fig: Any, *, palette: bool = False) -> bytes:
+    """Render *fig* to PNG bytes at its exact pixel size (no tight bounding box).
+
+    Parameters
+    ----------
+    fig : Figure
+    palette : bool
+        Write a 256-colour palette PNG (no dithering): about a third of the size, for documents;
+        gradients (the colour bar) show steps. Default: 24-bit RGB.
+    """
+    from PIL import Image
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    img = Image.fromarray(np.ascontiguousarray(rgba[..., :3]))
+    if palette:
+        img = img.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi, facecolor=fig.get_facecolor())
+    img.save(buf, format="PNG", optimize=True)
     return buf.getvalue()
 
 
@@ -243,6 +258,12 @@ def _equal_box_3d(ax: Any, lo: np.ndarray, hi: np.ndarray, *, zoom: float = 1.0)
     ax.set_zlabel("z (mm)", labelpad=2)
 
 
+def _zoom(span: np.ndarray) -> float:
+    """3D zoom: flat boxes leave room around them, so draw them larger."""
+    flat = float(span[2]) / max(float(np.max(span[:2])), 1e-9)
+    return 1.35 if flat < 0.25 else 1.15 if flat < 0.6 else 1.0
+
+
 def _pad_limits(
     lo: np.ndarray, hi: np.ndarray, frac: float = 0.05
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -282,7 +303,7 @@ def draw_cloud(fig: Any, spec: Any, parts: Sequence[Any], *, title: str = "") ->
     ax3.scatter(*pts.T, c=pts[:, 2], cmap=cmap, norm=norm, s=size, depthshade=False, linewidths=0)
     lo, hi = _pad_limits(pts.min(axis=0), pts.max(axis=0))
     lo[2], hi[2] = pts[:, 2].min(), pts[:, 2].max()
-    _equal_box_3d(ax3, lo, hi)
+    _equal_box_3d(ax3, lo, hi, zoom=_zoom(hi - lo))
     ax3.view_init(elev=VIEW_ELEV, azim=VIEW_AZIM)
     ax3.set_title("orthogonal view")
     ax2 = fig.add_subplot(sub[0, 1])
@@ -303,15 +324,15 @@ def draw_cloud(fig: Any, spec: Any, parts: Sequence[Any], *, title: str = "") ->
 
 
 def cloud_caption(parts: Sequence[Any]) -> str:
-    """'500 points in 10 layers' (one clause per part for a cascade)."""
-    out = []
-    for p in parts:
-        c = p.cloud
-        lead = f"{p.name}: " if len(parts) > 1 else ""
-        out.append(f"{lead}{len(c)} points in {c.n_layers} layers")
-        if c.n_layers:
-            out[-1] += f", z {c.z[0]:g}–{c.z[-1]:g} mm"
-    return "; ".join(out)
+    """'500 points in 10 layers, z 5–50 mm' ('3 parts: 300 + 300 + 300 points …' for a cascade)."""
+    clouds = [p.cloud for p in parts]
+    layers = sorted({c.n_layers for c in clouds})
+    z0 = min(float(c.z[0]) for c in clouds if c.n_layers)
+    z1 = max(float(c.z[-1]) for c in clouds if c.n_layers)
+    counts = " + ".join(str(len(c)) for c in clouds)
+    lead = f"{len(parts)} parts: " if len(parts) > 1 else ""
+    n_layers = "/".join(str(n) for n in layers)
+    return f"{lead}{counts} points in {n_layers} layers, z {z0:g}–{z1:g} mm"
 
 
 # --------------------------------------------------------------------------- model view
@@ -386,7 +407,8 @@ def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = 
             )
             ax.add_collection3d(coll)
             used = pts[np.unique(faces)]
-            _equal_box_3d(ax, used.min(axis=0), used.max(axis=0), zoom=1.15 if n == 1 else 1.0)
+            lo, hi = used.min(axis=0), used.max(axis=0)
+            _equal_box_3d(ax, lo, hi, zoom=_zoom(hi - lo) * (1.1 if n == 1 else 0.9))
         ax.view_init(elev=VIEW_ELEV, azim=VIEW_AZIM)
         ax.set_title(info.name if len(infos) > 1 or not title else title)
         ax.text2D(
@@ -588,8 +610,10 @@ def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None)
     )
 
 
-def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> None:
+def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
     """Draw one layer into a 2D axes: section, beads to scale, travels, dropped area.
+
+    Returns the legend handles (drawn below the axes when *legend* is true).
 
     Bead lines are drawn with their real width in mm (converted to points from the axes
     scale), so the picture shows how the beads fill the section.
@@ -611,7 +635,10 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> None:
     ax.set_ylabel("y (mm)")
     ax.grid(True, lw=0.3, alpha=0.4)
     ax.set_axisbelow(True)
-    ax.set_title(pic.title)
+    sub = f"section {pic.region.area:.0f} mm²" if pic.region is not None else ""
+    if pic.dropped_area > 0:
+        sub += f", dropped {pic.dropped_area:.2g} mm²"
+    ax.set_title(f"{pic.title}\n{sub}" if sub else pic.title, fontsize="medium")
     handles: list[Any] = []
     if pic.region is not None and not pic.region.is_empty:
         path = _polygon_path(pic.region)
@@ -643,7 +670,7 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> None:
             Patch(
                 facecolor=COLOURS["dropped"],
                 hatch="////",
-                label=f"dropped ({pic.dropped_area:.2g} mm²)",
+                label="dropped (too narrow)",
             )
         )
     ax.apply_aspect()
@@ -684,21 +711,24 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> None:
                 zorder=4,
             )
         )
-        handles.append(
-            Line2D(
-                [], [], color=COLOURS["travel"], lw=1, ls="--", label=f"travel ({len(pic.travels)})"
-            )
-        )
+        handles.append(Line2D([], [], color=COLOURS["travel"], lw=1, ls="--", label="travel"))
     if legend and handles:
         ax.legend(
             handles=handles,
             loc="upper center",
-            bbox_to_anchor=(0.5, -0.09),
-            ncol=min(len(handles), 4),
+            bbox_to_anchor=(0.5, -0.12),
+            ncol=min(len(handles), 4 if _axes_px(ax)[0] > 560 else 2),
             fontsize="small",
             frameon=False,
             borderaxespad=0.0,
         )
+    return handles
+
+
+def _axes_px(ax: Any) -> tuple[float, float]:
+    """Width and height of an axes in pixels."""
+    b = ax.get_window_extent()
+    return float(b.width), float(b.height)
 
 
 _KIND_ORDER = ("solid", "infill", "inner", "thin", "outer")
@@ -892,21 +922,33 @@ def _layout(view: str, fig: Any, *, panels: int = 1) -> dict[str, Any]:
         )
         return {"cloud": gs[0, :], "model": gs[1, 0], "layers": gs[1, 1]}
     if view == "all":
-        gs = fig.add_gridspec(3, 1, left=0.04, right=0.97, top=0.94, bottom=0.07, hspace=0.32)
+        gs = fig.add_gridspec(3, 1, left=0.04, right=0.96, top=0.94, bottom=0.11, hspace=0.34)
         return {"cloud": gs[0, 0], "model": gs[1, 0], "layers": gs[2, 0]}
-    bottom = 0.16 if view == "layers" else 0.1
+    bottom = 0.12 if view == "layers" else 0.1
     gs = fig.add_gridspec(1, 1, left=0.06, right=0.95, top=0.9, bottom=bottom)
     return {view: gs[0, 0]}
 
 
 def _layers_panels(fig: Any, spec: Any, pics: Sequence[LayerPicture]) -> list[Any]:
+    """One layer panel per picture side by side; one legend for all at the figure's foot."""
     n = len(pics)
     sub = spec.subgridspec(1, n, wspace=0.25)
     axes = []
+    handles: dict[str, Any] = {}
     for i, pic in enumerate(pics):
         ax = fig.add_subplot(sub[0, i])
-        draw_layer(ax, pic, legend=i == n - 1)
+        for h in draw_layer(ax, pic, legend=False):
+            handles.setdefault(h.get_label(), h)
         axes.append(ax)
+    if handles:
+        fig.legend(
+            handles=list(handles.values()),
+            loc="lower center",
+            bbox_to_anchor=(0.5, 0.005),
+            ncol=len(handles),
+            fontsize="small",
+            frameon=False,
+        )
     return axes
 
 
@@ -944,7 +986,7 @@ def design_figure(
         for job in jobs:
             k = pick_layer(job.tops, layer=layer, z=z, where=job.name)
             plan = plan_of_layer(job, k)
-            title = f"{job.name}: layer {k} / {job.layers - 1}, z = {job.tops[k]:.3g} mm"
+            title = f"{job.name}: layer {k} / {job.layers - 1}, z = {job.tops[k]:.3g} mm (bed)"
             pics.append(plan_picture(plan, title=title, line_width=job.settings.line_width))
     if need_solids:
         from fabpore.model import build_solids

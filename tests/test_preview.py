@@ -346,6 +346,17 @@ def test_view_sizes(view, tmp_path):
     assert png_size(out.read_bytes()) == (700, 500)
 
 
+def test_palette_png_same_size_smaller(tmp_path):
+    fig = pv.design_figure(fabpore.load_design("fig3a"), view="cloud", width_px=500, height_px=300)
+    rgb, pal = pv.figure_png(fig), pv.figure_png(fig, palette=True)
+    assert png_size(pal) == (500, 300) and len(pal) < len(rgb)
+    with Image.open(io.BytesIO(pal)) as im:
+        assert im.mode == "P"
+    out = tmp_path / "p.png"
+    assert main(["preview", "fig3a", "-o", str(out), "--view", "cloud", "--palette", "-q"]) == 0
+    assert png_size(out.read_bytes()) == pv.PREVIEW_SIZES["cloud"]
+
+
 def test_default_size_multi_part(tmp_path):
     out = tmp_path / "fig6.png"
     assert main(["preview", "fig6", "-o", str(out), "--view", "cloud", "-q"]) == 0

@@ -60,6 +60,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"picture size in pixels (default: {_SIZES_HELP})",
     )
     p.add_argument("--dpi", type=_dpi, default=100.0, metavar="D", help="text scale (default 100)")
+    p.add_argument(
+        "--palette",
+        action="store_true",
+        help="256-colour PNG: about a third of the size (for documents); default 24-bit RGB",
+    )
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
@@ -100,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
             **common,
         )
         what = f"{args.view or 'all'} view of {design.name}"
-    png = preview.figure_png(fig)
+    png = preview.figure_png(fig, palette=args.palette)
     with atomic_write(out, "wb") as f:
         f.write(png)
     if not args.quiet:
