@@ -11,6 +11,7 @@ and the median.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -67,21 +68,56 @@ def run(lines: list[bytes], window: int, url: str) -> tuple[float, float, float,
     return wall, cpu, rep["seconds"], acked
 
 
+def run_model(lines: list[bytes], window: int) -> tuple[float, float, float, int]:
+    """The same client driving :class:`Firmware` directly (no port, no wire): the model's cost."""
+    from fabpore.emulator.firmware import Firmware
+
+    fw = Firmware()
+    fw.run_until(0.0)
+    fw.out.clear()
+    fw.receive(b"N0 M110 N0*125\n", 0.0)
+    fw.run_until(1.0)
+    fw.out.clear()
+    n = len(lines)
+    sent = acked = 0
+    receive, run_until, out = fw.receive, fw.run_until, fw.out
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    while acked < n:
+        t = fw.now
+        while sent < n and sent - acked < window:
+            receive(lines[sent], t)
+            sent += 1
+        run_until(t + 60.0, stop_on_output=True)
+        acked += len(out)
+        out.clear()
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    assert fw.lines_executed == n + 1
+    return wall, cpu, fw.now, acked
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, default=200_000)
     ap.add_argument("--window", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--url", default="marlinsim://?baud=0")
+    ap.add_argument("--model", action="store_true", help="drive the firmware model directly")
     args = ap.parse_args()
     lines = make_lines(args.lines)
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(
-        f"# {platform.python_implementation()} {platform.python_version()}, {args.url}, "
+        f"# {platform.python_implementation()} {platform.python_version()}, "
+        f"{os.cpu_count()} cores, load {load}, {'model only' if args.model else args.url}, "
         f"{args.lines} lines, window {args.window}"
     )
     rates, cpu_rates = [], []
     for i in range(args.repeat):
-        wall, cpu, sim, oks = run(lines, args.window, args.url)
+        if args.model:
+            wall, cpu, sim, oks = run_model(lines, args.window)
+        else:
+            wall, cpu, sim, oks = run(lines, args.window, args.url)
         rates.append(oks / wall)
         cpu_rates.append(oks / cpu)
         print(

@@ -359,3 +359,14 @@ def test_numbered_streams_run_exactly_once_in_order(cmds, window, splits, query)
     assert not [line for line in others if line.startswith((b"Error", b"Resend"))]
     assert port.executed == [(0, "M110 N0")] + [(i + 1, c) for i, c in enumerate(cmds)]
     port.close()
+
+
+def test_timeout_none_waits_as_long_as_something_will_come():
+    port = open_port("baud=0")
+    port.timeout = None
+    port.write(b"M113 S0\nG4 S1000\n")  # no busy lines: 1000 s of silence, then ok
+    assert port.readline() == b"ok\n"
+    t = port.clock()
+    assert port.readline() == b"ok\n"
+    assert port.clock() - t == pytest.approx(1000.0, abs=0.01)
+    port.close()

@@ -747,14 +747,14 @@ class Firmware:
                     and not self._spurious
                 ):
                     self.lines_received += 1
-                    self.last_n = n = self.last_n + 1
+                    self.last_n = nn = self.last_n + 1
                     p = raw[sp + 1 : apos]
                     if p[:1] == b" ":
                         p = p.lstrip(b" ")
                     if p[-1:] == b" ":
                         p = p.rstrip(b" ")
                     adv = _ADV_N.match(raw).group(1) if self.cfg.advanced_ok else None  # type: ignore[union-attr]
-                    self._ring.append((n, p.decode("latin-1"), adv))
+                    self._ring.append((nn, p.decode("latin-1"), adv))
                     return
         if len(raw) >= self.cfg.max_cmd_size - 1 or b";" in raw or b"\x08" in raw:
             raw = stored_line(raw, self.cfg.max_cmd_size)

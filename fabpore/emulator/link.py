@@ -89,11 +89,18 @@ class Session:
     def _collect(self) -> None:
         out = self.firmware.out
         if out:
-            send = self.down.send
             pend = self._pending
-            for te, line in out:
-                t0, tb = send(len(line), te)
-                pend.append([t0 + tb, tb, line])
+            down = self.down
+            if down.tb == 0:  # no wire limit: each line is due one latency after it is sent
+                lat = down.latency
+                for te, line in out:
+                    pend.append([te + lat, 0.0, line])
+                    down.bytes += len(line)
+            else:
+                send = down.send
+                for te, line in out:
+                    t0, tb = send(len(line), te)
+                    pend.append([t0 + tb, tb, line])
             out.clear()
 
     def deliver(self, t: float) -> None:

@@ -40,6 +40,7 @@ class Serial(SerialBase):
     """A serial port whose other end is a Marlin firmware model (see the module docstring)."""
 
     BAUDRATES = (*SerialBase.BAUDRATES, 250000)
+    is_open: bool
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._cond = threading.Condition()
@@ -135,9 +136,11 @@ class Serial(SerialBase):
             if timeout == 0:
                 s.advance(self._now)
                 return bool(s.rx)
-            limit = self._now + (IDLE_BOUND if timeout is None else timeout)
+            limit = INF if timeout is None else self._now + timeout
             due = s.next_due(limit)
             if due is None:
+                if timeout is None:  # nothing can ever come: do not hang
+                    limit = self._now + IDLE_BOUND
                 cut = s.firmware.disconnect_time
                 due = max(self._now, cut) if cut <= limit else limit
             if due > self._now:
@@ -173,18 +176,23 @@ class Serial(SerialBase):
         limit = -1 if size is None else size
         line = bytearray()
         with self._cond:
+            rx = s.rx
             while True:
-                if not self._wait(s):
+                if not rx and not self._wait(s):
                     if not line and s.disconnected(self.clock()):
                         raise self._gone(s)
                     return bytes(line)
-                rx = s.rx
                 i = rx.find(b"\n")
                 want = i + 1 if i >= 0 else len(rx)
                 if limit >= 0:
                     want = min(want, limit - len(line))
-                line += s.take(want)
-                if (i >= 0 and line.endswith(b"\n")) or (limit >= 0 and len(line) >= limit):
+                if not line and i >= 0 and want == i + 1:  # the usual case: a whole line
+                    data = bytes(rx[:want])
+                    del rx[:want]
+                    return data
+                line += rx[:want]
+                del rx[:want]
+                if line.endswith(b"\n") or (limit >= 0 and len(line) >= limit):
                     return bytes(line)
 
     @property
