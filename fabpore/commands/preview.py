@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
 
     if preview.is_gcode_path(args.design):
         fig = preview.gcode_figure(args.design, view=args.view or "layers", **common)
-        what = "G-code layer"
+        what = f"{args.view or 'layers'} view of {Path(args.design).name}"
     else:
         from fabpore.design import load_design
         from fabpore.pipeline import slice_options_from_args
