@@ -676,7 +676,6 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
     ax.apply_aspect()
     px_per_mm = abs(float(np.diff(ax.transData.transform([[0.0, 0.0], [1.0, 0.0]])[:, 0])[0]))
     pt_per_mm = px_per_mm * 72.0 / ax.figure.dpi
-    kinds_seen: list[str] = []
     for kind in (*_KIND_ORDER, "other"):
         segs = []
         lws = []
@@ -691,7 +690,7 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
         lw = np.where(np.isfinite(lw) & (lw > 0), lw, _FALLBACK_WIDTH) * pt_per_mm
         ax.add_collection(
             LineCollection(
-                np.concatenate(segs),
+                list(np.concatenate(segs)),
                 colors=COLOURS[kind],
                 linewidths=np.maximum(lw, 0.4),
                 capstyle="round",
@@ -699,12 +698,11 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
                 zorder=3,
             )
         )
-        kinds_seen.append(kind)
         handles.append(Line2D([], [], color=COLOURS[kind], lw=3, label=_KIND_LABELS[kind]))
     if len(pic.travels):
         ax.add_collection(
             LineCollection(
-                pic.travels,
+                list(pic.travels),
                 colors=COLOURS["travel"],
                 linewidths=TRAVEL_LW,
                 linestyles=(0, (3, 2)),
