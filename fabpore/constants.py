@@ -85,3 +85,6 @@ DETAILED_MAX_VOXELS = 3_000_000
 TOOLPATH_MITRE_LIMIT = 3.0
 #: Preview: a dropped area below this × the section area is rounding, not marked.
 PREVIEW_DROPPED_RTOL = 1e-9
+#: Thin parts smaller than this × the line width (bounding-box diagonal) get one straight bead
+#: along their long axis instead of a medial-axis path.
+TOOLPATH_SMALL_PART = 4.0

@@ -26,7 +26,6 @@ position. Seams: ``"aligned"`` — the vertex nearest ``seam_point`` (default: t
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Iterator, Sequence
 from typing import Any
@@ -40,6 +39,7 @@ from fabpore.constants import (
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MITRE_LIMIT,
     TOOLPATH_RESOLUTION,
+    TOOLPATH_SMALL_PART,
 )
 from fabpore.errors import InputError
 from fabpore.paths import Bead, LayerPlan
@@ -194,28 +194,41 @@ def plan_layer(
         fill = "all"
     elif solid_region is not None and not solid_region.is_empty:
         fill = solid_region
-    islands_raw = []
-    dropped = 0.0
-    for poly in polys:
-        groups, drop = _plan_island(
-            poly,
-            ctx,
-            perimeters=int(perimeters),
-            density=float(infill),
-            angle=infill_angle,
-            solid=fill,
-        )
-        dropped += drop
-        islands_raw.append((poly, groups))
+    # Offsets, thin walls and infill of all islands at once (islands never merge: every
+    # region derived here lies inside its island), then beads are sorted back to islands.
+    whole = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
+    groups, dropped = _plan_island(
+        whole,
+        ctx,
+        perimeters=int(perimeters),
+        density=float(infill),
+        angle=infill_angle,
+        solid=fill,
+    )
+    per_island: list[list[list[Bead]]] = [[[] for _ in groups] for _ in polys]
+    if len(polys) == 1:
+        per_island[0] = groups
+    else:
+        tree = shapely.STRtree(np.array(polys, dtype=object))
+        for gi, group in enumerate(groups):
+            if not group:
+                continue
+            rep = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in group]))
+            src, dst = tree.query_nearest(rep, all_matches=False)
+            owner = np.zeros(len(group), dtype=np.int64)
+            owner[src] = dst
+            for b, o in zip(group, owner.tolist(), strict=True):
+                per_island[o][gi].append(b)
     # Order islands by nearest neighbour, then the beads inside each.
     pos = np.array(start, dtype=np.float64) if start is not None else None
-    order = _island_order([p for p, _ in islands_raw], pos)
+    order = _island_order(polys, pos)
     islands: list[tuple[Bead, ...]] = []
     for i in order:
         beads: list[Bead] = []
-        for group in islands_raw[i][1]:
-            placed, pos = _order_group(group, pos, ctx)
-            beads.extend(placed)
+        for group in per_island[i]:
+            if group:
+                placed, pos = _order_group(group, pos, ctx)
+                beads.extend(placed)
         if beads:
             islands.append(tuple(beads))
     return LayerPlan(index, float(z), h, region, tuple(islands), area, float(dropped))
@@ -453,7 +466,13 @@ def _plan_island(
             continue
         gap = gap.buffer(-ctx.wbead / 2, **_ROUND).buffer(ctx.wbead / 2, **_ROUND)
         if not gap.is_empty:
-            gap_beads.extend(_medial_beads(gap, ctx, widen=w - s, kind="thin"))
+            small, rest = _small_beads(
+                np.array(_polygons(gap), dtype=object), ctx, widen=w - s, kind="thin"
+            )
+            gap_beads.extend(small)
+            if len(rest):
+                multi = shapely.multipolygons(list(rest))
+                gap_beads.extend(_medial_beads(multi, ctx, widen=w - s, kind="thin"))
     # Infill inside the last loop (or the whole island without loops).
     infill_beads: list[Bead] = []
     if perimeters == 0:
@@ -484,7 +503,7 @@ def _plan_island(
         loop_groups.append(group)
     if ctx.external_last:
         loop_groups = loop_groups[1:][::-1] + loop_groups[:1]
-    groups = [g for g in [*loop_groups, thin_beads, gap_beads, infill_beads] if g]
+    groups = [*loop_groups, thin_beads, gap_beads, infill_beads]
     return groups, dropped
 
 
@@ -507,9 +526,11 @@ def _thin_walls(thin: Any, ctx: _Ctx) -> tuple[list[Bead], float]:
     if not fits.any():
         return [], dropped
     keep = parts[fits]
-    beads = _medial_beads(
-        shapely.multipolygons(list(keep)), ctx, widen=0.0, kind="thin", clamp=True
-    )
+    beads, rest = _small_beads(keep, ctx, widen=0.0, kind="thin", clamp=True)
+    if len(rest):
+        beads += _medial_beads(
+            shapely.multipolygons(list(rest)), ctx, widen=0.0, kind="thin", clamp=True
+        )
     if beads:
         starts = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in beads]))
         tree = shapely.STRtree(keep)
@@ -519,6 +540,46 @@ def _thin_walls(thin: Any, ctx: _Ctx) -> tuple[list[Bead], float]:
     else:
         dropped += float(shapely.area(keep).sum())
     return beads, dropped
+
+
+def _small_beads(
+    parts: np.ndarray, ctx: _Ctx, *, widen: float, kind: str, clamp: bool = False
+) -> tuple[list[Bead], np.ndarray]:
+    """One straight bead for each small part (diameter < :data:`TOOLPATH_SMALL_PART` × w).
+
+    The bead runs along the long axis of the part's minimum rotated rectangle, as wide as the
+    part's mean width (area / length) plus ``widen``, clamped to ``[min_bead, max_width]``,
+    ending half a width short of the rectangle's ends. Returns the beads and the other parts.
+    """
+    if len(parts) == 0:
+        return [], parts
+    b = shapely.bounds(parts)
+    small = np.hypot(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]) < TOOLPATH_SMALL_PART * ctx.w
+    if not small.any():
+        return [], parts
+    sp = parts[small]
+    rect = shapely.oriented_envelope(sp)
+    ok = shapely.get_type_id(rect) == 3
+    beads: list[Bead] = []
+    if ok.any():
+        rc = shapely.get_coordinates(shapely.get_exterior_ring(rect[ok])).reshape(-1, 5, 2)[:, :4]
+        e01 = np.hypot(*(rc[:, 1] - rc[:, 0]).T)
+        e12 = np.hypot(*(rc[:, 2] - rc[:, 1]).T)
+        long01 = e01 >= e12
+        # Mid-points of the two short sides.
+        m_a = np.where(long01[:, None], 0.5 * (rc[:, 1] + rc[:, 2]), 0.5 * (rc[:, 0] + rc[:, 1]))
+        m_b = np.where(long01[:, None], 0.5 * (rc[:, 3] + rc[:, 0]), 0.5 * (rc[:, 2] + rc[:, 3]))
+        length = np.maximum(e01, e12)
+        mean_w = shapely.area(sp[ok]) / np.maximum(length, 1e-12)
+        wv = mean_w + widen
+        keep = (wv >= ctx.wmin) | clamp
+        wv = np.clip(wv, ctx.wbead, ctx.wmax)
+        u = (m_b - m_a) / np.maximum(length, 1e-12)[:, None]
+        cut = np.minimum(0.5 * wv, 0.25 * length)[:, None]
+        pa, pb = m_a + u * cut, m_b - u * cut
+        for k in np.nonzero(keep)[0].tolist():
+            beads.append(Bead(kind, np.array([pa[k], pb[k]]), False, np.array([wv[k]])))
+    return beads, parts[~small]
 
 
 def _medial_beads(
@@ -534,8 +595,12 @@ def _medial_beads(
     out: list[Bead] = []
     for xy, wv in paths:
         if ctx.res > 0 and len(xy) > 2:
-            keep = _simplify_index(xy, ctx.res)
-            xy, wv = xy[keep], wv[keep]
+            cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+            line = shapely.simplify(shapely.LineString(xy), ctx.res)
+            sxy = shapely.get_coordinates(line)
+            at = shapely.line_locate_point(shapely.LineString(xy), shapely.points(sxy))
+            wv = np.interp(at, cum, wv)
+            xy = sxy
         wseg = 0.5 * (wv[1:] + wv[:-1]) + widen
         ok = wseg >= ctx.wmin
         if clamp:
@@ -662,74 +727,94 @@ def _prune_and_chain(
 
     A leaf branch is a spur (to a corner) when it is shorter than ``prune`` or than the local
     width at its junction (a corner of ≥ 60° throws a spur shorter than that); two passes.
+
+    Parameters
+    ----------
+    nodes : (n, 2) float64
+    edges : (m, 2) int64
+        Undirected, each once.
+    prune : float
+    width : (n,) float64
+
+    Returns
+    -------
+    list of (k,) int64
+        Node indices along each polyline.
     """
-    from collections import defaultdict
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
 
-    adj: dict[int, set[int]] = defaultdict(set)
-    for a, b in edges.tolist():
-        adj[a].add(b)
-        adj[b].add(a)
-
-    def branches() -> list[list[int]]:
-        seen: set[tuple[int, int]] = set()
-        out: list[list[int]] = []
-        ends = [n for n, nb in adj.items() if len(nb) != 2]
-        for n0 in ends:
-            for n1 in list(adj[n0]):
-                if (n0, n1) in seen:
-                    continue
-                path = [n0, n1]
-                seen.add((n0, n1))
-                seen.add((n1, n0))
-                while len(adj[path[-1]]) == 2:
-                    a, b = adj[path[-1]]
-                    nxt = a if a != path[-2] else b
-                    if (path[-1], nxt) in seen:
-                        break
-                    seen.add((path[-1], nxt))
-                    seen.add((nxt, path[-1]))
-                    path.append(nxt)
-                out.append(path)
-        # pure cycles (no junction or end)
-        for n0, nb in list(adj.items()):
-            for n1 in nb:
-                if (n0, n1) not in seen:
-                    path = [n0, n1]
-                    seen.add((n0, n1))
-                    seen.add((n1, n0))
-                    while True:
-                        a, b = adj[path[-1]]
-                        nxt = a if a != path[-2] else b
-                        if (path[-1], nxt) in seen:
-                            path.append(nxt)
-                            break
-                        seen.add((path[-1], nxt))
-                        seen.add((nxt, path[-1]))
-                        path.append(nxt)
-                    out.append(path)
-        return out
-
-    def length(path: list[int]) -> float:
-        p = nodes[path]
-        return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
-
+    n = len(nodes)
+    alive = np.ones(len(edges), dtype=bool)
+    elen = np.hypot(*(nodes[edges[:, 0]] - nodes[edges[:, 1]]).T)
     for _ in range(2):
-        removed = False
-        deg = {n: len(nb) for n, nb in adj.items()}
-        for path in branches():
-            leaf = deg[path[0]] == 1 or deg[path[-1]] == 1
-            junction = deg[path[0]] > 2 or deg[path[-1]] > 2
-            jw = width[path[0]] if deg[path[0]] > 2 else width[path[-1]]
-            if leaf and junction and length(path) < max(prune, jw):
-                for a, b in itertools.pairwise(path):
-                    adj[a].discard(b)
-                    adj[b].discard(a)
-                removed = True
-        for n in [n for n, nb in adj.items() if not nb]:
-            del adj[n]
-        if not removed:
+        e = edges[alive]
+        deg = np.bincount(e.ravel(), minlength=n)
+        chain = deg <= 2
+        inner = chain[e[:, 0]] & chain[e[:, 1]]
+        g = coo_matrix((np.ones(int(inner.sum())), (e[inner, 0], e[inner, 1])), shape=(n, n))
+        _, comp = connected_components(g, directed=False)
+        # Component stats: has a leaf, touches a junction, length, junction width.
+        leaf = np.zeros(n, dtype=bool)
+        np.logical_or.at(leaf, comp[deg == 1], True)
+        ln = np.bincount(comp[e[inner, 0]], weights=elen[alive][inner], minlength=n)
+        att = ~inner & (chain[e[:, 0]] | chain[e[:, 1]])  # chain node – junction node edges
+        an = np.where(chain[e[att, 0]], e[att, 0], e[att, 1])  # the chain end
+        jn = np.where(chain[e[att, 0]], e[att, 1], e[att, 0])  # the junction
+        n_att = np.bincount(comp[an], minlength=n)
+        ln += np.bincount(comp[an], weights=elen[alive][att], minlength=n)
+        jw = np.zeros(n)
+        np.maximum.at(jw, comp[an], width[jn])
+        spur = leaf & (n_att == 1) & (ln < np.maximum(prune, jw))
+        dead = chain & spur[comp] & (deg > 0)
+        if not dead.any():
             break
-    return [np.asarray(p) for p in branches() if len(p) >= 2]
+        idx = np.nonzero(alive)[0]
+        kill = dead[edges[idx, 0]] | dead[edges[idx, 1]]
+        alive[idx[kill]] = False
+    e = edges[alive]
+    if len(e) == 0:
+        return []
+    deg = np.bincount(e.ravel(), minlength=n)
+    # CSR adjacency for the walk.
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    eid = np.concatenate([np.arange(len(e)), np.arange(len(e))])
+    o = np.argsort(src, kind="stable")
+    src, dst, eid = src[o], dst[o], eid[o]
+    ptr = np.searchsorted(src, np.arange(n + 1)).tolist()
+    dstl, eidl, degl = dst.tolist(), eid.tolist(), deg.tolist()
+    used = [False] * len(e)
+    out: list[np.ndarray] = []
+
+    def walk(a: int, k: int) -> list[int]:
+        path = [a]
+        cur = a
+        while True:
+            used[eidl[k]] = True
+            cur = dstl[k]
+            path.append(cur)
+            if degl[cur] != 2:
+                return path
+            nk = -1
+            for kk in range(ptr[cur], ptr[cur + 1]):
+                if not used[eidl[kk]]:
+                    nk = kk
+                    break
+            if nk < 0:
+                return path
+            k = nk
+
+    starts = np.nonzero((deg > 0) & (deg != 2))[0].tolist()
+    for a in starts:
+        for k in range(ptr[a], ptr[a + 1]):
+            if not used[eidl[k]]:
+                out.append(np.array(walk(a, k)))
+    # pure cycles
+    for k0 in range(len(src)):
+        if not used[eidl[k0]]:
+            out.append(np.array(walk(int(src[k0]), k0)))
+    return out
 
 
 def _rectilinear(
