@@ -93,3 +93,27 @@ def test_help_documents_faults():
     assert proc.returncode == 0
     for word in ("kill@L", "thermal@L", "disconnect@L", "stall@L:S", "--spurious-resend", "--busy"):
         assert word in proc.stdout
+
+
+def test_pty_disconnect_fault_closes_the_device():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fabpore", "emulate", "--pty", "--fault", "disconnect@3"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=REPO,
+    )
+    try:
+        path = proc.stdout.readline().decode().split(" ", 1)[1].strip()
+        port = serial.Serial(path, timeout=10)
+        assert port.readline() == b"start\n"
+        port.write(b"M400\nM400\nM400\nM400\n")
+        with pytest.raises(serial.SerialException):  # unread bytes die with the device
+            while True:
+                assert port.readline(), "the device went silent instead of away"
+        port.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0
+    report = json.loads(out.decode().strip().splitlines()[-1])
+    assert report["halt_reason"] == "disconnect" and report["lines_executed"] == 2

@@ -90,6 +90,9 @@ class PtyServer:
                         except OSError as e:
                             if e.errno != errno.EIO:
                                 raise
+                    if s.disconnected(t):  # fault=disconnect@L: the device goes away
+                        self._unplug(stop)
+                        return
                     wait = min(max(s.next_wakeup() - t, 0.0), MAX_WAIT)
                     if self._out:
                         wait = min(wait, 0.01)
@@ -114,7 +117,14 @@ class PtyServer:
                     if data and self.session is not None:
                         self.session.write(data, self._clock())
         except KeyboardInterrupt:
-            pass
+            return
+
+    def _unplug(self, stop: Callable[[], bool] | None) -> None:
+        """Close the pty (the client's reads and writes fail) and idle until stopped."""
+        os.close(self.master)
+        self.master = -1
+        while stop is None or not stop():
+            time.sleep(MAX_WAIT)  # nothing left to serve: wait for SIGINT/SIGTERM
 
     def report(self) -> dict[str, Any]:
         """The last session's report, with totals over all connections."""
@@ -146,4 +156,6 @@ class PtyServer:
             with atomic_write(self.options.log, "w", encoding="latin-1", newline="\n") as f:
                 for text in self.executed_texts():
                     f.write(text + "\n")
-        os.close(self.master)
+        if self.master >= 0:
+            os.close(self.master)
+            self.master = -1
