@@ -33,11 +33,18 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
     try:
         with open(tmp, mode, **kwargs) as f:
             yield f
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs follow the umask
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def part_paths(path: str | os.PathLike[str], count: int) -> list[Path]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from conftest import run_cli
@@ -54,3 +56,11 @@ def test_seed_and_realization_override(tmp_path):
     assert np.array_equal(
         np.load(a), fabpore.load_design("fig3b").cloud(seed=9, realization=2).points
     )
+
+
+def test_output_files_follow_the_umask(tmp_path):
+    out = tmp_path / "c.csv"
+    assert run_cli("cloud", "fig3a", "-o", str(out), "-q").returncode == 0
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~mask
