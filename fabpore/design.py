@@ -554,7 +554,7 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
     if "infill_angle" in v:
         out["infill_angle"] = r.number(v["infill_angle"], "print.infill_angle")
     if "seam" in v:
-        out["seam"] = r.string(v["seam"], "print.seam", ("aligned", "nearest", "random"))
+        out["seam"] = r.string(v["seam"], "print.seam", ("aligned", "nearest", "random", "rear"))
     if "placement" in v:
         p = v["placement"]
         out["placement"] = (
