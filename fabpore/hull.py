@@ -403,14 +403,21 @@ def check_degenerate(data: AlphaComplexData, *, where: str = "hull") -> None:
 def convex_hull(points: np.ndarray, *, name: str = "") -> Solid:
     """The convex hull of *points* (N, 3) as a solid.
 
-    Tetrahedralised as a fan from one hull vertex over the triangulated hull facets
-    (zero-volume fan tetrahedra dropped), so the volume is the hull's exactly.
+    Below :data:`~fabpore.constants.SLAB_MIN_POINTS` points, the Delaunay tetrahedralisation
+    (well-shaped tetrahedra; flat ones kept in :attr:`Solid.flat`); above, a fan from one
+    hull vertex over the triangulated hull facets (zero-volume fan tetrahedra dropped), which
+    needs only the hull. Either way the volume is the hull's exactly.
     """
     from scipy.spatial import ConvexHull, QhullError
 
     points = np.asarray(points, dtype=np.float64)
     if len(points) < 4:
         raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    if len(points) < SLAB_MIN_POINTS:
+        data = delaunay_complex(points)
+        flat = _orient_flat(data.tets, data.flat, len(points))
+        meta = {"alpha_auto": None, "slabs": 1}
+        return Solid(points, data.tets, "convex", None, name, meta, flat)
     try:
         hull = ConvexHull(points - points.mean(axis=0))
     except QhullError as e:

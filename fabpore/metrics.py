@@ -164,7 +164,11 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
 
 
 def voxelize(solid: Solid, origin: np.ndarray, shape: tuple[int, int, int], h: float) -> np.ndarray:
-    """Voxel centres inside the solid, by exact point-in-tetrahedron tests.
+    """Voxel centres inside the solid, exactly (up to round-off on the faces).
+
+    Scanlines: for every tetrahedron and every voxel row (y, z) its bounding box crosses,
+    the x-interval of the row inside the tetrahedron is clipped against its four face planes;
+    intervals are accumulated in a difference array along x.
 
     Parameters
     ----------
@@ -179,38 +183,52 @@ def voxelize(solid: Solid, origin: np.ndarray, shape: tuple[int, int, int], h: f
     -------
     (nx, ny, nz) bool
     """
-    out = np.zeros(shape, dtype=bool)
+    from fabpore.solid import TET_FACES
+
+    nx, ny, nz = shape
+    diff = np.zeros((nx + 1, ny, nz), dtype=np.int32)
     if len(solid.tets) == 0:
-        return out
+        return diff[:nx] > 0
     o = np.asarray(origin, dtype=np.float64)
-    p = solid.points[solid.tets]
-    lo = np.clip(np.ceil((p.min(axis=1) - o) / h - 1e-9).astype(np.int64), 0, None)
-    hi = np.minimum(np.floor((p.max(axis=1) - o) / h + 1e-9).astype(np.int64), np.array(shape) - 1)
-    ext = np.maximum(hi - lo + 1, 0)
-    count = ext.prod(axis=1)
-    t = np.transpose(p[:, 1:] - p[:, :1], (0, 2, 1))  # columns: edges from vertex 0
-    inv = np.linalg.inv(t)
-    eps = 1e-9
+    p = solid.points[solid.tets] - o
+    f = p[:, TET_FACES]  # (M, 4, 3, 3)
+    normal = np.cross(f[:, :, 1] - f[:, :, 0], f[:, :, 2] - f[:, :, 0])
+    offset = np.einsum("mfi,mfi->mf", normal, f[:, :, 0])
+    scale = np.linalg.norm(normal, axis=2) * (np.abs(p).max() + h)
+    offset = offset + 1e-12 * scale
+    jlo = np.clip(np.ceil(p[:, :, 1].min(axis=1) / h - 1e-9), 0, ny).astype(np.int64)
+    jhi = np.clip(np.floor(p[:, :, 1].max(axis=1) / h + 1e-9), -1, ny - 1).astype(np.int64)
+    klo = np.clip(np.ceil(p[:, :, 2].min(axis=1) / h - 1e-9), 0, nz).astype(np.int64)
+    khi = np.clip(np.floor(p[:, :, 2].max(axis=1) / h + 1e-9), -1, nz - 1).astype(np.int64)
+    ey = np.maximum(jhi - jlo + 1, 0)
+    ez = np.maximum(khi - klo + 1, 0)
+    count = ey * ez
     order = np.flatnonzero(count > 0)
     start = 0
-    budget = 2_000_000
     while start < len(order):
         csum = np.cumsum(count[order[start:]])
-        stop = start + max(1, int(np.searchsorted(csum, budget)))
+        stop = start + max(1, int(np.searchsorted(csum, 2_000_000)))
         idx = order[start:stop]
         start = stop
         c = count[idx]
         tet = np.repeat(idx, c)
         k = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
-        e = ext[tet]
-        ix = lo[tet, 0] + k % e[:, 0]
-        iy = lo[tet, 1] + (k // e[:, 0]) % e[:, 1]
-        iz = lo[tet, 2] + k // (e[:, 0] * e[:, 1])
-        x = o + np.column_stack([ix, iy, iz]) * h - p[tet, 0]
-        lam = np.einsum("nij,nj->ni", inv[tet], x)
-        ok = (lam >= -eps).all(axis=1) & (lam.sum(axis=1) <= 1 + eps)
-        out[ix[ok], iy[ok], iz[ok]] = True
-    return out
+        jj = jlo[tet] + k % ey[tet]
+        kk = klo[tet] + k // ey[tet]
+        n = normal[tet]  # (R, 4, 3)
+        rhs = offset[tet] - n[:, :, 1] * (jj * h)[:, None] - n[:, :, 2] * (kk * h)[:, None]
+        nxs = n[:, :, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = rhs / nxs
+        upper = np.where(nxs > 0, bound, np.inf).min(axis=1)
+        lower = np.where(nxs < 0, bound, -np.inf).max(axis=1)
+        blocked = ((nxs == 0) & (rhs < 0)).any(axis=1)
+        ilo = np.clip(np.ceil(lower / h), 0, nx).astype(np.int64)
+        ihi = np.clip(np.floor(upper / h), -1, nx - 1).astype(np.int64)
+        ok = ~blocked & (ihi >= ilo)
+        np.add.at(diff, (ilo[ok], jj[ok], kk[ok]), 1)
+        np.add.at(diff, (ihi[ok] + 1, jj[ok], kk[ok]), -1)
+    return np.cumsum(diff, axis=0)[:nx] > 0
 
 
 def local_thickness(mask: np.ndarray, h: float) -> np.ndarray:

@@ -1,0 +1,106 @@
+"""Metrics: exact figures from the tetrahedra, voxel figures against known answers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import fabpore
+from fabpore.hull import convex_hull
+from fabpore.metrics import (
+    axis_meets_solid,
+    detailed_metrics,
+    local_thickness,
+    part_metrics,
+    radial_extent,
+    voxelize,
+)
+from fabpore.model import build_solids
+from tests.conftest import run_cli
+
+
+def test_convex_metrics_of_fig1a():
+    m = part_metrics(build_solids(fabpore.load_design("fig1a"))[0])
+    assert m["volume"] == pytest.approx(88124.93, rel=1e-6)
+    assert m["betti"] == [1, 0, 0] and m["through_pores"] == 0 and m["closed_cells"] == 0
+    assert m["porosity"] == pytest.approx(0.0, abs=1e-9)  # its own convex hull
+    assert m["envelope"] == "convex" and m["watertight"] is True
+    assert m["alpha"] is None and m["hull"] == "convex" and m["layers"] == 10
+    lateral = 50 * 2 * 25 * math.sin(math.pi / 50) * 45
+    caps = 2 * 0.5 * 50 * 25**2 * math.sin(2 * math.pi / 50)
+    assert m["area"] == pytest.approx(lateral + caps, rel=1e-9)
+
+
+def test_porosity_against_the_annulus():
+    design = fabpore.load_design("fig3a")
+    solid = build_solids(design)[0]
+    m = part_metrics(solid)
+    env = math.pi * (40**2 - 20**2) * 45
+    assert m["porosity"] == pytest.approx(1 - solid.volume / env, rel=1e-12)
+    assert m["through_pores"] == m["betti"][1] - 1  # the bore is open
+    assert not axis_meets_solid(solid, (100.0, 100.0))
+    # part_metrics also takes the Part (as the preview passes it)
+    part = design.parts()[0]
+    assert part_metrics(solid, part)["porosity"] == m["porosity"]
+
+
+def test_radial_extent_is_exact():
+    rng = np.random.default_rng(2)
+    solid = build_solids(fabpore.load_design("fig5"))[0]
+    r_min, r_max = radial_extent(solid, (100.0, 100.0))
+    # sample points inside the tetrahedra: none closer / farther than the extent
+    w = rng.dirichlet(np.ones(4), size=(len(solid.tets), 50))
+    p = np.einsum("tsk,tkd->tsd", w, solid.points[solid.tets]).reshape(-1, 3)
+    r = np.hypot(p[:, 0] - 100, p[:, 1] - 100)
+    assert r.min() >= r_min - 1e-9 and r.max() <= r_max + 1e-9
+    assert r.min() - r_min < 0.05 and r_max - r.max() < 1e-9 + 0.05
+
+
+def test_voxelize_matches_the_exact_volume():
+    solid = convex_hull(fabpore.load_design("fig1a").cloud().points)
+    h = 0.5
+    lo = solid.bounds[0]
+    shape = tuple(int(x) for x in np.ceil((solid.bounds[1] - lo) / h) + 1)
+    vox = voxelize(solid, lo, shape, h)
+    assert vox.sum() * h**3 == pytest.approx(solid.volume, rel=0.02)
+
+
+def test_local_thickness_of_a_plate_and_a_rod():
+    h = 0.1
+    plate = np.zeros((60, 60, 60), bool)
+    plate[:, :, 20:40] = True  # 20 voxels = 2 mm thick
+    lt = local_thickness(plate, h)
+    assert np.median(lt[plate]) == pytest.approx(2.0, rel=0.1)
+    x, y = np.indices((60, 60)) - 29.5
+    rod = np.repeat(((x**2 + y**2) <= 15**2)[:, :, None], 10, axis=2)  # 3 mm diameter
+    assert np.percentile(local_thickness(rod, h)[rod], 90) == pytest.approx(3.0, rel=0.1)
+
+
+def test_detailed_figures_of_fig3a():
+    solid = build_solids(fabpore.load_design("fig3a"))[0]
+    exact = part_metrics(solid)["porosity"]
+    d = detailed_metrics(solid, solid.meta["envelope"], line_width=0.45, max_voxels=400_000)
+    assert d["voxel_porosity"] == pytest.approx(exact, abs=0.02)
+    assert 0.9 < d["interconnectivity"] <= 1.0
+    p10, p50, p90 = d["pore_diameter"]
+    assert 0 < p10 <= p50 <= p90
+    w10, w50, w90 = d["wall_thickness"]
+    assert 0 < w10 <= w50 <= w90
+    assert 0.0 <= d["thin_wall_share"] <= 1.0
+
+
+def test_thin_wall_is_flagged():
+    solid = build_solids(fabpore.load_design("fig5"))[0]  # r in [20, 21]: walls ≤ 1 mm
+    d = detailed_metrics(solid, solid.meta["envelope"], line_width=2.0, voxel=0.2)
+    assert d["thin_wall_share"] > 0.5
+
+
+def test_cli_detailed_json():
+    proc = run_cli("info", "fig5", "--json", "--detailed", "--line-width", "0.4")
+    assert proc.returncode == 0, proc.stderr
+    det = json.loads(proc.stdout)["parts"][0]["detailed"]
+    assert det["line_width"] == 0.4
+    assert {"interconnectivity", "pore_diameter", "wall_thickness", "thin_wall_share"} <= set(det)
