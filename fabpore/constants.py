@@ -88,3 +88,6 @@ PREVIEW_DROPPED_RTOL = 1e-9
 #: Thin parts smaller than this × the line width (bounding-box diagonal) get one straight bead
 #: along their long axis instead of a medial-axis path.
 TOOLPATH_SMALL_PART = 4.0
+#: Emulator: slack (in bytes) when counting how many bytes of a timed write have arrived by
+#: a given time, so that float rounding never loses or gains a byte exactly on a boundary.
+EMULATOR_BYTE_SLACK = 1e-9

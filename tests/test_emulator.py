@@ -160,6 +160,7 @@ CS_BAD = b"N1 G1 X1*99\n"  # the right checksum is 97
         ("unknown with arguments", b"G2 X1 Y1\n", [b'echo:Unknown command: "G2 X1 Y1"', b"ok"]),
         ("unknown numbered", num(1, "M9999"), [b'echo:Unknown command: "M9999"', b"ok"]),
         ("not a command at all", b"hello\n", [b'echo:Unknown command: "hello"', b"ok"]),
+        ("an empty numbered command", num(1, ""), [b'echo:Unknown command: "*95"', b"ok"]),
         ("M105", b"M105\n", [b"ok" + TEMPS_IDLE]),
         ("M105 numbered", num(1, "M105"), [b"ok" + TEMPS_IDLE]),
         ("M114", b"M114\n", [b"X:0.00 Y:0.00 Z:0.00 E:0.00 Count X:0 Y:0 Z:0", b"ok"]),

@@ -47,6 +47,7 @@ from functools import reduce
 from operator import xor
 from typing import Any
 
+from fabpore.constants import EMULATOR_BYTE_SLACK
 from fabpore.emulator.options import Fault
 
 INF = math.inf
@@ -489,7 +490,7 @@ class Firmware:
         if t0 + tb < self._boot_time:  # the board is still resetting: early bytes are lost
             if tb <= 0:
                 return
-            k = max(0, math.ceil((self._boot_time - t0) / tb - 1 - 1e-9))
+            k = max(0, math.ceil((self._boot_time - t0) / tb - 1 - EMULATOR_BYTE_SLACK))
             data = data[k:]
             t0 += k * tb
             if not data:
@@ -505,7 +506,7 @@ class Firmware:
         segs = self._segs
         if segs and tb > 0 and segs[-1][3] == tb and segs[-1][1] == start:
             last = segs[-1]
-            if abs(last[2] + (last[1] - last[0]) * tb - t0) <= 1e-9:
+            if abs(last[2] + (last[1] - last[0]) * tb - t0) <= 1e-3 * tb:  # back to back
                 last[1] = start + len(data)
                 data = b""
         if data:
@@ -553,9 +554,9 @@ class Firmware:
                 if t0 > t:
                     return max(s0, self._rpos)
                 continue
-            if t0 + (s1 - s0) * tb <= t + 1e-12:
+            if (t - t0) / tb + EMULATOR_BYTE_SLACK >= s1 - s0:
                 continue
-            k = int((t - t0) / tb + 1e-9)
+            k = int((t - t0) / tb + EMULATOR_BYTE_SLACK)
             return max(s0 + max(k, 0), self._rpos)
         return len(self._buf)
 
@@ -724,6 +725,7 @@ class Firmware:
     def _line(self, raw: bytes, t: float) -> None:
         """One complete line, as ``get_serial_commands()`` handles it at its EOL."""
         # Fast path: a plain, well-formed, in-sequence numbered line ("N12 G1 X1*34").
+        p = b""
         if (
             raw[:1] == b"N"
             and len(raw) < self._fast_len
@@ -746,13 +748,14 @@ class Firmware:
                     and int(tail) == reduce(xor, raw[:apos], 0)
                     and not self._spurious
                 ):
-                    self.lines_received += 1
-                    self.last_n = nn = self.last_n + 1
                     p = raw[sp + 1 : apos]
                     if p[:1] == b" ":
                         p = p.lstrip(b" ")
                     if p[-1:] == b" ":
                         p = p.rstrip(b" ")
+                if p:  # (an empty command, "N1 *cs", takes the slow path)
+                    self.lines_received += 1
+                    self.last_n = nn = self.last_n + 1
                     adv = _ADV_N.match(raw).group(1) if self.cfg.advanced_ok else None  # type: ignore[union-attr]
                     self._ring.append((nn, p.decode("latin-1"), adv))
                     return

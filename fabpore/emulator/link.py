@@ -14,6 +14,7 @@ import math
 from collections import deque
 from typing import Any
 
+from fabpore.constants import EMULATOR_BYTE_SLACK
 from fabpore.emulator.firmware import Firmware, MarlinConfig
 from fabpore.emulator.options import EmulatorOptions
 
@@ -121,7 +122,7 @@ class Session:
                 pend.popleft()
                 continue
             data = d[2]
-            k = int((min(t, cut) - d[0]) / tb + 1e-9) + 1
+            k = int((min(t, cut) - d[0]) / tb + EMULATOR_BYTE_SLACK) + 1
             if k >= len(data):
                 rx += data
                 pend.popleft()
