@@ -39,7 +39,7 @@ BUILTIN = ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6")
 
 BIG50K = """# 50k points: 500 points × 100 layers 0.5 mm apart, r ~ U[20, 40]
 name = "big50k"
-seed = 0
+seed = {seed}
 
 [[cloud]]
 shape = "circle"
@@ -137,14 +137,15 @@ def slicing_stage_time(design: str, repeat: int) -> tuple[float, int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--designs", default=",".join([*BUILTIN, "big50k"]))
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--designs", default=",".join([*BUILTIN, "big50k", "big50k-s1"]))
     ap.add_argument("--keep", type=Path, help="keep the outputs in this folder")
     args = ap.parse_args()
     designs = args.designs.split(",")
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_slicing."))
     work.mkdir(parents=True, exist_ok=True)
-    (work / "big50k.toml").write_text(BIG50K)
+    (work / "big50k.toml").write_text(BIG50K.format(seed=0))
+    (work / "big50k-s1.toml").write_text(BIG50K.format(seed=1).replace("big50k", "big50k-s1"))
     py = [sys.executable, "-m", "fabpore"]
     defs = find_cura_defs()
     have_prusa = shutil.which("prusa-slicer") is not None
@@ -154,21 +155,26 @@ def main() -> None:
         env["CURA_ENGINE_SEARCH_PATH"] = f"{defs / 'definitions'}:{defs / 'extruders'}"
 
     def src(d: str) -> str:
-        return str(work / f"{d}.toml") if d == "big50k" else d
+        return str(work / f"{d}.toml") if d.startswith("big") else d
 
     slice_flags = ["--layer-height", "0.2", "--perimeters", "2", "--infill", "0"]
     slice_flags += ["--top-layers", "0", "--bottom-layers", "0", "-q"]
     times: dict[tuple[str, str], list[float]] = {}
     outputs: dict[tuple[str, str], list[Path]] = {}
+    failed: dict[tuple[str, str], str] = {}
     for r in range(args.rounds):
         for d in designs:
             dd = work / d
             dd.mkdir(exist_ok=True)
             # 1. fabpore gcode
             out = dd / "fabpore.gcode"
-            t = timed([*py, "gcode", src(d), "-o", str(out), *slice_flags])
-            times.setdefault((d, "fabpore gcode"), []).append(t)
-            outputs[(d, "fabpore gcode")] = sorted(dd.glob("fabpore*.gcode"))
+            if (d, "fabpore gcode") not in failed:
+                try:
+                    t = timed([*py, "gcode", src(d), "-o", str(out), *slice_flags])
+                    times.setdefault((d, "fabpore gcode"), []).append(t)
+                    outputs[(d, "fabpore gcode")] = sorted(dd.glob("fabpore*.gcode"))
+                except RuntimeError as e:
+                    failed[(d, "fabpore gcode")] = str(e).strip().splitlines()[-1][:300]
             # 2. fabpore model → STL(s)
             for old in dd.glob("part*.stl"):
                 old.unlink()
@@ -222,6 +228,9 @@ def main() -> None:
             else:
                 facts = "– | – | –"
             print(f"| {d} | {tool} | {statistics.median(ts):.2f} | {min(ts):.2f} | {facts} |")
+        if (d, "fabpore gcode") in failed:
+            print(f"| {d} | fabpore gcode | failed: {failed[(d, 'fabpore gcode')]} | | | | |")
+            continue
         fab = statistics.median(times[(d, "fabpore gcode")])
         flows = [
             statistics.median(times[(d, k)])
@@ -230,7 +239,7 @@ def main() -> None:
         ]
         cura_t = times.get((d, "CuraEngine 4.13"))
         cura = statistics.median(cura_t) if cura_t else None
-        stage, layers = slicing_stage_time(d if d != "big50k" else src(d), 3)
+        stage, layers = slicing_stage_time(src(d), 3)
         summary.append((d, fab, min(flows) if flows else None, cura, stage, layers))
     print()
     print(

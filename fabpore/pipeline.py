@@ -505,9 +505,12 @@ def _geometry_planner(
     solids: Sequence[Any], tops: np.ndarray, mids: np.ndarray, cfg: SliceSettings
 ) -> Iterator[LayerPlan]:
     """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages)."""
-    from fabpore import toolpath
+    import shapely.errors
 
-    return toolpath.plan_layers(
+    from fabpore import toolpath
+    from fabpore.errors import GeometryError
+
+    plans = toolpath.plan_layers(
         LazySections(solids, mids),
         tops,
         line_width=cfg.line_width,
@@ -518,6 +521,15 @@ def _geometry_planner(
         bottom_layers=cfg.bottom_layers,
         seam=cfg.seam,
     )
+    k = 0
+    try:
+        for plan in plans:
+            yield plan
+            k += 1
+    except shapely.errors.GEOSException as e:  # a robustness failure of GEOS: name the layer
+        raise GeometryError(
+            f"layer {k} (z = {tops[k]:.3f} mm)", f"planning the toolpath failed in GEOS: {e}"
+        ) from e
 
 
 def make_jobs(
