@@ -370,3 +370,29 @@ def test_timeout_none_waits_as_long_as_something_will_come():
     assert port.readline() == b"ok\n"
     assert port.clock() - t == pytest.approx(1000.0, abs=0.01)
     port.close()
+
+
+def test_boot_delay_loses_early_bytes():
+    port = serial.serial_for_url("marlinsim://?baud=0&boot=2", timeout=5)
+    port.write(b"M105\n")  # the board is still resetting: lost
+    assert port.readline() == b"start\n"
+    assert port.clock() == pytest.approx(2.0)
+    while port.readline() != b"echo:Hardcoded Default Settings Loaded\n":
+        pass
+    port.timeout = 1
+    assert port.readline() == b""
+    port.write(b"M105\n")
+    assert port.readline().startswith(b"ok T:")
+    port.close()
+
+
+def test_bytes_trickle_in_at_the_baud_rate():
+    port = open_port("baud=1000")  # 10 ms a byte
+    t0 = port.clock()
+    port.write(b"M105\n")  # 50 ms up, 40 bytes back
+    assert port.read(3) == b"o"  # only the first byte is due when it arrives
+    assert port.clock() - t0 == pytest.approx(0.05 + 0.0002 + 0.01)
+    port.reset_input_buffer()  # the bytes still on the wire keep coming
+    assert port.readline() == b"k T:21.00 /0.00 B:21.00 /0.00 @:0 B@:0\n"
+    assert port.clock() - t0 == pytest.approx(0.05 + 0.0002 + 0.40)  # 40 bytes back
+    port.close()
