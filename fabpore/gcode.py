@@ -465,6 +465,7 @@ def body_lines(
     deretract_feed = (r.deretract_speed or r.speed) * 60.0
     head = _Head()
     rel = p.relative_e
+    z_f, travel_f = fmt(z_feed, 0), fmt(travel_feed, 0)
 
     def e_move(de: float, feed: float) -> str:
         # absolute E: a retraction goes to head.e − length, the priming back to head.e exactly
@@ -484,32 +485,32 @@ def body_lines(
             stats.time_s += r.length / (r.deretract_speed or r.speed)
             out.append(e_move(r.length, deretract_feed))
 
-    def travel(out: list[str], x: float, y: float, region: object) -> None:
-        d = math.inf if math.isnan(head.x) else math.hypot(x - head.x, y - head.y)
+    def travel(out: list[str], x: float, y: float, text: str, d: float, leaves: bool) -> None:
+        """Move to (x, y) (*text*: its ``X… Y…`` words), retracting and hopping if it *leaves*."""
         if d < 1e-6:
             return
-        leaves = (
-            math.isfinite(d)
-            and d >= r.min_travel
-            and r.length > 0
-            and not (
-                region is not None
-                and shapely.covers(region, shapely.LineString([(head.x, head.y), (x, y)]))
-            )
-        )
         if leaves:
             retract(out)
         hop = leaves and r.lift > 0 and not math.isnan(head.z)
         if hop:
             stats.time_s += 2 * r.lift / p.speeds["z"]
-            out.append(f"G1 Z{fmt(head.z + r.lift)} F{fmt(z_feed, 0)}")
-        out.append(f"G0 X{fmt(x)} Y{fmt(y)} F{fmt(travel_feed, 0)}")
+            out.append(f"G1 Z{fmt(head.z + r.lift)} F{z_f}")
+        out.append(f"G0 {text} F{travel_f}")
         if math.isfinite(d):
             stats.travel_mm += d
             stats.time_s += stop_to_stop_time(d, travel_v, p.travel_accel)
         head.x, head.y, head.f = x, y, travel_feed
         if hop:
-            out.append(f"G1 Z{fmt(head.z)} F{fmt(z_feed, 0)}")
+            out.append(f"G1 Z{fmt(head.z)} F{z_f}")
+
+    def leaving(region: object, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(m,) bool: travels a → b that retract (long enough, and not inside the region)."""
+        out = np.isfinite(d) & (d >= r.min_travel) & (r.length > 0)
+        if region is not None and out.any():
+            idx = np.flatnonzero(out)
+            lines = shapely.linestrings(np.stack([a[idx], b[idx]], axis=1))
+            out[idx] = ~shapely.covers(region, lines)
+        return out
 
     def beads_lines(out: list[str], beads: list[Bead], plan: LayerPlan, region: object) -> None:
         """Every bead of a layer: numbers, flow and time computed for the layer at once."""
@@ -533,6 +534,7 @@ def body_lines(
         width = width[_segment_index(keep, ob)]
         counts = np.bincount(seg_bead, minlength=len(beads))
         speeds = np.array([_kind_speed(p, bead.kind, plan.index) for bead in beads])
+        feed_text = [fmt(v * 60.0, 0) for v in speeds]
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
         last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
@@ -540,13 +542,22 @@ def body_lines(
         de = lengths * cross_section(plan.height, width) * e_per_area
         evals = de if rel else head.e + np.cumsum(de)
         xs, ys, es = numbers(ends[:, 0], 3), numbers(ends[:, 1], 3), numbers(evals, 5)
+        # travels: from where the head is (then each bead's end) to each bead's start
+        printed = np.flatnonzero(counts)
+        starts = np.array([verts[b][0] for b in printed])
+        last_end = ends[np.cumsum(counts[printed]) - 1]
+        froms = np.vstack([[head.x, head.y], last_end[:-1]])
+        with np.errstate(invalid="ignore"):
+            dist = np.hypot(*(starts - froms).T)
+        dist[np.isnan(dist)] = math.inf  # the very first move: from wherever the start G-code left
+        leaves = leaving(region, froms, starts, dist)
+        sx, sy = numbers(starts[:, 0], 3), numbers(starts[:, 1], 3)
         o = 0
-        for b, bead in enumerate(beads):
+        for t, b in enumerate(printed):
+            bead = beads[b]
             c = int(counts[b])
-            if c == 0:
-                continue
-            start = verts[b][0]
-            travel(out, float(start[0]), float(start[1]), region)
+            x0, y0 = float(starts[t, 0]), float(starts[t, 1])
+            travel(out, x0, y0, f"X{sx[t]} Y{sy[t]}", float(dist[t]), bool(leaves[t]))
             deretract(out)
             if bead.kind != head.kind:
                 head.kind = bead.kind
@@ -557,7 +568,7 @@ def body_lines(
                 for a, b_, c_ in zip(xs[o : o + c], ys[o : o + c], es[o : o + c], strict=True)
             ]
             feed = speeds[b] * 60.0
-            out[k0] += f" F{fmt(feed, 0)}"
+            out[k0] += f" F{feed_text[b]}"
             head.f = feed
             o += c
             head.x, head.y = float(ends[o - 1, 0]), float(ends[o - 1, 1])
