@@ -383,9 +383,11 @@ def fmt(v: Any) -> str:
 
 @dataclass(frozen=True)
 class MetricsRow:
-    """The default row function: build the solid(s) and measure them like ``fabpore info``.
+    """The default row function: build the solid(s) and measure them as ``fabpore info`` does.
 
-    Picklable, so it travels to Dask workers.
+    One row per part, with the :data:`ROW_METRICS` of :func:`fabpore.model.design_info`;
+    a cascade adds the measured ``clearance``; ``detailed`` adds the voxel figures
+    (percentile triples as ``…_p10 …_p50 …_p90``). Picklable, so it travels to Dask workers.
     """
 
     detailed: bool = False
@@ -398,17 +400,27 @@ class MetricsRow:
         self, mapping: dict[str, Any], params: dict[str, Any], realization: int
     ) -> list[dict[str, Any]]:
         from fabpore.design import design_from_mapping
-        from fabpore.metrics import part_metrics  # type: ignore[attr-defined]
+        from fabpore.model import design_info
 
         design = design_from_mapping(mapping, str(mapping.get("name", "design")))
-        infos = part_metrics(design, realization=realization, detailed=self.detailed)
+        doc = design_info(design, realization=realization, detailed=self.detailed)
         out = []
-        for info in infos:
-            row = {k: info[k] for k in ROW_METRICS if k in info}
+        for part in doc["parts"]:
+            row = {k: part.get(k) for k in ROW_METRICS}
+            if "clearance" in doc:
+                row["clearance"] = doc["clearance"]
             if self.detailed:
-                row.update({k: v for k, v in info.items() if k not in row and _numeric(v)})
+                for k, v in (part.get("detailed") or {}).items():
+                    if k in _DETAILED_PERCENTILES:
+                        vs = list(v) if v is not None else [None] * 3
+                        row.update({f"{k}_p{q}": x for q, x in zip((10, 50, 90), vs, strict=True)})
+                    elif k not in ("voxel", "line_width"):
+                        row[k] = v
             out.append(row)
         return out
+
+
+_DETAILED_PERCENTILES = ("pore_diameter", "wall_thickness")
 
 
 def _numeric(v: Any) -> bool:

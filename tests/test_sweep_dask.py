@@ -77,3 +77,35 @@ def test_interrupted_cluster_sweep_leaves_a_valid_file_and_resumes(tmp_path, cli
     reference = tmp_path / "s.csv"
     run_sweep(plan, reference, row=fake_metrics)
     assert out.read_text() == reference.read_text()
+
+
+# -- with the real metrics (fabpore.model.design_info) ------------------------------------
+
+
+def test_real_metrics_on_the_cluster_equal_serial(tmp_path, client):
+    d = load_design("fig3a")
+    grid = make_plan([d], [parse_vary("cloud.0.n=30:50:20")], range(3))
+    serial, dask = tmp_path / "s.csv", tmp_path / "d.csv"
+    run_sweep(grid, serial)
+    run_sweep(grid, dask, client=client, batch_size=1)
+    assert dask.read_text() == serial.read_text()
+    header = serial.read_text().splitlines()[1].split(",")
+    assert header[:4] == ["design", "cloud.0.n", "realization", "part"]
+    assert {"volume", "betti1", "through_pores", "closed_cells", "porosity", "alpha"} <= set(header)
+
+
+def test_uniform_gives_more_pores_than_normal(tmp_path, client):
+    """Paper Fig. 4, over 40 realizations each (benchmarks/bench_sweep.py compare: 200).
+
+    Measured (t 0..39): through-pores U 3.10 [2.30, 3.90] vs N 0.23 [0.03, 0.42];
+    closed cells U 3.30 [2.65, 3.95] vs N 0.40 [0.16, 0.64] (95 % t-intervals of the mean).
+    The intervals are far apart, so the direction is robust to the realizations chosen.
+    """
+    plan2 = make_plan([load_design("fig3a"), load_design("fig3b")], [], range(40))
+    outcome = run_sweep(plan2, tmp_path / "uvn.csv", client=client)
+    stats = {(r["design"], r["metric"]): r for r in outcome.summary.rows}
+    for metric in ("through_pores", "closed_cells"):
+        u, n = stats["fig3a", metric], stats["fig3b", metric]
+        assert u["n"] == n["n"] == 40
+        assert u["ci_low"] > n["ci_high"], (metric, u, n)  # disjoint intervals
+        assert u["mean"] > 3 * n["mean"]
