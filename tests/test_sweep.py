@@ -135,6 +135,10 @@ def test_plan_checks_every_grid_point(fig3a, fig3b):
     # a key one of the compared designs lacks
     with pytest.raises(DesignError, match="fig3b"):
         make_plan([fig3a, fig3b], [parse_vary("cloud.0.radius.b=30:40:5")], range(3))
+    with pytest.raises(DesignError, match=r"hull\.alpha\.scale: must be > 0"):
+        make_plan([fig3a], [parse_vary("hull.alpha.scale=0:1:0.5")], range(3))
+    with pytest.raises(DesignError, match=r"cloud\.0\.n: must be ≥ 3"):
+        make_plan([fig3a], [parse_vary("cloud.0.n=1:4")], range(3))
     with pytest.raises(InputError, match="share a name"):
         make_plan([fig3a, fig3a], [], range(3))
 

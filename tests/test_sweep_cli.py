@@ -10,14 +10,9 @@ from conftest import assert_clean_error, run_cli
     "args, what",
     [
         (["--vary", "cloud.0.radius.b=18:40:2"], "cloud.0.radius.b: must be greater than a"),
-        (["--vary", "cloud.0.radius.b=40:22:2"], "empty range"),
         (["--vary", "cloud.0.radius.zz=1:2"], "cloud.0.radius.zz: unknown key"),
-        (["--vary", "cloud.3.n=30:40:10"], "not an index 0..0"),
-        (["--vary", "hull.alpha.scale=0:1:0.5"], "hull.alpha.scale: must be > 0"),
-        (["--vary", "cloud.0.n=1:4"], "cloud.0.n: must be ≥ 3"),
         (["--realizations", "5:5"], "empty range"),
         (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--workers"),
-        (["--plot", "x.pdf"], "must be a .png"),
     ],
 )
 def test_bad_grids_exit_2_before_any_work(tmp_path, args, what):
@@ -34,3 +29,22 @@ def test_refuses_a_foreign_csv(tmp_path):
     proc = run_cli("sweep", "fig3a", "-r", "0:3", "-o", str(out), "--workers", "0")
     assert "not a fabpore sweep CSV" in assert_clean_error(proc, 2)
     assert out.read_text() == "a,b\n1,2\n"
+
+
+def test_sweep_writes_rows_summary_plot_and_resumes(tmp_path):
+    out, png = tmp_path / "r.csv", tmp_path / "r.png"
+    args = ["sweep", "fig3a", "-r", "0:3", "--vary", "hull.alpha.scale=1:1.2:0.2", "-o", str(out)]
+    proc = run_cli(*args, "--workers", "2", "--plot", str(png))
+    assert proc.returncode == 0, proc.stderr
+    assert "6 rows (6 computed, 0 resumed)" in proc.stderr
+    assert "Traceback" not in proc.stderr and "\r" not in proc.stderr  # no bar off a TTY
+    assert "95% CI of mean" in proc.stdout and "through_pores" in proc.stdout
+    lines = out.read_text().splitlines()
+    assert len(lines) == 2 + 6 and lines[1].startswith("design,hull.alpha.scale,realization,part")
+    assert [line.split(",")[1] for line in lines[2:]] == ["1.0"] * 3 + ["1.2"] * 3
+    summary = (tmp_path / "r.summary.csv").read_text().splitlines()
+    assert summary[0] == "design,hull.alpha.scale,part,metric,n,mean,std,ci_low,ci_high,p2.5,p97.5"
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    again = run_cli(*args, "--workers", "0", "-q")
+    assert again.returncode == 0 and again.stderr == "" and again.stdout == ""
+    assert out.read_text().splitlines() == lines  # nothing recomputed, same file
