@@ -313,7 +313,8 @@ def detailed_metrics(
     h = voxel if voxel is not None else line_width / 2.0
     while np.prod(np.ceil(size / h) + 1) > max_voxels:
         h *= 1.1
-    shape = tuple(int(x) for x in np.ceil(size / h) + 1)
+    nx, ny, nz = (int(x) for x in np.ceil(size / h) + 1)
+    shape = (nx, ny, nz)
     origin = lo + (size - (np.array(shape) - 1) * h) / 2.0
     grid = np.indices(shape).reshape(3, -1).T * h + origin
     if envelope is not None and envelope.kind == "annulus":

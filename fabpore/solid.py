@@ -144,5 +144,12 @@ def boundary_faces(tets: np.ndarray, n_points: int) -> np.ndarray:
         return np.zeros((0, 3), dtype=np.int64)
     faces = tets[:, TET_FACES].reshape(-1, 3)
     key = simplex_keys(faces, n_points)
-    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    return faces[cnt[inv] == 1]
+    order = np.argsort(key)
+    ks = key[order]
+    dup = np.zeros(len(ks), dtype=bool)
+    eq = ks[1:] == ks[:-1]
+    dup[1:] |= eq
+    dup[:-1] |= eq
+    once = np.zeros(len(ks), dtype=bool)
+    once[order] = ~dup
+    return faces[once]

@@ -153,20 +153,45 @@ def umbrellas(faces: np.ndarray, partner: np.ndarray) -> tuple[int, np.ndarray]:
     return _components(n, a, b)
 
 
-def _link_groups(tets: np.ndarray, v: int) -> int:
-    """Number of groups of tetrahedra at vertex v that share no edge through v."""
-    at = tets[(tets == v).any(axis=1)]
-    if len(at) <= 1:
-        return len(at)
-    others = at[at != v].reshape(len(at), 3)
-    # tetrahedra sharing a vertex w != v share the edge (v, w)
-    rows = np.repeat(np.arange(len(at)), 3)
+def _link_groups(tets: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """For each vertex in *verts*, the number of groups of its tetrahedra that share no edge
+    through it (1: the solid does not pinch there).
+
+    Parameters
+    ----------
+    tets : (M, 4) int64
+    verts : (K,) int64
+
+    Returns
+    -------
+    (K,) int64
+    """
+    if len(verts) == 0:
+        return np.zeros(0, dtype=np.int64)
+    pos = np.full(int(tets.max()) + 1, -1, dtype=np.int64)
+    pos[verts] = np.arange(len(verts))
+    t_idx, corner = np.nonzero(pos[tets] >= 0)
+    node_v = pos[tets[t_idx, corner]]  # node = (candidate vertex, incident tetrahedron)
+    n = len(t_idx)
+    others = tets[t_idx][np.arange(4)[None, :] != corner[:, None]].reshape(n, 3)
+    # two nodes of the same vertex sharing another vertex w share the edge (v, w)
+    node = np.repeat(np.arange(n), 3)
+    key_v = np.repeat(node_v, 3)
     w = others.ravel()
-    order = np.argsort(w, kind="stable")
-    ws, rs = w[order], rows[order]
-    same = ws[1:] == ws[:-1]
-    k, _ = _components(len(at), rs[:-1][same], rs[1:][same])
-    return k
+    order = np.lexsort((w, key_v))
+    kv, ww, nd = key_v[order], w[order], node[order]
+    same = (kv[1:] == kv[:-1]) & (ww[1:] == ww[:-1])
+    _, lab = _components(n, nd[:-1][same], nd[1:][same])
+    key = np.unique(node_v * (int(lab.max()) + 1) + lab)
+    return np.bincount(key // (int(lab.max()) + 1), minlength=len(verts))
+
+
+def _count_distinct(keys: np.ndarray) -> int:
+    """Number of distinct values in an int64 array (sort-based; faster than a hash here)."""
+    if len(keys) == 0:
+        return 0
+    k = np.sort(keys)
+    return int((k[1:] != k[:-1]).sum()) + 1
 
 
 def betti_of(points: np.ndarray, tets: np.ndarray) -> tuple[int, int, int]:
@@ -179,12 +204,13 @@ def betti_of(points: np.ndarray, tets: np.ndarray) -> tuple[int, int, int]:
     if len(tets) == 0:
         return (0, 0, 0)
     n = len(points)
-    used, inv = np.unique(tets, return_inverse=True)
-    local = inv.reshape(tets.shape)
-    nv = len(used)
-    b0, _ = _components(nv, np.repeat(local[:, 0], 3), local[:, 1:].ravel())
-    edges = local[:, [0, 0, 0, 1, 1, 2]], local[:, [1, 2, 3, 2, 3, 3]]
-    ne = len(np.unique(simplex_keys(np.column_stack([edges[0].ravel(), edges[1].ravel()]), nv)))
+    present = np.zeros(n, dtype=bool)
+    present[tets.ravel()] = True
+    nv = int(present.sum())
+    k0, _ = _components(n, np.repeat(tets[:, 0], 3), tets[:, 1:].ravel())
+    b0 = k0 - (n - nv)  # every point not in a tetrahedron is a component of its own
+    e = tets[:, [0, 0, 0, 1, 1, 2, 1, 2, 3, 2, 3, 3]].reshape(-1, 2, 6).transpose(0, 2, 1)
+    ne = _count_distinct(simplex_keys(e.reshape(-1, 2), n))
     faces = boundary_faces(tets, n)
     nt = len(tets)
     nfaces = (4 * nt + len(faces)) // 2
@@ -195,12 +221,22 @@ def betti_of(points: np.ndarray, tets: np.ndarray) -> tuple[int, int, int]:
     a, b = [h // 3], [partner[h] // 3]
     _, corner = umbrellas(faces, partner)
     vert = faces.ravel()
-    per_vertex = np.bincount(vert[np.unique(corner, return_index=True)[1]], minlength=n)
-    for v in np.flatnonzero(per_vertex > 1):
-        if _link_groups(tets, int(v)) > 1:
-            fs = np.flatnonzero((faces == v).any(axis=1))
-            a.append(np.full(len(fs) - 1, fs[0]))
-            b.append(fs[1:])
+    first = np.zeros(corner.max() + 1 if len(corner) else 0, dtype=np.int64)
+    first[corner[::-1]] = np.arange(len(corner))[::-1]  # a corner of each fan
+    per_vertex = np.bincount(vert[first], minlength=n)
+    cand = np.flatnonzero(per_vertex > 1)
+    pinched = cand[_link_groups(tets, cand) > 1]
+    if len(pinched):
+        # join all faces around each pinched vertex (see the module docstring)
+        mark = np.zeros(n, dtype=bool)
+        mark[pinched] = True
+        fi, ci = np.nonzero(mark[faces])
+        vv = faces[fi, ci]
+        order = np.argsort(vv, kind="stable")
+        vv, fi = vv[order], fi[order]
+        same = vv[1:] == vv[:-1]
+        a.append(fi[:-1][same])
+        b.append(fi[1:][same])
     pieces, _ = _components(nf, np.concatenate(a), np.concatenate(b))
     b2 = pieces - b0
     b1 = b0 + b2 - chi

@@ -135,9 +135,10 @@ def test_deterministic_cloud_falls_back_from_slabs_and_is_refused():
 def test_uniform_gives_more_through_pores_than_normal():
     """Paper Fig. 4, 20 realizations each at α = auto.
 
-    Measured (seed 1, t = 0..19): uniform U[20,40] 2.40 ± 1.9 through-pores (b1 minus
-    the bore) and 2.6 ± 1.7 closed cells; normal N(30,5) 0.40 ± 0.7 and 0.35 ± 0.6. The
-    convex hull has none.
+    Measured (the designs' seeds, t = 0..19, mean ± sd): uniform U[20,40] 2.80 ± 2.21
+    through-pores (b1 minus the bore) and 3.45 ± 2.11 closed cells; normal N(30,5)
+    0.15 ± 0.49 and 0.35 ± 0.67. Volume porosity against the annulus does not differ much
+    (0.53 ± 0.06 vs 0.49 ± 0.07). The convex hull has none.
     """
     from fabpore.metrics import part_metrics
     from fabpore.model import build_solids
