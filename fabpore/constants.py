@@ -91,3 +91,5 @@ TOOLPATH_SMALL_PART = 4.0
 #: Emulator: slack (in bytes) when counting how many bytes of a timed write have arrived by
 #: a given time, so that float rounding never loses or gains a byte exactly on a boundary.
 EMULATOR_BYTE_SLACK = 1e-9
+#: Thin parts smaller than this × line width² get no bead of their own (a dab, not a line).
+TOOLPATH_MIN_PART_AREA = 0.5

@@ -37,6 +37,7 @@ from fabpore.constants import (
     TOOLPATH_ARC_SEGMENTS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
+    TOOLPATH_MIN_PART_AREA,
     TOOLPATH_MITRE_LIMIT,
     TOOLPATH_RESOLUTION,
     TOOLPATH_SMALL_PART,
@@ -549,7 +550,8 @@ def _small_beads(
 
     The bead runs along the long axis of the part's minimum rotated rectangle, as wide as the
     part's mean width (area / length) plus ``widen``, clamped to ``[min_bead, max_width]``,
-    ending half a width short of the rectangle's ends. Returns the beads and the other parts.
+    ending half a width short of the rectangle's ends. Parts smaller than
+    :data:`TOOLPATH_MIN_PART_AREA` × w² get no bead. Returns the beads and the other parts.
     """
     if len(parts) == 0:
         return [], parts
@@ -572,7 +574,9 @@ def _small_beads(
         length = np.maximum(e01, e12)
         mean_w = shapely.area(sp[ok]) / np.maximum(length, 1e-12)
         wv = mean_w + widen
-        keep = (wv >= ctx.wmin) | clamp
+        keep = ((wv >= ctx.wmin) | clamp) & (
+            shapely.area(sp[ok]) >= TOOLPATH_MIN_PART_AREA * ctx.w**2
+        )
         wv = np.clip(wv, ctx.wbead, ctx.wmax)
         u = (m_b - m_a) / np.maximum(length, 1e-12)[:, None]
         cut = np.minimum(0.5 * wv, 0.25 * length)[:, None]
@@ -587,21 +591,31 @@ def _medial_beads(
 ) -> list[Bead]:
     """Single beads along the medial axis of a narrow (Multi)Polygon.
 
-    Each segment's width is the local width of ``poly`` (twice the distance to its boundary)
-    plus ``widen``, clamped to ``[wmin, wmax]``. Without ``clamp``, segments narrower than
-    ``wmin`` are cut out; with it, a path is kept whole when it is ``wmin`` wide somewhere.
+    Each segment's width is the local width of ``poly`` (twice the distance from the
+    segment's mid-point to the boundary) plus ``widen``, clamped to ``[min_bead, max_width]``.
+    Without ``clamp``, segments narrower than ``min_width`` are cut out; with it, paths are kept
+    whole (the caller has checked the part is printable).
     """
-    paths = medial_axis(poly, step=max(min(ctx.wbead, ctx.w) / 2, 1e-3), prune=ctx.w / 2)
+    paths = medial_axis(poly, step=ctx.w / 4, prune=ctx.w, min_width=0.5 * ctx.wmin)
+    if not paths:
+        return []
+    allxy = np.concatenate([xy for xy, _ in paths])
+    lines = shapely.linestrings(
+        allxy, indices=np.repeat(np.arange(len(paths)), [len(xy) for xy, _ in paths])
+    )
+    if ctx.res > 0:
+        lines = shapely.simplify(lines, ctx.res)
+    coords = [shapely.get_coordinates(g) for g in lines]
+    mids = np.concatenate([0.5 * (c[1:] + c[:-1]) for c in coords])
+    boundary = shapely.boundary(poly)
+    shapely.prepare(boundary)
+    dist = shapely.distance(shapely.points(mids), boundary)
+    cuts = np.cumsum([len(c) - 1 for c in coords])[:-1]
     out: list[Bead] = []
-    for xy, wv in paths:
-        if ctx.res > 0 and len(xy) > 2:
-            cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
-            line = shapely.simplify(shapely.LineString(xy), ctx.res)
-            sxy = shapely.get_coordinates(line)
-            at = shapely.line_locate_point(shapely.LineString(xy), shapely.points(sxy))
-            wv = np.interp(at, cum, wv)
-            xy = sxy
-        wseg = 0.5 * (wv[1:] + wv[:-1]) + widen
+    for xy, d in zip(coords, np.split(dist, cuts), strict=True):
+        if len(xy) < 2:
+            continue
+        wseg = 2.0 * d + widen
         ok = wseg >= ctx.wmin
         if clamp:
             ok[:] = True
@@ -620,31 +634,6 @@ def _medial_beads(
     return out
 
 
-def _simplify_index(xy: np.ndarray, tol: float) -> np.ndarray:
-    """Indices of the vertices Douglas–Peucker keeps (tolerance ``tol``), ends included."""
-    keep = np.zeros(len(xy), dtype=bool)
-    keep[0] = keep[-1] = True
-    stack = [(0, len(xy) - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j <= i + 1:
-            continue
-        p, q = xy[i], xy[j]
-        v = q - p
-        n = math.hypot(*v)
-        seg = xy[i + 1 : j] - p
-        if n > 0:
-            dist = np.abs(seg[:, 0] * v[1] - seg[:, 1] * v[0]) / n
-        else:
-            dist = np.hypot(seg[:, 0], seg[:, 1])
-        k = int(np.argmax(dist))
-        if dist[k] > tol:
-            m = i + 1 + k
-            keep[m] = True
-            stack += [(i, m), (m, j)]
-    return np.nonzero(keep)[0]
-
-
 def _extend_ends(pts: np.ndarray, ww: np.ndarray, poly: Any) -> np.ndarray:
     """Lengthen an open path by half its end width at each end where that stays inside."""
     out = pts.copy()
@@ -661,7 +650,9 @@ def _extend_ends(pts: np.ndarray, ww: np.ndarray, poly: Any) -> np.ndarray:
     return out
 
 
-def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarray, np.ndarray]]:
+def medial_axis(
+    poly: Any, *, step: float, prune: float, min_width: float = 0.0
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Approximate medial axis of a (Multi)Polygon as polylines with local widths.
 
     The boundary is densified to ``step``; the circumcentres of its Delaunay triangles that lie
@@ -676,6 +667,8 @@ def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarra
         Boundary sampling distance, mm.
     prune : float
         Spurs shorter than this are pruned, mm.
+    min_width : float
+        Medial points where the polygon is narrower than this are left out, mm.
 
     Returns
     -------
@@ -685,7 +678,7 @@ def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarra
     from scipy.spatial import Delaunay, QhullError
 
     dense = shapely.segmentize(poly, step)
-    pts = np.unique(shapely.get_coordinates(dense.boundary), axis=0)
+    pts = shapely.get_coordinates(shapely.get_rings(shapely.get_parts(dense)))
     if len(pts) < 4:
         return []
     try:
@@ -695,7 +688,8 @@ def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarra
     P = pts[tri.simplices]
     a = P[:, 1] - P[:, 0]
     b = P[:, 2] - P[:, 0]
-    d = 2.0 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    cr = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    d = 2.0 * cr
     ok = np.abs(d) > 1e-300
     d = np.where(ok, d, 1.0)
     a2 = np.sum(a * a, axis=1)
@@ -706,6 +700,26 @@ def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarra
     rad = np.hypot(ux, uy)
     shapely.prepare(poly)
     inside = ok & shapely.contains_xy(poly, cc[:, 0], cc[:, 1])
+    width = 2.0 * rad
+    # Triangles across a strip thinner than the sampling step are obtuse, with circumcentres
+    # outside the polygon: their node is the mid-point of the longest edge, the width the
+    # smallest altitude.
+    e = np.stack([P[:, 1] - P[:, 0], P[:, 2] - P[:, 1], P[:, 0] - P[:, 2]], axis=1)
+    el = np.hypot(e[..., 0], e[..., 1])
+    kmax = np.argmax(el, axis=1)
+    r = np.arange(len(P))
+    lmax = el[r, kmax]
+    alt = np.abs(cr) / np.maximum(lmax, 1e-300)
+    srt = np.sort(tri.simplices, axis=1)
+    along = srt[:, 2] - srt[:, 0] <= 2  # three consecutive samples of one ring: flat
+    obtuse = ok & ~inside & ~along & (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
+    if obtuse.any():
+        o = np.nonzero(obtuse)[0]
+        mid = 0.5 * (P[o, kmax[o]] + P[o, (kmax[o] + 1) % 3])
+        cc[o] = mid
+        width[o] = alt[o]
+        inside[o] = shapely.contains_xy(poly, mid[:, 0], mid[:, 1])
+    inside &= width > min_width
     nb = tri.neighbors
     t = np.arange(len(nb))
     edges = []
@@ -716,8 +730,8 @@ def medial_axis(poly: Any, *, step: float, prune: float) -> list[tuple[np.ndarra
     e = np.concatenate(edges)
     if len(e) == 0:
         return []
-    paths = _prune_and_chain(cc, e, prune, 2.0 * rad)
-    return [(cc[p], 2.0 * rad[p]) for p in paths if len(p) >= 2]
+    paths = _prune_and_chain(cc, e, prune, width)
+    return [(cc[p], width[p]) for p in paths if len(p) >= 2]
 
 
 def _prune_and_chain(
@@ -726,7 +740,7 @@ def _prune_and_chain(
     """Chain medial edges into polylines between junctions, leaf spurs removed.
 
     A leaf branch is a spur (to a corner) when it is shorter than ``prune`` or than the local
-    width at its junction (a corner of ≥ 60° throws a spur shorter than that); two passes.
+    width at its junction (a corner of ≥ 60° throws a spur shorter than that); three passes.
 
     Parameters
     ----------
@@ -747,7 +761,7 @@ def _prune_and_chain(
     n = len(nodes)
     alive = np.ones(len(edges), dtype=bool)
     elen = np.hypot(*(nodes[edges[:, 0]] - nodes[edges[:, 1]]).T)
-    for _ in range(2):
+    for _ in range(3):
         e = edges[alive]
         deg = np.bincount(e.ravel(), minlength=n)
         chain = deg <= 2
