@@ -1070,16 +1070,27 @@ def local_cluster(workers: int) -> tuple[Any, Any]:
         Close both (client first) when done.
     """
     import logging
+    import signal
+    import threading
 
     from dask.distributed import Client, LocalCluster
 
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.CRITICAL,
-    )
+    # the workers ignore SIGINT (inherited through spawn): Ctrl-C in a terminal reaches the
+    # whole process group, and only the driver should stop (and stop them)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # the scheduler's HTTP routes on a free port, no dashboard
+            scheduler_kwargs={"dashboard": False},
+            silence_logs=logging.CRITICAL,
+        )
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     return cluster, Client(cluster)
 
 
