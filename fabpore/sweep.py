@@ -745,8 +745,8 @@ def run_sweep(
             _run_dask(plan, todo, row, client, batch_size, retries, accept)
         if pending:  # every computed row failed: the columns are the key and error alone
             store.set_columns([])
-            for p, rs in pending:
-                accept(p, rs)
+            for pt, rs in pending:
+                accept(pt, rs)
             pending.clear()
     finally:
         store.close()
@@ -762,7 +762,15 @@ def _params(plan: Plan, p: GridPoint) -> dict[str, Any]:
     return {a.key: v for a, v in zip(plan.axes, p.params, strict=True)}
 
 
-def _run_dask(plan, todo, row, client, batch_size, retries, accept) -> None:  # type: ignore[no-untyped-def]
+def _run_dask(
+    plan: Plan,
+    todo: list[tuple[int, int]],
+    row: RowFunction,
+    client: Any,
+    batch_size: int | None,
+    retries: int,
+    accept: Callable[[int, list[tuple[int, list[dict[str, Any]] | str]]], None],
+) -> None:
     from dask.distributed import as_completed
 
     workers = sum(client.nthreads().values()) or 1

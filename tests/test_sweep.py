@@ -288,3 +288,12 @@ def test_plot(tmp_path, fig3a, fig3b):
 
 def test_axis_is_plain_data():
     assert Axis("seed", (1, 2)) == Axis("seed", (1, 2))
+
+
+def test_docstring_examples():
+    import doctest
+
+    import fabpore.sweep
+
+    result = doctest.testmod(fabpore.sweep, optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
