@@ -189,6 +189,45 @@ def _orient_flat(tets: np.ndarray, flat: np.ndarray, n_points: int) -> np.ndarra
     return flat
 
 
+def _prune_flat(points: np.ndarray, tets: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """Drop flat tetrahedra that have one side wholly exposed, until none has.
+
+    A flat tetrahedron's four faces lie in one plane, two facing each way. It belongs in the
+    complex where it seals a flat gap between solid on both sides. Where one side touches
+    nothing, the solid on the other side already bounds the same triangles, and keeping it
+    would only add a zero-thickness sheet (or, touching nothing at all, a flat scrap).
+    """
+    n = len(points)
+    keep = np.ones(len(flat), dtype=bool)
+    if len(flat) == 0:
+        return flat
+    f = flat[:, TET_FACES]  # (K, 4, 3)
+    p = points[f]
+    nrm = np.cross(p[:, :, 1] - p[:, :, 0], p[:, :, 2] - p[:, :, 0])  # (K, 4, 3)
+    ref = nrm[np.arange(len(flat)), np.argmax(np.linalg.norm(nrm, axis=2), axis=1)]
+    up = np.einsum("kfi,ki->kf", nrm, ref) > 0  # which side each face looks to
+    fkey = simplex_keys(f.reshape(-1, 3), n).reshape(-1, 4)
+    tkey = (
+        simplex_keys(tets[:, TET_FACES].reshape(-1, 3), n) if len(tets) else np.zeros(0, np.int64)
+    )
+    for _ in range(16):
+        kk = fkey[keep].ravel()
+        allk = np.concatenate([tkey, kk])
+        srt = np.sort(allk)
+        # a face of a kept flat tet is matched when its key appears twice (itself + another)
+        lo = np.searchsorted(srt, fkey, side="left")
+        hi = np.searchsorted(srt, fkey, side="right")
+        own = keep[:, None].astype(np.int64)
+        matched = (hi - lo - own) > 0
+        side_up = (matched & up).any(axis=1)
+        side_dn = (matched & ~up).any(axis=1)
+        drop = keep & ~(side_up & side_dn)
+        if not drop.any():
+            break
+        keep &= ~drop
+    return flat[keep]
+
+
 # ---------------------------------------------------------------------------------------
 # Delaunay, globally or by slabs
 
@@ -415,7 +454,7 @@ def convex_hull(points: np.ndarray, *, name: str = "") -> Solid:
         raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
     if len(points) < SLAB_MIN_POINTS:
         data = delaunay_complex(points)
-        flat = _orient_flat(data.tets, data.flat, len(points))
+        flat = _orient_flat(data.tets, _prune_flat(points, data.tets, data.flat), len(points))
         meta = {"alpha_auto": None, "slabs": 1}
         return Solid(points, data.tets, "convex", None, name, meta, flat)
     try:
@@ -490,7 +529,8 @@ def alpha_complex(
             f"{data.radius.min():.4g} mm; α auto = {a_auto:.4g} mm)",
         )
     tets = data.tets[keep]
-    flat = _orient_flat(tets, data.flat[data.flat_radius <= a], n)
+    flat = _prune_flat(points, tets, data.flat[data.flat_radius <= a])
+    flat = _orient_flat(tets, flat, n)
     meta = {"alpha_auto": a_auto, "slabs": data.slabs}
     return Solid(points, tets, "concave", a, name, meta, flat)
 

@@ -10,8 +10,11 @@ shell of that thickness, so they cannot intersect.
 from __future__ import annotations
 
 import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from fabpore.constants import SLAB_MIN_POINTS
 from fabpore.errors import GeometryError
 from fabpore.hull import Executor, hull_solid
 from fabpore.metrics import radial_extent
@@ -35,7 +38,9 @@ def build_solids(
     realization, seed
         Override the design's values.
     executor
-        Runs z-slab tasks of large clouds in parallel (``.map``), see :mod:`fabpore.hull`.
+        Runs z-slab tasks of large clouds in parallel (``.map``), see :mod:`fabpore.hull`;
+        ``None``: a thread pool (one thread a CPU; Qhull releases the GIL for much of its
+        work) for parts of at least :data:`~fabpore.constants.SLAB_MIN_POINTS` points.
 
     Returns
     -------
@@ -49,8 +54,16 @@ def build_solids(
         Where a part's hull cannot be built (e.g. the degenerate concave hull of a
         deterministic cloud), named by the design file and ``hull``.
     """
+    parts = design.parts(realization=realization, seed=seed)
+    if executor is None and any(len(p.cloud) >= SLAB_MIN_POINTS for p in parts):
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            return _build(design, parts, pool)
+    return _build(design, parts, executor)
+
+
+def _build(design: Any, parts: Any, executor: Executor | None) -> list[Solid]:
     out = []
-    for part in design.parts(realization=realization, seed=seed):
+    for part in parts:
         try:
             solid = hull_solid(part.cloud.points, part.hull, name=part.name, executor=executor)
         except GeometryError as e:
