@@ -154,3 +154,17 @@ def test_uniform_gives_more_through_pores_than_normal():
     print(f"through-pores: uniform {mean_u:.2f}, normal {mean_n:.2f}")
     pts = fabpore.load_design("fig3a").cloud(realization=0).points
     assert betti(convex_hull(pts)) == (1, 0, 0)
+
+
+def test_concave_hull_of_two_concentric_sets_has_no_flat_sheets():
+    """fig1c's sets make trapezoids of cocircular points: many flat tetrahedra. Those with a
+    side exposed are pruned, so the solid is a clean ring (checked by GF(2) homology)."""
+    from fabpore.mesh import boundary_mesh, check_mesh
+    from tests.test_topology import gf2_betti
+
+    solid = alpha_complex(fabpore.load_design("fig1c").cloud().points)
+    assert len(solid.flat) > 0
+    assert betti(solid) == gf2_betti(solid.complex_tets) == (1, 1, 0)
+    c = check_mesh(boundary_mesh(solid))
+    assert c["watertight"] and c["edge_use_2"] and c["manifold_vertices"]
+    assert c["volume"] == pytest.approx(solid.volume, rel=1e-6)
