@@ -144,8 +144,9 @@ def main() -> None:
     designs = args.designs.split(",")
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_slicing."))
     work.mkdir(parents=True, exist_ok=True)
-    (work / "big50k.toml").write_text(BIG50K.format(seed=0))
-    (work / "big50k-s1.toml").write_text(BIG50K.format(seed=1).replace("big50k", "big50k-s1"))
+    (work / "big50k.toml").write_text(BIG50K.replace("{seed}", "0"))
+    seed1 = BIG50K.replace("{seed}", "1").replace('"big50k"', '"big50k-s1"')
+    (work / "big50k-s1.toml").write_text(seed1)
     py = [sys.executable, "-m", "fabpore"]
     defs = find_cura_defs()
     have_prusa = shutil.which("prusa-slicer") is not None
