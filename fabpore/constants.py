@@ -52,8 +52,9 @@ TOOLPATH_ARC_SEGMENTS = 3
 #: features are dropped and reported. (PrusaSlicer Arachne's min_feature_size is 25 % of d.)
 TOOLPATH_MIN_FEATURE_FRACTION = 0.05
 #: Default narrowest bead extruded (``min_bead``), as a fraction of the line width; features
-#: between min_width and this are widened to it (PrusaSlicer's thin walls: d/3).
-TOOLPATH_MIN_BEAD_FRACTION = 1.0 / 3.0
+#: between min_width and this are widened to it. PrusaSlicer's thin walls use nozzle/3, which
+#: is 0.296 w at its default width w = 1.125 × nozzle (callers that know the nozzle pass it).
+TOOLPATH_MIN_BEAD_FRACTION = 0.3
 #: Path simplification tolerance, mm (PrusaSlicer's ``gcode_resolution``).
 TOOLPATH_RESOLUTION = 0.0125
 

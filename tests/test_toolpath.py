@@ -172,7 +172,7 @@ def test_thin_strip_is_one_bead_of_its_width(width):
 def test_narrower_than_bead_is_widened_and_narrower_than_min_width_dropped():
     p = plan(shapely.box(0, 0, 10, 0.1), perimeters=2)
     (b,) = beads_of(p)
-    assert b.kind == "thin" and np.all(b.width == pytest.approx(W / 3))
+    assert b.kind == "thin" and np.all(b.width == pytest.approx(0.3 * W))
     assert p.dropped_area == 0.0
     sliver = shapely.box(0, 0, 10, 0.01)
     p = plan(sliver, perimeters=2)
