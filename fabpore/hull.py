@@ -8,7 +8,10 @@ solid. Three details make it exact and honest:
   two concentric circles) make zero-volume Delaunay tetrahedra with no finite circumsphere.
   Each gets the largest circumradius of its faces instead, so it enters the complex exactly
   when the triangles it glues together do, and no flat gap between two solid tetrahedra
-  becomes a false cavity. They are kept in :attr:`Solid.flat`, not in :attr:`Solid.tets`.
+  becomes a false cavity. They are kept in :attr:`Solid.flat`, not in :attr:`Solid.tets`,
+  and only where they seal solid on both of their sides (:func:`_prune_flat`): one with a
+  side exposed would add a zero-thickness sheet, and the solid behind it already bounds
+  the same triangles.
 * **α "auto"** is α_cover, the smallest α at which every point lies in a kept tetrahedron
   (MATLAB ``alphaShape``'s default): ``max`` over points of the smallest radius of the
   tetrahedra around it. ``AlphaScale(k)`` is k × α_cover.
