@@ -13,7 +13,10 @@ from fabpore.host.protocol import HostOptions, Protocol, State
 MOVES = [f"G1 X{i % 100 + 1} Y{i % 50 + 1} E{i * 0.01:.2f}" for i in range(60)]
 
 
-def connect(lines, caps=("AUTOREPORT_TEMP:0",), first_ok="ok", **opts) -> tuple[Protocol, bytes]:
+def connect(
+    lines, caps=("AUTOREPORT_TEMP:0",), first_ok="ok", tags=False, **opts
+) -> tuple[Protocol, bytes]:
+    """A protocol past the handshake; *tags*: the firmware echoes M118 (tagged syncs)."""
     job = lines if isinstance(lines, Job) else Job(lines)
     p = Protocol(job, options=HostOptions(**opts))
     assert p.start(0.0) == b""
@@ -27,8 +30,20 @@ def connect(lines, caps=("AUTOREPORT_TEMP:0",), first_ok="ok", **opts) -> tuple[
     if "AUTOREPORT_TEMP:1" in caps:
         assert out == b"M155 S2\n"
         out = p.feed("ok", 0.0)
+    assert out == b"M118 fabpore-hello\n"
+    p.receive("fabpore-hello" if tags else 'echo:Unknown command: "M118 fabpore-hello"', 0.0)
+    out = p.feed("ok", 0.0)
     assert p.state in (State.PRINTING, State.FINISHING, State.CANCELLING)
     return p, out
+
+
+def confirm_last(p: Protocol, out: bytes, last: int, t: float) -> bytes:
+    """The end-of-job probe in *out*: the next number with a wrong checksum; runs nothing."""
+    assert out.startswith(b"N%d M105*" % (last + 1))
+    assert out != numbered(last + 1, "M105")
+    p.receive(f"Error:checksum mismatch, Last Line: {last}", t)
+    p.receive(f"Resend: {last + 1}", t)
+    return p.feed("ok", t)
 
 
 def numbers(data: bytes) -> list[int]:
@@ -204,8 +219,23 @@ def test_barrier_after_lost_oks() -> None:
     p, out = connect(MOVES[:3])
     assert numbers(out) == [1, 2, 3]
     assert p.feed("ok", 0.1) == b"M105\n"  # job sent: barrier
-    p.feed("ok T:20.0 /0.0 B:20.0 /0.0", 0.2)  # the oks of 2 and 3 were lost
+    out = p.feed("ok T:20.0 /0.0 B:20.0 /0.0", 0.2)  # the oks of 2 and 3 were lost
+    assert p.state is State.FINISHING  # read, but is line 3 there? (an RX flush loses lines)
+    confirm_last(p, out, 3, 0.3)
     assert p.state is State.DONE
+
+
+def test_probe_finds_a_lost_last_line() -> None:
+    p, out = connect(MOVES[:3])
+    p.feed("ok", 0.1)
+    p.feed("ok", 0.1)
+    out = p.feed("ok T:20.0 /0.0 B:20.0 /0.0", 0.2)
+    assert out.startswith(b"N4 M105*")
+    # line 3 was flushed: the firmware stopped at 2
+    p.receive("Error:Line Number is not Last Line Number+1, Last Line: 2", 0.3)
+    out = p.feed("Resend: 3", 0.3) + p.feed("ok", 0.3)
+    assert numbers(out) == [3]
+    assert p.state is State.FINISHING
 
 
 def test_busy_keeps_alive_then_timeout() -> None:
@@ -236,8 +266,19 @@ def test_finishes_only_after_barrier() -> None:
     assert p.feed("ok", 0.1) == b"M105\n"  # barrier, pipelined
     assert p.feed("ok", 0.1) == b""
     assert p.state is State.FINISHING
-    p.feed("ok T:20.0 /0.0 B:20.0 /0.0", 0.2)
+    out = p.feed("ok T:20.0 /0.0 B:20.0 /0.0", 0.2)
+    assert p.state is State.FINISHING
+    confirm_last(p, out, 2, 0.3)
     assert p.state is State.DONE
+    assert p.stats.probes == 1
+
+
+def test_advanced_ok_needs_no_probe() -> None:
+    p, _ = connect(["G1 X1", "G1 X2"], first_ok="ok N0 P15 B3")
+    assert p.feed("ok N1 P15 B3", 0.1) == b"M105\n"
+    p.feed("ok N2 P15 B3", 0.1)
+    p.feed("ok T:20.0 /0.0 B:20.0 /0.0", 0.2)
+    assert p.state is State.DONE and p.stats.probes == 0
 
 
 def test_cancel_sends_safe_shutdown() -> None:
@@ -249,19 +290,43 @@ def test_cancel_sends_safe_shutdown() -> None:
     p.cancel(0.2)
     out = p.poll(0.2)
     assert out == b"M108\n"  # break the heating wait first, jumping the queue
-    t = 0.2
-    while p.state is State.CANCELLING:
+    t, last, pending = 0.2, 0, [b"M108"]
+    for k in range(4):  # the job lines already in flight
+        pending.append(b"N%d" % (k + 2))
+    sent = out
+    while p.state is State.CANCELLING and t < 100:
         t += 0.1
-        out += p.feed("ok", t)
-        if out.endswith(b"M105\n"):
-            p.feed("ok T:20 /0 B:20 /0", t)
+        # a tiny firmware: one reply for the oldest pending line
+        if pending:
+            line = pending.pop(0)
+            m = re.match(rb"N(\d+) (M110 N(\d+))?", line)
+            if line == b"M105":
+                out = p.feed("ok T:20 /0 B:20 /0", t)
+            elif line.startswith(b"N%d M105*" % (last + 1)):  # the probe
+                p.receive(f"Error:checksum mismatch, Last Line: {last}", t)
+                p.receive(f"Resend: {last + 1}", t)
+                out = p.feed("ok", t)
+            elif m and m.group(2):
+                last = int(m.group(3))
+                out = p.feed("ok", t)
+            elif m and int(m.group(1)) <= last:
+                p.receive(f"Error:Line Number is not Last Line Number+1, Last Line: {last}", t)
+                p.receive(f"Resend: {last + 1}", t)
+                out = p.feed("ok", t)
+            else:
+                last = int(m.group(1)) if m else last
+                out = p.feed("ok", t)
+        else:
+            out = p.poll(t)
+        sent += out
+        pending += [x for x in out.split(b"\n") if x]
     assert p.state is State.CANCELLED
-    text = out.decode()
+    text = sent.decode()
     cmds = [re.sub(r"^N\d+ (.*)\*\d+$", r"\1", s) for s in text.splitlines()]
     i = next(k for k, c in enumerate(cmds) if c.startswith("M110"))
     assert i == 1  # no job line after the cancel
     assert cmds[i:] == [
-        f"M110 N{numbers(out)[0]}",
+        f"M110 N{numbers(sent)[0]}",
         "M104 S0",
         "M140 S0",
         "M107",
@@ -271,6 +336,7 @@ def test_cancel_sends_safe_shutdown() -> None:
         "G1 X0 Y220 F3000",
         "M84",
         "M105",
+        "M105",  # the probe (wrong checksum): the printer says it has the last line
     ]
 
 
@@ -300,6 +366,8 @@ def test_resume_numbers_continue_from_line() -> None:
     p.feed("start", 0.0)
     p.feed("ok", 0.0)
     p.receive("FIRMWARE_NAME:Marlin", 0.0)
+    assert p.feed("ok", 0.0) == b"M118 fabpore-hello\n"
+    p.receive("fabpore-hello", 0.0)
     out = p.feed("ok", 0.0)
     t = 0.0
     while p.state is State.PRINTING:
@@ -309,3 +377,27 @@ def test_resume_numbers_continue_from_line() -> None:
     assert "M110 N4*" in text
     assert numbered(5, "G1 X2 E2") in out and numbered(6, "G1 X3 E3") in out
     assert b"X1 E1" not in out
+
+
+def test_tagged_sync_resyncs_exactly() -> None:
+    p, out = connect(MOVES, tags=True, poke_after=3.0)
+    n = len(numbers(out))
+    p.feed("ok", 0.1)  # the other oks are lost
+    assert p.poll(3.2) == b"M118 fabpore-sync 0-0\n"
+    p.receive("fabpore-sync 0-0", 3.3)  # every line before the sync has been processed
+    assert p.in_flight == 1  # the sync itself, until its ok
+    out = p.feed("ok", 3.3)
+    assert numbers(out)[0] == n + 1
+
+
+def test_tagged_barrier_and_garbled_tags() -> None:
+    p, out = connect(MOVES[:2], tags=True)
+    assert numbers(out) == [1, 2]
+    assert p.feed("ok", 0.1) == b"M118 fabpore-sync 0-0\n"
+    p.feed("fabpore-sync 0-8", 0.2)  # garbled: not a proof
+    p.feed("fabpore-sync 1-1", 0.2)  # not sent yet: ignored
+    assert p.state is State.FINISHING
+    out = p.feed("fabpore-sync 0-0", 0.2)
+    assert p.state is State.FINISHING
+    confirm_last(p, out, 2, 0.3)
+    assert p.state is State.DONE

@@ -100,6 +100,9 @@ class FakeMarlin:
         self.executed.append((number, command))
         if command.startswith("M105"):
             self._reply("ok T:20.00 /0.00 B:20.00 /0.00 @:0 B@:0")
+        elif command.startswith("M118 "):
+            self._reply(command[5:])
+            self._reply("ok")
         elif command == "M115":
             self._reply("FIRMWARE_NAME:Marlin 2.1.2 (fake) PROTOCOL_VERSION:1.0")
             self._reply("Cap:AUTOREPORT_TEMP:1")
@@ -137,7 +140,12 @@ def test_stream_executes_the_job_exactly(advanced: bool) -> None:
     assert summary.seconds > 0
     assert summary.filament_mm == pytest.approx(4.99)
     assert summary.port == "fake://"
-    assert port.executed[:3] == [(0, "M110 N0"), (None, "M115"), (None, "M155 S2")]
+    assert port.executed[:4] == [
+        (0, "M110 N0"),
+        (None, "M115"),
+        (None, "M155 S2"),
+        (None, "M118 fabpore-hello"),
+    ]
 
 
 def test_kill_stops_sending_and_names_the_line() -> None:
@@ -151,7 +159,7 @@ def test_kill_stops_sending_and_names_the_line() -> None:
     with pytest.raises(PrinterError, match=r"kill\(\) called") as e:
         stream(Job(moves(500)), port=port)
     assert port.halt_read and port.writes_after_halt == []
-    assert "the printer halted after line 100 (layer 1" in str(e.value)
+    assert "the printer halted after line 99 (layer 1" in str(e.value)
 
 
 def test_disconnect_names_the_last_line_and_resume_finishes() -> None:
@@ -193,7 +201,7 @@ def test_cancel_runs_the_safe_shutdown() -> None:
     port = FakeMarlin()
     with pytest.raises(Cancelled, match="heaters off"):
         stream(Job(lines(), limits=LIMITS), port=port)
-    cmds = [c for _, c in port.executed]
+    cmds = [c for _, c in port.executed if not c.startswith("M118 fabpore-sync")]
     i = max(k for k, c in enumerate(cmds) if c.startswith("M110 N") and k > 0)
     assert cmds[i + 1 :] == [
         "M104 S0",
@@ -204,7 +212,6 @@ def test_cancel_runs_the_safe_shutdown() -> None:
         "G90",
         "G1 X0 Y220 F3000",
         "M84",
-        "M105",
     ]
     assert cmds[i - 1] == "G1 X50 Y10 E4.9"  # the job stopped where it was cancelled
 

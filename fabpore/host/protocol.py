@@ -18,11 +18,13 @@ How acknowledgements are matched
 --------------------------------
 Every ``ok`` acknowledges the oldest unacknowledged line; ``ok N<n>`` (ADVANCED_OK) resyncs
 exactly. A lost ``ok`` only makes the window look fuller than it is (safe); it is repaired by
-the next ``M105``'s ``ok T:`` (an M105 is sent as a poke after a silence, and as a barrier at
-the end), which proves that every line sent before it has been read by the firmware. A job is
-done only when such a barrier, sent after the last numbered line, has been answered — so a
-lost or garbled ``ok`` can delay the end, never cut it short. Line numbers make the rest
-safe: Marlin never executes a numbered line twice or out of order.
+the next *sync*: ``M118 fabpore-sync <k>-<k>``, whose echo names exactly which sync the firmware
+has reached, and so proves that every line sent before it has been processed (firmware without
+M118 — detected in the handshake — gets ``M105``, whose ``ok T:`` answers are counted instead).
+A sync is sent as a poke after a silence, and as a barrier at the end: a job is done only when
+a barrier sent after the last numbered line has been answered, so a lost or garbled ``ok`` can
+delay the end, never cut it short. Line numbers make the rest safe: Marlin never executes a
+numbered line twice or out of order.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ from __future__ import annotations
 import enum
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
+from functools import reduce
+from operator import xor
 
 from fabpore.constants import (
     HOST_BOOT_WAIT,
@@ -97,6 +101,8 @@ class HostOptions:
         Identical consecutive resend requests before the link is declared stuck.
     autoreport
         ``M155 S<n>`` interval when the firmware has AUTOREPORT_TEMP (0: do not ask).
+    tagged_sync
+        Use ``M118`` echoes as sync markers when the firmware has M118 (else ``M105``).
     """
 
     timeout: float = HOST_TIMEOUT
@@ -110,6 +116,7 @@ class HostOptions:
     history: int = HOST_HISTORY
     max_resends: int = HOST_MAX_RESENDS
     autoreport: int = 2
+    tagged_sync: bool = True
 
 
 @dataclass
@@ -119,7 +126,8 @@ class Stats:
     lines: int = 0  #: job lines sent (each counted once)
     resends: int = 0  #: resend requests acted upon
     resent_lines: int = 0  #: lines sent again because of them
-    timeouts: int = 0  #: M105 pokes after a silence
+    timeouts: int = 0  #: pokes after a silence
+    probes: int = 0  #: end-of-job probes for the firmware's word that it has the last line
     acked: int = 0  #: number of the last numbered line acknowledged
     acked_layer: int = 0  #: its layer
     acked_z: float = 0.0  #: its z (mm)
@@ -138,6 +146,7 @@ _LONG = 1
 _M105 = 2
 _HEAT = 4
 _JOB = 8
+_SYNC = 16  # a sync marker sent by the host (tagged M118, or M105 without M118)
 _BARE = -1  # the "number" of an unnumbered line
 
 _MAX_WARNINGS = 50
@@ -217,13 +226,18 @@ class Protocol:
         self._resend_n: int | None = None
         self._same = 0
         self._stale = 0
-        self._uncertain = False
-        self._confirmed = 0
-        # barriers (M105 answered with "ok T:")
-        self._m105_sent = 0
-        self._m105_answered = 0
-        self._need_barrier = -1  # seq of the M105 that must be answered; -1: none needed
-        self._since_barrier = 0  # numbered lines sent since the last M105
+        self._confirmed = 0  # highest line the firmware has positively reported having
+        self._probe_at: float | None = None  # when the end-of-job probe was sent
+        # syncs: tagged M118 echoes (exact), or M105 answers (counted) without M118
+        self._tagged = False
+        self._tag_seen = False
+        self._tag_unknown = False
+        self._sync_sent = 0  # seq of the next sync
+        self._sync_answered = -1  # highest seq proven answered
+        self._m105_answers = 0
+        self._pokes = 0  # pokes since the last progress
+        self._need_barrier = -1  # seq of the sync that must be answered; -1: none; -2: to send
+        self._since_barrier = 0  # numbered lines sent since the last sync
         self._cancel_base: int | None = None
 
     # --- the public face ---------------------------------------------------------------------
@@ -277,6 +291,9 @@ class Protocol:
         """
         if self.done:
             return
+        if line.startswith("fabpore-"):
+            self._on_tag(line.strip(), now)
+            return
         r = classify(line)
         kind = r.kind
         self._saw_any = True
@@ -311,15 +328,19 @@ class Protocol:
             self._progress = now
         elif kind is Kind.LINE_ERROR:
             self._progress = now
-            if r.number is not None and r.number <= self._last:
-                self._confirmed = max(self._confirmed, r.number)
-                if self._uncertain and self._resend_n is not None and r.number >= self._resend_n:
-                    self._uncertain = False
             self._error_hint = None if r.number is None else r.number + 1
             self._have_hint = True
         elif kind is Kind.RESEND:
             self._progress = now
             n = self._resolve_resend(r.number)
+            if (
+                self._have_hint
+                and r.number is not None
+                and r.number == self._error_hint
+                and r.number - 1 <= self._last
+            ):
+                # "Last Line: X" and "Resend: X+1" agree: the firmware has accepted line X
+                self._confirmed = max(self._confirmed, r.number - 1)
             self._have_hint = False
             self._error_hint = None
             if self._resend_ok_votes >= 0:
@@ -342,7 +363,33 @@ class Protocol:
         elif kind is Kind.FIRMWARE:
             self.stats.firmware = r.text
         elif kind is Kind.ERROR or (kind is Kind.OTHER and "Unknown command" in r.text):
-            self._warn(r.text)
+            if self._hs_step == "M118" and "M118" in r.text:
+                self._tag_unknown = True
+            else:
+                self._warn(r.text)
+
+    def _on_tag(self, text: str, now: float) -> None:
+        if text == "fabpore-hello":
+            self._tag_seen = True
+            return
+        head, _, tag = text.partition(" ")
+        a, _, b = tag.partition("-")
+        if head != "fabpore-sync" or not a.isdigit() or a != b:
+            return  # garbled: as if lost
+        k = int(a)
+        if not self._tagged or k >= self._sync_sent:
+            return
+        self._progress = now
+        self._pokes = 0
+        if k > self._sync_answered:
+            self._sync_answered = k
+        fifo = self._fifo
+        for i, e in enumerate(fifo):
+            if e[2] & _SYNC and e[3] == k:
+                # every line sent before sync k has been processed; the sync's own ok follows
+                for _ in range(i):
+                    self._pop_front()
+                return
 
     def _warn(self, text: str) -> None:
         if len(self.stats.warnings) < _MAX_WARNINGS:
@@ -380,27 +427,25 @@ class Protocol:
             return
         if self.state is State.CONNECTING:
             return
+        self._pokes = 0
         fifo = self._fifo
         if r.temps is not None:
             self._temps(r)
-            self._m105_answered += 1
-            # The k-th answer comes from an M105 sent k-th or later, and the firmware reads in
-            # order: every line sent before the (k-1)-th M105 has been read.
-            target = self._m105_answered - 1
-            last = -1
+        if r.temps is not None and not self._tagged:
+            # Without tags, the k-th "ok T:" comes from the k-th M105 sent or a later one (lost
+            # ones give none), and the firmware processes in order: a lower bound to prove the
+            # end by; the window pops through the oldest M105 in flight.
+            self._m105_answers += 1
+            self._sync_answered = max(self._sync_answered, self._m105_answers - 1)
             for i, e in enumerate(fifo):
                 if e[2] & _M105:
-                    if e[3] > target:
-                        break
-                    last = i
-            for _ in range(last + 1):
-                self._pop_front()
+                    for _ in range(i + 1):
+                        self._pop_front()
+                    break
             return
         n = r.number
         if n is not None and n <= self._last:
             self._confirmed = max(self._confirmed, n)
-            if self._uncertain and self._resend_n is not None and n >= self._resend_n:
-                self._uncertain = False
             # ADVANCED_OK: everything up to line n has been processed
             i = -1
             for j, e in enumerate(fifo):
@@ -413,12 +458,12 @@ class Protocol:
                 for _ in range(i + 1):
                     self._pop_front()
                 return
-        # a plain ok: the oldest line that is not an M105 (those answer "ok T:")
         if not fifo:
             return
-        if not fifo[0][2] & _M105:
+        if self._tagged or not fifo[0][2] & _M105:
             self._pop_front()
             return
+        # without tags, a plain ok is not an M105's (those answer "ok T:")
         for i, e in enumerate(fifo):
             if not e[2] & _M105:
                 del fifo[i]
@@ -481,7 +526,6 @@ class Protocol:
                 # caused by a line already in flight when the first request came — or a genuine
                 # new request: later lines will tell, and the end of the job checks
                 self._stale -= 1
-                self._uncertain = True
                 return
             self._same += 1
             if self._same >= self.options.max_resends:
@@ -504,6 +548,7 @@ class Protocol:
         self._fifo = keep
         self._stale = stale
         self._resend_queue = deque(k for k in self._history if n <= k <= self._last)
+        self._probe_at = None
         self.stats.resends += 1
 
     def _account_removed_quiet(self, e: tuple[int, int, int, int]) -> None:
@@ -556,6 +601,9 @@ class Protocol:
             return data
         if self._hs_step == "M115":
             return b"M115\n"
+        if self._hs_step == "M118":
+            self._tag_seen = self._tag_unknown = False
+            return b"M118 fabpore-hello\n"
         return f"M155 S{opts.autoreport}\n".encode()
 
     def _handshake_ok(self, now: float) -> None:
@@ -573,8 +621,22 @@ class Protocol:
                 self._hs_step = "M155"
                 self._hs_sent = -1e300
             else:
-                self._begin_printing(now)
+                self._after_caps(now)
         elif step == "M155":
+            self._after_caps(now)
+        elif step == "M118":
+            if self._tag_seen or self._tag_unknown or self._hs_tries >= 2:
+                self._tagged = self._tag_seen
+                self._begin_printing(now)
+            else:
+                self._hs_sent = -1e300  # the echo was lost or garbled: ask once more
+
+    def _after_caps(self, now: float) -> None:
+        if self.options.tagged_sync:
+            self._hs_step = "M118"
+            self._hs_tries = 0
+            self._hs_sent = -1e300
+        else:
             self._begin_printing(now)
 
     def _begin_printing(self, now: float) -> None:
@@ -612,9 +674,11 @@ class Protocol:
 
     def _send(self, number: int, data: bytes, flags: int, out: list[bytes]) -> None:
         seq = 0
-        if flags & _M105:
-            seq = self._m105_sent
-            self._m105_sent += 1
+        if flags & _M105 and not self._tagged:
+            flags |= _SYNC  # without tags every M105 is a sync: its answer is counted
+        if flags & _SYNC:
+            seq = self._sync_sent
+            self._sync_sent += 1
             self._since_barrier = 0
             if self._need_barrier == -2:
                 self._need_barrier = seq
@@ -626,6 +690,13 @@ class Protocol:
         if flags & _LONG:
             self._long += 1
         out.append(data)
+
+    def _sync(self, out: list[bytes]) -> None:
+        if self._tagged:
+            k = self._sync_sent
+            self._send(_BARE, b"M118 fabpore-sync %d-%d\n" % (k, k), _SYNC, out)
+        else:
+            self._send(_BARE, b"M105\n", _M105, out)
 
     def _flags(self, command: str) -> int:
         c = command[:1]
@@ -668,7 +739,7 @@ class Protocol:
         out = self._out
         opts = self.options
         fifo = self._fifo
-        if fifo:
+        if fifo or 0 <= self._need_barrier > self._sync_answered:
             idle = now - self._progress
             if idle > (opts.long_timeout if self._long > 0 else opts.timeout):
                 self._fail(
@@ -678,11 +749,14 @@ class Protocol:
             if (
                 idle >= opts.poke_after
                 and now - self._last_poke >= opts.poke_after
-                and sum(1 for e in fifo if e[0] < 0 and e[2] & _M105) < 2
+                and (self._pokes < 2 or self._long == 0)
             ):
+                # a silence: lost oks, or a busy printer. A sync says which lines it has read.
+                # (During a long command, at most two: they wait in its receive buffer.)
                 self._last_poke = now
+                self._pokes += 1
                 self.stats.timeouts += 1
-                self._urgent.append("M105")
+                self._sync(out)
         while self._urgent:
             command = self._urgent.popleft()
             self._send(_BARE, (command + "\n").encode("ascii"), self._flags(command), out)
@@ -747,20 +821,32 @@ class Protocol:
         return data
 
     def _check_finished(self, now: float, out: list[bytes]) -> None:
+        """Everything is sent: prove that the firmware has the last line, then finish.
+
+        A sync answered after the last line proves that every line before it was *read*; a line
+        dropped silently by the firmware's RX flush after an error would still be missing. So
+        the end also needs positive word of the last line: ``ok N<last>`` (ADVANCED_OK), or the
+        firmware's own "Last Line: <last>". That is got with a probe, ``N<last+1> M105`` with a
+        deliberately wrong checksum: Marlin checks the line number first, so it answers either
+        "checksum mismatch, Last Line: <last>" (it has every line) or "Line Number is not Last
+        Line Number+1, Last Line: <k>" and a resend (then line k+1 is sent again) — and runs
+        nothing either way.
+        """
         if self._need_barrier == -2:
-            if self._uncertain:
-                # a resend was ignored after its line had been re-sent: probe the firmware with
-                # the last line again (rejected as a duplicate if it had it, run if not)
-                self._uncertain = False
-                last = self._last
-                data, flags, _, _ = self._history[last]
-                self._send(last, data, flags, out)
-            if self._fits(5):
-                self._send(_BARE, b"M105\n", _M105, out)
+            if self._fits(32):
+                self._sync(out)
             return
-        if self._need_barrier >= 0 and self._m105_answered - 1 < self._need_barrier:
+        if self._need_barrier >= 0 and self._sync_answered < self._need_barrier:
             return
-        if any(e[0] >= 0 or not e[2] & _M105 for e in self._fifo):
+        if self._last > 0 and self._confirmed < self._last:
+            if self._probe_at is not None and now - self._probe_at < self.options.poke_after:
+                return  # wait for the answer to the probe
+            self.stats.probes += 1
+            if self.stats.probes > 2 * self.options.max_resends:
+                self._fail(f"the printer never confirmed line {self._last} {self._at()}")
+            self._probe_at = now
+            body = b"N%d M105" % (self._last + 1)
+            out.append(body + b"*%d\n" % (reduce(xor, body, 0) ^ 0x5A))  # wrong on purpose
             return
         self.stats.finished = now
         self.state = State.CANCELLED if self.state is State.CANCELLING else State.DONE
