@@ -11,17 +11,21 @@ Per island (each polygon of the section), in print order:
    outer loop last unless ``external_last=False``; contours run counter-clockwise, holes clockwise.
 2. **Thin walls** (``"thin"``): what the outer loop cannot reach — parts narrower than
    ``w + s`` (about two lines) — is printed as single beads along its medial axis (Voronoi
-   diagram of the densified boundary, spurs pruned), each segment as wide as the wall there,
-   clamped to ``[min_width, max_width]``. Only parts narrower than ``min_width`` are dropped;
-   their area is :attr:`LayerPlan.dropped_area`. Gaps between loops wider than ``min_width``
-   get medial beads too (PrusaSlicer's gap fill).
+   vertices of the densified boundary, i.e. circumcentres of its Delaunay triangles; spurs
+   pruned), each segment as wide as the wall there, clamped to ``[min_bead, max_width]``;
+   parts smaller than 4 w get one straight bead along their long axis. A part is dropped only
+   if it is narrower than ``min_width`` everywhere (or smaller than w²/2); that area is
+   :attr:`LayerPlan.dropped_area`. Gaps between loops at least ``min_bead`` wide get medial
+   beads too (PrusaSlicer's gap fill), as wide as the gap plus ``h(1 − π/4)``.
 3. **Infill**: rectilinear lines ``s / density`` apart at ``infill_angle`` (the caller alternates
    it by layer), joined into zigzags where the next line starts close by inside the region;
    ``"solid"`` (density 1) where the layer is a top/bottom layer.
 
-Islands and the beads of each group are chained by nearest neighbour from the nozzle's
-position. Seams: ``"aligned"`` — the vertex nearest ``seam_point`` (default: the rear, +y);
-``"nearest"`` — nearest the nozzle; ``"random"`` — drawn from ``rng``.
+All islands of a layer are offset together (one GEOS call per step) and the beads sorted
+back to their islands. Islands, and the beads of each group (loops of one depth, thin walls,
+gap fill, infill), are chained by nearest neighbour from the nozzle's position. Seams:
+``"aligned"`` — the vertex nearest ``seam_point`` (default: the rear, +y); ``"nearest"`` —
+nearest the nozzle; ``"random"`` — drawn from ``rng``; ``"rear"`` — the largest y.
 """
 
 from __future__ import annotations
