@@ -1,7 +1,7 @@
 """Benchmarks of ``fabpore sweep``: rows/s on 1 and 2 workers, per-task overhead, and the
 uniform-vs-normal study (paper Fig. 4) over many realizations.
 
-    python benchmarks/bench_sweep.py speed   [--realizations 60] [--repeat 3]
+    python benchmarks/bench_sweep.py speed   [--realizations 200] [--repeat 3]
     python benchmarks/bench_sweep.py overhead [--tasks 400]
     python benchmarks/bench_sweep.py compare [--realizations 200] [-o DIR]
 
@@ -16,6 +16,7 @@ test per metric.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -42,22 +43,35 @@ def speed(args: argparse.Namespace) -> None:
     plan = make_plan([design], [], range(args.realizations))
     row = MetricsRow()
     n = plan.n_tasks
-    results: dict[str, float] = {}
-    results["serial"] = statistics.median(_timed(plan, row, None) for _ in range(args.repeat))
+    print("load average (1, 5, 15 min) before: {:.1f} {:.1f} {:.1f}".format(*os.getloadavg()))
+    clusters = {}
     for workers in (1, 2):
         t0 = time.perf_counter()
-        cluster, client = local_cluster(workers)
-        start = time.perf_counter() - t0
-        _timed(make_plan([design], [], range(2)), row, client)  # warm the workers' imports
-        results[f"{workers} worker"] = statistics.median(
-            _timed(plan, row, client) for _ in range(args.repeat)
-        )
-        client.close()
-        cluster.close()
-        print(f"LocalCluster({workers}) start-up: {start:.2f} s")
-    for name, t in results.items():
-        print(f"{name:>9}: {n} rows in {t:.2f} s = {n / t:.2f} rows/s")
-    print(f"speed-up 2 workers / 1 worker: {results['1 worker'] / results['2 worker']:.2f}×")
+        clusters[workers] = local_cluster(workers)
+        print(f"LocalCluster({workers}) start-up: {time.perf_counter() - t0:.2f} s")
+        warm = make_plan([design], [], range(8))
+        _timed(warm, row, clusters[workers][1], batch=1)  # every worker has imported
+    _timed(make_plan([design], [], range(2)), row, None)
+    runs: dict[str, list[float]] = {"serial": [], "1 worker": [], "2 workers": []}
+    try:
+        for _ in range(args.repeat):  # interleaved, so that a change of load hits all three
+            runs["serial"].append(_timed(plan, row, None))
+            runs["1 worker"].append(_timed(plan, row, clusters[1][1]))
+            runs["2 workers"].append(_timed(plan, row, clusters[2][1]))
+    finally:
+        for cluster, client in clusters.values():
+            client.close()
+            cluster.close()
+    print("load average (1, 5, 15 min) after: {:.1f} {:.1f} {:.1f}".format(*os.getloadavg()))
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    for name, t in med.items():
+        all_runs = " ".join(f"{x:.2f}" for x in runs[name])
+        print(f"{name:>9}: {n} rows in {t:.2f} s (runs {all_runs}) = {n / t:.2f} rows/s")
+    pairs = [a / b for a, b in zip(runs["1 worker"], runs["2 workers"], strict=True)]
+    print(
+        f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}× "
+        f"(per interleaved pair: {' '.join(f'{x:.2f}' for x in pairs)})"
+    )
 
 
 def overhead(args: argparse.Namespace) -> None:
@@ -110,7 +124,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="what", required=True)
     s = sub.add_parser("speed")
-    s.add_argument("--realizations", type=int, default=60)
+    s.add_argument("--realizations", type=int, default=200)
     s.add_argument("--repeat", type=int, default=3)
     o = sub.add_parser("overhead")
     o.add_argument("--tasks", type=int, default=400)
