@@ -1,7 +1,8 @@
 """Hull + metrics timings: the paper's clouds, 50k and 400k points (issue 3).
 
-Usage: ``python benchmarks/bench_hull.py [--quick] [--big]``. Prints a Markdown table.
-Each figure is the median of ``--repeat`` runs (default 3; 1 for the 400k cloud).
+Usage: ``python benchmarks/bench_hull.py [--repeat N] [--big | --only-big]``.
+Prints Markdown tables: wall seconds and CPU seconds of the process (``time.process_time``,
+all threads), so runs on a shared machine stay comparable. The 400k cloud runs once.
 """
 
 from __future__ import annotations
@@ -10,13 +11,12 @@ import argparse
 import os
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 import fabpore
 from fabpore.hull import alpha_complex
-from fabpore.mesh import boundary_mesh
 from fabpore.metrics import part_metrics
 from fabpore.model import build_solids
 from fabpore.topology import betti
@@ -31,63 +31,71 @@ def layered(n: int, p: int, h0: float, h1: float, seed: int = 0) -> np.ndarray:
     return np.column_stack([(100 + r * np.cos(th)).ravel(), (100 + r * np.sin(th)).ravel(), z])
 
 
-def timed(fn, repeat: int):
-    ts, out = [], None
+def timed(fn, repeat: int = 1):
+    """(median wall s, median CPU s, result)."""
+    walls, cpus, out = [], [], None
     for _ in range(repeat):
-        t = time.perf_counter()
+        w, c = time.perf_counter(), time.process_time()
         out = fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), out
+        walls.append(time.perf_counter() - w)
+        cpus.append(time.process_time() - c)
+    return statistics.median(walls), statistics.median(cpus), out
 
 
-def paper(repeat: int) -> list[str]:
-    rows = []
-    for name in ("fig3a", "fig3b", "fig5", "fig6"):
+def load() -> str:
+    with open("/proc/loadavg") as f:
+        return f.read().split()[0]
+
+
+def paper(repeat: int) -> None:
+    print(
+        "| design | points | tets | hull wall / CPU s | metrics wall / CPU s | α | through-pores |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name in ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6"):
         design = fabpore.load_design(name)
-        t_hull, solids = timed(lambda d=design: build_solids(d), repeat)
-        t_met, ms = timed(lambda s=solids: [part_metrics(x) for x in s], repeat)
-        pts = sum(len(s.points) for s in solids)
-        tets = sum(len(s.tets) for s in solids)
-        pores = [m["through_pores"] for m in ms]
-        rows.append(
-            f"| {name} | {pts} | {tets} | {t_hull:.3f} | {t_met:.3f} | "
-            f"{', '.join(f'{s.alpha:.2f}' for s in solids)} | {pores} |"
+        wh, ch, solids = timed(lambda d=design: build_solids(d), repeat)
+        wm, cm, ms = timed(lambda s=solids: [part_metrics(x) for x in s], repeat)
+        alpha = ", ".join("—" if s.alpha is None else f"{s.alpha:.2f}" for s in solids)
+        print(
+            f"| {name} | {sum(len(s.points) for s in solids)} | "
+            f"{sum(len(s.tets) for s in solids)} | {wh:.3f} / {ch:.3f} | {wm:.3f} / {cm:.3f} | "
+            f"{alpha} | {[m['through_pores'] for m in ms]} |",
+            flush=True,
         )
-    return rows
 
 
-def big(n: int, p: int, h0: float, repeat: int, modes: list[str]) -> list[str]:
+def big(n: int, p: int, h0: float, modes: list[str]) -> None:
     pts = layered(n, p, h0, 50.0)
-    rows = []
     ref = None
     for mode in modes:
         if mode == "global":
             fn = lambda: alpha_complex(pts, slabs=1)  # noqa: E731
+        elif mode == "slabs-serial":
+            fn = lambda: alpha_complex(pts)  # noqa: E731
         else:
-            kind, k = mode.split(":")
-            k = int(k)
-            if kind == "serial":
-                fn = lambda k=k: alpha_complex(pts, slabs=k)  # noqa: E731
-            else:
-                pool = (ThreadPoolExecutor if kind == "threads" else ProcessPoolExecutor)(2)
-                fn = lambda k=k, pool=pool: alpha_complex(pts, slabs=k, executor=pool)  # noqa: E731
-        t_hull, solid = timed(fn, repeat)
-        same = ""
+
+            def fn():
+                with ThreadPoolExecutor(os.cpu_count() or 1) as ex:
+                    return alpha_complex(pts, executor=ex)
+
+        wh, ch, solid = timed(fn)
+        wb, cb, b = timed(lambda s=solid: betti(s))
+        wm, cm, _ = timed(lambda s=solid: part_metrics(s))
+        check = ""
         if ref is None:
             ref = solid
         else:
-            a = {tuple(t) for t in np.sort(solid.tets, 1).tolist()}
-            b_ = {tuple(t) for t in np.sort(ref.tets, 1).tolist()}
-            ok = a == b_ and abs(solid.alpha - ref.alpha) <= 1e-12 * ref.alpha
-            same = "same tets as row 1" if ok else "DIFFERS"
-        t_b, b = timed(lambda s=solid: betti(s), 1)
-        t_m, _ = timed(lambda s=solid: boundary_mesh(s), 1)
-        rows.append(
-            f"| {len(pts)} | {mode} | {solid.meta['slabs']} | {len(solid.tets)} | {t_hull:.2f} | "
-            f"{t_b:.2f} | {t_m:.2f} | {solid.alpha:.3f} | {list(b)} | {same} |"
+            same = {tuple(t) for t in np.sort(solid.tets, 1).tolist()} == {
+                tuple(t) for t in np.sort(ref.tets, 1).tolist()
+            }
+            check = "same tets" if same and abs(solid.alpha - ref.alpha) < 1e-12 else "DIFFERS"
+        print(
+            f"| {len(pts)} | {mode} | {solid.meta['slabs']} | {len(solid.tets)} | "
+            f"{wh:.1f} / {ch:.1f} | {wb:.2f} / {cb:.2f} | {wm:.2f} / {cm:.2f} | "
+            f"{solid.alpha:.3f} | {list(b)} | {check} | {load()} |",
+            flush=True,
         )
-        print(rows[-1], flush=True)
-    return rows
 
 
 def main() -> None:
@@ -96,18 +104,20 @@ def main() -> None:
     ap.add_argument("--big", action="store_true", help="also the 400k-point cloud")
     ap.add_argument("--only-big", action="store_true")
     args = ap.parse_args()
-    print(f"cpus: {os.cpu_count()}, numpy {np.__version__}")
+    print(f"cpus: {os.cpu_count()}, numpy {np.__version__}, load {load()}")
     if not args.only_big:
-        print("| design | points | tets | hull s | metrics s | α | through-pores |")
-        print("|---|---|---|---|---|---|---|")
-        for r in paper(args.repeat):
-            print(r)
+        paper(args.repeat)
         print()
-        print("| points | mode | slabs | tets | hull s | betti s | mesh s | α | betti | check |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
-        big(500, 100, 0.5, args.repeat, ["global", "serial:2", "threads:4", "processes:4"])
+    print(
+        "| points | mode | slabs | tets | hull wall / CPU s | betti wall / CPU s | "
+        "all metrics wall / CPU s | α | betti | check | load |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    modes = ["slabs-threads", "slabs-serial", "global"]
+    if not args.only_big:
+        big(500, 100, 0.5, modes)
     if args.big or args.only_big:
-        big(2000, 200, 0.25, 1, ["global", "threads:8", "processes:8", "threads:16"])
+        big(2000, 200, 0.25, modes)
 
 
 if __name__ == "__main__":
