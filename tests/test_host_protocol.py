@@ -322,11 +322,11 @@ def test_cancel_sends_safe_shutdown() -> None:
         pending += [x for x in out.split(b"\n") if x]
     assert p.state is State.CANCELLED
     text = sent.decode()
-    cmds = [re.sub(r"^N\d+ (.*)\*\d+$", r"\1", s) for s in text.splitlines()]
-    i = next(k for k, c in enumerate(cmds) if c.startswith("M110"))
-    assert i == 1  # no job line after the cancel
-    assert cmds[i:] == [
-        f"M110 N{numbers(sent)[0]}",
+    assert text.startswith("M108\n")
+    # numbered lines only (the probe has a wrong checksum on purpose)
+    cmds = [m.group(1) for m in re.finditer(r"^N\d+ (.*)\*\d+$", text, re.M)]
+    assert cmds == [
+        f"M110 N{numbers(sent)[0]}",  # no job line after the cancel
         "M104 S0",
         "M140 S0",
         "M107",
@@ -335,8 +335,7 @@ def test_cancel_sends_safe_shutdown() -> None:
         "G90",
         "G1 X0 Y220 F3000",
         "M84",
-        "M105",
-        "M105",  # the probe (wrong checksum): the printer says it has the last line
+        "M105",  # the probe
     ]
 
 

@@ -147,6 +147,7 @@ _M105 = 2
 _HEAT = 4
 _JOB = 8
 _SYNC = 16  # a sync marker sent by the host (tagged M118, or M105 without M118)
+_M110 = 32  # sets the line number when *executed*: nothing numbered may follow until its ok
 _BARE = -1  # the "number" of an unnumbered line
 
 _MAX_WARNINGS = 50
@@ -196,6 +197,7 @@ class Protocol:
         self._fifo: deque[tuple[int, int, int, int]] = deque()  # (number, size, flags, m105 seq)
         self._bytes = 0  # total size of the FIFO
         self._long = 0  # long commands in the FIFO
+        self._m110 = 0  # M110 lines in the FIFO
         self._history: OrderedDict[int, tuple[bytes, int, int, float]] = OrderedDict()
         self._resend_queue: deque[int] = deque()
         self._urgent: deque[str] = deque()  # bare commands that jump the queue
@@ -479,6 +481,8 @@ class Protocol:
         self._bytes -= size
         if flags & _LONG:
             self._long -= 1
+        if flags & _M110:
+            self._m110 -= 1
         if number >= 0:
             s = self.stats
             if flags & _JOB:
@@ -555,6 +559,8 @@ class Protocol:
         self._bytes -= e[1]
         if e[2] & _LONG:
             self._long -= 1
+        if e[2] & _M110:
+            self._m110 -= 1
 
     # --- sending -----------------------------------------------------------------------------
 
@@ -689,6 +695,8 @@ class Protocol:
         self._bytes += len(data)
         if flags & _LONG:
             self._long += 1
+        if flags & _M110:
+            self._m110 += 1
         out.append(data)
 
     def _sync(self, out: list[bytes]) -> None:
@@ -712,6 +720,8 @@ class Protocol:
             flags |= _HEAT
         if code == "M105":
             flags |= _M105
+        elif code == "M110":
+            flags |= _M110
         return flags
 
     def _numbered(
@@ -761,6 +771,10 @@ class Protocol:
             command = self._urgent.popleft()
             self._send(_BARE, (command + "\n").encode("ascii"), self._flags(command), out)
         while True:
+            if self._m110 > 0:
+                # Marlin takes an M110's number when it reads the line *and again* when it runs
+                # it: a numbered line sent in between would be counted twice
+                break
             if self._resend_queue:
                 number = self._resend_queue[0]
                 data, flags, _, _ = self._history[number]
@@ -779,7 +793,7 @@ class Protocol:
                 self._numbered(command, self._flags(command), out)
                 if not self._control and self._resume_at is not None:
                     # resume: continue with the job's own numbers
-                    self._numbered(f"M110 N{self._resume_at - 1}", 0, out)
+                    self._control.append(f"M110 N{self._resume_at - 1}")
                     self._resume_at = None
                 continue
             if self.state is not State.PRINTING:

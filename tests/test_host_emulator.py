@@ -1,0 +1,247 @@
+"""print-now against the emulator (marlinsim://): exact execution under faults, halts, resume."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+import serial
+
+import fabpore  # noqa: F401  (registers marlinsim://)
+from fabpore.cli import main
+from fabpore.errors import Cancelled, DisconnectError, PrinterError
+from fabpore.host import HostOptions, Job, Limits, stream
+from fabpore.host.job import strip_command
+
+LIMITS = Limits((220.0, 220.0, 250.0), 275.0, 110.0)
+
+
+def job_lines(layers: int = 4, per_layer: int = 150) -> list[str]:
+    lines = ["; a test job", "M140 S60", "M104 S200", "M190 S60", "M109 S200", "G28", "G90"]
+    lines += ["M82", "G92 E0", "G1 Z0.2 F600", f";LAYER_COUNT:{layers}"]
+    e = 0.0
+    for k in range(layers):
+        lines += [f";LAYER:{k}", f"G1 Z{0.2 + 0.2 * k:.2f} F600 ; layer change"]
+        for i in range(per_layer):
+            e += 0.05
+            lines.append(f"G1 X{50 + (i * 13) % 100:.3f} Y{50 + (i * 7) % 100:.3f} E{e:.5f} F3000")
+        lines.append("")
+    return [*lines, "M104 S0", "M140 S0", "M107", "M84"]
+
+
+LINES = job_lines()
+COMMANDS = [c for c in map(strip_command, LINES) if c]
+
+
+def executed_job(port) -> list[str]:
+    """The emulator's executed numbered lines with N ≥ 1, N and checksum stripped."""
+    return [c for n, c in port.executed if n is not None and n >= 1]
+
+
+def run(query: str, lines=LINES, **kw):
+    port = serial.serial_for_url(f"marlinsim://?{query}", timeout=0.05)
+    try:
+        summary = stream(Job(lines, limits=LIMITS), port=port, **kw)
+    finally:
+        port.close()
+    return port, summary
+
+
+MATRIX = [
+    "",
+    "noise_in=0.01&seed=1",
+    "noise_in=0.02&seed=2",
+    "noise_out=0.02&seed=3",
+    "noise_out=0.05&seed=4",
+    "drop_ok=0.01&seed=5",
+    "drop_ok=0.05&seed=6",
+    "resend_ok=0&noise_in=0.02&seed=7",
+    "resend_ok=0&drop_ok=0.02&noise_out=0.02&seed=8",
+    "advanced_ok=1&noise_in=0.02&drop_ok=0.02&seed=9",
+    "advanced_ok=1&bufsize=8&latency=0.016&noise_in=0.01&seed=10",
+    "rx=1024&bufsize=16&advanced_ok=1&seed=11",
+    "latency=0.002&baud=115200&noise_in=0.01&noise_out=0.01&drop_ok=0.01&seed=12",
+]
+
+
+@pytest.mark.parametrize("query", MATRIX)
+def test_fault_matrix_executes_the_job_exactly(query: str) -> None:
+    port, summary = run(query)
+    assert executed_job(port) == COMMANDS
+    assert summary.lines == len(COMMANDS)
+    if "noise_in" in query:
+        assert summary.resends > 0
+
+
+def test_small_rx_buffer_with_matching_option() -> None:
+    port, _ = run("rx=64&noise_in=0.01&seed=13", options=HostOptions(rx_buffer=64))
+    assert executed_job(port) == COMMANDS
+
+
+def test_window_is_used_and_ping_pong_is_slower() -> None:
+    _, fast = run("baud=250000&latency=0.016&advanced_ok=1")
+    _, slow = run("baud=250000&latency=0.016&advanced_ok=1", options=HostOptions(window=1))
+    assert fast.seconds < slow.seconds
+
+
+def test_no_tags_fallback_m105() -> None:
+    port, _ = run("drop_ok=0.03&noise_in=0.01&seed=14", options=HostOptions(tagged_sync=False))
+    assert executed_job(port) == COMMANDS
+
+
+class Spy:
+    """A port wrapper that records whether anything was written after a halt was read."""
+
+    def __init__(self, port) -> None:
+        self.p = port
+        self.clock = port.clock
+        self.portstr = "marlinsim://"
+        self.halted = False
+        self.buf = b""
+        self.late_writes: list[bytes] = []
+
+    @property
+    def in_waiting(self) -> int:
+        return self.p.in_waiting
+
+    def read(self, n: int) -> bytes:
+        data = self.p.read(n)
+        self.buf = (self.buf + data)[-200:]
+        if b"kill() called" in self.buf or b"Thermal Runaway" in self.buf:
+            self.halted = True
+        return data
+
+    def write(self, data: bytes) -> int:
+        if self.halted:
+            self.late_writes.append(data)
+        return self.p.write(data)
+
+    def close(self) -> None:
+        self.p.close()
+
+
+@pytest.mark.parametrize(
+    ("fault", "words"),
+    [("kill@300", r"kill\(\) called"), ("thermal@300", "Thermal Runaway")],
+)
+def test_halt_stops_sending_and_names_the_line(fault: str, words: str) -> None:
+    port = serial.serial_for_url(f"marlinsim://?fault={fault}", timeout=0.05)
+    spy = Spy(port)
+    with pytest.raises(PrinterError, match=words) as e:
+        stream(Job(LINES, limits=LIMITS), port=spy)
+    assert spy.halted and spy.late_writes == []
+    m = re.search(r"after line (\d+) \(layer (\d+), z ([\d.]+) mm\)", str(e.value))
+    assert m is not None
+    done = executed_job(port)
+    assert done == COMMANDS[: len(done)]
+    assert int(m.group(1)) <= len(done) + 1
+    assert port.report()["killed"] or port.report()["halt_reason"]
+
+
+def test_disconnect_names_the_line_and_resume_reproduces_the_rest() -> None:
+    port = serial.serial_for_url("marlinsim://?fault=disconnect@400", timeout=0.05)
+    with pytest.raises(DisconnectError) as e:
+        stream(Job(LINES, limits=LIMITS), port=port)
+    text = str(e.value)
+    m = re.search(r"last line acknowledged: (\d+) \(layer (\d+), z ([\d.]+) mm\)", text)
+    assert m is not None, text
+    acked, layer, z = int(m.group(1)), int(m.group(2)), float(m.group(3))
+    assert layer >= 1 and z > 0
+    done = executed_job(port)
+    assert done == COMMANDS[: len(done)] and len(done) >= acked
+    resume = int(re.search(r"--resume-from-line (\d+)", text).group(1))
+    assert resume == acked + 1
+    port2, _ = run("", resume_from=resume)
+    tail = [c for n, c in port2.executed if n is not None and n >= resume]
+    assert tail == COMMANDS[resume - 1 :]
+    prologue = [c for n, c in port2.executed if n is not None and 1 <= n < resume]
+    assert prologue[:4] == ["M140 S60", "M104 S200", "M190 S60", "M109 S200"]
+    assert "G28 X Y" in prologue and any(c.startswith("G92 E") for c in prologue)
+    assert any(c == f"G92 Z{z:.3f}" for c in prologue)
+
+
+def test_short_stall_recovers() -> None:
+    port, _ = run("fault=stall@300:4", options=HostOptions(timeout=10.0))
+    assert executed_job(port) == COMMANDS
+
+
+def test_long_stall_fails_cleanly() -> None:
+    with pytest.raises(PrinterError, match=r"no answer from the printer for 1\d\.\d s"):
+        run("fault=stall@300:60", options=HostOptions(timeout=10.0))
+
+
+def test_cancel_sends_the_safe_shutdown() -> None:
+    def lines():
+        for i, line in enumerate(LINES):
+            if i == 300:
+                raise KeyboardInterrupt
+            yield line
+
+    port = serial.serial_for_url("marlinsim://?advanced_ok=1", timeout=0.05)
+    with pytest.raises(Cancelled, match="heaters off"):
+        stream(Job(lines(), limits=LIMITS), port=port)
+    cmds = [c for n, c in port.executed if not c.startswith("M118")]
+    i = max(k for k, c in enumerate(cmds) if c.startswith("M110 N") and k > 0)
+    assert cmds[i + 1 :] == [
+        "M104 S0",
+        "M140 S0",
+        "M107",
+        "G91",
+        "G1 Z10.000 F600",
+        "G90",
+        "G1 X0 Y220 F3000",
+        "M84",
+    ]
+    before = [c for n, c in port.executed[:i] if n is not None and n >= 1]
+    assert before == COMMANDS[: len(before)]
+    report = port.report()
+    assert report["hotend"] is not None
+
+
+def test_cli_gcode_file_json(tmp_path, capsys) -> None:
+    path = tmp_path / "job.gcode"
+    path.write_text("\n".join(LINES) + "\n")
+    code = main(["print-now", str(path), "--json", "-q", "--port", "marlinsim://?noise_in=0.01"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"lines", "resends", "timeouts", "seconds", "filament_mm", "port"}
+    assert out["lines"] == len(COMMANDS) and out["seconds"] > 0
+    assert out["filament_mm"] == pytest.approx(4 * 150 * 0.05, rel=1e-6)
+
+
+def test_cli_kill_exit_1(tmp_path, capsys) -> None:
+    path = tmp_path / "job.gcode"
+    path.write_text("\n".join(LINES) + "\n")
+    code = main(["print-now", str(path), "-q", "--port", "marlinsim://?fault=kill@200"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "kill() called" in err and "after line" in err
+
+
+def test_cli_refuses_unsafe_line(tmp_path, capsys) -> None:
+    path = tmp_path / "job.gcode"
+    path.write_text("G28\nG1 X10 Y10 F3000\nG1 X500 Y10\nG1 X20\n")
+    code = main(["print-now", str(path), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "line 3" in err and "500" in err
+
+
+def test_cli_design_prints_exactly(capsys) -> None:
+    from fabpore import load_design
+    from fabpore.pipeline import SliceOptions, gcode_jobs
+
+    args = ["--layer-height", "0.4", "--perimeters", "1"]
+    code = main(["print-now", "fig1a", "--json", "-q", *args])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    design = load_design("fig1a")
+    (job,) = gcode_jobs(design, SliceOptions(layer_height=0.4, perimeters=1))
+    expected = [c for c in map(strip_command, job.lines) if c]
+    assert out["lines"] == len(expected)
+
+
+def test_cli_multi_part_design_needs_nested_or_part(capsys) -> None:
+    assert main(["print-now", "fig6", "-q"]) == 2
+    assert "--nested" in capsys.readouterr().err
