@@ -379,15 +379,22 @@ class GcodeJob:
         """Volume of the solid(s), mm³."""
         return float(sum(s.volume for s in self.solids))
 
-    def plans(self) -> Iterator[LayerPlan]:
-        """The layer plans, sliced lazily in chunks of :data:`CHUNK_LAYERS` layers."""
+    def plans(self, *, workers: int = 1) -> Iterator[LayerPlan]:
+        """The layer plans, in order, made lazily (by *workers* processes when more than one).
+
+        The output does not depend on *workers* (see :data:`PLAN_CHUNK`).
+        """
+        if self.planner is _geometry_planner:
+            return _geometry_planner(
+                self.solids, self.tops, self.mids, self.settings, workers=workers
+            )
         return self.planner(self.solids, self.tops, self.mids, self.settings)
 
-    def body(self, stats: GcodeStats) -> Iterator[str]:
+    def body(self, stats: GcodeStats, *, workers: int = 1) -> Iterator[str]:
         """The printing moves alone, filling *stats*."""
         from fabpore.gcode import body_lines
 
-        return body_lines(self.plans(), self.gcode_settings, stats)
+        return body_lines(self.plans(workers=workers), self.gcode_settings, stats)
 
     @property
     def lines(self) -> Iterator[str]:
@@ -411,7 +418,11 @@ class GcodeJob:
         yield from footer_lines(s, stats)
 
     def write(
-        self, path: str | Path, *, on_line: Callable[[str], None] | None = None
+        self,
+        path: str | Path,
+        *,
+        on_line: Callable[[str], None] | None = None,
+        workers: int | None = None,
     ) -> GcodeStats:
         """Write the program to *path* atomically, totals in the header.
 
@@ -423,7 +434,13 @@ class GcodeJob:
         path : path
         on_line : callable, optional
             Called with each body line (progress bars watch ``;LAYER:`` lines).
+        workers : int, optional
+            Processes planning toolpaths; default: the machine's cores (at most
+            :data:`PLAN_MAX_WORKERS`). The file is the same for any number.
         """
+        import os
+
+        n_workers = min(os.cpu_count() or 1, PLAN_MAX_WORKERS) if workers is None else workers
         import shutil
         import tempfile
 
@@ -436,7 +453,7 @@ class GcodeJob:
         stats = GcodeStats()
         s = self.gcode_settings
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
-            for line in self.body(stats):
+            for line in self.body(stats, workers=n_workers):
                 if on_line is not None:
                     on_line(line)
                 body.write(line)
@@ -501,35 +518,127 @@ class LazySections(Sequence[Any]):
         return self._chunk(k // CHUNK_LAYERS)[k % CHUNK_LAYERS]
 
 
-def _geometry_planner(
-    solids: Sequence[Any], tops: np.ndarray, mids: np.ndarray, cfg: SliceSettings
-) -> Iterator[LayerPlan]:
-    """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages)."""
+#: Layers planned per task. The toolpath stage chains layers (each starts where the previous
+#: ended) within a task, so the output depends on this number but never on how many processes
+#: run the tasks: ``fabpore gcode`` (parallel) and a streamed job (serial) write the same bytes.
+PLAN_CHUNK = 40
+
+#: Processes that plan toolpaths for :meth:`GcodeJob.write` (at most; default: the cores).
+PLAN_MAX_WORKERS = 4
+
+
+def _plan_chunk(
+    sections: list[Any],
+    tops: np.ndarray,
+    z0: float,
+    keep: tuple[int, int],
+    offset: int,
+    cfg: SliceSettings,
+) -> tuple[str, Any]:
+    """Plan ``sections`` (layers ``offset`` …), keeping the plans of ``keep``; runs in a worker.
+
+    The layers around ``keep`` are there for the solid top/bottom look-up only. Returns
+    ``("ok", plans)``, or ``("geos", (layer, message))`` / ``("error", (class, where, what))``:
+    errors travel as data because fabpore's errors do not pickle.
+    """
+    import dataclasses
+
     import shapely.errors
 
     from fabpore import toolpath
-    from fabpore.errors import GeometryError
+    from fabpore.errors import FabporeError
 
     plans = toolpath.plan_layers(
-        LazySections(solids, mids),
+        sections,
         tops,
+        z0=z0,
         line_width=cfg.line_width,
         perimeters=cfg.perimeters,
         infill=cfg.infill,
-        infill_angle=cfg.infill_angle,
+        infill_angle=cfg.infill_angle + 90.0 * (offset % 2),
         top_layers=cfg.top_layers,
         bottom_layers=cfg.bottom_layers,
         seam=cfg.seam,
+        seed=offset,
     )
-    k = 0
+    out = []
+    i = 0
     try:
-        for plan in plans:
-            yield plan
-            k += 1
-    except shapely.errors.GEOSException as e:  # a robustness failure of GEOS: name the layer
-        raise GeometryError(
-            f"layer {k} (z = {tops[k]:.3f} mm)", f"planning the toolpath failed in GEOS: {e}"
-        ) from e
+        for i, plan in enumerate(plans):
+            if keep[0] <= i < keep[1]:
+                out.append(dataclasses.replace(plan, index=offset + i))
+            elif i >= keep[1]:
+                break
+    except shapely.errors.GEOSException as e:
+        return "geos", (offset + i, str(e))
+    except FabporeError as e:
+        return "error", (type(e).__name__, e.where, e.what)
+    return "ok", out
+
+
+def _geometry_planner(
+    solids: Sequence[Any],
+    tops: np.ndarray,
+    mids: np.ndarray,
+    cfg: SliceSettings,
+    *,
+    workers: int = 1,
+) -> Iterator[LayerPlan]:
+    """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages).
+
+    Layers are planned in tasks of :data:`PLAN_CHUNK`, by *workers* processes (forked) when
+    more than one; plans come back in layer order.
+    """
+    import collections
+    import concurrent.futures
+    import multiprocessing
+
+    from fabpore import errors
+
+    sections = LazySections(solids, mids)
+    n = len(tops)
+    margin = max(cfg.top_layers, cfg.bottom_layers)
+
+    def task(a: int) -> tuple[Any, ...]:
+        b = min(a + PLAN_CHUNK, n)
+        lo, hi = max(0, a - margin), min(n, b + margin)
+        z0 = float(tops[lo - 1]) if lo else 0.0
+        return (sections[lo:hi], tops[lo:hi], z0, (a - lo, b - lo), lo, cfg)
+
+    def unpack(result: tuple[str, Any]) -> list[LayerPlan]:
+        kind, value = result
+        if kind == "geos":
+            k, msg = value
+            raise errors.GeometryError(
+                f"layer {k} (z = {tops[k]:.3f} mm)", f"planning the toolpath failed in GEOS: {msg}"
+            )
+        if kind == "error":
+            name, where, what = value
+            raise getattr(errors, name, errors.FabporeError)(where, what)
+        return value
+
+    starts = range(0, n, PLAN_CHUNK)
+    if workers <= 1 or len(starts) <= 1:
+        for a in starts:
+            yield from unpack(_plan_chunk(*task(a)))
+        return
+    ctx = multiprocessing.get_context("fork")
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
+        todo = iter(starts)
+        pending: collections.deque[concurrent.futures.Future] = collections.deque()
+        for a in todo:
+            pending.append(pool.submit(_plan_chunk, *task(a)))
+            if len(pending) >= 2 * workers:
+                break
+        while pending:
+            result = pending.popleft().result()
+            nxt = next(todo, None)
+            if nxt is not None:
+                pending.append(pool.submit(_plan_chunk, *task(nxt)))
+            yield from unpack(result)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def make_jobs(

@@ -22,6 +22,7 @@ from fabpore.errors import InputError, ProfileError, SafetyError
 from fabpore.gcodeio import parse_gcode, read_gcode
 from fabpore.paths import Bead, LayerPlan
 from fabpore.pipeline import (
+    PLAN_CHUNK,
     SliceOptions,
     add_slicing_arguments,
     gcode_jobs,
@@ -253,7 +254,8 @@ def test_full_infill_deposits_the_solids_volume(name: str) -> None:
     import fabpore
 
     design = fabpore.load_design(name)
-    options = SliceOptions(infill=1.0, top_layers=10_000, bottom_layers=10_000)
+    coarse = {"layer_height": 0.3, "line_width": 0.5} if name == "fig1a" else {}  # 150 layers
+    options = SliceOptions(infill=1.0, top_layers=10_000, bottom_layers=10_000, **coarse)
     (job,) = gcode_jobs(design, options)
     g = parse_gcode(job.lines, paths=False)
     deposited = g.deposited_volume(job.printer.filament_diameter)
@@ -303,3 +305,21 @@ def test_cli_refuses_off_the_bed_and_too_hot(tmp_path: Path, write_design) -> No
     msg = assert_clean_error(run_cli(*args))
     assert "exceeds" in msg and "260" in msg
     assert not out.exists()
+
+
+@needs_stages
+def test_parallel_planning_writes_the_same_bytes_as_the_stream(tmp_path: Path) -> None:
+    import fabpore
+    from fabpore.gcode import GcodeStats
+
+    options = SliceOptions(
+        infill=0.2, top_layers=3, bottom_layers=3, seam="random", layer_height=0.4, line_width=0.5
+    )
+    (job,) = gcode_jobs(fabpore.load_design("fig1a"), options)
+    assert job.layers > 2 * PLAN_CHUNK
+    job.write(tmp_path / "a.gcode", workers=2)
+    body = list(job.body(GcodeStats()))  # serial
+    text = (tmp_path / "a.gcode").read_text().split("\n")
+    i = text.index(";LAYER:0")
+    assert text[i : i + len(body)] == body
+    assert len({ln for ln in body if ln.startswith(";TYPE:")}) >= 3  # inner/outer/infill/solid
