@@ -445,17 +445,24 @@ def _plan_island(
             break
         loops.append(a_k)
     # Thin walls: what the outer loop cannot reach.
+    dropped = 0.0
+    tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the overlay
     if loops:
         reach = loops[0].buffer(w / 2, **_MITRE)
-        thin = poly.difference(reach)
+        missing = poly.area - reach.area
+        if missing < tiny:
+            thin = _EMPTY
+            dropped += max(missing, 0.0)
+        else:
+            thin = poly.difference(reach)
     elif perimeters == 0:
         thin = _EMPTY
     else:
         thin = poly
-    dropped = 0.0
     thin_beads: list[Bead] = []
     if not thin.is_empty:
-        thin_beads, dropped = _thin_walls(thin, ctx)
+        thin_beads, drop = _thin_walls(thin, ctx)
+        dropped += drop
     # Gap fill between consecutive loops.
     gap_beads: list[Bead] = []
     for k in range(1, len(loops) + 1):
@@ -466,7 +473,12 @@ def _plan_island(
             inner = _EMPTY  # the next loop collapsed: what remains is a gap
         else:
             break
-        gap = outer.difference(inner) if not inner.is_empty else outer
+        if inner.is_empty:
+            gap = outer
+        elif outer.area - inner.area < tiny:
+            continue
+        else:
+            gap = outer.difference(inner)
         if gap.is_empty:
             continue
         gap = gap.buffer(-ctx.wbead / 2, **_ROUND).buffer(ctx.wbead / 2, **_ROUND)
