@@ -32,10 +32,22 @@ def noop(mapping: dict, params: dict, realization: int) -> dict:
 
 
 def _timed(plan, row, client, batch=None) -> float:
+    return _timed_cpu(plan, row, client, batch)[0]
+
+
+def _cpu(client) -> dict:
+    return client.run(time.process_time) if client is not None else {"": time.process_time()}
+
+
+def _timed_cpu(plan, row, client, batch=None) -> tuple[float, float]:
+    """Wall seconds of the sweep, and the CPU seconds its workers (or this process) used."""
     with tempfile.TemporaryDirectory() as d:
+        c0 = _cpu(client)
         t0 = time.perf_counter()
         run_sweep(plan, Path(d) / "r.csv", row=row, client=client, batch_size=batch)
-        return time.perf_counter() - t0
+        wall = time.perf_counter() - t0
+        c1 = _cpu(client)
+        return wall, sum(c1[k] - c0[k] for k in c1 if k in c0)
 
 
 def speed(args: argparse.Namespace) -> None:
@@ -53,20 +65,31 @@ def speed(args: argparse.Namespace) -> None:
         _timed(warm, row, clusters[workers][1], batch=1)  # every worker has imported
     _timed(make_plan([design], [], range(2)), row, None)
     runs: dict[str, list[float]] = {"serial": [], "1 worker": [], "2 workers": []}
+    cpu: dict[str, list[float]] = {k: [] for k in runs}
     try:
         for _ in range(args.repeat):  # interleaved, so that a change of load hits all three
-            runs["serial"].append(_timed(plan, row, None))
-            runs["1 worker"].append(_timed(plan, row, clusters[1][1]))
-            runs["2 workers"].append(_timed(plan, row, clusters[2][1]))
+            for name, client in (
+                ("serial", None),
+                ("1 worker", clusters[1][1]),
+                ("2 workers", clusters[2][1]),
+            ):
+                wall, used = _timed_cpu(plan, row, client)
+                runs[name].append(wall)
+                cpu[name].append(used)
     finally:
-        for cluster, client in clusters.values():
+        for cluster, client in reversed(list(clusters.values())):  # LIFO: log levels restore
             client.close()
             cluster.close()
     print("load average (1, 5, 15 min) after: {:.1f} {:.1f} {:.1f}".format(*os.getloadavg()))
     med = {k: statistics.median(v) for k, v in runs.items()}
     for name, t in med.items():
         all_runs = " ".join(f"{x:.2f}" for x in runs[name])
-        print(f"{name:>9}: {n} rows in {t:.2f} s (runs {all_runs}) = {n / t:.2f} rows/s")
+        c = statistics.median(cpu[name])
+        share = statistics.median(u / w for u, w in zip(cpu[name], runs[name], strict=True))
+        print(
+            f"{name:>9}: {n} rows in {t:.2f} s (runs {all_runs}) = {n / t:.2f} rows/s; "
+            f"worker CPU {c:.2f} s = {1e3 * c / n:.1f} ms/row; cores obtained {share:.2f}"
+        )
     pairs = [a / b for a, b in zip(runs["1 worker"], runs["2 workers"], strict=True)]
     print(
         f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}× "
