@@ -1059,6 +1059,11 @@ def plot_summary(
             va="top",
             fontsize=7,
         )
+    if params:
+        fig.suptitle(
+            "line: mean · dark band: 95 % t-interval of the mean · light band: 2.5–97.5 % of rows",
+            fontsize=8,
+        )
     fig.tight_layout()
     with atomic_write(path, "wb") as f:
         fig.savefig(f, format="png", dpi=120)
