@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -361,24 +362,21 @@ def bead_coverage(beads: Sequence[Bead], *, cap_style: str = "flat") -> Any:
 # --------------------------------------------------------------------------- internals
 
 
+@dataclass(frozen=True)
 class _Ctx:
-    __slots__ = (
-        "external_last",
-        "h",
-        "res",
-        "rng",
-        "s",
-        "seam",
-        "seam_point",
-        "w",
-        "wbead",
-        "wmax",
-        "wmin",
-    )
+    """Per-layer settings shared by the helpers (mm)."""
 
-    def __init__(self, **kw: Any) -> None:
-        for k, v in kw.items():
-            setattr(self, k, v)
+    w: float
+    h: float
+    s: float
+    wmin: float
+    wbead: float
+    wmax: float
+    seam: str
+    seam_point: tuple[float, float] | None
+    rng: np.random.Generator
+    res: float
+    external_last: bool
 
 
 def _polygons(region: Any) -> list[Any]:
