@@ -490,7 +490,9 @@ def _plan_island(
                 gap_beads.extend(_medial_beads(multi, ctx, widen=w - s, kind="thin"))
     # Infill inside the last loop (or the whole island without loops).
     infill_beads: list[Bead] = []
-    if perimeters == 0:
+    if density <= 0 and solid is None:
+        inner_region = _EMPTY  # nothing to fill
+    elif perimeters == 0:
         inner_region = poly.buffer(-w / 2, **_MITRE)
     elif len(loops) == perimeters:
         inner_region = loops[-1].buffer(-s, **_MITRE)
