@@ -71,7 +71,7 @@ DEGENERATE_ALPHA_RTOL = 1e-6
 SLAB_MIN_POINTS = 100_000
 
 #: Target number of points per z-slab (before the overlap).
-SLAB_POINTS = 25_000
+SLAB_POINTS = 50_000
 
 #: Distance (mm) by which the copies of a split non-manifold vertex are moved apart along
 #: their own sheet (0.2 µm), so that they stay distinct in float32 STL and after a vertex merge.

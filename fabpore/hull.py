@@ -538,6 +538,26 @@ def alpha_complex(
     return Solid(points, tets, "concave", a, name, meta, flat)
 
 
+def _pilot_alpha(points: np.ndarray, slabs: int) -> float:
+    """An estimate of α_cover from one slab's worth of points around the median height.
+
+    Only a starting margin: :func:`_slab_alpha` checks coverage exactly and widens it.
+    """
+    z = points[:, 2]
+    order = np.argsort(z, kind="stable")
+    k = max(len(z) // slabs, min(len(z), 2000))
+    mid = len(z) // 2
+    ids = order[max(0, mid - k // 2) : mid + k // 2]
+    zs = z[ids]
+    z0, z1 = np.quantile(zs, [1 / 3, 2 / 3])
+    data = delaunay_complex(points[ids])
+    m = data.point_min_radius()
+    inner = (zs >= z0) & (zs <= z1) & np.isfinite(m)
+    if not inner.any():
+        inner = np.isfinite(m)
+    return float(m[inner].max())
+
+
 def _slab_alpha(
     points: np.ndarray, alpha: Any, *, slabs: int, executor: Executor | None
 ) -> AlphaComplexData | None:
@@ -545,9 +565,8 @@ def _slab_alpha(
     fixed = None if isinstance(alpha, str) or hasattr(alpha, "scale") else float(alpha)
     scale = float(getattr(alpha, "scale", 1.0))
     lo, hi = points.min(axis=0), points.max(axis=0)
-    spacing = (float(np.prod(np.maximum(hi - lo, 1e-9))) / len(points)) ** (1.0 / 3.0)
-    r = fixed if fixed is not None else 2.0 * spacing * max(scale, 1.0)
     height = float(hi[2] - lo[2])
+    r = fixed if fixed is not None else 1.2 * _pilot_alpha(points, slabs) * max(scale, 1.0)
     for _ in range(6):
         if r * slabs > height:  # overlaps would more than double the slabs: one piece is cheaper
             return None
@@ -563,7 +582,7 @@ def _slab_alpha(
                 return data
             r = want
         else:
-            r *= 2.0
+            r *= 1.5
     return None
 
 
