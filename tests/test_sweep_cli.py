@@ -34,7 +34,7 @@ def test_refuses_a_foreign_csv(tmp_path):
 def test_sweep_writes_rows_summary_plot_and_resumes(tmp_path):
     out, png = tmp_path / "r.csv", tmp_path / "r.png"
     args = ["sweep", "fig3a", "-r", "0:3", "--vary", "hull.alpha.scale=1:1.2:0.2", "-o", str(out)]
-    proc = run_cli(*args, "--workers", "2", "--plot", str(png))
+    proc = run_cli(*args, "--workers", "0", "--plot", str(png))
     assert proc.returncode == 0, proc.stderr
     assert "6 rows (6 computed, 0 resumed)" in proc.stderr
     assert "Traceback" not in proc.stderr and "\r" not in proc.stderr  # no bar off a TTY

@@ -109,3 +109,14 @@ def test_uniform_gives_more_pores_than_normal(tmp_path, client):
         assert u["n"] == n["n"] == 40
         assert u["ci_low"] > n["ci_high"], (metric, u, n)  # disjoint intervals
         assert u["mean"] > 3 * n["mean"]
+
+
+def test_cli_on_an_existing_scheduler(tmp_path, client):
+    from conftest import run_cli
+
+    out = tmp_path / "r.csv"
+    address = client.scheduler.address
+    proc = run_cli("sweep", "fig3b", "-r", "0:4", "-o", str(out), "--scheduler", address)
+    assert proc.returncode == 0, proc.stderr
+    assert "4 rows (4 computed, 0 resumed)" in proc.stderr
+    assert client.nthreads()  # the command closed its client, not the cluster
