@@ -165,7 +165,10 @@ def test_resend_beyond_history() -> None:
     for _ in range(40):
         t += 0.01
         p.feed("ok", t)
+    p.receive("Resend: 2", t)  # once: maybe a garbled number
+    assert p.state is State.PRINTING
     with pytest.raises(PrinterError, match="no longer kept"):
+        p.receive("Resend: 2", t)
         p.receive("Resend: 2", t)
 
 

@@ -228,6 +228,9 @@ class Protocol:
         self._resend_n: int | None = None
         self._same = 0
         self._stale = 0
+        self._slow = False  # one line at a time while recovering from a resend
+        self._missing_n: int | None = None  # a requested line that is not in the history
+        self._missing = 0
         self._confirmed = 0  # highest line the firmware has positively reported having
         self._probe_at: float | None = None  # when the end-of-job probe was sent
         # syncs: tagged M118 echoes (exact), or M105 answers (counted) without M118
@@ -493,6 +496,7 @@ class Protocol:
             if self._resend_n is not None and number >= self._resend_n:
                 # the re-sent line went through: the resend episode is over
                 self._resend_n = None
+                self._slow = False
                 self._same = 0
                 self._stale = 0
 
@@ -518,6 +522,12 @@ class Protocol:
         if n > self._last:
             return  # not sent yet (the firmware's counter is ahead): nothing to re-send
         if n not in self._history:
+            # a garbled number (replies carry no checksum) or a really old line: only a request
+            # that comes again and again is believed
+            self._missing = self._missing + 1 if n == self._missing_n else 1
+            self._missing_n = n
+            if self._missing < 3:
+                return
             oldest = next(iter(self._history), None)
             self._fail(
                 f"the printer asked again for line {n}, which is no longer kept "
@@ -552,6 +562,7 @@ class Protocol:
         self._fifo = keep
         self._stale = stale
         self._resend_queue = deque(k for k in self._history if n <= k <= self._last)
+        self._slow = False  # set once the first re-sent line is out
         self._probe_at = None
         self.stats.resends += 1
 
@@ -672,6 +683,11 @@ class Protocol:
         window = self.options.window
         if window is not None and n >= window:
             return False
+        if self._slow:
+            # after a rewind, one re-sent line at a time until one is acknowledged: the lines
+            # still in transit from before the request bounce one by one, each flushing the
+            # firmware's RX buffer, and they must not push our re-sent lines out of it
+            return False
         ring = max(1, self._slots - 1)
         beyond = self._bytes
         for i in range(min(ring, n)):
@@ -781,6 +797,7 @@ class Protocol:
                 if not self._fits(len(data)):
                     break
                 self._resend_queue.popleft()
+                self._slow = self._resend_n is not None
                 self.stats.resent_lines += 1
                 self._last = max(self._last, number)
                 self._send(number, data, flags, out)
