@@ -212,11 +212,16 @@ _CHILD = textwrap.dedent(
     from fabpore.host import open_gcode, stream
     from fabpore.profiles import load_printer
     from fabpore.safety import LineChecker
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    def hwm():  # peak RSS of this process in kB (VmHWM restarts at exec, unlike ru_maxrss)
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = hwm()
     job = open_gcode(sys.argv[1], check=LineChecker(load_printer("generic-marlin")).check,
                      limits=LIMITS)
     s = stream(job, port=InstantMarlin())
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = hwm()
     print(s.lines, base, peak)
     """
 )
@@ -261,7 +266,8 @@ def main() -> None:
         f"{time.strftime('%Y-%m-%d')}, load {os.getloadavg()[0]:.1f}",
         flush=True,
     )
-    for block in (link_table(args.lines), cpu(args.cpu_lines, args.repeat), memory(args.mem_lines)):
+    blocks = (memory(args.mem_lines), link_table(args.lines), cpu(args.cpu_lines, args.repeat))
+    for block in blocks:
         print("\n".join(block))
         print()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
