@@ -48,3 +48,17 @@ def test_sweep_writes_rows_summary_plot_and_resumes(tmp_path):
     again = run_cli(*args, "--workers", "0", "-q")
     assert again.returncode == 0 and again.stderr == "" and again.stdout == ""
     assert out.read_text().splitlines() == lines  # nothing recomputed, same file
+
+
+def test_progress_bar_shows_rows_rate_and_eta(capsys):
+    from fabpore.commands.sweep import _Bar
+
+    bar = _Bar(enabled=True)
+    bar(3, 10)  # resumed: 3 rows were in the file
+    bar(7, 10)
+    bar.close()
+    err = capsys.readouterr().err
+    assert "7/10" in err and "row/s" in err and "<" in err  # rows, rate, ETA
+    quiet = _Bar(enabled=False)
+    quiet(1, 10)
+    assert quiet.bar is None and capsys.readouterr().err == ""
