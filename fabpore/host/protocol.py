@@ -815,30 +815,30 @@ class Protocol:
                 continue
             if self.state is not State.PRINTING:
                 break
-            command = self._pending
-            if command is None:
+            job_command = self._pending
+            if job_command is None:
                 self._pending_data = None
                 try:
-                    command = self.job.next_command()
+                    job_command = self.job.next_command()
                 except FabporeError as e:
                     # a refused line: nothing of it is sent; shut down safely, then report
                     self.failure = e
                     self._begin_shutdown(now)
                     continue
-                if command is None:
+                if job_command is None:
                     self.state = State.FINISHING
                     break
-                self._pending = command
-            data = self._pending_data
-            if data is None or data[0] != self._next:
-                data = self._pending_data = (self._next, numbered(self._next, command))
-            if not self._fits(len(data[1])):
+                self._pending = job_command
+            pending = self._pending_data
+            if pending is None or pending[0] != self._next:
+                pending = self._pending_data = (self._next, numbered(self._next, job_command))
+            if not self._fits(len(pending[1])):
                 break
             self._pending = None
             if self.stats.started is None:
                 self.stats.started = now
             self.stats.lines += 1
-            self._numbered(command, self._flags(command) | _JOB, out, data[1])
+            self._numbered(job_command, self._flags(job_command) | _JOB, out, pending[1])
         if (
             not out
             and self.state is not State.PRINTING
