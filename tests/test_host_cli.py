@@ -101,8 +101,8 @@ def test_sigint_runs_the_safe_shutdown(tmp_path) -> None:
     assert proc.returncode == 130, err
     assert "cancelled" in err and "heaters off" in err
     executed = log.read_text().splitlines()
-    tail = [c for c in executed if not c.startswith("M118")]
-    assert "M108" in tail  # the heating wait was broken
+    assert "M108" in executed  # the heating wait was broken
+    tail = [c for c in executed if not c.startswith(("M118", "M108"))]
     i = max(k for k, c in enumerate(tail) if c.startswith("M110"))
     assert tail[i + 1 : i + 4] == ["M104 S0", "M140 S0", "M107"]
     assert tail[-1] == "M84"

@@ -220,6 +220,9 @@ class Protocol:
         # timeouts
         self._progress = 0.0
         self._last_poke = -1e300
+        self._last_m108 = -1e300
+        self._heating_at = -1e300  # last heating-wait report ("W:")
+        self._heat = 0  # heating waits (M109/M190 …) in the FIFO
         # resends
         self._error_hint: int | None = None
         self._have_hint = False
@@ -260,7 +263,7 @@ class Protocol:
     @property
     def waiting_for_heat(self) -> bool:
         """True while an M109/M190 is unacknowledged."""
-        return any(e[2] & _HEAT for e in self._fifo)
+        return self._heat > 0
 
     def start(self, now: float) -> bytes:
         """Begin: the port has just been opened."""
@@ -329,6 +332,7 @@ class Protocol:
             self._temps(r)
             if "W:" in r.text:
                 self._progress = now  # heating wait: alive and busy
+                self._heating_at = now
         elif kind is Kind.BUSY:
             self._progress = now
         elif kind is Kind.LINE_ERROR:
@@ -486,6 +490,8 @@ class Protocol:
             self._long -= 1
         if flags & _M110:
             self._m110 -= 1
+        if flags & _HEAT:
+            self._heat -= 1
         if number >= 0:
             s = self.stats
             if flags & _JOB:
@@ -572,6 +578,8 @@ class Protocol:
             self._long -= 1
         if e[2] & _M110:
             self._m110 -= 1
+        if e[2] & _HEAT:
+            self._heat -= 1
 
     # --- sending -----------------------------------------------------------------------------
 
@@ -713,6 +721,8 @@ class Protocol:
             self._long += 1
         if flags & _M110:
             self._m110 += 1
+        if flags & _HEAT:
+            self._heat += 1
         out.append(data)
 
     def _sync(self, out: list[bytes]) -> None:
@@ -783,8 +793,19 @@ class Protocol:
                 self._pokes += 1
                 self.stats.timeouts += 1
                 self._sync(out)
+        if (
+            self.state is State.CANCELLING
+            and self._heat > 0
+            and self._heating_at > self._last_m108 + 0.5
+            and not self._urgent
+        ):
+            # M108 ends only the wait under way: a queued M109/M190 that starts waiting (its
+            # reports say "W:") gets one too
+            self._urgent.append("M108")
         while self._urgent:
             command = self._urgent.popleft()
+            if command == "M108":
+                self._last_m108 = now
             self._send(_BARE, (command + "\n").encode("ascii"), self._flags(command), out)
         while True:
             if self._m110 > 0:
