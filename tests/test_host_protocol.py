@@ -403,3 +403,37 @@ def test_tagged_barrier_and_garbled_tags() -> None:
     assert p.state is State.FINISHING
     confirm_last(p, out, 2, 0.3)
     assert p.state is State.DONE
+
+
+def test_after_a_rewind_one_line_at_a_time_until_acknowledged() -> None:
+    p, out = connect(MOVES)
+    assert len(numbers(out)) >= 5
+    p.receive("ok", 0.01)
+    p.receive("Error:checksum mismatch, Last Line: 1", 0.01)
+    out = p.feed("Resend: 2", 0.01) + p.feed("ok", 0.01)
+    assert numbers(out) == [2]  # lines still in transit will bounce: re-send one line only
+    out = p.feed("ok", 0.02)  # line 2 is acknowledged: the window opens again
+    assert len(numbers(out)) >= 3 and numbers(out)[0] == 3
+
+
+def test_nothing_numbered_follows_an_m110_until_its_ok() -> None:
+    job = Job(["G1 X1", "G1 X2", "G1 X3", "G1 X4"])
+    job.skip_to(3)
+    p = Protocol(job, resume=["G28 X Y"])
+    p.start(0.0)
+    p.feed("start", 0.0)
+    p.feed("ok", 0.0)
+    p.receive("FIRMWARE_NAME:Marlin", 0.0)
+    p.feed("ok", 0.0)
+    p.receive("fabpore-hello", 0.0)
+    out = p.feed("ok", 0.0)
+    assert out == numbered(1, "G28 X Y") + numbered(2, "M110 N2")
+    assert p.feed("ok", 0.1) == b""  # G28's ok: the M110 has not run yet
+    assert p.feed("ok", 0.2) == numbered(3, "G1 X3") + numbered(4, "G1 X4")
+
+
+def test_start_during_the_handshake_restarts_it() -> None:
+    p = Protocol(Job(["G28"]))
+    p.start(0.0)
+    assert p.feed("start", 0.0) == b"N0 M110 N0*125\n"
+    assert p.feed("start", 0.5) == b"N0 M110 N0*125\n"  # it reset again: begin again
