@@ -228,17 +228,22 @@ def test_cli_refuses_unsafe_line(tmp_path, capsys) -> None:
     assert "line 3" in err and "500" in err
 
 
-def test_cli_design_prints_exactly(capsys) -> None:
+def test_cli_design_prints_exactly(tmp_path, capsys) -> None:
+    """The main job: a built-in design, sliced as it prints; the executed log is the G-code."""
     from fabpore import load_design
     from fabpore.pipeline import SliceOptions, gcode_jobs
 
-    args = ["--layer-height", "0.4", "--perimeters", "1"]
+    log = tmp_path / "exec.log"
+    args = ["--layer-height", "0.4", "--perimeters", "1", "--port", f"marlinsim://?log={log}"]
     code = main(["print-now", "fig1a", "--json", "-q", *args])
     out = json.loads(capsys.readouterr().out)
     assert code == 0
     design = load_design("fig1a")
     (job,) = gcode_jobs(design, SliceOptions(layer_height=0.4, perimeters=1))
     expected = [c for c in map(strip_command, job.lines) if c]
+    executed = log.read_text().splitlines()
+    assert executed[:4] == ["M110 N0", "M115", "M155 S2", "M118 fabpore-hello"]
+    assert [c for c in executed[4:] if not c.startswith("M118 fabpore-sync")] == expected
     assert out["lines"] == len(expected)
 
 
