@@ -27,9 +27,9 @@ from typing import Any, Literal
 import numpy as np
 
 from fabpore import resources
-from fabpore.cloud import LayeredCloud, _sample_counts, chord_factor, generate_set
+from fabpore.cloud import LayeredCloud, chord_factor, generate_set
 from fabpore.errors import DesignError
-from fabpore.process import Constant, Process, Value, stream
+from fabpore.process import Constant, Process, Value
 
 HullKind = Literal["convex", "concave"]
 
@@ -191,8 +191,9 @@ class Design:
         out = []
         for k, (lo, hi) in enumerate(self.cascade.intervals):
             path = (k + 1, 0)
-            counts = _sample_counts(spec, stream(seed, t, *path, 1), len(spec.heights))
-            lo_s, hi_s = _cascade_bounds(self.cascade, k, chord_factor(int(counts.min())))
+            assert isinstance(spec.n, Constant)  # a fixed count, checked when the design was read
+            n = int(spec.n.value)
+            lo_s, hi_s = _cascade_bounds(self.cascade, k, chord_factor(n))
             part_spec = replace(spec, radius=_cascade_radius(spec.radius, lo_s, hi_s))
             cloud = generate_set(part_spec, seed=seed, realization=t, path=path)
             env = Envelope("annulus", spec.center, lo, hi, float(cloud.z[0]), float(cloud.z[-1]))
@@ -211,7 +212,8 @@ def _cascade_bounds(cascade: CascadeSpec, k: int, cos_f: float) -> tuple[float, 
     """Sampling interval of part *k*, shrunk so that neighbours keep the clearance.
 
     The inner neighbour's solid lies within its largest point radius; the outer part's
-    polygon through points of radius ≥ r sags to r·cos(π/n) between neighbouring points.
+    solid through points of radius ≥ r reaches in to r·cos(2π/n) (see
+    :func:`fabpore.cloud.chord_factor`).
     Where the gap between them is below the clearance c, each side gives up half.
     """
     lo, hi = cascade.intervals[k]
@@ -517,11 +519,16 @@ def _parse_cascade(r: _Reader, v: Any, clouds: tuple[CloudSpec, ...]) -> Cascade
             "needs exactly one [[cloud]] set, a circle whose radius is a process "
             "(each part draws its radii from that process on its own interval)",
         )
+    if not isinstance(clouds[0].n, Constant) or clouds[0].n.value < 8:
+        raise r.fail(
+            "cloud.0.n",
+            "a cascade needs a fixed point count n ≥ 8: the clearance between parts is "
+            "guaranteed from the angular spacing 2π/n",
+        )
     spec = CascadeSpec(tuple(intervals), clearance)
     template = clouds[0].radius
     for k, (lo, hi) in enumerate(intervals):
-        n_min = 3 if isinstance(clouds[0].n, Process) else int(clouds[0].n.value)
-        lo_s, hi_s = _cascade_bounds(spec, k, chord_factor(max(n_min, 3)))
+        lo_s, hi_s = _cascade_bounds(spec, k, chord_factor(int(clouds[0].n.value)))
         if not lo_s < hi_s:
             raise r.fail(
                 "cascade.clearance",

@@ -154,8 +154,8 @@ def test_cascade_parts_keep_their_intervals_and_clearance():
             assert lo <= r.min() and r.max() <= hi
         n = 50
         for outer, inner in ((radii[0], radii[1]), (radii[1], radii[2])):
-            # the outer part's polygon sags to r cos(π/n) between points
-            assert outer.min() * math.cos(math.pi / n) - inner.max() >= clearance - 1e-9
+            # the outer part's solid reaches in to r cos(2π/n) (fabpore.cloud.chord_factor)
+            assert outer.min() * math.cos(2 * math.pi / n) - inner.max() >= clearance - 1e-9
 
 
 @pytest.mark.parametrize("name", BUILTIN)

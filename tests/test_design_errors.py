@@ -104,6 +104,12 @@ BAD = [
         GOOD_CLOUD + "[cascade]\nintervals = [[20.0, 20.5], [19.8, 20.0]]\nclearance = 2.0\n",
         "cascade.clearance",
     ),
+    (
+        "cascade-stochastic-n",
+        GOOD_CLOUD.replace("n = 50", 'n = { process = "uniform", a = 40.0, b = 60.0 }')
+        + "[cascade]\nintervals = [[20.0, 24.0], [18.0, 20.0]]\n",
+        "cloud.0.n: a cascade needs a fixed point count",
+    ),
     ("print-infill", GOOD_CLOUD + "[print]\ninfill = 1.5\n", "print.infill: must be ≤ 1"),
     ("print-unknown", GOOD_CLOUD + "[print]\nspeed = 3\n", "print.speed: unknown key"),
     (

@@ -68,13 +68,6 @@ def test_cascade_parts_never_intersect():
             assert _intersection_voxels(solids[1], solids[2]) == 0
 
 
-@pytest.mark.xfail(
-    reason="the cloud-level rule samples the outer part at r ≥ (a + c/2)/cos(π/n), but the alpha "
-    "complex may join points two angular steps apart (when the point between them lies farther "
-    "out), so the solid sags to r·cos(2π/n): realization 16 measures 0.280 mm < 0.3 mm. "
-    "Sampling at r ≥ (a + c/2)/cos(2π/n) covers every case measured (100 realizations).",
-    strict=False,
-)
 def test_cascade_keeps_the_declared_clearance():
     design = fabpore.load_design("fig6")
     measured = [
