@@ -304,18 +304,70 @@ def _qhull(points: np.ndarray) -> np.ndarray:
         ) from e
 
 
-def delaunay_complex(points: np.ndarray) -> AlphaComplexData:
-    """The full Delaunay tetrahedralisation with alpha radii (one Qhull call).
+def _check_volume(points: np.ndarray) -> None:
+    """Refuse clouds of fewer than 4 points, or all on one plane or line."""
+    if len(points) < 4:
+        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    c = points - points.mean(axis=0)
+    sv = np.linalg.svd(c[:: max(1, len(c) // 20000)], compute_uv=False)
+    if sv[-1] <= 1e-12 * sv[0]:
+        raise GeometryError(
+            "hull",
+            "the cloud spans no volume (a single layer, or all points coplanar or collinear): "
+            "there is no solid to build",
+        )
+
+
+def _capped_qhull(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Delaunay simplices of *points* (N, 3) plus eight far cap points, caps dropped.
+
+    The caps (at about 5 × the extent from the cloud) take the cloud's flat end layers off
+    the convex hull, where Qhull spends most of its time on their coplanar points (1.5–3 ×
+    faster). Every tetrahedron with circumradius ≤ the returned radius (the extent) has an
+    empty ball far from the caps, so it is exactly a tetrahedron of the uncapped
+    tetrahedralisation, and vice versa.
+
+    Returns
+    -------
+    simplices : (M, 4) int64
+    r_valid : float
+    """
+    ext = float(np.ptp(points, axis=0).max()) or 1.0
+    c = points.mean(axis=0)
+    z0, z1 = float(points[:, 2].min()), float(points[:, 2].max())
+    caps = np.array(
+        [
+            [c[0] + sx * 3 * ext, c[1] + sy * 3 * ext, z]
+            for sx in (-1.0, 1.0)
+            for sy in (-1.0, 1.0)
+            for z in (z0 - 3 * ext, z1 + 3 * ext)
+        ]
+    )
+    simp = _qhull(np.vstack([points, caps]))
+    return simp[(simp < len(points)).all(axis=1)], ext
+
+
+def delaunay_complex(points: np.ndarray, *, capped: bool = False) -> AlphaComplexData:
+    """The Delaunay tetrahedralisation with alpha radii (one Qhull call).
 
     Parameters
     ----------
     points : (N, 3) float64
+    capped
+        Only the tetrahedra with radius ≤ the cloud's extent, faster (see
+        :func:`_capped_qhull`); ``r_max`` says so. Otherwise all of them (``r_max`` = inf).
     """
     points = np.asarray(points, dtype=np.float64)
-    simp = _qhull(points)
+    if capped:
+        _check_volume(points)
+        simp, r_max = _capped_qhull(points)
+    else:
+        simp, r_max = _qhull(points), math.inf
     radius, _, flat = tet_geometry(points, simp)
-    tets = _orient(points, simp[~flat])
-    return AlphaComplexData(points, tets, radius[~flat], simp[flat], radius[flat], math.inf, 1)
+    ok = radius <= r_max
+    tets = _orient(points, simp[~flat & ok])
+    fl = flat & ok
+    return AlphaComplexData(points, tets, radius[~flat & ok], simp[fl], radius[fl], r_max, 1)
 
 
 def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tuple[np.ndarray, ...]:
@@ -332,20 +384,7 @@ def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tupl
     tets (m, 4) int64 global ids, radius (m,), flat (k, 4) int64, flat_radius (k,)
     """
     pts, ids, lo, hi, r_max = task
-    ext = float(np.ptp(pts, axis=0).max()) or 1.0
-    c = pts.mean(axis=0)
-    z0, z1 = float(pts[:, 2].min()), float(pts[:, 2].max())
-    caps = np.array(
-        [
-            [c[0] + sx * 3 * ext, c[1] + sy * 3 * ext, z]
-            for sx in (-1.0, 1.0)
-            for sy in (-1.0, 1.0)
-            for z in (z0 - 3 * ext, z1 + 3 * ext)
-        ]
-    )
-    allp = np.vstack([pts, caps])
-    simp = _qhull(allp)
-    simp = simp[(simp < len(pts)).all(axis=1)]
+    simp, _ = _capped_qhull(pts)  # r_max ≤ the margin ≪ the slab's extent
     radius, key_z, flat = tet_geometry(pts, simp)
     keep = (radius <= r_max) & (key_z >= lo) & (key_z < hi)
     solid = keep & ~flat
@@ -429,7 +468,7 @@ def check_degenerate(data: AlphaComplexData, *, where: str = "hull") -> None:
         When every solid tetrahedron of the full tetrahedralisation has the same
         circumradius: for every α the alpha complex is then empty of volume or the convex hull.
     """
-    if not math.isinf(data.r_max) or len(data.radius) == 0:
+    if data.slabs > 1 or len(data.radius) == 0:
         return
     lo, hi = float(data.radius.min()), float(data.radius.max())
     if hi - lo <= DEGENERATE_ALPHA_RTOL * hi:
@@ -518,8 +557,11 @@ def alpha_complex(
     if slabs > 1 and len(np.unique(points, axis=0)) == n:
         data = _slab_alpha(points, alpha, slabs=slabs, executor=executor)
     if data is None:
-        data = delaunay_complex(points)
+        data = delaunay_complex(points, capped=True)
         check_degenerate(data)
+        a_auto = data.alpha_cover()
+        if resolve_alpha(alpha, a_auto) > data.r_max:  # beyond the caps' reach: all of it
+            data = delaunay_complex(points)
     a_auto = data.alpha_cover()
     a = resolve_alpha(alpha, a_auto)
     if not (a > 0 and math.isfinite(a)):
@@ -545,12 +587,12 @@ def _pilot_alpha(points: np.ndarray, slabs: int) -> float:
     """
     z = points[:, 2]
     order = np.argsort(z, kind="stable")
-    k = max(len(z) // slabs, min(len(z), 2000))
+    k = max(len(z) // (2 * slabs), min(len(z), 4000))
     mid = len(z) // 2
     ids = order[max(0, mid - k // 2) : mid + k // 2]
     zs = z[ids]
     z0, z1 = np.quantile(zs, [1 / 3, 2 / 3])
-    data = delaunay_complex(points[ids])
+    data = delaunay_complex(points[ids], capped=True)
     m = data.point_min_radius()
     inner = (zs >= z0) & (zs <= z1) & np.isfinite(m)
     if not inner.any():
@@ -566,7 +608,7 @@ def _slab_alpha(
     scale = float(getattr(alpha, "scale", 1.0))
     lo, hi = points.min(axis=0), points.max(axis=0)
     height = float(hi[2] - lo[2])
-    r = fixed if fixed is not None else 1.2 * _pilot_alpha(points, slabs) * max(scale, 1.0)
+    r = fixed if fixed is not None else 1.5 * _pilot_alpha(points, slabs) * max(scale, 1.0)
     for _ in range(6):
         if r * slabs > height:  # overlaps would more than double the slabs: one piece is cheaper
             return None

@@ -56,7 +56,9 @@ def test_radial_extent_is_exact():
     p = np.einsum("tsk,tkd->tsd", w, solid.points[solid.tets]).reshape(-1, 3)
     r = np.hypot(p[:, 0] - 100, p[:, 1] - 100)
     assert r.min() >= r_min - 1e-9 and r.max() <= r_max + 1e-9
-    assert r.min() - r_min < 0.05 and r_max - r.max() < 1e-9 + 0.05
+    assert r.min() - r_min < 0.05
+    used = solid.points[np.unique(solid.tets)]
+    assert r_max == np.hypot(used[:, 0] - 100, used[:, 1] - 100).max()  # reached at a vertex
 
 
 def test_voxelize_matches_the_exact_volume():
