@@ -22,8 +22,8 @@ HOST_BOOT_WAIT = 2.5
 HOST_CONNECT_TIMEOUT = 15.0
 #: Bytes of the firmware's serial receive buffer (Marlin's HAL default).
 HOST_RX_BUFFER = 128
-#: Command slots assumed when ADVANCED_OK does not tell (Marlin's BUFSIZE default is 4).
-HOST_DEFAULT_SLOTS = 4
+#: Command slots assumed when ADVANCED_OK does not tell (conservative; Marlin's default is 4).
+HOST_DEFAULT_SLOTS = 2
 #: Numbered lines kept for resends; must exceed the largest window.
 HOST_HISTORY = 512
 #: Identical consecutive resend requests before the link is declared stuck.

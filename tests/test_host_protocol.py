@@ -85,10 +85,11 @@ def test_handshake_gives_up() -> None:
 def test_window_by_bytes_and_slots() -> None:
     p, out = connect(MOVES)
     sent = out.split(b"\n")[:-1]
-    # 3 lines assumed in the 4-slot ring, the rest within 127 bytes of RX buffer
+    # without ADVANCED_OK the ring is assumed to hold 1 line (a conservative BUFSIZE of 2),
+    # the rest within 127 bytes of RX buffer
     assert len(sent) >= 4
-    assert sum(len(s) + 1 for s in sent[3:]) <= 127
-    assert sum(len(s) + 1 for s in sent[3:]) + len(numbered(len(sent) + 1, MOVES[len(sent)])) > 127
+    assert sum(len(s) + 1 for s in sent[1:]) <= 127
+    assert sum(len(s) + 1 for s in sent[1:]) + len(numbered(len(sent) + 1, MOVES[len(sent)])) > 127
     assert numbers(out) == list(range(1, len(sent) + 1))
     # oks free room for more lines, in order
     more = p.feed("ok", 0.01) + p.feed("ok", 0.01)
@@ -106,10 +107,21 @@ def test_advanced_ok_learns_slots_and_resyncs() -> None:
     assert p.stats.advanced_ok
     first = numbers(out)
     assert len(first) >= 8  # 8 slots learned from B7: 7 in the ring + RX bytes
-    # ok N5 acknowledges lines 1..5 at once (the oks of 1..4 were lost)
+    # N is believed only where it agrees with the count (a mangled N must not pop lines)
     out = p.feed("ok N5 P15 B7", 0.01)
-    assert p.stats.acked == 5
+    assert p.stats.acked == 1
     assert numbers(out)[0] == first[-1] + 1
+    p.feed("ok P15 B7", 0.01)  # no N: an unnumbered command's ok, none of ours in flight
+    assert p.stats.acked == 1
+    p.feed("ok N2 P15 B7", 0.01)
+    assert p.stats.acked == 2
+
+
+def test_advanced_ok_b_learnt_in_the_handshake_only() -> None:
+    p, _ = connect(MOVES, first_ok="ok N0 P15 B3")
+    before = p.in_flight
+    p.feed("ok N1 P15 B9", 0.01)  # a garbled B: the window does not grow
+    assert p.in_flight <= before
 
 
 @pytest.mark.parametrize("with_ok", [True, False], ids=["marlin2.1", "marlin2.0.9"])
@@ -204,8 +216,8 @@ def test_fatal_stops_at_once(line: str) -> None:
 
 def test_timeout_pokes_and_recovers() -> None:
     p, out = connect(MOVES, poke_after=3.0, timeout=10.0)
-    n = len(numbers(out))
-    assert p.feed("ok", 0.1) == b""
+    out += p.feed("ok", 0.1)
+    n = numbers(out)[-1]
     # the other oks are lost: silence, then a poke
     assert p.poll(2.0) == b""
     assert p.poll(3.2) == b"M105\n"
@@ -383,8 +395,8 @@ def test_resume_numbers_continue_from_line() -> None:
 
 def test_tagged_sync_resyncs_exactly() -> None:
     p, out = connect(MOVES, tags=True, poke_after=3.0)
-    n = len(numbers(out))
-    p.feed("ok", 0.1)  # the other oks are lost
+    out += p.feed("ok", 0.1)  # the other oks are lost
+    n = numbers(out)[-1]
     assert p.poll(3.2) == b"M118 fabpore-sync 0-0\n"
     p.receive("fabpore-sync 0-0", 3.3)  # every line before the sync has been processed
     assert p.in_flight == 1  # the sync itself, until its ok

@@ -151,6 +151,14 @@ _M110 = 32  # sets the line number when *executed*: nothing numbered may follow 
 _BARE = -1  # the "number" of an unnumbered line
 
 _MAX_WARNINGS = 50
+_OURS = ("M118 fabpore", "M105", "M108", "M115", "M155", "M110")
+
+
+def _ours(unknown: str) -> bool:
+    """Whether an ``Unknown command: "…"`` echo names a (corrupted) bare command of ours."""
+    q = unknown.find('"')
+    text = unknown[q + 1 :] if q >= 0 else unknown
+    return text.startswith(_OURS)
 
 
 class Protocol:
@@ -209,7 +217,7 @@ class Protocol:
         self._next = 1  # number of the next numbered line
         self._last = 0  # highest number sent
         self._slots = opts.slots or HOST_DEFAULT_SLOTS
-        self._learned_slots = 0
+        self._b_seen: list[int] = []  # ADVANCED_OK's B in the handshake's oks
         self._t0 = 0.0
         self._saw_start = False
         self._saw_any = False
@@ -227,11 +235,12 @@ class Protocol:
         self._error_hint: int | None = None
         self._have_hint = False
         self._expect_resend_ok = False
-        self._resend_ok_votes = 0  # > 0: 2.1 form (Resend + ok); < 0: 2.0.9 form
+        self._resend_ok_votes = 5  # ≥ 0: 2.1 form (Resend + ok); < 0: 2.0.9 form
         self._resend_n: int | None = None
         self._same = 0
         self._stale = 0
         self._slow = False  # one line at a time while recovering from a resend
+        self._garbage_oks = 0  # oks still to come for garbage the firmware ran (not ours)
         self._missing_n: int | None = None  # a requested line that is not in the history
         self._missing = 0
         self._confirmed = 0  # highest line the firmware has positively reported having
@@ -321,11 +330,13 @@ class Protocol:
         if self._expect_resend_ok:
             self._expect_resend_ok = False
             if kind is Kind.OK and r.slots is None and r.number is None and r.temps is None:
-                self._resend_ok_votes += 1
+                self._resend_ok_votes = min(self._resend_ok_votes + 1, 10)
                 self._progress = now
                 return  # the "ok" that Marlin 2.1 sends after "Resend:"
-            if kind is not Kind.OK or r.slots is not None:
-                self._resend_ok_votes -= 1
+            if kind is Kind.LINE_ERROR or kind is Kind.RESEND or r.slots is not None:
+                # 2.0.9 evidence: straight on to the next bounce, or an ADVANCED_OK "ok" (a
+                # 2.1 resend's own ok is a plain one). A lost ok looks the same once in a while.
+                self._resend_ok_votes = max(self._resend_ok_votes - 1, -10)
         if kind is Kind.OK:
             self._on_ok(r, now)
         elif kind is Kind.TEMPS:
@@ -376,6 +387,10 @@ class Protocol:
                 self._tag_unknown = True
             else:
                 self._warn(r.text)
+                if kind is Kind.OTHER and not _ours(r.text):
+                    # a fragment left by an RX flush, run as an unnumbered line: its ok follows
+                    # and must not be counted for one of ours
+                    self._garbage_oks += 1
 
     def _on_tag(self, text: str, now: float) -> None:
         if text == "fabpore-hello":
@@ -426,11 +441,11 @@ class Protocol:
 
     def _on_ok(self, r: Reply, now: float) -> None:
         self._progress = now
-        if r.slots is not None:
+        if r.slots is not None and self.state is State.HANDSHAKE:
+            # the ring is empty during the handshake, so B = BUFSIZE − 1; learnt there only,
+            # from the value most oks agree on (a garbled B9 must not widen the window)
             self.stats.advanced_ok = True
-            if self.options.slots is None and r.slots + 1 > self._learned_slots:
-                self._learned_slots = r.slots + 1
-                self._slots = self._learned_slots
+            self._b_seen.append(r.slots)
         if self.state is State.HANDSHAKE:
             self._handshake_ok(now)
             return
@@ -452,32 +467,44 @@ class Protocol:
                         self._pop_front()
                     break
             return
-        n = r.number
-        if n is not None and n <= self._last:
-            self._confirmed = max(self._confirmed, n)
-            # ADVANCED_OK: everything up to line n has been processed
-            i = -1
-            for j, e in enumerate(fifo):
-                if e[0] == n:
-                    i = j
-                    break
-                if e[0] > n:
-                    break
-            if i >= 0:
-                for _ in range(i + 1):
-                    self._pop_front()
-                return
         if not fifo:
             return
-        if self._tagged or not fifo[0][2] & _M105:
-            self._pop_front()
-            return
-        # without tags, a plain ok is not an M105's (those answer "ok T:")
-        for i, e in enumerate(fifo):
-            if not e[2] & _M105:
-                del fifo[i]
-                self._account_removed(e)
+        n = r.number
+        if self.stats.advanced_ok and self.state is not State.HANDSHAKE:
+            # ADVANCED_OK: an ok without N is an unnumbered command's
+            if n is None:
+                i = next((j for j, e in enumerate(fifo) if e[0] < 0), -1)
+                if i >= 0:
+                    e = fifo[i]
+                    del fifo[i]
+                    self._account_removed(e)
+                elif self._garbage_oks > 0:
+                    self._garbage_oks -= 1
                 return
+            # N is believed only where it agrees with the count (replies carry no checksum,
+            # and a mangled N that popped several lines at once would overfill the RX buffer);
+            # lost oks are repaired by the syncs, as without ADVANCED_OK
+            i = next((j for j, e in enumerate(fifo) if e[0] >= 0), -1)
+            if i < 0 or n < fifo[i][0]:
+                return  # an ok for a line already accounted for
+            e = fifo[i]
+            if n == e[0]:
+                self._confirmed = max(self._confirmed, n)
+            del fifo[i]
+            self._account_removed(e)
+            return
+        if self._garbage_oks > 0:
+            self._garbage_oks -= 1
+            return
+        i = 0
+        if not self._tagged and fifo[0][2] & _M105:
+            # without tags, a plain ok is not an M105's (those answer "ok T:")
+            i = next((j for j, e in enumerate(fifo) if not e[2] & _M105), -1)
+            if i < 0:
+                return
+        e = fifo[i]
+        del fifo[i]
+        self._account_removed(e)
 
     def _pop_front(self) -> None:
         e = self._fifo.popleft()
@@ -665,6 +692,9 @@ class Protocol:
             self._begin_printing(now)
 
     def _begin_printing(self, now: float) -> None:
+        if self._b_seen and self.options.slots is None:
+            b = max(set(self._b_seen), key=lambda v: (self._b_seen.count(v), -v))
+            self._slots = max(1, min(b + 1, 64))
         self.state = State.PRINTING
         self._hs_step = ""
         self._progress = now
