@@ -84,14 +84,15 @@ def bound(baud: int, latency: float, size: float, window: float, ok_bytes: float
 def link_table(n: int) -> list[str]:
     lines = still_moves(n)
     size = line_bytes(lines)
-    ring = 3  # BUFSIZE 4 (learned from B3, or the default): one slot is the running command's
-    window = ring + int(127 // size)
+    rx_lines = int(127 // size)
+    w_adv = 3 + rx_lines  # BUFSIZE 4 learnt from B3: the ring holds 3 besides the running one
+    w_plain = 1 + rx_lines  # without ADVANCED_OK the host assumes a conservative BUFSIZE of 2
     rows = [
-        f"Job: {n} zero-length `G0` lines, {size:.0f} bytes numbered; host window = {ring} ring "
-        f"slots + {int(127 // size)} lines in 127 B of RX = {window} lines.",
+        f"Job: {n} zero-length `G0` lines, {size:.0f} bytes numbered; host window = ring + "
+        f"{rx_lines} lines in 127 B of RX: {w_adv} with ADVANCED_OK (3 ring slots), "
+        f"{w_plain} without (1).",
         "",
-        "| link | send-ahead, ADVANCED_OK | send-ahead, plain ok | ping-pong | bound "
-        "min(wire, window/RTT) | send-ahead / bound | ping-pong bound |",
+        "| link | ADVANCED_OK | ÷ bound | plain ok | ÷ bound | ping-pong | ÷ bound |",
         "|---|---|---|---|---|---|---|",
     ]
     for baud in (115200, 250000):
@@ -100,13 +101,13 @@ def link_table(n: int) -> list[str]:
             adv = rate(f"marlinsim://?{q}&advanced_ok=1", lines, HostOptions())
             plain = rate(f"marlinsim://?{q}", lines, HostOptions())
             pp = rate(f"marlinsim://?{q}", lines, HostOptions(window=1))
-            b = bound(baud, latency, size, window, 3.0)
-            b_adv = bound(baud, latency, size, window, 17.0)
+            b_adv = bound(baud, latency, size, w_adv, 17.0)
+            b_plain = bound(baud, latency, size, w_plain, 3.0)
             bpp = bound(baud, latency, size, 1, 3.0)
             rows.append(
-                f"| {baud}, {latency * 1000:g} ms | {adv:.0f} | {plain:.0f} | {pp:.0f} | "
-                f"{b:.0f} ({b_adv:.0f} with 17-byte oks) | {100 * adv / b_adv:.0f} % / "
-                f"{100 * plain / b:.0f} % | {bpp:.0f} ({100 * pp / bpp:.0f} %) |"
+                f"| {baud}, {latency * 1000:g} ms | {adv:.0f} | {b_adv:.0f}: "
+                f"{100 * adv / b_adv:.0f} % | {plain:.0f} | {b_plain:.0f}: "
+                f"{100 * plain / b_plain:.0f} % | {pp:.0f} | {bpp:.0f}: {100 * pp / bpp:.0f} % |"
             )
             print(rows[-1], flush=True)
     real = moves(n)
