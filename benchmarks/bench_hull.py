@@ -11,7 +11,7 @@ import argparse
 import os
 import statistics
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
 import numpy as np
 
@@ -74,9 +74,10 @@ def big(n: int, p: int, h0: float, modes: list[str]) -> None:
         elif mode == "slabs-serial":
             fn = lambda: alpha_complex(pts)  # noqa: E731
         else:
+            pool_cls = ThreadPoolExecutor if mode == "slabs-threads" else ProcessPoolExecutor
 
-            def fn():
-                with ThreadPoolExecutor(os.cpu_count() or 1) as ex:
+            def fn(pool_cls=pool_cls):
+                with pool_cls(os.cpu_count() or 1) as ex:
                     return alpha_complex(pts, executor=ex)
 
         wh, ch, solid = timed(fn)
@@ -103,6 +104,11 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--big", action="store_true", help="also the 400k-point cloud")
     ap.add_argument("--only-big", action="store_true")
+    ap.add_argument(
+        "--modes",
+        default="slabs-processes,slabs-threads,slabs-serial,global",
+        help="comma-separated: slabs-processes, slabs-threads, slabs-serial, global",
+    )
     args = ap.parse_args()
     print(f"cpus: {os.cpu_count()}, numpy {np.__version__}, load {load()}")
     if not args.only_big:
@@ -113,7 +119,7 @@ def main() -> None:
         "all metrics wall / CPU s | α | betti | check | load |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    modes = ["slabs-threads", "slabs-serial", "global"]
+    modes = args.modes.split(",")
     if not args.only_big:
         big(500, 100, 0.5, modes)
     if args.big or args.only_big:

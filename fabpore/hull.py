@@ -27,13 +27,17 @@ solid. Three details make it exact and honest:
 **Z-slabs.** A tetrahedron with circumradius R ≤ α whose circumcentre lies at height c has its
 empty circumball within [c − α, c + α]. So the cloud is cut at layer heights into slabs; slab
 k *owns* the tetrahedra whose circumcentre lies in its z-range and triangulates only the
-points within α of that range (plus eight far cap points, so that its end layers are not
-degenerate planar hull facets). Every owned tetrahedron of the slab with R ≤ α is then a
+points within a margin ≥ α of that range (plus eight far cap points, so that its end layers
+are not degenerate planar hull facets; see :func:`_capped_qhull`). Every owned tetrahedron of the slab with R ≤ α is then a
 tetrahedron of the global Delaunay tetrahedralisation and vice versa: the union over slabs is
 exactly the global alpha complex (cospherical groups share one circumcentre, hence one
-owner). The slabs are independent tasks for any ``executor`` with ``.map`` (a
-``concurrent.futures`` pool, a Dask client's executor …). Clouds with flat tetrahedra or
-duplicate points fall back to one global tetrahedralisation.
+owner). For α "auto" the margin starts at 1.5 × the α_cover of a pilot slab; coverage of
+every point is then checked exactly, and the margin widened if it fails. The slabs are
+independent tasks for any ``executor`` with ``.map`` (a process pool, a Dask client's
+executor …; Qhull holds the GIL, so a thread pool runs them one at a time). Clouds with flat
+tetrahedra or duplicate points fall back to one global tetrahedralisation.
+Measured on 400k points (2000 × 200 layers, 2 cores): 24 s CPU by 8 slabs, 26 s as one
+capped tetrahedralisation, ≈ 35 s uncapped; identical tetrahedra (``benchmarks/RESULTS.md``).
 """
 
 from __future__ import annotations

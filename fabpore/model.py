@@ -10,11 +10,8 @@ shell of that thickness, so they cannot intersect.
 from __future__ import annotations
 
 import itertools
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-from fabpore.constants import SLAB_MIN_POINTS
 from fabpore.errors import GeometryError
 from fabpore.hull import Executor, hull_solid
 from fabpore.metrics import radial_extent
@@ -38,9 +35,9 @@ def build_solids(
     realization, seed
         Override the design's values.
     executor
-        Runs z-slab tasks of large clouds in parallel (``.map``), see :mod:`fabpore.hull`;
-        ``None``: a thread pool (one thread a CPU; Qhull releases the GIL for much of its
-        work) for parts of at least :data:`~fabpore.constants.SLAB_MIN_POINTS` points.
+        Runs the z-slab tasks of large clouds (``.map``), see :mod:`fabpore.hull`: a
+        process pool or a Dask client's executor (Qhull holds the GIL, so threads do not
+        help); ``None`` runs them one after another here.
 
     Returns
     -------
@@ -55,9 +52,6 @@ def build_solids(
         deterministic cloud), named by the design file and ``hull``.
     """
     parts = design.parts(realization=realization, seed=seed)
-    if executor is None and any(len(p.cloud) >= SLAB_MIN_POINTS for p in parts):
-        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-            return _build(design, parts, pool)
     return _build(design, parts, executor)
 
 
