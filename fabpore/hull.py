@@ -28,8 +28,9 @@ solid. Three details make it exact and honest:
 empty circumball within [c − α, c + α]. So the cloud is cut at layer heights into slabs; slab
 k *owns* the tetrahedra whose circumcentre lies in its z-range and triangulates only the
 points within a margin ≥ α of that range (plus eight far cap points, so that its end layers
-are not degenerate planar hull facets; see :func:`_capped_qhull`). Every owned tetrahedron of the slab with R ≤ α is then a
-tetrahedron of the global Delaunay tetrahedralisation and vice versa: the union over slabs is
+are not degenerate planar hull facets; see :func:`_capped_qhull`). Every owned tetrahedron
+of the slab with R ≤ α is then a tetrahedron of the global Delaunay tetrahedralisation and
+vice versa: the union over slabs is
 exactly the global alpha complex (cospherical groups share one circumcentre, hence one
 owner). For α "auto" the margin starts at 1.5 × the α_cover of a pilot slab; coverage of
 every point is then checked exactly, and the margin widened if it fails. The slabs are
