@@ -250,3 +250,18 @@ def test_cli_design_prints_exactly(tmp_path, capsys) -> None:
 def test_cli_multi_part_design_needs_nested_or_part(capsys) -> None:
     assert main(["print-now", "fig6", "-q"]) == 2
     assert "--nested" in capsys.readouterr().err
+
+
+def test_cli_cascade_nested_prints_exactly(tmp_path, capsys) -> None:
+    """A cascade (paper Fig. 6/7), all parts in one job (the log holds every command run)."""
+    from fabpore import load_design
+    from fabpore.pipeline import SliceOptions, gcode_jobs
+
+    log = tmp_path / "exec.log"
+    port = f"marlinsim://?log={log}&drop_ok=0.01&noise_out=0.01&seed=21"
+    code = main(["print-now", "fig6", "--nested", "--layer-height", "0.4", "-q", "--port", port])
+    assert code == 0, capsys.readouterr().err
+    (job,) = gcode_jobs(load_design("fig6"), SliceOptions(layer_height=0.4, nested=True))
+    expected = [c for c in map(strip_command, job.lines) if c]
+    executed = [c for c in log.read_text().splitlines()[4:] if not c.startswith("M118 fabpore")]
+    assert executed == expected
