@@ -16,15 +16,29 @@ One owner per piece of state
 
 How acknowledgements are matched
 --------------------------------
-Every ``ok`` acknowledges the oldest unacknowledged line; ``ok N<n>`` (ADVANCED_OK) resyncs
-exactly. A lost ``ok`` only makes the window look fuller than it is (safe); it is repaired by
-the next *sync*: ``M118 fabpore-sync <k>-<k>``, whose echo names exactly which sync the firmware
-has reached, and so proves that every line sent before it has been processed (firmware without
-M118 — detected in the handshake — gets ``M105``, whose ``ok T:`` answers are counted instead).
-A sync is sent as a poke after a silence, and as a barrier at the end: a job is done only when
-a barrier sent after the last numbered line has been answered, so a lost or garbled ``ok`` can
-delay the end, never cut it short. Line numbers make the rest safe: Marlin never executes a
-numbered line twice or out of order.
+Every ``ok`` acknowledges the oldest unacknowledged line. Replies carry no checksum, so what an
+``ok`` says is believed only where it agrees with the count: ``ok N<n>`` (ADVANCED_OK) confirms
+line n only if n is the line the count expects, an ADVANCED_OK ``ok`` without N belongs to an
+unnumbered command, ``B`` (free slots) is learnt in the handshake only, and the ok that follows
+``echo:Unknown command`` (a fragment the firmware ran as garbage) is not counted. A lost ``ok``
+only makes the window look fuller than it is (safe); it is repaired by the next *sync*:
+``M118 fabpore-sync <k>-<k>``, whose echo names exactly which sync the firmware has reached, and
+so proves that every line sent before it has been processed (firmware without M118 — detected
+in the handshake — gets ``M105``, whose ``ok T:`` answers are counted instead). A sync is sent
+as a poke after a silence, and as a barrier at the end.
+
+Resends and the end of a job
+----------------------------
+On ``Resend: n`` (Marlin 2.1: then ``ok``; 2.0.9: none — told apart by what follows) the host
+rewinds to n and re-sends *one line at a time until one is acknowledged*: the lines still in
+transit from before the request bounce one by one (their duplicate requests are ignored), each
+flushing the firmware's RX buffer, and must not push the re-sent lines out of it. No numbered
+line follows an ``M110`` until it has run (Marlin applies its number again when it runs it).
+A job is done when a barrier sent after the last numbered line has been answered *and* the
+firmware has said it has that line (``ok N<last>``, or the "Last Line" of the error that a
+probe with a deliberately wrong checksum draws): so a lost or garbled reply can delay the end,
+never cut it short. Line numbers make the rest safe: Marlin never executes a numbered line
+twice or out of order.
 """
 
 from __future__ import annotations
