@@ -120,17 +120,24 @@ def design_info(
 
     ``detailed`` adds each part's voxel figures under ``"detailed"``
     (:func:`fabpore.metrics.detailed_metrics`); ``line_width`` defaults to the design's
-    ``[print] line_width``, else 0.45 mm.
+    ``[print] line_width``, else its printer profile's (``generic-marlin`` if none is named).
     """
     from fabpore.metrics import detailed_metrics, part_metrics
 
     solids = build_solids(design, realization=realization, seed=seed, executor=executor)
     parts = []
-    lw = line_width or getattr(design.print, "line_width", None) or 0.45
+    lw = line_width or getattr(design.print, "line_width", None)
+    if detailed and lw is None:
+        from fabpore.profiles import load_printer
+
+        printer = load_printer(getattr(design.print, "printer", None) or "generic-marlin")
+        lw = float(printer.defaults.get("line_width", 0.45))
     for s in solids:
         entry = part_metrics(s, s.meta["envelope"], layers=s.meta["layers"])
         if detailed:
-            entry["detailed"] = detailed_metrics(s, s.meta["envelope"], line_width=lw)
+            entry["detailed"] = detailed_metrics(
+                s, s.meta["envelope"], line_width=float(lw or 0.45)
+            )
         parts.append(entry)
     doc: dict = {"design": design.name, "parts": parts}
     if design.cascade is not None:

@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         metavar="MM",
-        help="line width for the thin-wall share (default: the design's, else 0.45)",
+        help="line width for the thin-wall share (default: the design's, else its printer's)",
     )
     p.set_defaults(handler=run)
 
