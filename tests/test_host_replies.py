@@ -164,3 +164,14 @@ def test_numbered_and_checksum() -> None:
     assert numbered(4, "G1 X20 Y20 E2") == b"N4 G1 X20 Y20 E2*122\n"
     assert numbered(1, "M115") == b"N1 M115*39\n"
     assert checksum(b"") == 0
+
+
+@pytest.mark.parametrize(
+    "module", ["fabpore.host.replies", "fabpore.host.job", "fabpore.host.protocol"]
+)
+def test_docstring_examples(module: str) -> None:
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module))
+    assert result.attempted > 0 and result.failed == 0
