@@ -265,3 +265,11 @@ def test_cli_cascade_nested_prints_exactly(tmp_path, capsys) -> None:
     expected = [c for c in map(strip_command, job.lines) if c]
     executed = [c for c in log.read_text().splitlines()[4:] if not c.startswith("M118 fabpore")]
     assert executed == expected
+
+
+def test_m112_in_the_job_is_sent_bare_at_once() -> None:
+    lines = ["G28", *[f"G1 X{i + 1} Y5 F3000" for i in range(50)], "M112", "G1 X99"]
+    port = serial.serial_for_url("marlinsim://", timeout=0.05)
+    with pytest.raises(PrinterError, match=r"kill\(\) called"):
+        stream(Job(lines, limits=LIMITS), port=port)
+    assert "G1 X99" not in [c for _, c in port.executed]

@@ -255,6 +255,7 @@ class Protocol:
         self._stale = 0
         self._slow = False  # one line at a time while recovering from a resend
         self._garbage_oks = 0  # oks still to come for garbage the firmware ran (not ours)
+        self._halting = False  # M112 sent: nothing more goes out
         self._missing_n: int | None = None  # a requested line that is not in the history
         self._missing = 0
         self._confirmed = 0  # highest line the firmware has positively reported having
@@ -827,7 +828,8 @@ class Protocol:
                     f"({len(fifo)} lines unacknowledged)"
                 )
             if (
-                idle >= opts.poke_after
+                not self._halting
+                and idle >= opts.poke_after
                 and now - self._last_poke >= opts.poke_after
                 and (self._pokes < 2 or self._long == 0)
             ):
@@ -851,7 +853,7 @@ class Protocol:
             if command == "M108":
                 self._last_m108 = now
             self._send(_BARE, (command + "\n").encode("ascii"), self._flags(command), out)
-        while True:
+        while not self._halting:
             if self._m110 > 0:
                 # Marlin takes an M110's number when it reads the line *and again* when it runs
                 # it: a numbered line sent in between would be counted twice
@@ -893,6 +895,13 @@ class Protocol:
                 if job_command is None:
                     self.state = State.FINISHING
                     break
+                if command_code(job_command) == "M112":
+                    # an emergency stop asked for by the job: bare and at once, jumping the queue
+                    # (Marlin's emergency parser takes it even when its command ring is full)
+                    self.stats.lines += 1
+                    out.append(b"M112\n")
+                    self._halting = True
+                    break
                 self._pending = job_command
             pending = self._pending_data
             if pending is None or pending[0] != self._next:
@@ -906,6 +915,7 @@ class Protocol:
             self._numbered(job_command, self._flags(job_command) | _JOB, out, pending[1])
         if (
             not out
+            and not self._halting
             and self.state is not State.PRINTING
             and not self._resend_queue
             and not self._control
