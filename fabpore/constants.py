@@ -94,3 +94,7 @@ TOOLPATH_SMALL_PART = 4.0
 EMULATOR_BYTE_SLACK = 1e-9
 #: Thin parts smaller than this × line width² get no bead of their own (a dab, not a line).
 TOOLPATH_MIN_PART_AREA = 0.5
+
+#: G-code pipeline: when GEOS fails on a layer's toolpath (a TopologyException from floating
+#: point noding), the layers are planned again with their sections snapped to this grid, mm.
+GEOS_RETRY_GRID = 1e-6

@@ -537,43 +537,56 @@ def _plan_chunk(
 ) -> tuple[str, Any]:
     """Plan ``sections`` (layers ``offset`` …), keeping the plans of ``keep``; runs in a worker.
 
-    The layers around ``keep`` are there for the solid top/bottom look-up only. Returns
+    The layers around ``keep`` are there for the solid top/bottom look-up only. When GEOS fails
+    (a TopologyException), the task is planned once more with the sections snapped to
+    :data:`~fabpore.constants.GEOS_RETRY_GRID`. Returns
     ``("ok", plans)``, or ``("geos", (layer, message))`` / ``("error", (class, where, what))``:
     errors travel as data because fabpore's errors do not pickle.
     """
     import dataclasses
 
+    import shapely
     import shapely.errors
 
     from fabpore import toolpath
+    from fabpore.constants import GEOS_RETRY_GRID
     from fabpore.errors import FabporeError
 
-    plans = toolpath.plan_layers(
-        sections,
-        tops,
-        z0=z0,
-        line_width=cfg.line_width,
-        perimeters=cfg.perimeters,
-        infill=cfg.infill,
-        infill_angle=cfg.infill_angle + 90.0 * (offset % 2),
-        top_layers=cfg.top_layers,
-        bottom_layers=cfg.bottom_layers,
-        seam=cfg.seam,
-        seed=offset,
-    )
-    out = []
-    i = 0
-    try:
-        for i, plan in enumerate(plans):
+    def plan(secs: list[Any]) -> list[LayerPlan]:
+        plans = toolpath.plan_layers(
+            secs,
+            tops,
+            z0=z0,
+            line_width=cfg.line_width,
+            perimeters=cfg.perimeters,
+            infill=cfg.infill,
+            infill_angle=cfg.infill_angle + 90.0 * (offset % 2),
+            top_layers=cfg.top_layers,
+            bottom_layers=cfg.bottom_layers,
+            seam=cfg.seam,
+            seed=offset,
+        )
+        out = []
+        for i, p in enumerate(plans):
+            done[0] = offset + i + 1  # the layer being planned when GEOS fails
             if keep[0] <= i < keep[1]:
-                out.append(dataclasses.replace(plan, index=offset + i))
+                out.append(dataclasses.replace(p, index=offset + i))
             elif i >= keep[1]:
                 break
+        return out
+
+    done = [offset]
+    try:
+        try:
+            return "ok", plan(sections)
+        except shapely.errors.GEOSException:
+            # floating-point noding failed: once more on sections snapped to a fine grid
+            done[0] = offset
+            return "ok", plan([shapely.set_precision(g, GEOS_RETRY_GRID) for g in sections])
     except shapely.errors.GEOSException as e:
-        return "geos", (offset + i, str(e))
+        return "geos", (done[0], str(e))
     except FabporeError as e:
         return "error", (type(e).__name__, e.where, e.what)
-    return "ok", out
 
 
 def _geometry_planner(

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import itertools
 import math
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import shapely
 from conftest import assert_clean_error, run_cli
 from test_gcode_support import ring_solid
 
-from fabpore.errors import InputError, ProfileError, SafetyError
+from fabpore.errors import GeometryError, InputError, ProfileError, SafetyError
 from fabpore.gcodeio import parse_gcode, read_gcode
 from fabpore.paths import Bead, LayerPlan
 from fabpore.pipeline import (
@@ -323,3 +324,31 @@ def test_parallel_planning_writes_the_same_bytes_as_the_stream(tmp_path: Path) -
     i = text.index(";LAYER:0")
     assert text[i : i + len(body)] == body
     assert len({ln for ln in body if ln.startswith(";TYPE:")}) >= 3  # inner/outer/infill/solid
+
+
+@needs_stages
+def test_a_geos_failure_is_retried_on_snapped_sections_then_named(monkeypatch) -> None:
+    import shapely.errors
+
+    from fabpore import toolpath
+
+    real = toolpath.plan_layers
+    calls = []
+
+    def flaky(sections, *a, **kw):
+        calls.append(len(sections))
+        if len(calls) == 1:
+            raise shapely.errors.GEOSException("TopologyException: found non-noded intersection")
+        yield from real(sections, *a, **kw)
+
+    monkeypatch.setattr(toolpath, "plan_layers", flaky)
+    (job,) = make_jobs([ring_solid()], resolve_settings(None, SliceOptions()))
+    assert len(list(job.plans())) == 50 and len(calls) == 3  # 2 tasks, the first one twice
+
+    def broken(sections, *a, **kw):
+        yield from itertools.islice(real(sections, *a, **kw), 3)
+        raise shapely.errors.GEOSException("TopologyException: found non-noded intersection")
+
+    monkeypatch.setattr(toolpath, "plan_layers", broken)
+    with pytest.raises(GeometryError, match=r"layer 3 \(z = 0.800 mm\): planning the toolpath"):
+        list(job.plans())
