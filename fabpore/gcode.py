@@ -553,7 +553,7 @@ def body_lines(
         leaves = leaving(region, froms, starts, dist)
         sx, sy = numbers(starts[:, 0], 3), numbers(starts[:, 1], 3)
         o = 0
-        for t, b in enumerate(printed):
+        for t, b in enumerate(printed.tolist()):
             bead = beads[b]
             c = int(counts[b])
             x0, y0 = float(starts[t, 0]), float(starts[t, 1])
