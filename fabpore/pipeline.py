@@ -24,12 +24,12 @@ that they follow, and ends with them as comments (``; filament used [mm] = …``
 from __future__ import annotations
 
 import argparse
-import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fabpore.argtypes import fraction, nonneg_int, positive_float
 from fabpore.errors import InputError
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
@@ -95,34 +95,7 @@ class SliceOptions:
     nested: bool = False
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
-    if not v > 0 or not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
-    return v
 
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
-    return v
-
-
-def _fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in 0..1, got {text!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number in 0..1, got {text!r}")
-    return v
 
 
 def _placement(text: str) -> str | tuple[float, float]:
@@ -142,14 +115,14 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("slicing (override the design's [print] and the profiles)")
     g.add_argument("--printer", metavar="NAME|FILE", help="printer profile (fabpore list)")
     g.add_argument("--material", metavar="NAME|FILE", help="material profile (fabpore list)")
-    g.add_argument("--layer-height", type=_positive, metavar="MM")
-    g.add_argument("--first-layer-height", type=_positive, metavar="MM")
-    g.add_argument("--line-width", type=_positive, metavar="MM")
-    g.add_argument("--perimeters", type=_count, metavar="N")
-    g.add_argument("--infill", type=_fraction, metavar="0..1", help="sparse infill density")
+    g.add_argument("--layer-height", type=positive_float, metavar="MM")
+    g.add_argument("--first-layer-height", type=positive_float, metavar="MM")
+    g.add_argument("--line-width", type=positive_float, metavar="MM")
+    g.add_argument("--perimeters", type=nonneg_int, metavar="N")
+    g.add_argument("--infill", type=fraction, metavar="0..1", help="sparse infill density")
     g.add_argument("--infill-angle", type=float, metavar="DEG")
-    g.add_argument("--top-layers", type=_count, metavar="N", help="solid top layers")
-    g.add_argument("--bottom-layers", type=_count, metavar="N", help="solid bottom layers")
+    g.add_argument("--top-layers", type=nonneg_int, metavar="N", help="solid top layers")
+    g.add_argument("--bottom-layers", type=nonneg_int, metavar="N", help="solid bottom layers")
     g.add_argument("--seam", choices=SEAMS)
     g.add_argument(
         "--placement",

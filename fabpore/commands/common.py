@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from fabpore.argtypes import nonneg_int
+
 
 def add_design_arguments(p: argparse.ArgumentParser) -> None:
     """DESIGN plus the common ``--realization``, ``--seed`` and ``-q`` options."""
@@ -11,20 +13,11 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--realization",
         "-t",
-        type=_index,
+        type=nonneg_int,
         default=None,
         metavar="T",
         help="the paper's time t: selects the random stream (overrides the design)",
     )
-    p.add_argument("--seed", type=_index, default=None, metavar="S", help="override the seed")
+    p.add_argument("--seed", type=nonneg_int, default=None, metavar="S", help="override the seed")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
-
-def _index(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
-    return v

@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 
+from fabpore.argtypes import nonneg_int
 from fabpore.commands.common import add_design_arguments
 
 _VIEWS = ("cloud", "model", "layers", "all")
@@ -40,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     which = p.add_mutually_exclusive_group()
     which.add_argument(
         "--layer",
-        type=_layer,
+        type=nonneg_int,
         default=None,
         metavar="K",
         help="printer layer to draw, 0-based (default: the middle layer)",
@@ -126,15 +127,6 @@ def _size(text: str) -> tuple[int, int]:
         )
     return w, h
 
-
-def _layer(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
-    return v
 
 
 def _height(text: str) -> float:

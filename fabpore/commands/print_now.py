@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from fabpore.commands.common import _index
+from fabpore.argtypes import nonneg_int
 from fabpore.constants import HOST_RX_BUFFER, HOST_TIMEOUT
 
 _GCODE_SUFFIXES = (".gcode", ".gco", ".g", ".nc")
@@ -43,13 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--realization",
         "-t",
-        type=_index,
+        type=nonneg_int,
         default=None,
         metavar="T",
         help="the paper's time t (overrides the design)",
     )
     p.add_argument(
-        "--seed", type=_index, default=None, metavar="S", help="override the design's seed"
+        "--seed", type=nonneg_int, default=None, metavar="S", help="override the design's seed"
     )
     p.add_argument(
         "--part",

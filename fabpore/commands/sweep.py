@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fabpore.commands.common import _index
+from fabpore.argtypes import nonneg_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv", help="the rows (CSV)")
     p.add_argument(
         "--workers",
-        type=_index,
+        type=nonneg_int,
         default=None,
         metavar="N",
         help="worker processes of the embedded cluster (default: one per core; "
@@ -61,10 +61,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scheduler", metavar="ADDRESS", help="use an existing Dask cluster (tcp://host:8786)"
     )
-    p.add_argument("--batch", type=_index, default=None, metavar="K", help="realizations a task")
+    p.add_argument(
+        "--batch", type=nonneg_int, default=None, metavar="K", help="realizations a task"
+    )
     p.add_argument("--detailed", action="store_true", help="add the voxel figures to the rows")
     p.add_argument("--plot", metavar="FILE.png", help="draw metric against parameter")
-    p.add_argument("--seed", type=_index, default=None, metavar="S", help="override the seed")
+    p.add_argument("--seed", type=nonneg_int, default=None, metavar="S", help="override the seed")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table")
     p.set_defaults(handler=run)
 
