@@ -40,6 +40,40 @@ def open_uniform(rng: np.random.Generator, size: int) -> np.ndarray:
     return rng.random(size) + 2.0**-54
 
 
+class _Uniform:
+    """U[loc, loc + scale] with the arithmetic of ``scipy.stats.uniform`` (bit for bit).
+
+    The two laws the paper uses are written out so that reading a design does not import
+    ``scipy.stats`` (≈ 0.4 s, most of a small job's start-up).
+    """
+
+    def __init__(self, loc: float, scale: float) -> None:
+        self.loc, self.scale = loc, scale
+
+    def cdf(self, x: Any) -> np.ndarray:
+        return np.clip((np.asarray(x, dtype=np.float64) - self.loc) / self.scale, 0.0, 1.0)
+
+    def ppf(self, q: Any) -> np.ndarray:
+        return np.asarray(q, dtype=np.float64) * self.scale + self.loc
+
+
+class _Normal:
+    """N(loc, scale²) with the arithmetic of ``scipy.stats.norm`` (bit for bit)."""
+
+    def __init__(self, loc: float, scale: float) -> None:
+        self.loc, self.scale = loc, scale
+
+    def cdf(self, x: Any) -> np.ndarray:
+        from scipy.special import ndtr
+
+        return ndtr((np.asarray(x, dtype=np.float64) - self.loc) / self.scale)
+
+    def ppf(self, q: Any) -> np.ndarray:
+        from scipy.special import ndtri
+
+        return ndtri(np.asarray(q, dtype=np.float64)) * self.scale + self.loc
+
+
 @dataclass(frozen=True)
 class Constant:
     """A deterministic value (paper Eq. 1)."""
@@ -86,16 +120,17 @@ class Process:
     @staticmethod
     def make(kind: str, params: dict[str, float], name: str | None = None) -> Process:
         """Build a process; raises ``ValueError``/``TypeError`` on invalid parameters."""
-        import scipy.stats as st
-
+        frozen: Any
         if kind == "uniform":
             a, b = params["a"], params["b"]
-            frozen = st.uniform(loc=a, scale=b - a)
+            frozen = _Uniform(a, b - a)
             dist = "uniform"
         elif kind == "normal":
-            frozen = st.norm(loc=params["mu"], scale=params["sigma"])
+            frozen = _Normal(params["mu"], params["sigma"])
             dist = "norm"
         else:
+            import scipy.stats as st
+
             assert name is not None
             frozen = getattr(st, name)(**params)
             dist = name

@@ -174,3 +174,18 @@ def test_layered_cloud_checks_its_invariants():
         LayeredCloud(np.array([2.0, 1.0]), (np.zeros((3, 2)), np.zeros((3, 2))))
     one = LayeredCloud(np.array([1.0]), (circle_layer((0, 0), np.ones(3)),))
     assert one.points.shape == (3, 3) and one.layer_index.tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize(
+    "proc,ref",
+    [
+        (Process.make("uniform", {"a": 20.0, "b": 40.0}), st.uniform(20.0, 20.0)),
+        (Process.make("normal", {"mu": 30.0, "sigma": 5.0}), st.norm(30.0, 5.0)),
+    ],
+    ids=["uniform", "normal"],
+)
+def test_builtin_laws_are_bit_identical_to_scipy_stats(proc, ref):
+    u = stream(4, 0, 1).random(50_000)
+    assert np.array_equal(proc.dist.ppf(u), ref.ppf(u))
+    x = np.linspace(-60.0, 120.0, 5001)
+    assert np.array_equal(proc.dist.cdf(x), ref.cdf(x))
