@@ -95,9 +95,6 @@ class SliceOptions:
     nested: bool = False
 
 
-
-
-
 def _placement(text: str) -> str | tuple[float, float]:
     if text in ("center", "design"):
         return text
@@ -496,6 +493,16 @@ class LazySections(Sequence[Any]):
 #: run the tasks: ``fabpore gcode`` (parallel) and a streamed job (serial) write the same bytes.
 PLAN_CHUNK = 40
 
+#: Fewest layers a task plans: short parts (thin walls, cascades) are split into about four
+#: tasks so that both cores work on them too.
+PLAN_MIN_CHUNK = 6
+
+
+def plan_chunk(n: int) -> int:
+    """Layers a task plans for a job of *n* layers: a function of *n* alone (see PLAN_CHUNK)."""
+    return max(PLAN_MIN_CHUNK, min(PLAN_CHUNK, -(-n // 4)))
+
+
 #: Processes that plan toolpaths for :meth:`GcodeJob.write` (at most; default: the cores).
 PLAN_MAX_WORKERS = 4
 
@@ -572,7 +579,7 @@ def _geometry_planner(
 ) -> Iterator[LayerPlan]:
     """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages).
 
-    Layers are planned in tasks of :data:`PLAN_CHUNK`, by *workers* processes (forked) when
+    Layers are planned in tasks of :func:`plan_chunk` layers, by *workers* processes (forked) when
     more than one; plans come back in layer order.
     """
     import collections
@@ -585,8 +592,10 @@ def _geometry_planner(
     n = len(tops)
     margin = max(cfg.top_layers, cfg.bottom_layers)
 
+    chunk = plan_chunk(n)
+
     def task(a: int) -> tuple[Any, ...]:
-        b = min(a + PLAN_CHUNK, n)
+        b = min(a + chunk, n)
         lo, hi = max(0, a - margin), min(n, b + margin)
         z0 = float(tops[lo - 1]) if lo else 0.0
         return (sections[lo:hi], tops[lo:hi], z0, (a - lo, b - lo), lo, cfg)
@@ -603,7 +612,7 @@ def _geometry_planner(
             raise getattr(errors, name, errors.FabporeError)(where, what)
         return value
 
-    starts = range(0, n, PLAN_CHUNK)
+    starts = range(0, n, chunk)
     if workers <= 1 or len(starts) <= 1:
         for a in starts:
             yield from unpack(_plan_chunk(*task(a)))

@@ -29,6 +29,7 @@ from fabpore.pipeline import (
     gcode_jobs,
     make_jobs,
     placement_offset,
+    plan_chunk,
     resolve_settings,
     slice_options_from_args,
 )
@@ -343,7 +344,8 @@ def test_a_geos_failure_is_retried_on_snapped_sections_then_named(monkeypatch) -
 
     monkeypatch.setattr(toolpath, "plan_layers", flaky)
     (job,) = make_jobs([ring_solid()], resolve_settings(None, SliceOptions()))
-    assert len(list(job.plans())) == 50 and len(calls) == 3  # 2 tasks, the first one twice
+    tasks = -(-50 // plan_chunk(50))
+    assert len(list(job.plans())) == 50 and len(calls) == tasks + 1  # the first task twice
 
     def broken(sections, *a, **kw):
         yield from itertools.islice(real(sections, *a, **kw), 3)
