@@ -724,6 +724,7 @@ def gcode_jobs(
     *,
     realization: int | None = None,
     seed: int | None = None,
+    executor: Any = None,
 ) -> list[GcodeJob]:
     """The G-code jobs of a design: one per part, or one for all with ``options.nested``.
 
@@ -737,6 +738,9 @@ def gcode_jobs(
         Command-line overrides.
     realization, seed : int, optional
         Override the design's.
+    executor : optional
+        Runs the z-slabs of a large alpha complex (anything with ``.map``: a process pool,
+        a Dask client's executor); see :func:`fabpore.model.build_solids`.
 
     Raises
     ------
@@ -746,5 +750,5 @@ def gcode_jobs(
     from fabpore.model import build_solids
 
     settings = resolve_settings(design.print, options, design=str(design.source or design.name))
-    solids = build_solids(design, realization=realization, seed=seed)
+    solids = build_solids(design, realization=realization, seed=seed, executor=executor)
     return make_jobs(solids, settings, title=design.name)

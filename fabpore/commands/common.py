@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+from collections.abc import Iterator
+from typing import Any
 
 from fabpore.argtypes import nonneg_int
 
@@ -21,3 +25,52 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=nonneg_int, default=None, metavar="S", help="override the seed")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
 
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--scheduler``: where the z-slabs of a large alpha complex run."""
+    g = p.add_argument_group("parallel solids (clouds of ≥ 100k points are cut into z-slabs)")
+    g.add_argument(
+        "--workers",
+        type=nonneg_int,
+        default=None,
+        metavar="N",
+        help="processes computing the slabs (default: one per core; 1 = in this process)",
+    )
+    g.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="compute the slabs on an existing Dask cluster (tcp://host:8786)",
+    )
+
+
+@contextlib.contextmanager
+def slab_executor(args: argparse.Namespace) -> Iterator[Any]:
+    """The executor the options ask for (``None``: in this process), closed afterwards.
+
+    A process pool starts its workers only when a slab is submitted, so small designs pay
+    nothing for it.
+    """
+    if getattr(args, "scheduler", None):
+        from fabpore.sweep import connect, executor
+
+        client = connect(args.scheduler)
+        try:
+            yield executor(client)
+        finally:
+            client.close()
+        return
+    workers = getattr(args, "workers", None)
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if workers <= 1:
+        yield None
+        return
+    import concurrent.futures
+    import multiprocessing
+
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("fork")
+    )
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fabpore.commands.common import add_design_arguments
+from fabpore.commands.common import add_design_arguments, add_executor_arguments, slab_executor
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
+    add_executor_arguments(p)
     p.set_defaults(handler=run)
 
 
@@ -35,7 +36,10 @@ def run(args: argparse.Namespace) -> int:
 
     design = load_design(args.design)
     options = slice_options_from_args(args)
-    jobs = gcode_jobs(design, options, realization=args.realization, seed=args.seed)
+    with slab_executor(args) as ex:
+        jobs = gcode_jobs(
+            design, options, realization=args.realization, seed=args.seed, executor=ex
+        )
     paths = part_paths(args.output or f"{design.name}.gcode", len(jobs))
     show_bar = not args.quiet and sys.stderr.isatty()
     for path, job in zip(paths, jobs, strict=True):
@@ -50,7 +54,9 @@ def run(args: argparse.Namespace) -> int:
                 bar.update(1)  # type: ignore[attr-defined]
 
         try:
-            stats = job.write(path, on_line=on_line if bar is not None else None)
+            stats = job.write(
+                path, on_line=on_line if bar is not None else None, workers=args.workers
+            )
         finally:
             if bar is not None:
                 bar.close()

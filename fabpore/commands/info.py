@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from fabpore.commands.common import add_design_arguments
+from fabpore.commands.common import add_design_arguments, add_executor_arguments, slab_executor
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="MM",
         help="line width for the thin-wall share (default: the design's, else its printer's)",
     )
+    add_executor_arguments(p)
     p.set_defaults(handler=run)
 
 
@@ -44,13 +45,15 @@ def run(args: argparse.Namespace) -> int:
     if args.line_width is not None and not args.line_width > 0:
         raise InputError("--line-width", f"must be > 0, got {args.line_width}")
     design = load_design(args.design)
-    doc = design_info(
-        design,
-        realization=args.realization,
-        seed=args.seed,
-        detailed=args.detailed,
-        line_width=args.line_width,
-    )
+    with slab_executor(args) as ex:
+        doc = design_info(
+            design,
+            realization=args.realization,
+            seed=args.seed,
+            detailed=args.detailed,
+            line_width=args.line_width,
+            executor=ex,
+        )
     if args.json:
         print(json.dumps(doc))
         return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fabpore.commands.common import add_design_arguments
+from fabpore.commands.common import add_design_arguments, add_executor_arguments, slab_executor
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,6 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_design_arguments(p)
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output mesh file")
+    add_executor_arguments(p)
     p.set_defaults(handler=run)
 
 
@@ -31,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
             args.output, f"unknown mesh format; use one of {', '.join(sorted(FORMATS))}"
         )
     design = load_design(args.design)
-    solids = build_solids(design, realization=args.realization, seed=args.seed)
+    with slab_executor(args) as ex:
+        solids = build_solids(design, realization=args.realization, seed=args.seed, executor=ex)
     paths = part_paths(args.output, len(solids))
     for path, solid in zip(paths, solids, strict=True):
         mesh = export_mesh(solid, path)

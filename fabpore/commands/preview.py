@@ -128,7 +128,6 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-
 def _height(text: str) -> float:
     try:
         v = float(text)

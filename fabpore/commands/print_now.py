@@ -7,6 +7,7 @@ import json
 import sys
 
 from fabpore.argtypes import nonneg_int
+from fabpore.commands.common import add_executor_arguments, slab_executor
 from fabpore.constants import HOST_RX_BUFFER, HOST_TIMEOUT
 
 _GCODE_SUFFIXES = (".gcode", ".gco", ".g", ".nc")
@@ -91,6 +92,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
+    add_executor_arguments(p)
     p.set_defaults(handler=run)
 
 
@@ -114,9 +116,14 @@ def _design_job(args: argparse.Namespace):
     from fabpore.safety import LineChecker
 
     design = load_design(args.design)
-    jobs = gcode_jobs(
-        design, slice_options_from_args(args), realization=args.realization, seed=args.seed
-    )
+    with slab_executor(args) as ex:
+        jobs = gcode_jobs(
+            design,
+            slice_options_from_args(args),
+            realization=args.realization,
+            seed=args.seed,
+            executor=ex,
+        )
     if args.part is not None:
         if not 1 <= args.part <= len(jobs):
             raise InputError("--part", f"the design has {len(jobs)} part(s), not {args.part}")
