@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fabpore.argtypes import fraction, nonneg_int, positive_float
+from fabpore.design import PrintSpec
 from fabpore.errors import InputError
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
@@ -57,41 +58,19 @@ _DEFAULT_MATERIAL = "pla"
 
 
 @dataclass(frozen=True)
-class SliceOptions:
+class SliceOptions(PrintSpec):
     """Slicing options from the command line; ``None`` means "not given".
+
+    The fields of the design's ``[print]`` table (:class:`fabpore.design.PrintSpec`: printer,
+    material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
+    top_layers, bottom_layers, seam, placement), which they override, plus:
 
     Attributes
     ----------
-    printer, material : str or None
-        Profile names or paths.
-    layer_height, first_layer_height, line_width : float or None
-        mm.
-    perimeters : int or None
-    infill : float or None
-        0..1.
-    infill_angle : float or None
-        Degrees.
-    top_layers, bottom_layers : int or None
-    seam : str or None
-        aligned | nearest | random | rear.
-    placement : str or (float, float) or None
-        "center", "design" or bed (x, y).
     nested : bool
         Print every part of a cascade in place, in one job.
     """
 
-    printer: str | None = None
-    material: str | None = None
-    layer_height: float | None = None
-    first_layer_height: float | None = None
-    line_width: float | None = None
-    perimeters: int | None = None
-    infill: float | None = None
-    infill_angle: float | None = None
-    top_layers: int | None = None
-    bottom_layers: int | None = None
-    seam: str | None = None
-    placement: str | tuple[float, float] | None = None
     nested: bool = False
 
 
