@@ -324,7 +324,10 @@ class _Reader:
         return (self.number(v[0], f"{key}.0"), self.number(v[1], f"{key}.1"))
 
     def process(self, v: Any, key: str) -> Process:
-        self.table(v, key, {"process"} | _PROCESS_KEYS, {"process"})
+        if not isinstance(v, dict):
+            raise self.fail(key, f"must be a table, got {_show(v)}")
+        if "process" not in v:
+            raise self.fail(f"{key}.process", "missing (uniform, normal or scipy)")
         kind = self.string(v["process"], f"{key}.process", ("uniform", "normal", "scipy"))
         if kind == "uniform":
             self.table(v, key, {"process", "a", "b"}, {"a", "b"})
@@ -353,6 +356,13 @@ class _Reader:
         dist = getattr(st, name, None)
         if not isinstance(dist, st.rv_continuous):
             raise self.fail(f"{key}.name", f"{name!r} is not a continuous scipy.stats distribution")
+        shapes = [p.strip() for p in (dist.shapes or "").split(",") if p.strip()]
+        self.table(v, key, {"process", "name", "loc", "scale", *shapes}, {"process", "name"})
+        for shape in shapes:
+            if shape not in v:
+                raise self.fail(
+                    f"{key}.{shape}", f"missing: a shape parameter of scipy.stats.{name}"
+                )
         params = {}
         for k, x in v.items():
             if k in ("process", "name"):
@@ -371,9 +381,6 @@ class _Reader:
         if isinstance(v, dict):
             return self.process(v, key)
         return Constant(self.number(v, key, gt=gt))
-
-
-_PROCESS_KEYS = {"a", "b", "mu", "sigma", "name", "loc", "scale"}
 
 
 def _join(key: str, k: str | int) -> str:

@@ -189,3 +189,19 @@ def test_builtin_laws_are_bit_identical_to_scipy_stats(proc, ref):
     assert np.array_equal(proc.dist.ppf(u), ref.ppf(u))
     x = np.linspace(-60.0, 120.0, 5001)
     assert np.array_equal(proc.dist.cdf(x), ref.cdf(x))
+
+
+def test_scipy_process_from_a_design_file_follows_its_law(write_design):
+    """DESIGN.md's own example: {process = "scipy", name = "weibull_min", c, loc, scale}."""
+    path = write_design(
+        """
+[[cloud]]
+center = [0.0, 0.0]
+n = 400
+radius = { process = "scipy", name = "weibull_min", c = 1.5, loc = 20, scale = 5 }
+heights = { start = 1.0, step = 1.0, count = 25 }
+"""
+    )
+    c = fabpore.load_design(path).cloud(realization=2)
+    r = np.hypot(c.points[:, 0], c.points[:, 1])
+    assert st.kstest(r, st.weibull_min(1.5, loc=20, scale=5).cdf).pvalue > 0.01

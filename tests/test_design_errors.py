@@ -89,6 +89,27 @@ BAD = [
         ),
         "cloud.0.radius",
     ),
+    (
+        "scipy-missing-shape",
+        GOOD_CLOUD.replace(
+            'process = "uniform", a = 20.0, b = 40.0',
+            'process = "scipy", name = "weibull_min", loc = 20',
+        ),
+        "cloud.0.radius.c: missing",
+    ),
+    (
+        "scipy-unknown-param",
+        GOOD_CLOUD.replace(
+            'process = "uniform", a = 20.0, b = 40.0',
+            'process = "scipy", name = "weibull_min", c = 1.5, mu = 2',
+        ),
+        "cloud.0.radius.mu: unknown key",
+    ),
+    (
+        "uniform-extra-key",
+        GOOD_CLOUD.replace("a = 20.0, b = 40.0", "a = 20.0, b = 40.0, sigma = 1.0"),
+        "cloud.0.radius.sigma: unknown key (valid here: a, b, process)",
+    ),
     ("unknown-process", GOOD_CLOUD.replace('"uniform"', '"poisson"'), "cloud.0.radius.process"),
     ("negative-seed", "seed = -1\n" + GOOD_CLOUD, "seed: must be ≥ 0"),
     ("hull-kind", GOOD_CLOUD + '[hull]\nkind = "round"\n', "hull.kind"),
