@@ -205,3 +205,14 @@ heights = { start = 1.0, step = 1.0, count = 25 }
     c = fabpore.load_design(path).cloud(realization=2)
     r = np.hypot(c.points[:, 0], c.points[:, 1])
     assert st.kstest(r, st.weibull_min(1.5, loc=20, scale=5).cdf).pvalue > 0.01
+
+
+def test_the_design_md_example_is_a_valid_design():
+    """tests/data/design_md_example.toml is DESIGN.md's schema example, verbatim."""
+    from conftest import REPO
+
+    d = fabpore.load_design(REPO / "tests" / "data" / "design_md_example.toml")
+    assert d.name == "fig3a-uniform" and d.seed == 1 and d.print.printer == "generic-marlin"
+    parts = d.parts()
+    assert [p.name for p in parts] == [f"fig3a-uniform-{k}" for k in (1, 2, 3)]
+    assert all(p.cloud.n_layers == 10 for p in parts)
