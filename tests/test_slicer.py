@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import shapely
+from alpha_solids import alpha_solid
 from scipy.spatial import Delaunay
 
 from fabpore import slicer
@@ -14,20 +15,6 @@ from fabpore.errors import InputError
 from fabpore.solid import Solid
 
 # --------------------------------------------------------------------------- builders
-
-
-def circumradii(P: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """(M,) circumradius of each tet (inf for flat ones)."""
-    p = P[T]
-    a = p[:, 1:] - p[:, :1]
-    rhs = 0.5 * np.sum(a * a, axis=2)
-    det = np.linalg.det(a)
-    ok = np.abs(det) > 1e-12
-    c = np.zeros((len(T), 3))
-    c[ok] = np.linalg.solve(a[ok], rhs[ok][..., None])[..., 0]
-    R = np.linalg.norm(c, axis=1)
-    R[~ok] = np.inf
-    return R
 
 
 def ring_solid(seed=0, *, n=50, heights=None, r=(20.0, 40.0), alpha=None, center=(100.0, 100.0)):
@@ -39,15 +26,7 @@ def ring_solid(seed=0, *, n=50, heights=None, r=(20.0, 40.0), alpha=None, center
     for z in heights:
         rr = rng.uniform(*r, n)
         pts.append(np.c_[center[0] + rr * np.cos(th), center[1] + rr * np.sin(th), np.full(n, z)])
-    P = np.vstack(pts)
-    T = Delaunay(P).simplices.astype(np.int64)
-    rad = circumradii(P, T)
-    if alpha is None:
-        mins = np.full(len(P), np.inf)
-        for k in range(4):
-            np.minimum.at(mins, T[:, k], rad)
-        alpha = float(mins.max())
-    return Solid(P, T[rad <= alpha], "concave", alpha)
+    return alpha_solid(np.vstack(pts), alpha)
 
 
 def extrude(xy: np.ndarray, tris: np.ndarray, zs) -> Solid:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from scipy.spatial import Delaunay
+from alpha_solids import alpha_solid
 
 from fabpore import slicer, toolpath
 from fabpore.design import load_design
@@ -19,30 +19,9 @@ W, H = 0.45, 0.2
 S = W - H * (1 - math.pi / 4)
 
 
-def circumradii(P: np.ndarray, T: np.ndarray) -> np.ndarray:
-    p = P[T]
-    a = p[:, 1:] - p[:, :1]
-    rhs = 0.5 * np.sum(a * a, axis=2)
-    det = np.linalg.det(a)
-    ok = np.abs(det) > 1e-12
-    c = np.zeros((len(T), 3))
-    c[ok] = np.linalg.solve(a[ok], rhs[ok][..., None])[..., 0]
-    rad = np.linalg.norm(c, axis=1)
-    rad[~ok] = np.inf
-    return rad
-
-
 def design_solid(name: str) -> Solid:
     """The built-in design's cloud → alpha complex at α_cover (every point in a kept tet)."""
-    part = load_design(name).parts()[0]
-    P = part.cloud.points
-    T = Delaunay(P).simplices.astype(np.int64)
-    rad = circumradii(P, T)
-    mins = np.full(len(P), np.inf)
-    for k in range(4):
-        np.minimum.at(mins, T[:, k], rad)
-    alpha = float(mins.max())
-    return Solid(P, T[rad <= alpha], "concave", alpha)
+    return alpha_solid(load_design(name).parts()[0].cloud.points)
 
 
 _CACHE: dict[str, tuple] = {}
