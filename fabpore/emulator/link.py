@@ -10,6 +10,7 @@ Link model: 8N1, 10 bits a byte at ``baud`` (0 = no wire limit) and a fixed one-
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from typing import Any
@@ -22,24 +23,15 @@ INF = math.inf
 
 
 def config_from(options: EmulatorOptions) -> MarlinConfig:
-    """The firmware configuration for a set of emulator options."""
-    return MarlinConfig(
-        bufsize=options.bufsize,
-        rx=options.rx,
-        planner=options.planner,
-        advanced_ok=options.advanced_ok,
-        resend_ok=options.resend_ok,
-        noise_in=options.noise_in,
-        noise_out=options.noise_out,
-        drop_ok=options.drop_ok,
-        spurious_resend=options.spurious_resend,
-        busy=options.busy,
-        busy_time=options.busy_time,
-        faults=options.fault,
-        seed=options.seed,
-        boot=options.boot,
-        cmd_time=options.cmd_time,
-    )
+    """The firmware configuration for a set of emulator options.
+
+    Every option that names a firmware setting is passed on under the same name (the URL's
+    ``fault`` is the firmware's ``faults``); the link options (clock, baud, latency, log)
+    stay with the port.
+    """
+    own = {f.name for f in dataclasses.fields(MarlinConfig)}
+    given = {f.name: getattr(options, f.name) for f in dataclasses.fields(options) if f.name in own}
+    return MarlinConfig(**given, faults=options.fault)
 
 
 class Link:
