@@ -62,10 +62,9 @@ def _sigterm(signum: int, frame: object) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the tool; returns the exit code (0 ok, 1 work failed, 2 bad input, 130 cancelled)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    debug = "--debug" in argv
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    debug = args.debug
     if args.command is None:
         parser.print_help()
         return 2

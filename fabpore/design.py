@@ -148,14 +148,6 @@ class Design:
     raw: dict[str, Any]
     description: str = ""
 
-    def with_values(self, *, seed: int | None = None, realization: int | None = None) -> Design:
-        """The same design with another seed and/or realization."""
-        return replace(
-            self,
-            seed=self.seed if seed is None else seed,
-            realization=self.realization if realization is None else realization,
-        )
-
     def parts(self, realization: int | None = None, seed: int | None = None) -> tuple[Part, ...]:
         """Realise the design's parts: one per cascade interval, else one.
 
