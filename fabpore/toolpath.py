@@ -36,14 +36,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pyclipper
 import shapely
 
+from fabpore import offset
 from fabpore.constants import (
-    TOOLPATH_ARC_SEGMENTS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
-    TOOLPATH_MITRE_LIMIT,
     TOOLPATH_RESOLUTION,
     TOOLPATH_SMALL_PART,
 )
@@ -53,9 +53,6 @@ from fabpore.paths import Bead, LayerPlan
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
 
 SEAMS = ("aligned", "nearest", "random", "rear")
-_ROUND = {"join_style": "round", "quad_segs": TOOLPATH_ARC_SEGMENTS}
-_MITRE = {"join_style": "mitre", "mitre_limit": TOOLPATH_MITRE_LIMIT}
-_EMPTY = shapely.Polygon()
 
 
 # --------------------------------------------------------------------------- flow model
@@ -202,9 +199,8 @@ def plan_layer(
         fill = solid_region
     # Offsets, thin walls and infill of all islands at once (islands never merge: every
     # region derived here lies inside its island), then beads are sorted back to islands.
-    whole = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
     groups, dropped = _plan_island(
-        whole,
+        polys,
         ctx,
         perimeters=int(perimeters),
         density=float(infill),
@@ -411,128 +407,155 @@ def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any
     return shapely.union_all(exposed) if exposed else None
 
 
-def _rings_of(geom: Any, res: float) -> list[tuple[np.ndarray, bool]]:
-    """Closed rings (without the repeated vertex) of a polygonal geometry: (xy, is_hole).
+def _loop_rings(tree: Any, res: float) -> list[tuple[np.ndarray, bool]]:
+    """Closed rings (without the repeated vertex) of a loop's PolyTree: (xy, is_hole).
 
-    Contours counter-clockwise, holes clockwise.
+    Each polygon is simplified to ``res`` (topology kept); contours counter-clockwise, holes
+    clockwise.
     """
+    polys, _ = offset.polygons(tree)
+    if not polys:
+        return []
+    if res <= 0:
+        return offset.rings([p for poly in polys for p in poly])
+    g = shapely.orient_polygons(shapely.simplify(offset.to_shapely(polys), res))
+    g = g[~shapely.is_empty(g)]
+    r = shapely.get_rings(g)
+    hole = np.ones(len(r), dtype=bool)
+    nr = shapely.get_num_interior_rings(g) + 1
+    hole[np.cumsum(nr) - nr] = False
+    xy = shapely.get_coordinates(r)
+    cnt = shapely.get_num_coordinates(r)
     out = []
-    for p in _polygons(geom):
-        if res > 0:
-            p = p.simplify(res, preserve_topology=True)
-            if p.is_empty:
-                continue
-        p = shapely.orient_polygons(p)
-        for ring, hole in [(p.exterior, False), *[(r, True) for r in p.interiors]]:
-            xy = np.asarray(ring.coords)[:-1]
-            if len(xy) >= 3:
-                out.append((xy, hole))
+    for c, e, h in zip(cnt.tolist(), np.cumsum(cnt).tolist(), hole.tolist(), strict=True):
+        if c >= 4:
+            out.append((xy[e - c : e - 1], h))
     return out
 
 
 def _plan_island(
-    poly: Any, ctx: _Ctx, *, perimeters: int, density: float, angle: float, solid: Any
+    polys: list[Any],
+    ctx: _Ctx,
+    *,
+    perimeters: int,
+    density: float,
+    angle: float,
+    solid: Any,
 ) -> tuple[list[list[Bead]], float]:
-    """Beads of one island in groups (each group ordered later), and the dropped area."""
+    """Beads of the islands ``polys`` in groups (each group ordered later), and the dropped area.
+
+    The offsets and differences run on Clipper's integer grid (:mod:`fabpore.offset`); only
+    the thin parts and gaps go back to shapely (for their medial axes).
+    """
     w, s = ctx.w, ctx.s
-    loops: list[Any] = []
+    section = offset.from_polygons(polys)
+    loops: list[offset.Region] = []
+    loop_trees: list[Any] = []
     for k in range(perimeters):
         d = w / 2 + k * s
-        a_k = poly.buffer(-(d + s / 2), **_MITRE).buffer(s / 2, **_MITRE)
-        if a_k.is_empty:
+        core = offset.offset(section, -(d + s / 2))
+        if not core:
             break
-        loops.append(a_k)
+        tree = offset.offset(core, s / 2, tree=True)
+        paths = pyclipper.PolyTreeToPaths(tree)
+        if not paths:
+            break
+        loops.append(paths)
+        loop_trees.append(tree)
     # Thin walls: what the outer loop cannot reach.
     dropped = 0.0
     tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the overlay
+    thin: np.ndarray = np.empty(0, dtype=object)
     if loops:
-        reach = loops[0].buffer(w / 2, **_MITRE)
-        missing = poly.area - reach.area
+        reach = offset.offset(loops[0], w / 2)
+        missing = offset.area(section) - offset.area(reach)
         if missing < tiny:
-            thin = _EMPTY
             dropped += max(missing, 0.0)
         else:
-            thin = poly.difference(reach)
-    elif perimeters == 0:
-        thin = _EMPTY
-    else:
-        thin = poly
+            parts, areas = offset.polygons(offset.difference(section, reach, tree=True))
+            # No disc of min_width fits in a part this small: dropped without a look.
+            sliver = areas < 0.5 * (0.5 * ctx.wmin) ** 2
+            dropped += float(areas[sliver].sum())
+            thin = offset.to_shapely([p for p, b in zip(parts, sliver, strict=True) if not b])
+    elif perimeters > 0:
+        thin = np.array(polys, dtype=object)
     thin_beads: list[Bead] = []
-    if not thin.is_empty:
+    if len(thin):
         thin_beads, drop = _thin_walls(thin, ctx)
         dropped += drop
     # Gap fill between consecutive loops.
     gap_beads: list[Bead] = []
-    for k in range(1, len(loops) + 1):
-        outer = loops[k - 1].buffer(-s / 2, **_MITRE)
-        if k < len(loops):
-            inner = loops[k].buffer(s / 2, **_MITRE)
-        elif k < perimeters:
-            inner = _EMPTY  # the next loop collapsed: what remains is a gap
-        else:
-            break
-        if inner.is_empty:
+    r = ctx.wbead / 2
+    for k in range(1, min(len(loops) + 1, perimeters)):
+        outer = offset.offset(loops[k - 1], -s / 2)
+        # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
+        inner = offset.offset(loops[k], s / 2) if k < len(loops) else []
+        if not inner:
             gap = outer
-        elif outer.area - inner.area < tiny:
+        elif offset.area(outer) - offset.area(inner) < tiny:
             continue
         else:
-            gap = outer.difference(inner)
-        if gap.is_empty:
-            continue
-        gap = gap.buffer(-ctx.wbead / 2, **_ROUND).buffer(ctx.wbead / 2, **_ROUND)
-        if not gap.is_empty:
-            small, rest = _small_beads(
-                np.array(_polygons(gap), dtype=object), ctx, widen=w - s, kind="thin"
+            # An opening by r leaves nothing of a part smaller than a 12-gon of radius r.
+            pieces, _ = offset.polygons(
+                offset.difference(outer, inner, tree=True), min_area=2 * r * r
             )
+            gap = [p for poly in pieces for p in poly]
+        if not gap:
+            continue
+        gap = offset.offset(offset.offset(gap, -r, join="round"), r, join="round", tree=True)
+        parts, _ = offset.polygons(gap)
+        if parts:
+            small, rest = _small_beads(offset.to_shapely(parts), ctx, widen=w - s, kind="thin")
             gap_beads.extend(small)
             if len(rest):
                 multi = shapely.multipolygons(list(rest))
                 gap_beads.extend(_medial_beads(multi, ctx, widen=w - s, kind="thin"))
     # Infill inside the last loop (or the whole island without loops).
     infill_beads: list[Bead] = []
+    inner_region: offset.Region = []
     if density <= 0 and solid is None:
-        inner_region = _EMPTY  # nothing to fill
+        pass  # nothing to fill
     elif perimeters == 0:
-        inner_region = poly.buffer(-w / 2, **_MITRE)
+        inner_region = offset.offset(section, -w / 2)
     elif len(loops) == perimeters:
-        inner_region = loops[-1].buffer(-s, **_MITRE)
-    else:
-        inner_region = _EMPTY
-    if not inner_region.is_empty:
-        solid_part = _EMPTY
+        inner_region = offset.offset(loops[-1], -s)
+    if inner_region:
+        solid_part: offset.Region = []
         if solid == "all":
             solid_part = inner_region
         elif solid is not None:
-            solid_part = inner_region.intersection(solid.buffer(s, **_ROUND))
-            solid_part = solid_part.buffer(-s / 2, **_ROUND).buffer(s / 2, **_ROUND)
-        if not solid_part.is_empty:
+            grown = offset.offset(offset.from_polygons(_polygons(solid)), s, join="round")
+            solid_part = offset.intersection(inner_region, grown)
+            solid_part = offset.offset(
+                offset.offset(solid_part, -s / 2, join="round"), s / 2, join="round"
+            )
+        if solid_part:
             infill_beads += _rectilinear(solid_part, s, angle, w, "solid", ctx)
-            sparse = inner_region.difference(solid_part)
+            sparse = offset.difference(inner_region, solid_part)
         else:
             sparse = inner_region
-        if density > 0 and not sparse.is_empty:
+        if density > 0 and sparse:
             infill_beads += _rectilinear(sparse, s / density, angle, w, "infill", ctx)
     # Loops as beads, grouped by depth.
     loop_groups: list[list[Bead]] = []
-    for k, a_k in enumerate(loops):
+    for k, tree in enumerate(loop_trees):
         kind = "outer" if k == 0 else "inner"
-        group = [Bead(kind, xy, True, np.full(len(xy), w)) for xy, _hole in _rings_of(a_k, ctx.res)]
-        loop_groups.append(group)
+        rings = _loop_rings(tree, ctx.res)
+        loop_groups.append([Bead(kind, xy, True, np.full(len(xy), w)) for xy, _h in rings])
     if ctx.external_last:
         loop_groups = loop_groups[1:][::-1] + loop_groups[:1]
     groups = [*loop_groups, thin_beads, gap_beads, infill_beads]
     return groups, dropped
 
 
-def _thin_walls(thin: Any, ctx: _Ctx) -> tuple[list[Bead], float]:
+def _thin_walls(parts: np.ndarray, ctx: _Ctx) -> tuple[list[Bead], float]:
     """Single beads for the parts of an island the outer loop cannot reach; dropped area.
 
     A part is dropped only if it is narrower than ``min_width`` everywhere (no disc of that
     diameter fits in it); the others get medial beads whose widths are clamped to
     ``[min_bead, max_width]``. The dropped area is the area of the dropped parts (and of any
-    printable part the medial axis gave no bead).
+    printable part the medial axis gave no bead). ``parts``: (n,) shapely.Polygon.
     """
-    parts = np.array(_polygons(thin), dtype=object)
     if len(parts) == 0:
         return [], 0.0
     core = shapely.buffer(parts, -ctx.wmin / 2, quad_segs=2)
@@ -621,48 +644,74 @@ def _medial_beads(
     )
     if ctx.res > 0:
         lines = shapely.simplify(lines, ctx.res)
-    coords = [shapely.get_coordinates(g) for g in lines]
-    mids = np.concatenate([0.5 * (c[1:] + c[:-1]) for c in coords])
+    xy, which = shapely.get_coordinates(lines, return_index=True)
+    if len(xy) < 2:
+        return []
+    # Segments: consecutive vertices of one path.
+    seg = np.nonzero(which[1:] == which[:-1])[0]  # segment i runs xy[i] → xy[i + 1]
+    if len(seg) == 0:
+        return []
+    mids = 0.5 * (xy[seg] + xy[seg + 1])
     boundary = shapely.boundary(poly)
     shapely.prepare(boundary)
-    dist = shapely.distance(shapely.points(mids), boundary)
-    cuts = np.cumsum([len(c) - 1 for c in coords])[:-1]
+    wseg = 2.0 * shapely.distance(shapely.points(mids), boundary) + widen
+    ok = np.ones(len(seg), dtype=bool) if clamp else wseg >= ctx.wmin
+    wseg = np.clip(wseg, ctx.wbead, ctx.wmax)
+    seg, wseg = seg[ok], wseg[ok]
+    if len(seg) == 0:
+        return []
+    # Runs of consecutive kept segments of one path: each a bead.
+    new_run = np.r_[True, seg[1:] != seg[:-1] + 1]
+    first = np.nonzero(new_run)[0]  # index into seg of each run's first segment
+    last = np.r_[first[1:], len(seg)] - 1
+    a, b = seg[first], seg[last] + 1  # vertex range xy[a : b + 1] of each run
+    ends = _extend_ends(xy, a, b, wseg[first], wseg[last], poly)
     out: list[Bead] = []
-    for xy, d in zip(coords, np.split(dist, cuts), strict=True):
-        if len(xy) < 2:
+    for r, (i, j) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
+        pts = xy[i : j + 1].copy()
+        pts[0], pts[-1] = ends[r, 0], ends[r, 1]
+        if np.sum(np.hypot(*np.diff(pts, axis=0).T)) < ctx.wbead:
             continue
-        wseg = 2.0 * d + widen
-        ok = wseg >= ctx.wmin
-        if clamp:
-            ok[:] = True
-        wseg = np.clip(wseg, ctx.wbead, ctx.wmax)
-        idx = np.nonzero(ok)[0]
-        if len(idx) == 0:
-            continue
-        runs = np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1)
-        for r in runs:
-            pts = xy[r[0] : r[-1] + 2].copy()
-            ww = wseg[r].copy()
-            pts = _extend_ends(pts, ww, poly)
-            if np.sum(np.hypot(*np.diff(pts, axis=0).T)) < ctx.wbead:
-                continue
-            out.append(Bead(kind, pts, False, ww))
+        out.append(Bead(kind, pts, False, wseg[first[r] : last[r] + 1].copy()))
     return out
 
 
-def _extend_ends(pts: np.ndarray, ww: np.ndarray, poly: Any) -> np.ndarray:
-    """Lengthen an open path by half its end width at each end where that stays inside."""
-    out = pts.copy()
-    for end, nb, wi in ((0, 1, ww[0]), (-1, -2, ww[-1])):
-        v = out[end] - out[nb]
-        n = math.hypot(*v)
-        if n <= 0:
-            continue
-        for f in (1.0, 0.999, 0.75, 0.5, 0.25):
-            p = out[end] + v / n * (0.5 * wi * f)
-            if shapely.intersects_xy(poly, p[0], p[1]):
-                out[end] = p
-                break
+def _extend_ends(
+    xy: np.ndarray, a: np.ndarray, b: np.ndarray, wa: np.ndarray, wb: np.ndarray, poly: Any
+) -> np.ndarray:
+    """Path ends lengthened by half their width where that stays inside ``poly``.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Vertices; path r runs ``xy[a[r] : b[r] + 1]`` (b > a).
+    a, b : (r,) int64
+    wa, wb : (r,) float64
+        Widths of each path's first and last segments.
+    poly : shapely geometry (prepared)
+
+    Returns
+    -------
+    (r, 2, 2) float64
+        New first and last vertex of each path. Each end moves by ``f × w/2`` along its end
+        segment, with the first ``f`` of 1, 0.999, 0.75, 0.5, 0.25 that lands inside (or stays).
+    """
+    end = np.stack([xy[a], xy[b]], axis=1)  # (r, 2, 2)
+    nb = np.stack([xy[a + 1], xy[b - 1]], axis=1)
+    v = end - nb
+    n = np.hypot(v[..., 0], v[..., 1])
+    good = n > 0
+    u = v / np.where(good, n, 1.0)[..., None]
+    half = 0.5 * np.stack([wa, wb], axis=1)  # (r, 2)
+    fs = np.array([1.0, 0.999, 0.75, 0.5, 0.25])
+    cand = end[:, :, None, :] + u[:, :, None, :] * (half[:, :, None] * fs)[..., None]
+    inside = shapely.intersects_xy(poly, cand[..., 0].ravel(), cand[..., 1].ravel())
+    inside = inside.reshape(cand.shape[:3]) & good[..., None]
+    hit = inside.any(axis=2)
+    k = np.argmax(inside, axis=2)
+    r, e = np.nonzero(hit)
+    out = end.copy()
+    out[r, e] = cand[r, e, k[r, e]]
     return out
 
 
@@ -848,33 +897,33 @@ def _prune_and_chain(
 
 
 def _rectilinear(
-    region: Any, spacing: float, angle: float, width: float, kind: str, ctx: _Ctx
+    region: offset.Region, spacing: float, angle: float, width: float, kind: str, ctx: _Ctx
 ) -> list[Bead]:
     """Parallel lines ``spacing`` apart at ``angle``°, clipped to region, joined into zigzags.
 
     The lines sit on a grid fixed in bed coordinates (through the origin), so layers line up.
+    ``region``: a Clipper region (:mod:`fabpore.offset`).
     """
-    if region.is_empty or spacing <= 0:
+    if not region or spacing <= 0:
         return []
     t = math.radians(angle)
     c, sn = math.cos(t), math.sin(t)
-    # Edges of every ring, rotated by −angle (scan lines become horizontal).
-    rings = shapely.get_rings(shapely.get_parts(region))
-    xy = shapely.get_coordinates(rings)
-    cnt = shapely.get_num_coordinates(rings)
+    # Edges of every ring (vertex i to the next one of its ring), rotated by −angle: scan
+    # lines become horizontal.
+    cnt = np.array([len(p) for p in region])
+    xy = np.array([v for p in region for v in p], dtype=np.float64) / offset.SCALE
+    nxt = np.arange(1, len(xy) + 1)
+    ends = np.cumsum(cnt)
+    nxt[ends - 1] = ends - cnt
     rx = xy[:, 0] * c + xy[:, 1] * sn
     ry = -xy[:, 0] * sn + xy[:, 1] * c
-    last = np.cumsum(cnt) - 1
-    valid = np.ones(len(xy), dtype=bool)
-    valid[last] = False  # no edge from a ring's closing vertex to the next ring
-    i0 = np.nonzero(valid)[0]
-    x0, y0, x1, y1 = rx[i0], ry[i0], rx[i0 + 1], ry[i0 + 1]
+    x0, y0, x1, y1 = rx, ry, rx[nxt], ry[nxt]
     lo = np.minimum(y0, y1)
     hi = np.maximum(y0, y1)
     k0 = np.ceil(lo / spacing).astype(np.int64)
     k1 = np.ceil(hi / spacing).astype(np.int64)  # lines lo <= y < hi (half-open)
     n = np.maximum(k1 - k0, 0)
-    e = np.repeat(np.arange(len(i0)), n)
+    e = np.repeat(np.arange(len(xy)), n)
     if len(e) == 0:
         return []
     k = k0[e] + (np.arange(len(e)) - np.repeat(np.cumsum(n) - n, n))
@@ -895,7 +944,8 @@ def _rectilinear(
         return []
     a = np.stack([xa * c - yy * sn, xa * sn + yy * c], axis=1)
     b = np.stack([xb * c - yy * sn, xb * sn + yy * c], axis=1)
-    grown = region.buffer(1e-6 + 1e-3 * spacing)
+    parts, _ = offset.polygons(offset.offset(region, 1e-6 + 1e-3 * spacing, tree=True))
+    grown = shapely.multipolygons(list(offset.to_shapely(parts)))
     shapely.prepare(grown)
     return _chain_lines(a, b, line, spacing, width, kind, grown)
 
@@ -988,46 +1038,51 @@ def _seam_index(xy: np.ndarray, pos: np.ndarray | None, ctx: _Ctx) -> int:
     if ctx.seam == "random":
         return int(ctx.rng.integers(len(xy)))
     if ctx.seam == "nearest" and pos is not None:
-        return int(np.argmin(np.hypot(*(xy - pos).T)))
+        return int(np.argmin(np.hypot(xy[:, 0] - pos[0], xy[:, 1] - pos[1])))
     if ctx.seam in ("aligned", "nearest") and ctx.seam_point is not None:
-        sp = np.asarray(ctx.seam_point, dtype=np.float64)
-        return int(np.argmin(np.hypot(*(xy - sp).T)))
-    # rear: largest y, then smallest x
-    return int(np.lexsort((xy[:, 0], -xy[:, 1]))[0])
+        sp = ctx.seam_point
+        return int(np.argmin(np.hypot(xy[:, 0] - sp[0], xy[:, 1] - sp[1])))
+    # rear: largest y, then smallest x (then the first)
+    top = np.nonzero(xy[:, 1] == xy[:, 1].max())[0]
+    return int(top[np.argmin(xy[top, 0])])
 
 
 def _order_group(
     group: list[Bead], pos: np.ndarray | None, ctx: _Ctx
 ) -> tuple[list[Bead], np.ndarray | None]:
-    """Nearest-neighbour order inside a group; loops rotated to their seams, paths flipped."""
+    """Nearest-neighbour order inside a group; loops rotated to their seams, paths flipped.
+
+    A loop's distance is that of its nearest vertex, a path's that of its nearer end.
+    """
     n = len(group)
     closed = np.array([b.closed for b in group])
-    first = np.array([b.xy[0] for b in group])
-    last = np.array([b.xy[-1] for b in group])
-    if closed.any():
-        verts = np.concatenate([b.xy for b in group])
-        owner = np.repeat(np.arange(n), [len(b.xy) for b in group])
+    ex = np.array([[b.xy[0, 0], b.xy[-1, 0]] for b in group])  # (n, 2): x of first, last
+    ey = np.array([[b.xy[0, 1], b.xy[-1, 1]] for b in group])
+    any_closed = bool(closed.any())
+    if any_closed:
+        loops = np.nonzero(closed)[0]
+        verts = np.concatenate([group[i].xy for i in loops.tolist()])
+        starts = np.cumsum([0] + [len(group[i].xy) for i in loops.tolist()])[:-1]
     left = np.ones(n, dtype=bool)
     out: list[Bead] = []
-    for _ in range(n):
+    for step in range(n):
         if pos is None:
-            j = int(np.argmax(left))
+            j = step if step < n and left[step] else int(np.argmax(left))
         else:
-            d = np.minimum(np.hypot(*(first - pos).T), np.hypot(*(last - pos).T))
-            if closed.any():
-                dv = np.hypot(*(verts - pos).T)
-                dl = np.full(n, np.inf)
-                np.minimum.at(dl, owner, dv)
-                d = np.where(closed, dl, d)
+            d = np.hypot(ex - pos[0], ey - pos[1]).min(axis=1)
+            if any_closed:
+                dv = np.hypot(verts[:, 0] - pos[0], verts[:, 1] - pos[1])
+                d[loops] = np.minimum.reduceat(dv, starts)
             d[~left] = np.inf
             j = int(np.argmin(d))
         left[j] = False
         b = group[j]
         if b.closed:
             k = _seam_index(b.xy, pos, ctx)
-            xy = np.roll(b.xy, -k, axis=0)
-            b = Bead(b.kind, xy, True, np.roll(b.width, -k))
-            pos = xy[0]
+            if k:
+                xy = np.concatenate((b.xy[k:], b.xy[:k]))
+                b = Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
+            pos = b.xy[0]
         else:
             if pos is not None and math.dist(b.xy[-1], pos) < math.dist(b.xy[0], pos):
                 b = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
