@@ -69,16 +69,18 @@ def big(n: int, p: int, h0: float, modes: list[str]) -> None:
     pts = layered(n, p, h0, 50.0)
     ref = None
     for mode in modes:
-        if mode == "global":
-            fn = lambda: alpha_complex(pts, slabs=1)  # noqa: E731
+        if mode == "hxt":
+            fn = lambda: alpha_complex(pts, backend="hxt")  # noqa: E731
+        elif mode == "global":
+            fn = lambda: alpha_complex(pts, slabs=1, backend="qhull")  # noqa: E731
         elif mode == "slabs-serial":
-            fn = lambda: alpha_complex(pts)  # noqa: E731
+            fn = lambda: alpha_complex(pts, backend="qhull")  # noqa: E731
         else:
             pool_cls = ThreadPoolExecutor if mode == "slabs-threads" else ProcessPoolExecutor
 
             def fn(pool_cls=pool_cls):
                 with pool_cls(os.cpu_count() or 1) as ex:
-                    return alpha_complex(pts, executor=ex)
+                    return alpha_complex(pts, executor=ex, backend="qhull")
 
         wh, ch, solid = timed(fn)
         wb, cb, b = timed(lambda s=solid: betti(s))
@@ -87,12 +89,13 @@ def big(n: int, p: int, h0: float, modes: list[str]) -> None:
         if ref is None:
             ref = solid
         else:
-            same = {tuple(t) for t in np.sort(solid.tets, 1).tolist()} == {
-                tuple(t) for t in np.sort(ref.tets, 1).tolist()
-            }
-            check = "same tets" if same and abs(solid.alpha - ref.alpha) < 1e-12 else "DIFFERS"
+            ta = np.unique(np.sort(solid.tets, 1), axis=0)
+            tb = np.unique(np.sort(ref.tets, 1), axis=0)
+            same = ta.shape == tb.shape and bool((ta == tb).all())
+            check = "same tets" if same and solid.alpha == ref.alpha else "DIFFERS"
         print(
-            f"| {len(pts)} | {mode} | {solid.meta['slabs']} | {len(solid.tets)} | "
+            f"| {len(pts)} | {mode} ({solid.meta['delaunay']}) | {solid.meta['slabs']} | "
+            f"{len(solid.tets)} | "
             f"{wh:.1f} / {ch:.1f} | {wb:.2f} / {cb:.2f} | {wm:.2f} / {cm:.2f} | "
             f"{solid.alpha:.3f} | {list(b)} | {check} | {load()} |",
             flush=True,
@@ -106,8 +109,9 @@ def main() -> None:
     ap.add_argument("--only-big", action="store_true")
     ap.add_argument(
         "--modes",
-        default="slabs-processes,slabs-threads,slabs-serial,global",
-        help="comma-separated: slabs-processes, slabs-threads, slabs-serial, global",
+        default="hxt,slabs-processes,slabs-threads,slabs-serial,global",
+        help="comma-separated: hxt (the default backend for big clouds), and with Qhull: "
+        "slabs-processes, slabs-threads, slabs-serial, global",
     )
     args = ap.parse_args()
     print(f"cpus: {os.cpu_count()}, numpy {np.__version__}, load {load()}")

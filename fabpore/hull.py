@@ -56,6 +56,7 @@ from fabpore.constants import (
     SLAB_MIN_POINTS,
     SLAB_POINTS,
 )
+from fabpore.delaunay import check_volume, hxt_tets, qhull_tets, use_hxt
 from fabpore.errors import GeometryError
 from fabpore.solid import TET_FACES, Solid, simplex_keys
 
@@ -113,39 +114,67 @@ def tet_geometry(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.n
     flat : (M,) bool
         Zero-volume tetrahedra (see :data:`~fabpore.constants.FLAT_TET_RTOL`).
     """
-    p = points[tets]
-    a = p[:, 0]
-    u = p[:, 1] - a
-    v = p[:, 2] - a
-    w = p[:, 3] - a
-    vw = np.cross(v, w)
-    wu = np.cross(w, u)
-    uv = np.cross(u, v)
-    det = np.einsum("ij,ij->i", u, vw)
-    uu = np.einsum("ij,ij->i", u, u)
-    vv = np.einsum("ij,ij->i", v, v)
-    ww = np.einsum("ij,ij->i", w, w)
-    scale = np.maximum(np.maximum(uu, vv), ww) ** 1.5
-    flat = np.abs(det) <= FLAT_TET_RTOL * scale
-    num = uu[:, None] * vw + vv[:, None] * wu + ww[:, None] * uv
-    den = np.where(flat, 1.0, 2.0 * det)
-    off = num / den[:, None]
-    radius = np.linalg.norm(off, axis=1)
-    key_z = a[:, 2] + off[:, 2]
+    radius, key_z, flat, _ = _tet_geometry(points, tets)
+    return radius, key_z, flat
+
+
+def _tet_geometry(
+    points: np.ndarray, tets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`tet_geometry` and the (M,) orientation determinant (6 × signed volume).
+
+    Coordinates are handled as separate columns, in blocks of :data:`_BLOCK` tetrahedra: the
+    temporaries stay in cache and are reused, where (M, 3) arrays with ``np.cross`` over
+    millions of tetrahedra spend most of their time faulting in fresh pages (4 × slower).
+    """
+    m = len(tets)
+    radius, key_z, det = np.empty(m), np.empty(m), np.empty(m)
+    flat = np.empty(m, dtype=bool)
+    X, Y, Z = (np.ascontiguousarray(points[:, k]) for k in range(3))
+    for lo in range(0, m, _BLOCK):
+        t = tets[lo : lo + _BLOCK]
+        sl = slice(lo, lo + len(t))
+        t0 = t[:, 0]
+        ax, ay, az = X[t0], Y[t0], Z[t0]
+        ux, uy, uz = X[t[:, 1]] - ax, Y[t[:, 1]] - ay, Z[t[:, 1]] - az
+        vx, vy, vz = X[t[:, 2]] - ax, Y[t[:, 2]] - ay, Z[t[:, 2]] - az
+        wx, wy, wz = X[t[:, 3]] - ax, Y[t[:, 3]] - ay, Z[t[:, 3]] - az
+        # v × w, w × u, u × v
+        p1, p2, p3 = vy * wz - vz * wy, vz * wx - vx * wz, vx * wy - vy * wx
+        q1, q2, q3 = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+        r1, r2, r3 = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        d = ux * p1 + uy * p2 + uz * p3
+        uu = ux * ux + uy * uy + uz * uz
+        vv = vx * vx + vy * vy + vz * vz
+        ww = wx * wx + wy * wy + wz * wz
+        scale = np.maximum(np.maximum(uu, vv), ww) ** 1.5
+        fl = np.abs(d) <= FLAT_TET_RTOL * scale
+        den = np.where(fl, 1.0, 2.0 * d)
+        ox = (uu * p1 + vv * q1 + ww * r1) / den
+        oy = (uu * p2 + vv * q2 + ww * r2) / den
+        oz = (uu * p3 + vv * q3 + ww * r3) / den
+        radius[sl] = np.sqrt(ox * ox + oy * oy + oz * oz)
+        key_z[sl] = az + oz
+        flat[sl] = fl
+        det[sl] = d
     if flat.any():
         idx = np.flatnonzero(flat)
         faces = tets[idx][:, TET_FACES].reshape(-1, 3)
         radius[idx] = _face_radii(points, faces).reshape(-1, 4).max(axis=1)
-        key_z[idx] = p[idx, :, 2].mean(axis=1)
-    return radius, key_z, flat
+        key_z[idx] = points[tets[idx], 2].mean(axis=1)
+    return radius, key_z, flat, det
 
 
-def _orient(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """(M, 4) the tetrahedra with columns 2, 3 swapped where det < 0."""
-    p = points[tets]
-    d = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
+#: Tetrahedra per block in :func:`_tet_geometry`.
+_BLOCK = 1 << 14
+
+
+def _orient(points: np.ndarray, tets: np.ndarray, det: np.ndarray | None = None) -> np.ndarray:
+    """(M, 4) the tetrahedra with columns 2, 3 swapped where det < 0 (*det* (M,) if known)."""
+    if det is None:
+        det = _tet_geometry(points, tets)[3]
     out = tets.copy()
-    neg = d < 0
+    neg = det < 0
     out[neg, 2], out[neg, 3] = tets[neg, 3], tets[neg, 2]
     return out
 
@@ -255,6 +284,8 @@ class AlphaComplexData:
         Tetrahedra with radius > r_max were not computed (inf: the full tetrahedralisation).
     slabs : int
         Number of z-slabs used (1: global).
+    backend : {"qhull", "hxt"}
+        The tetrahedralisation's backend (:mod:`fabpore.delaunay`).
     """
 
     def __init__(
@@ -274,6 +305,7 @@ class AlphaComplexData:
         self.flat_radius = flat_radius
         self.r_max = r_max
         self.slabs = slabs
+        self.backend = "qhull"
 
     def point_min_radius(self) -> np.ndarray:
         """(N,) smallest radius of the tetrahedra (solid or flat) around each point; inf if none."""
@@ -290,37 +322,6 @@ class AlphaComplexData:
         if len(m) == 0:
             raise GeometryError("hull", "the tetrahedralisation has no tetrahedron")
         return float(m.max())
-
-
-def _qhull(points: np.ndarray) -> np.ndarray:
-    """(M, 4) Delaunay simplices of *points* (N, 3), with degenerate inputs as GeometryError."""
-    from scipy.spatial import Delaunay, QhullError
-
-    if len(points) < 4:
-        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
-    try:
-        centred = points - points.mean(axis=0)
-        return np.asarray(Delaunay(centred).simplices, dtype=np.int64)
-    except QhullError as e:
-        raise GeometryError(
-            "hull",
-            "the cloud spans no volume (a single layer, or all points coplanar or collinear): "
-            "there is no solid to build",
-        ) from e
-
-
-def _check_volume(points: np.ndarray) -> None:
-    """Refuse clouds of fewer than 4 points, or all on one plane or line."""
-    if len(points) < 4:
-        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
-    c = points - points.mean(axis=0)
-    sv = np.linalg.svd(c[:: max(1, len(c) // 20000)], compute_uv=False)
-    if sv[-1] <= 1e-12 * sv[0]:
-        raise GeometryError(
-            "hull",
-            "the cloud spans no volume (a single layer, or all points coplanar or collinear): "
-            "there is no solid to build",
-        )
 
 
 def _capped_qhull(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -348,31 +349,46 @@ def _capped_qhull(points: np.ndarray) -> tuple[np.ndarray, float]:
             for z in (z0 - 3 * ext, z1 + 3 * ext)
         ]
     )
-    simp = _qhull(np.vstack([points, caps]))
+    simp = qhull_tets(np.vstack([points, caps]))
     return simp[(simp < len(points)).all(axis=1)], ext
 
 
-def delaunay_complex(points: np.ndarray, *, capped: bool = False) -> AlphaComplexData:
-    """The Delaunay tetrahedralisation with alpha radii (one Qhull call).
+def delaunay_complex(
+    points: np.ndarray, *, capped: bool = False, backend: str | None = None
+) -> AlphaComplexData:
+    """The Delaunay tetrahedralisation with alpha radii (one HXT or Qhull call).
 
     Parameters
     ----------
     points : (N, 3) float64
     capped
-        Only the tetrahedra with radius ≤ the cloud's extent, faster (see
+        With Qhull, only the tetrahedra with radius ≤ the cloud's extent, faster (see
         :func:`_capped_qhull`); ``r_max`` says so. Otherwise all of them (``r_max`` = inf).
+        HXT needs no caps: it always gives all of them.
+    backend : {"auto", "qhull", "hxt"}, optional
+        See :mod:`fabpore.delaunay`; ``data.backend`` says which one ran.
     """
     points = np.asarray(points, dtype=np.float64)
-    if capped:
-        _check_volume(points)
+    simp, r_max, used = None, math.inf, "qhull"
+    if use_hxt(len(points), backend):
+        simp = hxt_tets(points)
+        used = "hxt" if simp is not None else used
+    if simp is None and capped:
+        check_volume(points)
         simp, r_max = _capped_qhull(points)
-    else:
-        simp, r_max = _qhull(points), math.inf
-    radius, _, flat = tet_geometry(points, simp)
+    elif simp is None:
+        simp = qhull_tets(points)
+    # Vertices in index order: a tetrahedron's radius is then the same to the last bit
+    # whichever backend (or slab) produced it, and so are α auto and the kept set.
+    simp = np.sort(simp, axis=1)
+    radius, _, flat, det = _tet_geometry(points, simp)
     ok = radius <= r_max
-    tets = _orient(points, simp[~flat & ok])
+    solid = ~flat & ok
+    tets = _orient(points, simp[solid], det[solid])
     fl = flat & ok
-    return AlphaComplexData(points, tets, radius[~flat & ok], simp[fl], radius[fl], r_max, 1)
+    data = AlphaComplexData(points, tets, radius[~flat & ok], simp[fl], radius[fl], r_max, 1)
+    data.backend = used
+    return data
 
 
 def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tuple[np.ndarray, ...]:
@@ -390,11 +406,12 @@ def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tupl
     """
     pts, ids, lo, hi, r_max = task
     simp, _ = _capped_qhull(pts)  # r_max ≤ the margin ≪ the slab's extent
-    radius, key_z, flat = tet_geometry(pts, simp)
+    simp = np.sort(simp, axis=1)  # as in delaunay_complex
+    radius, key_z, flat, det = _tet_geometry(pts, simp)
     keep = (radius <= r_max) & (key_z >= lo) & (key_z < hi)
     solid = keep & ~flat
     fl = keep & flat
-    tets = _orient(pts, simp[solid])
+    tets = _orient(pts, simp[solid], det[solid])
     return ids[tets], radius[solid], ids[simp[fl]], radius[fl]
 
 
@@ -486,7 +503,7 @@ def check_degenerate(data: AlphaComplexData, *, where: str = "hull") -> None:
         )
 
 
-def convex_hull(points: np.ndarray, *, name: str = "") -> Solid:
+def convex_hull(points: np.ndarray, *, name: str = "", backend: str | None = None) -> Solid:
     """The convex hull of *points* (N, 3) as a solid.
 
     Below :data:`~fabpore.constants.SLAB_MIN_POINTS` points, the Delaunay tetrahedralisation
@@ -500,9 +517,9 @@ def convex_hull(points: np.ndarray, *, name: str = "") -> Solid:
     if len(points) < 4:
         raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
     if len(points) < SLAB_MIN_POINTS:
-        data = delaunay_complex(points)
+        data = delaunay_complex(points, backend=backend)
         flat = _orient_flat(data.tets, _prune_flat(points, data.tets, data.flat), len(points))
-        meta = {"alpha_auto": None, "slabs": 1}
+        meta = {"alpha_auto": None, "slabs": 1, "delaunay": data.backend}
         return Solid(points, data.tets, "convex", None, name, meta, flat)
     try:
         hull = ConvexHull(points - points.mean(axis=0))
@@ -514,9 +531,10 @@ def convex_hull(points: np.ndarray, *, name: str = "") -> Solid:
     v0 = int(faces[0, 0])
     faces = faces[(faces != v0).all(axis=1)]
     tets = np.column_stack([np.full(len(faces), v0), faces])
-    _, _, flat = tet_geometry(points, tets)
-    tets = _orient(points, tets[~flat])
-    return Solid(points, tets, "convex", None, name, {"alpha_auto": None, "slabs": 1})
+    _, _, flat, det = _tet_geometry(points, tets)
+    tets = _orient(points, tets[~flat], det[~flat])
+    meta = {"alpha_auto": None, "slabs": 1, "delaunay": "qhull"}
+    return Solid(points, tets, "convex", None, name, meta)
 
 
 def alpha_complex(
@@ -526,6 +544,7 @@ def alpha_complex(
     name: str = "",
     executor: Executor | None = None,
     slabs: int | None = None,
+    backend: str | None = None,
 ) -> Solid:
     """The 3D alpha complex of *points*: Delaunay tetrahedra with circumradius ≤ α.
 
@@ -540,13 +559,18 @@ def alpha_complex(
     executor
         Runs z-slab tasks in parallel (``.map``); ``None`` runs them here.
     slabs
-        Number of z-slabs; ``None`` chooses (one below
-        :data:`~fabpore.constants.SLAB_MIN_POINTS` points), 1 forces the global method.
+        Number of z-slabs (Qhull only); ``None`` chooses: one when HXT runs (faster whole
+        than Qhull in slabs) or below :data:`~fabpore.constants.SLAB_MIN_POINTS` points;
+        1 forces the global method.
+    backend : {"auto", "qhull", "hxt"}, optional
+        The Delaunay backend (:mod:`fabpore.delaunay`); ``None``: ``$FABPORE_DELAUNAY`` or
+        ``"auto"``.
 
     Returns
     -------
     Solid
-        ``kind="concave"``, ``alpha`` the α used; ``meta`` holds ``alpha_auto``, ``slabs``.
+        ``kind="concave"``, ``alpha`` the α used; ``meta`` holds ``alpha_auto``, ``slabs``
+        and ``delaunay`` (the backend that ran).
 
     Raises
     ------
@@ -557,16 +581,16 @@ def alpha_complex(
     points = np.asarray(points, dtype=np.float64)
     n = len(points)
     if slabs is None:
-        slabs = _auto_slabs(n) if n >= SLAB_MIN_POINTS else 1
+        slabs = _auto_slabs(n) if n >= SLAB_MIN_POINTS and not use_hxt(n, backend) else 1
     data = None
     if slabs > 1 and len(np.unique(points, axis=0)) == n:
         data = _slab_alpha(points, alpha, slabs=slabs, executor=executor)
     if data is None:
-        data = delaunay_complex(points, capped=True)
+        data = delaunay_complex(points, capped=True, backend=backend)
         check_degenerate(data)
         a_auto = data.alpha_cover()
         if resolve_alpha(alpha, a_auto) > data.r_max:  # beyond the caps' reach: all of it
-            data = delaunay_complex(points)
+            data = delaunay_complex(points, backend="qhull")
     a_auto = data.alpha_cover()
     a = resolve_alpha(alpha, a_auto)
     if not (a > 0 and math.isfinite(a)):
@@ -581,7 +605,7 @@ def alpha_complex(
     tets = data.tets[keep]
     flat = _prune_flat(points, tets, data.flat[data.flat_radius <= a])
     flat = _orient_flat(tets, flat, n)
-    meta = {"alpha_auto": a_auto, "slabs": data.slabs}
+    meta = {"alpha_auto": a_auto, "slabs": data.slabs, "delaunay": data.backend}
     return Solid(points, tets, "concave", a, name, meta, flat)
 
 
@@ -640,8 +664,11 @@ def hull_solid(
     name: str = "",
     executor: Executor | None = None,
     slabs: int | None = None,
+    backend: str | None = None,
 ) -> Solid:
     """The solid a design's ``[hull]`` asks for (``hull.kind``, ``hull.alpha``)."""
     if hull.kind == "convex":
-        return convex_hull(points, name=name)
-    return alpha_complex(points, hull.alpha, name=name, executor=executor, slabs=slabs)
+        return convex_hull(points, name=name, backend=backend)
+    return alpha_complex(
+        points, hull.alpha, name=name, executor=executor, slabs=slabs, backend=backend
+    )

@@ -25,7 +25,11 @@ heights = { start = 1.0, step = 1.0, count = 40 }
 
 @pytest.fixture
 def small_slabs(monkeypatch):
-    """Slab a 4800-point cloud as if it were a big one (the slab rule lives in the driver)."""
+    """Slab a 4800-point cloud as if it were a big one (the slab rule lives in the driver).
+
+    Slabs are the Qhull path (HXT takes big clouds whole): the backend is pinned to Qhull.
+    """
+    monkeypatch.setenv("FABPORE_DELAUNAY", "qhull")
     monkeypatch.setattr(hull, "SLAB_MIN_POINTS", 1000)
     monkeypatch.setattr(hull, "SLAB_POINTS", 1200)
 
@@ -43,7 +47,7 @@ def scheduler():
 
 
 def _tets(solid):
-    return np.sort(np.sort(solid.tets, axis=1), axis=0)
+    return np.unique(np.sort(solid.tets, axis=1), axis=0)  # (M, 4) rows, as sets
 
 
 @pytest.mark.parametrize("how", ["workers", "scheduler"])
