@@ -20,6 +20,7 @@ result of :func:`offset`, :func:`difference`, :func:`intersection` is oriented t
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -41,6 +42,7 @@ __all__ = [
     "path_areas",
     "polygons",
     "rings",
+    "split",
     "to_shapely",
 ]
 
@@ -156,14 +158,61 @@ def _tree(region: Region) -> Any:
     return c.Execute2(pyclipper.CT_UNION, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
 
 
+def _flat(region: Region) -> tuple[np.ndarray, np.ndarray]:
+    """All vertices of a region, (v, 2) float64 grid units; (n,) vertex count of each path."""
+    cnt = np.fromiter(map(len, region), dtype=np.int64, count=len(region))
+    xy = np.array(list(itertools.chain.from_iterable(region)), dtype=np.float64).reshape(-1, 2)
+    return xy, cnt
+
+
 def path_areas(region: Region) -> np.ndarray:
     """(n,) float64: signed area of each path, mm² (holes negative)."""
-    return np.array([pyclipper.Area(p) for p in region], dtype=np.float64) / (SCALE * SCALE)
+    if not region:
+        return np.zeros(0)
+    xy, cnt = _flat(region)
+    starts = np.cumsum(cnt) - cnt
+    xy = xy - np.repeat(xy[starts], cnt, axis=0)  # exact in float64, and no cancellation
+    nxt = np.arange(1, len(xy) + 1)
+    nxt[starts + cnt - 1] = starts
+    cross = xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1]
+    return np.add.reduceat(cross, starts) / (2.0 * SCALE * SCALE)
 
 
 def area(region: Region) -> float:
     """Area of a region, mm² (contours minus holes)."""
-    return float(sum(pyclipper.Area(p) for p in region)) / (SCALE * SCALE)
+    return float(path_areas(region).sum())
+
+
+def split(region: Region, *, min_area: float = 0.0) -> tuple[list[Region], np.ndarray, float]:
+    """The polygons of a region (each a contour followed by its holes), small ones left out.
+
+    Contours and holes of less than ``min_area`` (mm²) are dropped first (a tiny hole is
+    filled), then polygons whose area, holes deducted, is below it.
+
+    Returns
+    -------
+    list of Region, length n
+    (n,) float64
+        Their areas, mm².
+    float
+        The area of the contours dropped, mm².
+    """
+    if not region:
+        return [], np.zeros(0), 0.0
+    a = path_areas(region)
+    keep = np.abs(a) >= min_area
+    lost = float(a[~keep & (a > 0)].sum())
+    paths = [p for p, k in zip(region, keep.tolist(), strict=True) if k]
+    a = a[keep]
+    if not (a < 0).any():
+        return [[p] for p in paths], a, lost
+    polys, areas = polygons(_tree(paths))
+    small = areas < min_area
+    return (
+        [p for p, s in zip(polys, small.tolist(), strict=True) if not s],
+        areas[~small],
+        (lost + float(areas[small].sum())),
+    )
 
 
 def polygons(tree: Any, *, min_area: float = 0.0) -> tuple[list[Region], np.ndarray]:
@@ -183,19 +232,21 @@ def polygons(tree: Any, *, min_area: float = 0.0) -> tuple[list[Region], np.ndar
         Their areas, mm².
     """
     out: list[Region] = []
-    areas: list[float] = []
-    s2 = SCALE * SCALE
     stack = list(reversed(tree.Childs))
     while stack:
         node = stack.pop()
-        poly = [node.Contour] + [h.Contour for h in node.Childs]
-        a = sum(pyclipper.Area(p) for p in poly) / s2
-        if a >= min_area:
-            out.append(poly)
-            areas.append(a)
+        out.append([node.Contour] + [h.Contour for h in node.Childs])
         for h in reversed(node.Childs):
             stack.extend(reversed(h.Childs))
-    return out, np.array(areas, dtype=np.float64)
+    if not out:
+        return [], np.zeros(0)
+    pa = path_areas([p for poly in out for p in poly])
+    areas = np.add.reduceat(pa, np.cumsum([0] + [len(poly) for poly in out])[:-1])
+    if min_area > 0:
+        big = areas >= min_area
+        out = [p for p, b in zip(out, big.tolist(), strict=True) if b]
+        areas = areas[big]
+    return out, areas
 
 
 def to_shapely(polys: Sequence[Region]) -> np.ndarray:

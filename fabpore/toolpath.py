@@ -410,26 +410,26 @@ def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any
 def _loop_rings(tree: Any, res: float) -> list[tuple[np.ndarray, bool]]:
     """Closed rings (without the repeated vertex) of a loop's PolyTree: (xy, is_hole).
 
-    Each polygon is simplified to ``res`` (topology kept); contours counter-clockwise, holes
-    clockwise.
+    Each ring is simplified to ``res`` (shapely, topology kept: it stays simple); contours run
+    counter-clockwise, holes clockwise (as Clipper gives them; simplification keeps that).
     """
-    polys, _ = offset.polygons(tree)
-    if not polys:
-        return []
+    paths = pyclipper.PolyTreeToPaths(tree)
     if res <= 0:
-        return offset.rings([p for poly in polys for p in poly])
-    g = shapely.orient_polygons(shapely.simplify(offset.to_shapely(polys), res))
-    g = g[~shapely.is_empty(g)]
-    r = shapely.get_rings(g)
-    hole = np.ones(len(r), dtype=bool)
-    nr = shapely.get_num_interior_rings(g) + 1
-    hole[np.cumsum(nr) - nr] = False
-    xy = shapely.get_coordinates(r)
-    cnt = shapely.get_num_coordinates(r)
+        return offset.rings(paths)
+    paths = [p for p in paths if len(p) >= 3]
+    if not paths:
+        return []
+    hole = [pyclipper.Area(p) < 0 for p in paths]
+    cnt = [len(p) for p in paths]
+    xy = np.array([v for p in paths for v in p], dtype=np.float64) / offset.SCALE
+    rings = shapely.linearrings(xy, indices=np.repeat(np.arange(len(paths)), cnt))
+    xy, which = shapely.get_coordinates(shapely.simplify(rings, res), return_index=True)
+    ends = np.nonzero(np.r_[which[1:] != which[:-1], True])[0] + 1
+    cnts = np.diff(ends, prepend=0).tolist()
     out = []
-    for c, e, h in zip(cnt.tolist(), np.cumsum(cnt).tolist(), hole.tolist(), strict=True):
+    for e, c, r in zip(ends.tolist(), cnts, which[ends - 1].tolist(), strict=True):
         if c >= 4:
-            out.append((xy[e - c : e - 1], h))
+            out.append((xy[e - c : e - 1], hole[r]))
     return out
 
 
@@ -472,11 +472,12 @@ def _plan_island(
         if missing < tiny:
             dropped += max(missing, 0.0)
         else:
-            parts, areas = offset.polygons(offset.difference(section, reach, tree=True))
             # No disc of min_width fits in a part this small: dropped without a look.
-            sliver = areas < 0.5 * (0.5 * ctx.wmin) ** 2
-            dropped += float(areas[sliver].sum())
-            thin = offset.to_shapely([p for p, b in zip(parts, sliver, strict=True) if not b])
+            parts, _, lost = offset.split(
+                offset.difference(section, reach), min_area=0.5 * (0.5 * ctx.wmin) ** 2
+            )
+            dropped += lost
+            thin = offset.to_shapely(parts)
     elif perimeters > 0:
         thin = np.array(polys, dtype=object)
     thin_beads: list[Bead] = []
@@ -496,9 +497,7 @@ def _plan_island(
             continue
         else:
             # An opening by r leaves nothing of a part smaller than a 12-gon of radius r.
-            pieces, _ = offset.polygons(
-                offset.difference(outer, inner, tree=True), min_area=2 * r * r
-            )
+            pieces, _, _ = offset.split(offset.difference(outer, inner), min_area=2 * r * r)
             gap = [p for poly in pieces for p in poly]
         if not gap:
             continue
@@ -769,20 +768,22 @@ def medial_axis(
     # Triangles across a strip thinner than the sampling step are obtuse, with circumcentres
     # outside the polygon: their node is the mid-point of the longest edge, the width the
     # smallest altitude.
-    e = np.stack([P[:, 1] - P[:, 0], P[:, 2] - P[:, 1], P[:, 0] - P[:, 2]], axis=1)
+    c = np.nonzero(ok & ~inside)[0]  # candidates
+    Pc = P[c]
+    e = np.stack([Pc[:, 1] - Pc[:, 0], Pc[:, 2] - Pc[:, 1], Pc[:, 0] - Pc[:, 2]], axis=1)
     el = np.hypot(e[..., 0], e[..., 1])
     kmax = np.argmax(el, axis=1)
-    r = np.arange(len(P))
-    lmax = el[r, kmax]
-    alt = np.abs(cr) / np.maximum(lmax, 1e-300)
-    srt = np.sort(tri.simplices, axis=1)
+    lmax = el[np.arange(len(c)), kmax]
+    alt = np.abs(cr[c]) / np.maximum(lmax, 1e-300)
+    srt = np.sort(tri.simplices[c], axis=1)
     along = srt[:, 2] - srt[:, 0] <= 2  # three consecutive samples of one ring: flat
-    obtuse = ok & ~inside & ~along & (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
+    obtuse = ~along & (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
     if obtuse.any():
-        o = np.nonzero(obtuse)[0]
-        mid = 0.5 * (P[o, kmax[o]] + P[o, (kmax[o] + 1) % 3])
+        o = c[obtuse]
+        ko = kmax[obtuse]
+        mid = 0.5 * (P[o, ko] + P[o, (ko + 1) % 3])
         cc[o] = mid
-        width[o] = alt[o]
+        width[o] = alt[obtuse]
         inside[o] = shapely.contains_xy(poly, mid[:, 0], mid[:, 1])
     inside &= width > min_width
     nb = tri.neighbors
@@ -805,7 +806,13 @@ def _prune_and_chain(
     """Chain medial edges into polylines between junctions, leaf spurs removed.
 
     A leaf branch is a spur (to a corner) when it is shorter than ``prune`` or than the local
-    width at its junction (a corner of ≥ 60° throws a spur shorter than that); three passes.
+    width at its junction (a corner of ≥ 60° throws a spur shorter than that); three passes,
+    each removing every spur of the graph left by the previous one.
+
+    The graph is first cut into *segments* — maximal paths whose inner nodes have degree 2 —
+    with numpy (pointer jumping along directed edges), then pruned and chained segment by
+    segment; polylines come out as a walk from each junction or leaf in index order would
+    give them (cycles last, from their smallest node).
 
     Parameters
     ----------
@@ -820,80 +827,178 @@ def _prune_and_chain(
     list of (k,) int64
         Node indices along each polyline.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    n = len(nodes)
-    alive = np.ones(len(edges), dtype=bool)
-    elen = np.hypot(*(nodes[edges[:, 0]] - nodes[edges[:, 1]]).T)
-    for _ in range(3):
-        e = edges[alive]
-        deg = np.bincount(e.ravel(), minlength=n)
-        chain = deg <= 2
-        inner = chain[e[:, 0]] & chain[e[:, 1]]
-        g = coo_matrix((np.ones(int(inner.sum())), (e[inner, 0], e[inner, 1])), shape=(n, n))
-        _, comp = connected_components(g, directed=False)
-        # Component stats: has a leaf, touches a junction, length, junction width.
-        leaf = np.zeros(n, dtype=bool)
-        np.logical_or.at(leaf, comp[deg == 1], True)
-        ln = np.bincount(comp[e[inner, 0]], weights=elen[alive][inner], minlength=n)
-        att = ~inner & (chain[e[:, 0]] | chain[e[:, 1]])  # chain node – junction node edges
-        an = np.where(chain[e[att, 0]], e[att, 0], e[att, 1])  # the chain end
-        jn = np.where(chain[e[att, 0]], e[att, 1], e[att, 0])  # the junction
-        n_att = np.bincount(comp[an], minlength=n)
-        ln += np.bincount(comp[an], weights=elen[alive][att], minlength=n)
-        jw = np.zeros(n)
-        np.maximum.at(jw, comp[an], width[jn])
-        spur = leaf & (n_att == 1) & (ln < np.maximum(prune, jw))
-        dead = chain & spur[comp] & (deg > 0)
-        if not dead.any():
-            break
-        idx = np.nonzero(alive)[0]
-        kill = dead[edges[idx, 0]] | dead[edges[idx, 1]]
-        alive[idx[kill]] = False
-    e = edges[alive]
-    if len(e) == 0:
+    m = len(edges)
+    if m == 0:
         return []
-    deg = np.bincount(e.ravel(), minlength=n)
-    # CSR adjacency for the walk.
-    src = np.concatenate([e[:, 0], e[:, 1]])
-    dst = np.concatenate([e[:, 1], e[:, 0]])
-    eid = np.concatenate([np.arange(len(e)), np.arange(len(e))])
-    o = np.argsort(src, kind="stable")
-    src, dst, eid = src[o], dst[o], eid[o]
-    ptr = np.searchsorted(src, np.arange(n + 1)).tolist()
-    dstl, eidl, degl = dst.tolist(), eid.tolist(), deg.tolist()
-    used = [False] * len(e)
-    out: list[np.ndarray] = []
+    n = len(nodes)
+    e0, e1 = edges[:, 0], edges[:, 1]
+    elen = np.hypot(*(nodes[e0] - nodes[e1]).T)
+    deg = np.bincount(edges.ravel(), minlength=n)
+    # Darts (directed edges): d < m runs e0 → e1, d ≥ m the reverse; darts out of a node in
+    # dart order (= the order a CSR walk over [e0; e1] visits them).
+    M = 2 * m
+    tail = np.concatenate([e0, e1])
+    head = np.concatenate([e1, e0])
+    twin = np.concatenate([np.arange(m, M), np.arange(m)])
+    dlen = np.concatenate([elen, elen])
+    order = np.argsort(tail, kind="stable")
+    ptr = np.searchsorted(tail[order], np.arange(n + 1))
+    # The dart after d = (u → v) continues through v when v has degree 2.
+    o0 = order[np.minimum(ptr[head], M - 1)]
+    o1 = order[np.minimum(ptr[head] + 1, M - 1)]
+    nxt = np.where(deg[head] == 2, np.where(o0 == twin, o1, o0), -1)
+    # Pointer jumping: p[d] → the last dart of d's segment, r[d] = darts from d to it.
+    p = np.where(nxt >= 0, nxt, np.arange(M))
+    r = (nxt >= 0).astype(np.int64)
+    for _ in range(M.bit_length() + 1):
+        r = r + r[p]
+        p = p[p]
+    cyc = nxt[p] >= 0  # on a cycle of degree-2 nodes: no last dart
+    nc = np.nonzero(~cyc)[0]
+    o = nc[np.lexsort((-r[nc], p[nc]))]  # darts of each directed segment, first to last
+    gs = np.nonzero(np.r_[True, p[o][1:] != p[o][:-1]])[0] if len(o) else o
+    ge = np.r_[gs[1:], len(o)]
+    seg_len = np.add.reduceat(dlen[o], gs) if len(o) else np.zeros(0)
+    sd = o[gs]  # first dart of each directed segment
+    td = p[sd]  # last dart
+    keep = sd < twin[td]  # one direction of each segment
+    gs, ge, sd, td, seg_len = gs[keep], ge[keep], sd[keep], td[keep], seg_len[keep]
+    A = tail[sd].tolist()  # segment ends
+    B = head[td].tolist()
+    ka = sd.tolist()  # the dart leaving A (its walk order at A), and leaving B
+    kb = twin[td].tolist()
+    L = seg_len.tolist()
+    S = len(A)
+    alive = [True] * S
+    wl = width.tolist()
+    at: dict[int, list[int]] = {}  # segment ends at each node (a loop twice)
+    for s_ in range(S):
+        at.setdefault(A[s_], []).append(s_)
+        at.setdefault(B[s_], []).append(s_)
 
-    def walk(a: int, k: int) -> list[int]:
-        path = [a]
-        cur = a
+    cdeg = {v: len(ss) for v, ss in at.items()}  # degree of each segment end
+
+    def branches() -> list[list[int]]:
+        """Alive segments joined through nodes of degree 2."""
+        parent = list(range(S))
+
+        def find(x: int) -> int:
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        for v, ss in at.items():
+            if cdeg[v] == 2:
+                a, b = (x for x in ss if alive[x])
+                ra, rb = find(a), find(b)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+        comps: dict[int, list[int]] = {}
+        for s_ in range(S):
+            if alive[s_]:
+                comps.setdefault(find(s_), []).append(s_)
+        return list(comps.values())
+
+    for _ in range(3):
+        comps = branches()
+        dead = []
+        for comp in comps:
+            ends = [v for s_ in comp for v in (A[s_], B[s_]) if cdeg[v] != 2]
+            if len(ends) != 2:
+                continue
+            d0, d1 = cdeg[ends[0]], cdeg[ends[1]]
+            if (d0 == 1 and d1 >= 3) or (d1 == 1 and d0 >= 3):
+                j = ends[1] if d0 == 1 else ends[0]
+                if sum(L[s_] for s_ in comp) < max(prune, wl[j]):
+                    dead.extend(comp)
+        if not dead:
+            break
+        for s_ in dead:
+            alive[s_] = False
+            cdeg[A[s_]] -= 1
+            cdeg[B[s_]] -= 1
+    comps = branches()
+    # Node sequence of segment s_ from A to B.
+    ol = o.tolist()
+    gsl, gel = gs.tolist(), ge.tolist()
+    headl = head.tolist()
+
+    def seq(s_: int, forward: bool) -> list[int]:
+        q = [A[s_]] + [headl[d] for d in ol[gsl[s_] : gel[s_]]]
+        return q if forward else q[::-1]
+
+    out: list[tuple[tuple[int, int], list[int]]] = []
+    cycles: list[list[int]] = []
+    for comp in comps:
+        ends = [(v, k, s_) for s_ in comp for v, k in ((A[s_], ka[s_]), (B[s_], kb[s_]))]
+        ends = [x for x in ends if cdeg[x[0]] != 2]
+        if not ends:
+            cycles.append(comp)
+            continue
+        v, k, s_ = min(ends)
+        path: list[int] = []
+        cur = v
+        members = set(comp)
+        prev_seg = -1
         while True:
-            used[eidl[k]] = True
-            cur = dstl[k]
-            path.append(cur)
-            if degl[cur] != 2:
-                return path
-            nk = -1
-            for kk in range(ptr[cur], ptr[cur + 1]):
-                if not used[eidl[kk]]:
-                    nk = kk
-                    break
-            if nk < 0:
-                return path
-            k = nk
-
-    starts = np.nonzero((deg > 0) & (deg != 2))[0].tolist()
-    for a in starts:
-        for k in range(ptr[a], ptr[a + 1]):
-            if not used[eidl[k]]:
-                out.append(np.array(walk(a, k)))
-    # pure cycles
-    for k0 in range(len(src)):
-        if not used[eidl[k0]]:
-            out.append(np.array(walk(int(src[k0]), k0)))
-    return out
+            fwd = A[s_] == cur if A[s_] != B[s_] else ka[s_] == k
+            q = seq(s_, fwd)
+            path.extend(q if not path else q[1:])
+            cur = q[-1]
+            if cdeg[cur] != 2:
+                break
+            prev_seg = s_
+            nxt_s = [x for x in at[cur] if alive[x] and x in members and x != prev_seg]
+            if not nxt_s:
+                break
+            s_ = nxt_s[0]
+        out.append(((v, k), path))
+    out.sort(key=lambda x: x[0])
+    paths = [np.array(q, dtype=np.int64) for _, q in out]
+    # Cycles: those left by the pruning and the graph's own, from their smallest node.
+    rings: list[list[int]] = []
+    for comp in cycles:
+        s_ = comp[0]
+        ring = seq(s_, True)
+        cur = ring[-1]
+        prev_seg = s_
+        members = set(comp)
+        while cur != ring[0] or len(ring) == 1:
+            nxt_s = [x for x in at[cur] if alive[x] and x in members and x != prev_seg]
+            s_ = nxt_s[0] if nxt_s else prev_seg
+            q = seq(s_, A[s_] == cur)
+            ring.extend(q[1:])
+            cur = ring[-1]
+            prev_seg = s_
+        rings.append(ring[:-1])
+    if cyc.any():
+        seen = [False] * M
+        nxtl, twinl, taill = nxt.tolist(), twin.tolist(), tail.tolist()
+        for d in np.nonzero(cyc)[0].tolist():
+            if seen[d]:
+                continue
+            ring = []
+            x = d
+            while not seen[x]:
+                seen[x] = seen[twinl[x]] = True
+                ring.append(taill[x])
+                x = nxtl[x]
+            rings.append(ring)
+    out_c = []
+    for ring in rings:
+        i = int(np.argmin(ring))
+        ring = ring[i:] + ring[:i]
+        x, a, b = ring[0], ring[1], ring[-1]
+        # The walk leaves x by its first dart (in dart order) of the two on the cycle.
+        darts = order[ptr[x] : ptr[x + 1]]
+        da = int(darts[head[darts] == a][0])
+        db = int(darts[head[darts] == b][0])
+        if db < da:
+            ring = [x, *ring[1:][::-1]]
+        out_c.append((x, [*ring, x]))
+    out_c.sort(key=lambda t: t[0])
+    return paths + [np.array(q, dtype=np.int64) for _, q in out_c]
 
 
 def _rectilinear(
@@ -1047,6 +1152,38 @@ def _seam_index(xy: np.ndarray, pos: np.ndarray | None, ctx: _Ctx) -> int:
     return int(top[np.argmin(xy[top, 0])])
 
 
+def _seams(
+    verts: np.ndarray, starts: np.ndarray, lens: list[int], sp: tuple[float, float] | None
+) -> np.ndarray:
+    """Seam vertex of each loop: the one nearest ``sp``, or the rear one (as :func:`_seam_index`).
+
+    Parameters
+    ----------
+    verts : (v, 2) float64
+        The loops' vertices, one loop after the other.
+    starts : (n,) int64
+        Index of each loop's first vertex; ``lens`` its vertex count.
+    sp : (2,) float or None
+        Seam point; None: the largest y, then the smallest x.
+
+    Returns
+    -------
+    (n,) int64
+    """
+    owner = np.repeat(np.arange(len(starts)), lens)
+    idx = np.arange(len(verts))
+    big = len(verts)
+    if sp is not None:
+        d = np.hypot(verts[:, 0] - sp[0], verts[:, 1] - sp[1])
+        best = d == np.minimum.reduceat(d, starts)[owner]
+    else:  # rear: largest y, then smallest x
+        y, x = verts[:, 1], verts[:, 0]
+        top = y == np.maximum.reduceat(y, starts)[owner]
+        xm = np.minimum.reduceat(np.where(top, x, np.inf), starts)
+        best = top & (x == xm[owner])
+    return np.minimum.reduceat(np.where(best, idx, big), starts) - starts
+
+
 def _order_group(
     group: list[Bead], pos: np.ndarray | None, ctx: _Ctx
 ) -> tuple[list[Bead], np.ndarray | None]:
@@ -1059,10 +1196,15 @@ def _order_group(
     ex = np.array([[b.xy[0, 0], b.xy[-1, 0]] for b in group])  # (n, 2): x of first, last
     ey = np.array([[b.xy[0, 1], b.xy[-1, 1]] for b in group])
     any_closed = bool(closed.any())
+    seams: dict[int, int] = {}
     if any_closed:
         loops = np.nonzero(closed)[0]
         verts = np.concatenate([group[i].xy for i in loops.tolist()])
-        starts = np.cumsum([0] + [len(group[i].xy) for i in loops.tolist()])[:-1]
+        lens = [len(group[i].xy) for i in loops.tolist()]
+        starts = np.cumsum([0, *lens])[:-1]
+        if ctx.seam in ("aligned", "rear"):  # seams that do not depend on the nozzle
+            sp = ctx.seam_point if ctx.seam == "aligned" else None
+            seams = dict(zip(loops.tolist(), _seams(verts, starts, lens, sp).tolist(), strict=True))
     left = np.ones(n, dtype=bool)
     out: list[Bead] = []
     for step in range(n):
@@ -1078,7 +1220,7 @@ def _order_group(
         left[j] = False
         b = group[j]
         if b.closed:
-            k = _seam_index(b.xy, pos, ctx)
+            k = seams[j] if j in seams else _seam_index(b.xy, pos, ctx)
             if k:
                 xy = np.concatenate((b.xy[k:], b.xy[:k]))
                 b = Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
