@@ -13,6 +13,8 @@ import numpy as np
 
 #: Outward faces of a positively oriented tetrahedron (0, 1, 2, 3), as corner indices.
 TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]], dtype=np.int64)
+#: The six edges of a tetrahedron, as vertex positions.
+TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,9 +53,7 @@ class Solid:
     @property
     def tet_volumes(self) -> np.ndarray:
         """(M,) float64: volume of each tetrahedron (mm³)."""
-        p = self.points[self.tets]
-        d = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
-        return np.abs(d) / 6.0
+        return np.abs(signed_det(self.points, self.tets)) / 6.0
 
     @property
     def volume(self) -> float:
@@ -65,7 +65,9 @@ class Solid:
         """(2, 3) float64: min and max corner of the points used by the tetrahedra."""
         if len(self.tets) == 0:
             return np.zeros((2, 3))
-        used = self.points[np.unique(self.tets)]
+        mask = np.zeros(len(self.points), dtype=bool)
+        mask[self.tets.ravel()] = True
+        used = self.points[mask]
         return np.array([used.min(axis=0), used.max(axis=0)])
 
     @property
@@ -97,6 +99,30 @@ class Solid:
         )
 
 
+def signed_det(points: np.ndarray, tets: np.ndarray, block: int = 1 << 14) -> np.ndarray:
+    """(M,) float64: det(p1 − p0, p2 − p0, p3 − p0), six times each tetrahedron's signed volume.
+
+    Column-wise in blocks of *block* tetrahedra (temporaries stay small and in cache).
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    tets : (M, 4) int
+    """
+    X, Y, Z = (np.ascontiguousarray(points[:, k]) for k in range(3))
+    out = np.empty(len(tets))
+    for lo in range(0, len(tets), block):
+        t = tets[lo : lo + block]
+        a = t[:, 0]
+        ux, uy, uz = X[t[:, 1]] - X[a], Y[t[:, 1]] - Y[a], Z[t[:, 1]] - Z[a]
+        vx, vy, vz = X[t[:, 2]] - X[a], Y[t[:, 2]] - Y[a], Z[t[:, 2]] - Z[a]
+        wx, wy, wz = X[t[:, 3]] - X[a], Y[t[:, 3]] - Y[a], Z[t[:, 3]] - Z[a]
+        out[lo : lo + len(t)] = (
+            ux * (vy * wz - vz * wy) + uy * (vz * wx - vx * wz) + uz * (vx * wy - vy * wx)
+        )
+    return out
+
+
 def simplex_keys(rows: np.ndarray, n_points: int) -> np.ndarray:
     """One int64 key per row of vertex ids, equal for equal vertex *sets*.
 
@@ -112,16 +138,69 @@ def simplex_keys(rows: np.ndarray, n_points: int) -> np.ndarray:
     (K,) int64
         Keys; when ids are too large to pack, ranks of the sorted rows.
     """
-    s = np.sort(np.asarray(rows, dtype=np.int64), axis=1)
-    d = s.shape[1]
+    r = np.asarray(rows, dtype=np.int64)
+    d = r.shape[1]
+    cols = _sort_network([r[:, j] for j in range(d)]) if d <= 3 else list(np.sort(r, axis=1).T)
     bits = max(int(n_points - 1).bit_length(), 1)
     if bits * d <= 63:
-        key = s[:, 0].copy()
-        for j in range(1, d):
-            key = (key << bits) | s[:, j]
-        return key
-    _, inv = np.unique(s, axis=0, return_inverse=True)
+        return _pack(cols, bits)
+    _, inv = np.unique(np.column_stack(cols), axis=0, return_inverse=True)
     return inv.reshape(-1).astype(np.int64)
+
+
+def _pack(cols: list[np.ndarray], bits: int) -> np.ndarray:
+    """(K,) int64: the sorted id columns packed *bits* apart."""
+    key = cols[0].copy()
+    for c in cols[1:]:
+        key <<= bits
+        key |= c
+    return key
+
+
+def _sort_network(cols: list[np.ndarray]) -> list[np.ndarray]:
+    """One to three (K,) id columns, sorted element-wise across them (min/max network).
+
+    Several times faster than ``np.sort(axis=1)``, which sorts millions of 2- and 3-element
+    rows one at a time.
+    """
+    if len(cols) == 1:
+        return [cols[0]]
+    lo, hi = np.minimum(cols[0], cols[1]), np.maximum(cols[0], cols[1])
+    if len(cols) == 2:
+        return [lo, hi]
+    mid, top = np.minimum(hi, cols[2]), np.maximum(hi, cols[2])
+    return [np.minimum(lo, mid), np.maximum(lo, mid), top]
+
+
+def sub_simplex_keys(tets: np.ndarray, subsets: np.ndarray, n_points: int) -> np.ndarray:
+    """Keys (as :func:`simplex_keys`) of the faces or edges of every tetrahedron.
+
+    Equal to ``simplex_keys(tets[:, subsets].reshape(-1, d), n_points)``, computed from the
+    columns without building that (M·k, d) array (for millions of tetrahedra, the copy and
+    the row sorts cost more than the keys).
+
+    Parameters
+    ----------
+    tets : (M, 4) int
+    subsets : (k, d) int
+        Vertex positions of each sub-simplex (:data:`TET_FACES`: k = 4, d = 3).
+    n_points : int
+
+    Returns
+    -------
+    (M·k,) int64
+        Tetrahedron-major: row ``k i + f`` is sub-simplex ``f`` of tetrahedron ``i``.
+    """
+    tets = np.asarray(tets, dtype=np.int64)
+    k, d = subsets.shape
+    bits = max(int(n_points - 1).bit_length(), 1)
+    if bits * d > 63:
+        return simplex_keys(tets[:, subsets].reshape(-1, d), n_points)
+    cols = [np.ascontiguousarray(tets[:, j]) for j in range(tets.shape[1])]
+    out = np.empty((len(tets), k), dtype=np.int64)
+    for f, sub in enumerate(subsets.tolist()):
+        out[:, f] = _pack(_sort_network([cols[j] for j in sub]), bits)
+    return out.reshape(-1)
 
 
 def boundary_faces(tets: np.ndarray, n_points: int) -> np.ndarray:
@@ -142,14 +221,12 @@ def boundary_faces(tets: np.ndarray, n_points: int) -> np.ndarray:
     tets = np.asarray(tets, dtype=np.int64)
     if len(tets) == 0:
         return np.zeros((0, 3), dtype=np.int64)
-    faces = tets[:, TET_FACES].reshape(-1, 3)
-    key = simplex_keys(faces, n_points)
+    key = sub_simplex_keys(tets, TET_FACES, n_points)
     order = np.argsort(key)
     ks = key[order]
     dup = np.zeros(len(ks), dtype=bool)
     eq = ks[1:] == ks[:-1]
     dup[1:] |= eq
     dup[:-1] |= eq
-    once = np.zeros(len(ks), dtype=bool)
-    once[order] = ~dup
-    return faces[once]
+    idx = np.sort(order[~dup])  # the faces used once, in (tetrahedron, face) order
+    return tets[idx // 4][np.arange(len(idx))[:, None], TET_FACES[idx % 4]]

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from fabpore.solid import Solid, boundary_faces, simplex_keys
+from fabpore.solid import TET_EDGES, Solid, boundary_faces, simplex_keys, sub_simplex_keys
 
 __all__ = ["betti", "betti_of", "face_partners", "umbrellas"]
 
@@ -194,11 +194,14 @@ def _count_distinct(keys: np.ndarray) -> int:
     return int((k[1:] != k[:-1]).sum()) + 1
 
 
-def betti_of(points: np.ndarray, tets: np.ndarray) -> tuple[int, int, int]:
+def betti_of(
+    points: np.ndarray, tets: np.ndarray, faces: np.ndarray | None = None
+) -> tuple[int, int, int]:
     """Betti numbers (b0, b1, b2) of the complex of tetrahedra *tets* (M, 4) over *points*.
 
     The tetrahedra must be oriented (flat ones consistently with their neighbours), as
-    :class:`~fabpore.solid.Solid` keeps them.
+    :class:`~fabpore.solid.Solid` keeps them. *faces* (F, 3): their boundary faces, if known
+    (:func:`~fabpore.solid.boundary_faces`).
     """
     tets = np.asarray(tets, dtype=np.int64)
     if len(tets) == 0:
@@ -209,9 +212,8 @@ def betti_of(points: np.ndarray, tets: np.ndarray) -> tuple[int, int, int]:
     nv = int(present.sum())
     k0, _ = _components(n, np.repeat(tets[:, 0], 3), tets[:, 1:].ravel())
     b0 = k0 - (n - nv)  # every point not in a tetrahedron is a component of its own
-    e = tets[:, [0, 0, 0, 1, 1, 2, 1, 2, 3, 2, 3, 3]].reshape(-1, 2, 6).transpose(0, 2, 1)
-    ne = _count_distinct(simplex_keys(e.reshape(-1, 2), n))
-    faces = boundary_faces(tets, n)
+    ne = _count_distinct(sub_simplex_keys(tets, TET_EDGES, n))
+    faces = boundary_faces(tets, n) if faces is None else faces
     nt = len(tets)
     nfaces = (4 * nt + len(faces)) // 2
     chi = nv - ne + nfaces - nt
@@ -251,4 +253,4 @@ def betti(solid: Solid) -> tuple[int, int, int]:
     solid : Solid
         Its complex: :attr:`Solid.tets` and :attr:`Solid.flat`.
     """
-    return betti_of(solid.points, solid.complex_tets)
+    return betti_of(solid.points, solid.complex_tets, solid.boundary_faces)
