@@ -402,11 +402,18 @@ class GcodeJob:
         stats = GcodeStats()
         s = self.gcode_settings
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
+            buf: list[str] = []
             for line in self.body(stats, workers=n_workers):
                 if on_line is not None:
                     on_line(line)
-                body.write(line)
-                body.write("\n")
+                buf.append(line)
+                if len(buf) >= 8192:  # one write per block: per-line writes cost ≈ 2 µs each
+                    buf.append("")
+                    body.write("\n".join(buf))
+                    buf.clear()
+            if buf:
+                buf.append("")
+                body.write("\n".join(buf))
             body.seek(0)
             with atomic_write(path, "w", encoding="utf-8", newline="\n") as f:
                 f.write("\n".join(header_lines(s, stats)) + "\n")
@@ -415,6 +422,23 @@ class GcodeJob:
                 f.write("\n".join(end_lines(s)) + "\n")
         self.stats = stats
         return stats
+
+
+def sections_at(solids: Sequence[Any], zs: np.ndarray) -> list[Any]:
+    """The sections of *solids* (merged per layer when several) at the heights *zs* (L,).
+
+    Returns
+    -------
+    list of shapely geometry, length L
+    """
+    import shapely
+
+    from fabpore.slicer import slice_solid
+
+    per_solid = [slice_solid(s, zs) for s in solids]
+    if len(per_solid) == 1:
+        return list(per_solid[0])
+    return [shapely.union_all(list(g)) for g in zip(*per_solid, strict=True)]
 
 
 class LazySections(Sequence[Any]):
@@ -442,16 +466,8 @@ class LazySections(Sequence[Any]):
 
     def _chunk(self, c: int) -> list[Any]:
         if c not in self._cache:
-            import shapely
-
-            from fabpore.slicer import slice_solid
-
             zs = self._mids[c * CHUNK_LAYERS : (c + 1) * CHUNK_LAYERS]
-            per_solid = [slice_solid(s, zs) for s in self._solids]
-            if len(per_solid) == 1:
-                chunk = list(per_solid[0])
-            else:
-                chunk = [shapely.union_all(list(g)) for g in zip(*per_solid, strict=True)]
+            chunk = sections_at(self._solids, zs)
             while len(self._cache) >= 2:
                 del self._cache[min(self._cache)]
             self._cache[c] = chunk
@@ -548,6 +564,21 @@ def _plan_chunk(
         return "error", (type(e).__name__, e.where, e.what)
 
 
+#: The solids and slicing heights a forked planning pool inherits (set just before the pool
+#: starts, cleared after): workers slice their own layers instead of receiving pickled sections.
+_FORKED: tuple[Sequence[Any], np.ndarray] | None = None
+
+
+def _slice_and_plan(
+    lo: int, hi: int, tops: np.ndarray, z0: float, keep: tuple[int, int], cfg: SliceSettings
+) -> tuple[str, Any]:
+    """In a forked worker: slice layers ``lo:hi`` of the inherited solids, then plan them."""
+    if _FORKED is None:  # not forked from _geometry_planner: a programming error
+        raise RuntimeError("_slice_and_plan runs only in a planning pool's worker")
+    solids, mids = _FORKED
+    return _plan_chunk(sections_at(solids, mids[lo:hi]), tops, z0, keep, lo, cfg)
+
+
 def _geometry_planner(
     solids: Sequence[Any],
     tops: np.ndarray,
@@ -559,7 +590,9 @@ def _geometry_planner(
     """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages).
 
     Layers are planned in tasks of :func:`plan_chunk` layers, by *workers* processes (forked) when
-    more than one; plans come back in layer order.
+    more than one; plans come back in layer order. Forked workers slice their tasks' layers
+    themselves (the solids are inherited, nothing is pickled but the plans), so slicing runs
+    in parallel too and planning starts at once.
     """
     import collections
     import concurrent.futures
@@ -596,22 +629,33 @@ def _geometry_planner(
         for a in starts:
             yield from unpack(_plan_chunk(*task(a)))
         return
+
+    def forked_task(a: int) -> tuple[Any, ...]:
+        b = min(a + chunk, n)
+        lo, hi = max(0, a - margin), min(n, b + margin)
+        z0 = float(tops[lo - 1]) if lo else 0.0
+        return (lo, hi, tops[lo:hi], z0, (a - lo, b - lo), cfg)
+
+    global _FORKED
     ctx = multiprocessing.get_context("fork")
     pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    _FORKED = (list(solids), mids)
     try:
         todo = iter(starts)
         pending: collections.deque[concurrent.futures.Future] = collections.deque()
         for a in todo:
-            pending.append(pool.submit(_plan_chunk, *task(a)))
+            pending.append(pool.submit(_slice_and_plan, *forked_task(a)))
             if len(pending) >= 2 * workers:
                 break
+        _FORKED = None  # the workers have forked (the pool starts them all at the first submit)
         while pending:
             result = pending.popleft().result()
             nxt = next(todo, None)
             if nxt is not None:
-                pending.append(pool.submit(_plan_chunk, *task(nxt)))
+                pending.append(pool.submit(_slice_and_plan, *forked_task(nxt)))
             yield from unpack(result)
     finally:
+        _FORKED = None
         pool.shutdown(wait=True, cancel_futures=True)
 
 
