@@ -1,27 +1,24 @@
-"""Polygon offsets and booleans of the toolpath stage, on Clipper's integer grid.
+"""Differences of nearly equal polygonal regions, on Clipper's integer grid.
 
-Why Clipper (pyclipper, Angus Johnson's Clipper 1 — what Cura and PrusaSlicer use for the same
-job): a layer's perimeters, thin walls and gap fill are a chain of offsets and differences of
-nearly identical polygons (the reach of the outer loop equals the section almost everywhere,
-and so do the regions either side of a gap). GEOS nodes every near-coincident edge pair of
-such an overlay in floating point, which is slow (about 3 ms a layer on the 50k-point design,
-four times Clipper's) and occasionally fails (a TopologyException); Clipper works exactly on
-integers. Its offsets are only slightly faster than GEOS's buffers, but keeping the whole chain
-in Clipper's coordinates saves the conversions in between. Its mitre limit is PrusaSlicer's: a
-corner whose mitre would reach beyond ``limit × delta`` is squared off at ``delta`` (GEOS cuts
-it at ``limit × delta``), a difference confined to corners sharper than 39° at limit 3.
+Why Clipper (pyclipper, Angus Johnson's Clipper 1 — what Cura and PrusaSlicer use): the
+toolpath stage needs two differences of nearly identical regions in every layer — the section
+minus the reach of its outer loop (what is left for thin walls), and the region outside one
+loop minus the region inside the next (the gap). The pair shares most of its boundary, up to
+rounding, and GEOS's overlay nodes every such near-coincident edge pair in floating point:
+about 3 ms a layer on the 50k-point design, three times as long as converting both regions to
+Clipper's integer grid, taking the difference there exactly and converting back. (Clipper's
+offsets are no faster than GEOS's buffers — about as fast on 700-vertex sections, slower on
+small ones — and square sharp corners off differently, so the buffers stay GEOS's.)
 
 A *region* is a list of closed paths — outer contours counter-clockwise, holes clockwise, no
-repeated closing vertex — each a list of ``[x, y]`` integer pairs in units of
-``1 / SCALE`` mm (pyclipper's own format, so a result goes back in without conversion). Every
-result of :func:`offset`, :func:`difference`, :func:`intersection` is oriented that way.
+repeated closing vertex — each a list of ``[x, y]`` integer pairs in units of ``1 / SCALE`` mm
+(pyclipper's own format).
 """
 
 from __future__ import annotations
 
 import contextlib
 import itertools
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -29,19 +26,15 @@ import numpy as np
 import pyclipper
 import shapely
 
-from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_CLIPPER_SCALE, TOOLPATH_MITRE_LIMIT
+from fabpore.constants import TOOLPATH_CLIPPER_SCALE
 
 __all__ = [
     "SCALE",
     "Region",
-    "area",
     "difference",
     "from_polygons",
-    "intersection",
-    "offset",
     "path_areas",
     "polygons",
-    "rings",
     "split",
     "to_shapely",
 ]
@@ -76,74 +69,22 @@ def from_polygons(polys: Sequence[Any] | np.ndarray) -> Region:
     return out
 
 
-def offset(
-    region: Region,
-    delta: float,
-    *,
-    join: str = "miter",
-    limit: float = TOOLPATH_MITRE_LIMIT,
-    quad_segs: int = TOOLPATH_ARC_SEGMENTS,
-    tree: bool = False,
-) -> Any:
-    """Offset a region by ``delta`` mm (< 0 shrinks it).
+def difference(a: Region, b: Region) -> Region:
+    """``a − b`` (non-zero fill): contours counter-clockwise, holes clockwise.
 
-    Parameters
-    ----------
-    region : Region
-    delta : float
-        Offset distance, mm.
-    join : {"miter", "round"}
-        Corner joins: mitred up to ``limit`` × delta (then squared), or arcs of ``quad_segs``
-        segments per quarter circle (as shapely's ``quad_segs``).
-    tree : bool
-        Return pyclipper's PolyTree (holes under their contours) instead of a region.
-
-    Returns
-    -------
-    Region, or pyclipper.PyPolyNode with ``tree``
+    Polygons of the result may touch each other, or themselves, at a vertex (Clipper's output
+    is not *strictly* simple: that costs half as much again).
     """
-    if not region or (delta == 0 and not tree):
-        return list(region) if not tree else _tree(region)
-    d = float(delta) * SCALE
-    if join == "round":
-        # Clipper's arc tolerance is the sagitta of one arc step: quad_segs steps per 90°.
-        arc = abs(d) * (1.0 - math.cos(math.pi / (4.0 * quad_segs)))
-        o = pyclipper.PyclipperOffset(2.0, arc)
-        o.AddPaths(region, pyclipper.JT_ROUND, pyclipper.ET_CLOSEDPOLYGON)
-    else:
-        o = pyclipper.PyclipperOffset(float(limit), 0.25)
-        o.AddPaths(region, pyclipper.JT_MITER, pyclipper.ET_CLOSEDPOLYGON)
-    return o.Execute2(d) if tree else o.Execute(d)
-
-
-def _boolean(a: Region, b: Region, op: int, tree: bool) -> Any:
+    if not a or not b:
+        return list(a)
     c = pyclipper.Pyclipper()
     try:
         c.AddPaths(a, pyclipper.PT_SUBJECT, True)
     except pyclipper.ClipperException:  # no valid subject path
-        return _tree([]) if tree else []
-    if b:
-        with contextlib.suppress(pyclipper.ClipperException):  # no valid clip path: none
-            c.AddPaths(b, pyclipper.PT_CLIP, True)
-    if tree:
-        return c.Execute2(op, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
-    return c.Execute(op, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
-
-
-def difference(a: Region, b: Region, *, tree: bool = False) -> Any:
-    """``a − b``; a region, or a PolyTree with ``tree``."""
-    if not a:
-        return _tree([]) if tree else []
-    if not b and not tree:
-        return list(a)
-    return _boolean(a, b, pyclipper.CT_DIFFERENCE, tree)
-
-
-def intersection(a: Region, b: Region, *, tree: bool = False) -> Any:
-    """``a ∩ b``; a region, or a PolyTree with ``tree``."""
-    if not a or not b:
-        return _tree([]) if tree else []
-    return _boolean(a, b, pyclipper.CT_INTERSECTION, tree)
+        return []
+    with contextlib.suppress(pyclipper.ClipperException):  # no valid clip path: none
+        c.AddPaths(b, pyclipper.PT_CLIP, True)
+    return c.Execute(pyclipper.CT_DIFFERENCE, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
 
 
 def _tree(region: Region) -> Any:
@@ -178,11 +119,6 @@ def path_areas(region: Region) -> np.ndarray:
     return np.add.reduceat(cross, starts) / (2.0 * SCALE * SCALE)
 
 
-def area(region: Region) -> float:
-    """Area of a region, mm² (contours minus holes)."""
-    return float(path_areas(region).sum())
-
-
 def split(region: Region, *, min_area: float = 0.0) -> tuple[list[Region], np.ndarray, float]:
     """The polygons of a region (each a contour followed by its holes), small ones left out.
 
@@ -215,14 +151,12 @@ def split(region: Region, *, min_area: float = 0.0) -> tuple[list[Region], np.nd
     )
 
 
-def polygons(tree: Any, *, min_area: float = 0.0) -> tuple[list[Region], np.ndarray]:
+def polygons(tree: Any) -> tuple[list[Region], np.ndarray]:
     """The polygons of a PolyTree: each a contour followed by its holes; and their areas.
 
     Parameters
     ----------
     tree : pyclipper.PyPolyNode
-    min_area : float
-        Polygons of a smaller area (mm², holes deducted) are left out.
 
     Returns
     -------
@@ -241,12 +175,7 @@ def polygons(tree: Any, *, min_area: float = 0.0) -> tuple[list[Region], np.ndar
     if not out:
         return [], np.zeros(0)
     pa = path_areas([p for poly in out for p in poly])
-    areas = np.add.reduceat(pa, np.cumsum([0] + [len(poly) for poly in out])[:-1])
-    if min_area > 0:
-        big = areas >= min_area
-        out = [p for p, b in zip(out, big.tolist(), strict=True) if b]
-        areas = areas[big]
-    return out, areas
+    return out, np.add.reduceat(pa, np.cumsum([0] + [len(poly) for poly in out])[:-1])
 
 
 def to_shapely(polys: Sequence[Region]) -> np.ndarray:
@@ -259,18 +188,7 @@ def to_shapely(polys: Sequence[Region]) -> np.ndarray:
     """
     if len(polys) == 0:
         return np.empty(0, dtype=object)
-    paths = [p for poly in polys for p in poly]
-    counts = [len(p) for p in paths]
-    xy = np.array([v for p in paths for v in p], dtype=np.float64) / SCALE
-    ring = shapely.linearrings(xy, indices=np.repeat(np.arange(len(paths)), counts))
+    xy, counts = _flat([p for poly in polys for p in poly])
+    ring = shapely.linearrings(xy / SCALE, indices=np.repeat(np.arange(len(counts)), counts))
     owner = np.repeat(np.arange(len(polys)), [len(poly) for poly in polys])
     return shapely.polygons(ring, indices=owner)
-
-
-def rings(region: Region) -> list[tuple[np.ndarray, bool]]:
-    """The paths of a region as float rings: ((k, 2) float64 mm, is_hole) each."""
-    out = []
-    for p in region:
-        if len(p) >= 3:
-            out.append((np.array(p, dtype=np.float64) / SCALE, pyclipper.Area(p) < 0))
-    return out

@@ -36,14 +36,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pyclipper
 import shapely
 
 from fabpore import offset
 from fabpore.constants import (
+    TOOLPATH_ARC_SEGMENTS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
+    TOOLPATH_MITRE_LIMIT,
     TOOLPATH_RESOLUTION,
     TOOLPATH_SMALL_PART,
 )
@@ -53,6 +54,9 @@ from fabpore.paths import Bead, LayerPlan
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
 
 SEAMS = ("aligned", "nearest", "random", "rear")
+_ROUND = {"join_style": "round", "quad_segs": TOOLPATH_ARC_SEGMENTS}
+_MITRE = {"join_style": "mitre", "mitre_limit": TOOLPATH_MITRE_LIMIT}
+_EMPTY = shapely.Polygon()
 
 
 # --------------------------------------------------------------------------- flow model
@@ -199,8 +203,9 @@ def plan_layer(
         fill = solid_region
     # Offsets, thin walls and infill of all islands at once (islands never merge: every
     # region derived here lies inside its island), then beads are sorted back to islands.
+    whole = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
     groups, dropped = _plan_island(
-        polys,
+        whole,
         ctx,
         perimeters=int(perimeters),
         density=float(infill),
@@ -375,20 +380,25 @@ class _Ctx:
     external_last: bool
 
 
-def _polygons(region: Any) -> list[Any]:
-    """The non-empty polygons of a geometry (made valid first)."""
+def _polygons(region: Any, *, valid: bool = False) -> list[Any]:
+    """The non-empty polygons of a geometry (made valid first, unless known ``valid``)."""
     if region is None or region.is_empty:
         return []
-    if not region.is_valid:
+    if not valid and not region.is_valid:
         region = shapely.make_valid(region)
     parts = shapely.get_parts(region)
+    t = shapely.get_type_id(parts)
+    if np.all(t == 3):
+        return [
+            p for p, a in zip(parts.tolist(), shapely.area(parts).tolist(), strict=True) if a > 0
+        ]
     out = []
     for p in parts:
         if isinstance(p, shapely.Polygon):
             if not p.is_empty and p.area > 0:
                 out.append(p)
         elif isinstance(p, shapely.MultiPolygon | shapely.GeometryCollection):
-            out.extend(_polygons(p))
+            out.extend(_polygons(p, valid=True))
     return out
 
 
@@ -407,79 +417,88 @@ def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any
     return shapely.union_all(exposed) if exposed else None
 
 
-def _loop_rings(tree: Any, res: float) -> list[tuple[np.ndarray, bool]]:
-    """Closed rings (without the repeated vertex) of a loop's PolyTree: (xy, is_hole).
+def _loop_rings(geom: Any, res: float) -> list[tuple[np.ndarray, bool]]:
+    """Closed rings (without the repeated vertex) of a loop's region: (xy, is_hole).
 
-    Each ring is simplified to ``res`` (shapely, topology kept: it stays simple); contours run
-    counter-clockwise, holes clockwise (as Clipper gives them; simplification keeps that).
+    Each ring is simplified to ``res`` (topology kept: it stays simple); contours run
+    counter-clockwise, holes clockwise.
     """
-    paths = pyclipper.PolyTreeToPaths(tree)
-    if res <= 0:
-        return offset.rings(paths)
-    paths = [p for p in paths if len(p) >= 3]
-    if not paths:
+    parts = shapely.get_parts(geom)
+    parts = parts[shapely.get_type_id(parts) == 3]
+    if len(parts) == 0:
         return []
-    hole = [pyclipper.Area(p) < 0 for p in paths]
-    cnt = [len(p) for p in paths]
-    xy = np.array([v for p in paths for v in p], dtype=np.float64) / offset.SCALE
-    rings = shapely.linearrings(xy, indices=np.repeat(np.arange(len(paths)), cnt))
-    xy, which = shapely.get_coordinates(shapely.simplify(rings, res), return_index=True)
+    rings = shapely.get_rings(parts)  # each polygon's exterior, then its interiors
+    hole = np.ones(len(rings), dtype=bool)
+    nr = shapely.get_num_interior_rings(parts) + 1
+    hole[np.cumsum(nr) - nr] = False
+    if res > 0:
+        rings = shapely.simplify(rings, res)
+    flip = shapely.is_ccw(rings) == hole
+    xy, which = shapely.get_coordinates(rings, return_index=True)
     ends = np.nonzero(np.r_[which[1:] != which[:-1], True])[0] + 1
     cnts = np.diff(ends, prepend=0).tolist()
     out = []
     for e, c, r in zip(ends.tolist(), cnts, which[ends - 1].tolist(), strict=True):
         if c >= 4:
-            out.append((xy[e - c : e - 1], hole[r]))
+            ring = xy[e - c : e - 1]
+            out.append((ring[::-1].copy() if flip[r] else ring, bool(hole[r])))
     return out
 
 
-def _plan_island(
-    polys: list[Any],
-    ctx: _Ctx,
-    *,
-    perimeters: int,
-    density: float,
-    angle: float,
-    solid: Any,
-) -> tuple[list[list[Bead]], float]:
-    """Beads of the islands ``polys`` in groups (each group ordered later), and the dropped area.
+def _difference(a: Any, b: Any, min_area: float) -> tuple[np.ndarray, float]:
+    """``a − b`` of two nearly equal polygonal regions, by Clipper: (n,) valid Polygons, lost area.
 
-    The offsets and differences run on Clipper's integer grid (:mod:`fabpore.offset`); only
-    the thin parts and gaps go back to shapely (for their medial axes).
+    GEOS's overlay of such a pair (a section and the reach of its outer loop, or the regions
+    either side of a gap) is about three times slower than converting both to Clipper's grid
+    and back. Parts (and holes) smaller than ``min_area`` (mm²) are left out; their area is
+    returned. A part Clipper returns touching itself, or its hole at a vertex, or with a spike
+    of zero width, is made valid by shapely (its contours less its holes, as Clipper means).
+    """
+    pa = offset.from_polygons(shapely.get_parts(a))
+    pb = offset.from_polygons(shapely.get_parts(b))
+    parts, _, lost = offset.split(offset.difference(pa, pb), min_area=min_area)
+    geoms = offset.to_shapely(parts)
+    bad = ~shapely.is_valid(geoms)
+    if bad.any():
+        # "structure": contours united, holes taken out (Clipper's reading of the rings)
+        fixed = shapely.make_valid(geoms[bad], method="structure", keep_collapsed=False)
+        fixed = shapely.get_parts(fixed)
+        fixed = fixed[(shapely.get_type_id(fixed) == 3) & (shapely.area(fixed) >= min_area)]
+        geoms = np.concatenate([geoms[~bad], fixed])
+    return geoms, lost
+
+
+def _plan_island(
+    poly: Any, ctx: _Ctx, *, perimeters: int, density: float, angle: float, solid: Any
+) -> tuple[list[list[Bead]], float]:
+    """Beads of the islands ``poly`` in groups (each group ordered later), and the dropped area.
+
+    Offsets are shapely (GEOS) buffers; the two differences of nearly equal regions (thin walls,
+    gaps) are Clipper's (:func:`_difference`).
     """
     w, s = ctx.w, ctx.s
-    section = offset.from_polygons(polys)
-    loops: list[offset.Region] = []
-    loop_trees: list[Any] = []
+    loops: list[Any] = []
     for k in range(perimeters):
         d = w / 2 + k * s
-        core = offset.offset(section, -(d + s / 2))
-        if not core:
+        a_k = poly.buffer(-(d + s / 2), **_MITRE).buffer(s / 2, **_MITRE)
+        if a_k.is_empty:
             break
-        tree = offset.offset(core, s / 2, tree=True)
-        paths = pyclipper.PolyTreeToPaths(tree)
-        if not paths:
-            break
-        loops.append(paths)
-        loop_trees.append(tree)
+        loops.append(a_k)
     # Thin walls: what the outer loop cannot reach.
     dropped = 0.0
     tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the overlay
     thin: np.ndarray = np.empty(0, dtype=object)
     if loops:
-        reach = offset.offset(loops[0], w / 2)
-        missing = offset.area(section) - offset.area(reach)
+        reach = loops[0].buffer(w / 2, **_MITRE)
+        missing = poly.area - reach.area
         if missing < tiny:
             dropped += max(missing, 0.0)
         else:
             # No disc of min_width fits in a part this small: dropped without a look.
-            parts, _, lost = offset.split(
-                offset.difference(section, reach), min_area=0.5 * (0.5 * ctx.wmin) ** 2
-            )
+            thin, lost = _difference(poly, reach, 0.5 * (0.5 * ctx.wmin) ** 2)
             dropped += lost
-            thin = offset.to_shapely(parts)
     elif perimeters > 0:
-        thin = np.array(polys, dtype=object)
+        thin = np.asarray(shapely.get_parts(poly))
     thin_beads: list[Bead] = []
     if len(thin):
         thin_beads, drop = _thin_walls(thin, ctx)
@@ -488,59 +507,57 @@ def _plan_island(
     gap_beads: list[Bead] = []
     r = ctx.wbead / 2
     for k in range(1, min(len(loops) + 1, perimeters)):
-        outer = offset.offset(loops[k - 1], -s / 2)
+        outer = loops[k - 1].buffer(-s / 2, **_MITRE)
         # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
-        inner = offset.offset(loops[k], s / 2) if k < len(loops) else []
-        if not inner:
+        inner = loops[k].buffer(s / 2, **_MITRE) if k < len(loops) else _EMPTY
+        if inner.is_empty:
             gap = outer
-        elif offset.area(outer) - offset.area(inner) < tiny:
+        elif outer.area - inner.area < tiny:
             continue
         else:
             # An opening by r leaves nothing of a part smaller than a 12-gon of radius r.
-            pieces, _, _ = offset.split(offset.difference(outer, inner), min_area=2 * r * r)
-            gap = [p for poly in pieces for p in poly]
-        if not gap:
+            gap = shapely.multipolygons(list(_difference(outer, inner, 2 * r * r)[0]))
+        if gap.is_empty:
             continue
-        gap = offset.offset(offset.offset(gap, -r, join="round"), r, join="round", tree=True)
-        parts, _ = offset.polygons(gap)
-        if parts:
-            small, rest = _small_beads(offset.to_shapely(parts), ctx, widen=w - s, kind="thin")
+        gap = gap.buffer(-r, **_ROUND).buffer(r, **_ROUND)
+        if not gap.is_empty:
+            small, rest = _small_beads(
+                np.array(_polygons(gap, valid=True), dtype=object), ctx, widen=w - s, kind="thin"
+            )
             gap_beads.extend(small)
             if len(rest):
                 multi = shapely.multipolygons(list(rest))
                 gap_beads.extend(_medial_beads(multi, ctx, widen=w - s, kind="thin"))
     # Infill inside the last loop (or the whole island without loops).
     infill_beads: list[Bead] = []
-    inner_region: offset.Region = []
     if density <= 0 and solid is None:
-        pass  # nothing to fill
+        inner_region = _EMPTY  # nothing to fill
     elif perimeters == 0:
-        inner_region = offset.offset(section, -w / 2)
+        inner_region = poly.buffer(-w / 2, **_MITRE)
     elif len(loops) == perimeters:
-        inner_region = offset.offset(loops[-1], -s)
-    if inner_region:
-        solid_part: offset.Region = []
+        inner_region = loops[-1].buffer(-s, **_MITRE)
+    else:
+        inner_region = _EMPTY
+    if not inner_region.is_empty:
+        solid_part = _EMPTY
         if solid == "all":
             solid_part = inner_region
         elif solid is not None:
-            grown = offset.offset(offset.from_polygons(_polygons(solid)), s, join="round")
-            solid_part = offset.intersection(inner_region, grown)
-            solid_part = offset.offset(
-                offset.offset(solid_part, -s / 2, join="round"), s / 2, join="round"
-            )
-        if solid_part:
+            solid_part = inner_region.intersection(solid.buffer(s, **_ROUND))
+            solid_part = solid_part.buffer(-s / 2, **_ROUND).buffer(s / 2, **_ROUND)
+        if not solid_part.is_empty:
             infill_beads += _rectilinear(solid_part, s, angle, w, "solid", ctx)
-            sparse = offset.difference(inner_region, solid_part)
+            sparse = inner_region.difference(solid_part)
         else:
             sparse = inner_region
-        if density > 0 and sparse:
+        if density > 0 and not sparse.is_empty:
             infill_beads += _rectilinear(sparse, s / density, angle, w, "infill", ctx)
     # Loops as beads, grouped by depth.
     loop_groups: list[list[Bead]] = []
-    for k, tree in enumerate(loop_trees):
+    for k, a_k in enumerate(loops):
         kind = "outer" if k == 0 else "inner"
-        rings = _loop_rings(tree, ctx.res)
-        loop_groups.append([Bead(kind, xy, True, np.full(len(xy), w)) for xy, _h in rings])
+        group = [Bead(kind, xy, True, np.full(len(xy), w)) for xy, _h in _loop_rings(a_k, ctx.res)]
+        loop_groups.append(group)
     if ctx.external_last:
         loop_groups = loop_groups[1:][::-1] + loop_groups[:1]
     groups = [*loop_groups, thin_beads, gap_beads, infill_beads]
@@ -1002,33 +1019,33 @@ def _prune_and_chain(
 
 
 def _rectilinear(
-    region: offset.Region, spacing: float, angle: float, width: float, kind: str, ctx: _Ctx
+    region: Any, spacing: float, angle: float, width: float, kind: str, ctx: _Ctx
 ) -> list[Bead]:
     """Parallel lines ``spacing`` apart at ``angle``°, clipped to region, joined into zigzags.
 
     The lines sit on a grid fixed in bed coordinates (through the origin), so layers line up.
-    ``region``: a Clipper region (:mod:`fabpore.offset`).
     """
-    if not region or spacing <= 0:
+    if region.is_empty or spacing <= 0:
         return []
     t = math.radians(angle)
     c, sn = math.cos(t), math.sin(t)
-    # Edges of every ring (vertex i to the next one of its ring), rotated by −angle: scan
-    # lines become horizontal.
-    cnt = np.array([len(p) for p in region])
-    xy = np.array([v for p in region for v in p], dtype=np.float64) / offset.SCALE
-    nxt = np.arange(1, len(xy) + 1)
-    ends = np.cumsum(cnt)
-    nxt[ends - 1] = ends - cnt
+    # Edges of every ring, rotated by −angle (scan lines become horizontal).
+    rings = shapely.get_rings(shapely.get_parts(region))
+    xy = shapely.get_coordinates(rings)
+    cnt = shapely.get_num_coordinates(rings)
     rx = xy[:, 0] * c + xy[:, 1] * sn
     ry = -xy[:, 0] * sn + xy[:, 1] * c
-    x0, y0, x1, y1 = rx, ry, rx[nxt], ry[nxt]
+    last = np.cumsum(cnt) - 1
+    valid = np.ones(len(xy), dtype=bool)
+    valid[last] = False  # no edge from a ring's closing vertex to the next ring
+    i0 = np.nonzero(valid)[0]
+    x0, y0, x1, y1 = rx[i0], ry[i0], rx[i0 + 1], ry[i0 + 1]
     lo = np.minimum(y0, y1)
     hi = np.maximum(y0, y1)
     k0 = np.ceil(lo / spacing).astype(np.int64)
     k1 = np.ceil(hi / spacing).astype(np.int64)  # lines lo <= y < hi (half-open)
     n = np.maximum(k1 - k0, 0)
-    e = np.repeat(np.arange(len(xy)), n)
+    e = np.repeat(np.arange(len(i0)), n)
     if len(e) == 0:
         return []
     k = k0[e] + (np.arange(len(e)) - np.repeat(np.cumsum(n) - n, n))
@@ -1049,8 +1066,7 @@ def _rectilinear(
         return []
     a = np.stack([xa * c - yy * sn, xa * sn + yy * c], axis=1)
     b = np.stack([xb * c - yy * sn, xb * sn + yy * c], axis=1)
-    parts, _ = offset.polygons(offset.offset(region, 1e-6 + 1e-3 * spacing, tree=True))
-    grown = shapely.multipolygons(list(offset.to_shapely(parts)))
+    grown = region.buffer(1e-6 + 1e-3 * spacing)
     shapely.prepare(grown)
     return _chain_lines(a, b, line, spacing, width, kind, grown)
 
