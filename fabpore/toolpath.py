@@ -217,14 +217,13 @@ def plan_layer(
         per_island[0] = groups
     else:
         tree = shapely.STRtree(np.array(polys, dtype=object))
-        for gi, group in enumerate(groups):
-            if not group:
-                continue
-            rep = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in group]))
+        flat = [(gi, b) for gi, group in enumerate(groups) for b in group]
+        if flat:
+            rep = shapely.points(np.array([b.xy[len(b.xy) // 2] for _, b in flat]))
             src, dst = tree.query_nearest(rep, all_matches=False)
-            owner = np.zeros(len(group), dtype=np.int64)
+            owner = np.zeros(len(flat), dtype=np.int64)
             owner[src] = dst
-            for b, o in zip(group, owner.tolist(), strict=True):
+            for (gi, b), o in zip(flat, owner.tolist(), strict=True):
                 per_island[o][gi].append(b)
     # Order islands by nearest neighbour, then the beads inside each.
     pos = np.array(start, dtype=np.float64) if start is not None else None
@@ -682,12 +681,20 @@ def _medial_beads(
     last = np.r_[first[1:], len(seg)] - 1
     a, b = seg[first], seg[last] + 1  # vertex range xy[a : b + 1] of each run
     ends = _extend_ends(xy, a, b, wseg[first], wseg[last], poly)
+    # Length of each run with its ends moved: inner segments as they are, end segments anew.
+    seglen = np.hypot(*(xy[seg + 1] - xy[seg]).T)
+    run_len = np.add.reduceat(seglen, first)
+    one = a + 1 == b  # a single segment: both ends move
+    d0 = np.hypot(*(xy[a + 1] - ends[:, 0]).T) - seglen[first]
+    d1 = np.hypot(*(ends[:, 1] - xy[b - 1]).T) - seglen[last]
+    run_len = np.where(
+        one, np.hypot(*(ends[:, 1] - ends[:, 0]).T), run_len + d0 + np.where(one, 0.0, d1)
+    )
     out: list[Bead] = []
-    for r, (i, j) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
+    for r in np.nonzero(run_len >= ctx.wbead)[0].tolist():
+        i, j = int(a[r]), int(b[r])
         pts = xy[i : j + 1].copy()
         pts[0], pts[-1] = ends[r, 0], ends[r, 1]
-        if np.sum(np.hypot(*np.diff(pts, axis=0).T)) < ctx.wbead:
-            continue
         out.append(Bead(kind, pts, False, wseg[first[r] : last[r] + 1].copy()))
     return out
 
