@@ -27,6 +27,7 @@ import pyclipper
 import shapely
 
 from fabpore.constants import TOOLPATH_CLIPPER_SCALE
+from fabpore.errors import GeometryError
 
 __all__ = [
     "SCALE",
@@ -40,6 +41,8 @@ __all__ = [
 ]
 
 SCALE = float(TOOLPATH_CLIPPER_SCALE)
+#: Clipper 1's largest coordinate (its ``hiRange``), grid units.
+CLIPPER_RANGE = float(0x3FFFFFFFFFFFFFFF)
 Region = list[list[list[int]]]
 
 
@@ -53,12 +56,19 @@ def from_polygons(polys: Sequence[Any] | np.ndarray) -> Region:
     Returns
     -------
     Region
+
+    Raises
+    ------
+    GeometryError
+        A coordinate (or NaN) outside Clipper's range.
     """
     if len(polys) == 0:
         return []
     g = shapely.orient_polygons(np.asarray(polys, dtype=object))
     r = shapely.get_rings(g)
     xy = shapely.get_coordinates(r)
+    if len(xy) and not np.abs(xy).max() * SCALE < CLIPPER_RANGE:
+        raise GeometryError("offset", f"coordinates beyond ±{CLIPPER_RANGE / SCALE:.3g} mm")
     n = shapely.get_num_coordinates(r).tolist()
     flat = np.rint(xy * SCALE).astype(np.int64).tolist()
     out, i = [], 0

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pyclipper
 import shapely
 
 from fabpore import offset
@@ -48,7 +49,7 @@ from fabpore.constants import (
     TOOLPATH_RESOLUTION,
     TOOLPATH_SMALL_PART,
 )
-from fabpore.errors import InputError
+from fabpore.errors import GeometryError, InputError
 from fabpore.paths import Bead, LayerPlan
 
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
@@ -453,9 +454,14 @@ def _difference(a: Any, b: Any, min_area: float) -> tuple[np.ndarray, float]:
     returned. A part Clipper returns touching itself, or its hole at a vertex, or with a spike
     of zero width, is made valid by shapely (its contours less its holes, as Clipper means).
     """
-    pa = offset.from_polygons(shapely.get_parts(a))
-    pb = offset.from_polygons(shapely.get_parts(b))
-    parts, _, lost = offset.split(offset.difference(pa, pb), min_area=min_area)
+    try:
+        pa = offset.from_polygons(shapely.get_parts(a))
+        pb = offset.from_polygons(shapely.get_parts(b))
+        parts, _, lost = offset.split(offset.difference(pa, pb), min_area=min_area)
+    except (pyclipper.ClipperException, GeometryError):  # e.g. beyond Clipper's range: GEOS
+        geoms = np.array(_polygons(a.difference(b), valid=True), dtype=object)
+        small = shapely.area(geoms) < min_area
+        return geoms[~small], float(shapely.area(geoms[small]).sum())
     geoms = offset.to_shapely(parts)
     bad = ~shapely.is_valid(geoms)
     if bad.any():

@@ -277,3 +277,168 @@ def test_thin_walled_fig5_drops_under_five_percent():
     assert sum(len(beads_of(p)) for p in plans) > 0
     for p in plans:
         check_contract(p)
+
+
+# --------------------------------------------------------------------------- medial graph pruning
+
+
+def reference_prune_and_chain(
+    nodes: np.ndarray, edges: np.ndarray, prune: float, width: np.ndarray
+) -> list[np.ndarray]:
+    """The former implementation (scipy connected components, three passes), kept as the
+    reference the segment-wise one must match exactly.
+
+    Chain medial edges into polylines between junctions, leaf spurs removed.
+
+    A leaf branch is a spur (to a corner) when it is shorter than ``prune`` or than the local
+    width at its junction (a corner of ≥ 60° throws a spur shorter than that); three passes.
+
+    Parameters
+    ----------
+    nodes : (n, 2) float64
+    edges : (m, 2) int64
+        Undirected, each once.
+    prune : float
+    width : (n,) float64
+
+    Returns
+    -------
+    list of (k,) int64
+        Node indices along each polyline.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(nodes)
+    alive = np.ones(len(edges), dtype=bool)
+    elen = np.hypot(*(nodes[edges[:, 0]] - nodes[edges[:, 1]]).T)
+    for _ in range(3):
+        e = edges[alive]
+        deg = np.bincount(e.ravel(), minlength=n)
+        chain = deg <= 2
+        inner = chain[e[:, 0]] & chain[e[:, 1]]
+        g = coo_matrix((np.ones(int(inner.sum())), (e[inner, 0], e[inner, 1])), shape=(n, n))
+        _, comp = connected_components(g, directed=False)
+        # Component stats: has a leaf, touches a junction, length, junction width.
+        leaf = np.zeros(n, dtype=bool)
+        np.logical_or.at(leaf, comp[deg == 1], True)
+        ln = np.bincount(comp[e[inner, 0]], weights=elen[alive][inner], minlength=n)
+        att = ~inner & (chain[e[:, 0]] | chain[e[:, 1]])  # chain node – junction node edges
+        an = np.where(chain[e[att, 0]], e[att, 0], e[att, 1])  # the chain end
+        jn = np.where(chain[e[att, 0]], e[att, 1], e[att, 0])  # the junction
+        n_att = np.bincount(comp[an], minlength=n)
+        ln += np.bincount(comp[an], weights=elen[alive][att], minlength=n)
+        jw = np.zeros(n)
+        np.maximum.at(jw, comp[an], width[jn])
+        spur = leaf & (n_att == 1) & (ln < np.maximum(prune, jw))
+        dead = chain & spur[comp] & (deg > 0)
+        if not dead.any():
+            break
+        idx = np.nonzero(alive)[0]
+        kill = dead[edges[idx, 0]] | dead[edges[idx, 1]]
+        alive[idx[kill]] = False
+    e = edges[alive]
+    if len(e) == 0:
+        return []
+    deg = np.bincount(e.ravel(), minlength=n)
+    # CSR adjacency for the walk.
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    eid = np.concatenate([np.arange(len(e)), np.arange(len(e))])
+    o = np.argsort(src, kind="stable")
+    src, dst, eid = src[o], dst[o], eid[o]
+    ptr = np.searchsorted(src, np.arange(n + 1)).tolist()
+    dstl, eidl, degl = dst.tolist(), eid.tolist(), deg.tolist()
+    used = [False] * len(e)
+    out: list[np.ndarray] = []
+
+    def walk(a: int, k: int) -> list[int]:
+        path = [a]
+        cur = a
+        while True:
+            used[eidl[k]] = True
+            cur = dstl[k]
+            path.append(cur)
+            if degl[cur] != 2:
+                return path
+            nk = -1
+            for kk in range(ptr[cur], ptr[cur + 1]):
+                if not used[eidl[kk]]:
+                    nk = kk
+                    break
+            if nk < 0:
+                return path
+            k = nk
+
+    starts = np.nonzero((deg > 0) & (deg != 2))[0].tolist()
+    for a in starts:
+        for k in range(ptr[a], ptr[a + 1]):
+            if not used[eidl[k]]:
+                out.append(np.array(walk(a, k)))
+    # pure cycles
+    for k0 in range(len(src)):
+        if not used[eidl[k0]]:
+            out.append(np.array(walk(int(src[k0]), k0)))
+    return out
+
+
+def medial_like_graph(rng, n_nodes: int):
+    """A random graph like a medial axis: trees of degree ≤ 3 with a few cycles."""
+    edges = []
+    for v in range(1, n_nodes):
+        u = int(rng.integers(max(0, v - 6), v))  # mostly chains, branching now and then
+        edges.append((u, v))
+    for _ in range(int(rng.integers(0, 4))):  # close a few cycles
+        a, b = sorted(rng.choice(n_nodes, 2, replace=False).tolist())
+        if (a, b) not in edges and b - a > 2:
+            edges.append((a, b))
+    e = np.array(edges, dtype=np.int64)
+    e = e[rng.permutation(len(e))]
+    flip = rng.random(len(e)) < 0.5
+    e[flip] = e[flip][:, ::-1]
+    perm = rng.permutation(n_nodes)  # node numbers in no particular order
+    nodes = np.cumsum(rng.normal(0, 0.1, (n_nodes, 2)), axis=0)[perm]
+    return nodes, perm[e], rng.uniform(0.05, 0.6, n_nodes)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_prune_and_chain_matches_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    nodes, edges, width = medial_like_graph(rng, int(rng.integers(3, 400)))
+    for prune in (0.0, 0.2, 0.45, 5.0):
+        got = toolpath._prune_and_chain(nodes, edges, prune, width)
+        want = reference_prune_and_chain(nodes, edges, prune, width)
+        assert len(got) == len(want)
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a, b)
+
+
+def test_prune_and_chain_medial_axes_of_shapes(monkeypatch):
+    shapes = [
+        shapely.box(0, 0, 20, 0.4),
+        shapely.box(0, 0, 20, 0.4).union(shapely.box(9.8, 0, 10.2, 6)),  # a T
+        shapely.Point(0, 0).buffer(5, 32).difference(shapely.Point(0, 0).buffer(4.6, 32)),
+        shapely.Polygon([(0, 0), (10, 0.3), (20, 0), (20, 0.5), (10, 0.8), (0, 0.5)]),
+    ]
+    calls = []
+    real = toolpath._prune_and_chain
+
+    def spy(nodes, edges, prune, width):
+        calls.append((nodes, edges, prune, width))
+        return real(nodes, edges, prune, width)
+
+    monkeypatch.setattr(toolpath, "_prune_and_chain", spy)
+    for poly in shapes:
+        paths = toolpath.medial_axis(poly, step=W / 4, prune=W, min_width=0.01)
+        assert paths and all(len(xy) >= 2 and len(wd) == len(xy) for xy, wd in paths)
+    monkeypatch.undo()
+    for nodes, edges, prune, width in calls:
+        got = real(nodes, edges, prune, width)
+        want = reference_prune_and_chain(nodes, edges, prune, width)
+        assert [p.tolist() for p in got] == [p.tolist() for p in want]
+    # the ring's axis comes out as one closed polyline (a cycle: first node = last)
+    ring_paths = toolpath.medial_axis(shapes[2], step=W / 4, prune=W)
+    assert len(ring_paths) == 1
+    xy, _ = ring_paths[0]
+    assert np.allclose(xy[0], xy[-1])
+    assert np.hypot(*xy.T) == pytest.approx(4.8, abs=0.02)
