@@ -135,6 +135,21 @@ def slicing_stage_time(design: str, repeat: int) -> tuple[float, int]:
     return statistics.median(times), layers
 
 
+def precompile() -> None:
+    """Byte-compile fabpore's modules, as ``pip install`` does for a user.
+
+    An editable install under ``PYTHONDONTWRITEBYTECODE=1`` (this project's machine) would
+    otherwise compile every module at every start (≈ 0.2 s for ``fabpore gcode``), which no
+    installed copy pays. Both fabpore commands of the table profit alike.
+    """
+    import compileall
+
+    import fabpore
+
+    for folder in fabpore.__path__:
+        compileall.compile_dir(folder, quiet=1)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
@@ -148,6 +163,7 @@ def main() -> None:
     seed1 = BIG50K.replace("{seed}", "1").replace('"big50k"', '"big50k-s1"')
     (work / "big50k-s1.toml").write_text(seed1)
     py = [sys.executable, "-m", "fabpore"]
+    precompile()
     defs = find_cura_defs()
     have_prusa = shutil.which("prusa-slicer") is not None
     have_cura = shutil.which("CuraEngine") is not None and defs is not None
