@@ -43,6 +43,9 @@ __all__ = [
 SCALE = float(TOOLPATH_CLIPPER_SCALE)
 #: Clipper 1's largest coordinate (its ``hiRange``), grid units.
 CLIPPER_RANGE = float(0x3FFFFFFFFFFFFFFF)
+#: Vertices this close (grid units) to a neighbour or to the line through their neighbours
+#: are cleaned off a difference (pyclipper.CleanPolygons): 1e-7 mm.
+CLEAN_DISTANCE = 1e-7 * SCALE
 Region = list[list[list[int]]]
 
 
@@ -83,7 +86,8 @@ def difference(a: Region, b: Region) -> Region:
     """``a − b`` (non-zero fill): contours counter-clockwise, holes clockwise.
 
     Polygons of the result may touch each other, or themselves, at a vertex (Clipper's output
-    is not *strictly* simple: that costs half as much again).
+    is not *strictly* simple: that costs half as much again). Vertices within
+    :data:`CLEAN_DISTANCE` of their neighbours, or of the line through them, are removed.
     """
     if not a or not b:
         return list(a)
@@ -94,7 +98,10 @@ def difference(a: Region, b: Region) -> Region:
         return []
     with contextlib.suppress(pyclipper.ClipperException):  # no valid clip path: none
         c.AddPaths(b, pyclipper.PT_CLIP, True)
-    return c.Execute(pyclipper.CT_DIFFERENCE, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
+    out = c.Execute(pyclipper.CT_DIFFERENCE, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
+    # Where the two boundaries run within a grid unit of each other the result can keep a
+    # spike one unit wide (a valid polygon, but with a far corner): cleaned off.
+    return [p for p in pyclipper.CleanPolygons(out, CLEAN_DISTANCE) if len(p) >= 3]
 
 
 def _tree(region: Region) -> Any:

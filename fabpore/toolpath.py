@@ -420,28 +420,27 @@ def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any
 def _loop_rings(geom: Any, res: float) -> list[tuple[np.ndarray, bool]]:
     """Closed rings (without the repeated vertex) of a loop's region: (xy, is_hole).
 
-    Each ring is simplified to ``res`` (topology kept: it stays simple); contours run
-    counter-clockwise, holes clockwise.
+    Each ring is simplified to ``res`` on its own (topology kept: it stays simple); contours
+    run counter-clockwise, holes clockwise.
     """
     parts = shapely.get_parts(geom)
-    parts = parts[shapely.get_type_id(parts) == 3]
-    if len(parts) == 0:
-        return []
     rings = shapely.get_rings(parts)  # each polygon's exterior, then its interiors
-    hole = np.ones(len(rings), dtype=bool)
     nr = shapely.get_num_interior_rings(parts) + 1
+    hole = np.ones(len(rings), dtype=bool)
     hole[np.cumsum(nr) - nr] = False
     if res > 0:
         rings = shapely.simplify(rings, res)
-    flip = shapely.is_ccw(rings) == hole
-    xy, which = shapely.get_coordinates(rings, return_index=True)
-    ends = np.nonzero(np.r_[which[1:] != which[:-1], True])[0] + 1
-    cnts = np.diff(ends, prepend=0).tolist()
+    flip = (shapely.is_ccw(rings) == hole).tolist()
+    xy = shapely.get_coordinates(rings)
     out = []
-    for e, c, r in zip(ends.tolist(), cnts, which[ends - 1].tolist(), strict=True):
+    i = 0
+    for c, h, f in zip(
+        shapely.get_num_coordinates(rings).tolist(), hole.tolist(), flip, strict=True
+    ):
         if c >= 4:
-            ring = xy[e - c : e - 1]
-            out.append((ring[::-1].copy() if flip[r] else ring, bool(hole[r])))
+            ring = xy[i : i + c - 1]
+            out.append((ring[::-1].copy() if f else ring, h))
+        i += c
     return out
 
 
