@@ -22,8 +22,11 @@ Per island (each polygon of the section), in print order:
    ``"solid"`` (density 1) where the layer is a top/bottom layer.
 
 All islands of a layer are offset together (one GEOS call per step) and the beads sorted
-back to their islands. Islands, and the beads of each group (loops of one depth, thin walls,
-gap fill, infill), are chained by nearest neighbour from the nozzle's position. Seams:
+back to their islands. The two differences of nearly equal regions in each layer (section −
+reach of the outer loop, and a gap's outside − inside) are taken on Clipper's integer grid
+(:mod:`fabpore.offset`: three times faster than GEOS's overlay of such pairs, see there).
+Islands, and the beads of each group (loops of one depth, thin walls, gap fill, infill), are
+chained by nearest neighbour from the nozzle's position. Seams:
 ``"aligned"`` — the vertex nearest ``seam_point`` (default: the rear, +y); ``"nearest"`` —
 nearest the nozzle; ``"random"`` — drawn from ``rng``; ``"rear"`` — the largest y.
 """
