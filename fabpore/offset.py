@@ -86,8 +86,9 @@ def difference(a: Region, b: Region) -> Region:
     """``a − b`` (non-zero fill): contours counter-clockwise, holes clockwise.
 
     Polygons of the result may touch each other, or themselves, at a vertex (Clipper's output
-    is not *strictly* simple: that costs half as much again). Vertices within
-    :data:`CLEAN_DISTANCE` of their neighbours, or of the line through them, are removed.
+    is not *strictly* simple: that costs half as much again), and where the two boundaries run
+    within a grid unit of each other a polygon can keep a spike one unit wide (see
+    :func:`split`, which cleans them off).
     """
     if not a or not b:
         return list(a)
@@ -98,10 +99,7 @@ def difference(a: Region, b: Region) -> Region:
         return []
     with contextlib.suppress(pyclipper.ClipperException):  # no valid clip path: none
         c.AddPaths(b, pyclipper.PT_CLIP, True)
-    out = c.Execute(pyclipper.CT_DIFFERENCE, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
-    # Where the two boundaries run within a grid unit of each other the result can keep a
-    # spike one unit wide (a valid polygon, but with a far corner): cleaned off.
-    return [p for p in pyclipper.CleanPolygons(out, CLEAN_DISTANCE) if len(p) >= 3]
+    return c.Execute(pyclipper.CT_DIFFERENCE, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
 
 
 def _tree(region: Region) -> Any:
@@ -140,7 +138,9 @@ def split(region: Region, *, min_area: float = 0.0) -> tuple[list[Region], np.nd
     """The polygons of a region (each a contour followed by its holes), small ones left out.
 
     Contours and holes of less than ``min_area`` (mm²) are dropped first (a tiny hole is
-    filled), then polygons whose area, holes deducted, is below it.
+    filled), then polygons whose area, holes deducted, is below it. The paths kept are cleaned
+    of vertices within :data:`CLEAN_DISTANCE` of a neighbour or of the line through their
+    neighbours (pyclipper.CleanPolygons): spikes of a grid unit's width go.
 
     Returns
     -------
@@ -156,7 +156,10 @@ def split(region: Region, *, min_area: float = 0.0) -> tuple[list[Region], np.nd
     keep = np.abs(a) >= min_area
     lost = float(a[~keep & (a > 0)].sum())
     paths = [p for p, k in zip(region, keep.tolist(), strict=True) if k]
-    a = a[keep]
+    paths = pyclipper.CleanPolygons(paths, CLEAN_DISTANCE)
+    ok = [len(p) >= 3 for p in paths]
+    paths = [p for p, k in zip(paths, ok, strict=True) if k]
+    a = a[keep][ok]
     if not (a < 0).any():
         return [[p] for p in paths], a, lost
     polys, areas = polygons(_tree(paths))
