@@ -1224,9 +1224,11 @@ def _order_group(
     """
     n = len(group)
     closed = np.array([b.closed for b in group])
-    ex = np.array([[b.xy[0, 0], b.xy[-1, 0]] for b in group])  # (n, 2): x of first, last
-    ey = np.array([[b.xy[0, 1], b.xy[-1, 1]] for b in group])
     any_closed = bool(closed.any())
+    all_closed = bool(closed.all())
+    if not all_closed:
+        ends = np.array([(b.xy[0], b.xy[-1]) for b in group])  # (n, 2, 2): first, last
+        ex, ey = ends[..., 0], ends[..., 1]
     seams: dict[int, int] = {}
     if any_closed:
         loops = np.nonzero(closed)[0]
@@ -1242,10 +1244,15 @@ def _order_group(
         if pos is None:
             j = step if step < n and left[step] else int(np.argmax(left))
         else:
-            d = np.hypot(ex - pos[0], ey - pos[1]).min(axis=1)
             if any_closed:
                 dv = np.hypot(verts[:, 0] - pos[0], verts[:, 1] - pos[1])
-                d[loops] = np.minimum.reduceat(dv, starts)
+                dl = np.minimum.reduceat(dv, starts)
+            if all_closed:
+                d = dl
+            else:
+                d = np.hypot(ex - pos[0], ey - pos[1]).min(axis=1)
+                if any_closed:
+                    d[loops] = dl
             d[~left] = np.inf
             j = int(np.argmin(d))
         left[j] = False
