@@ -28,11 +28,10 @@ from typing import Any
 
 import numpy as np
 import shapely
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from fabpore.constants import LAST_LAYER_MIN_FRACTION, SLICE_AREA_RTOL, SLICE_NUDGE_RTOL
 from fabpore.errors import GeometryError, InputError
+from fabpore.graph import components
 from fabpore.solid import Solid
 
 __all__ = ["layer_levels", "nudge_levels", "slice_solid"]
@@ -425,8 +424,7 @@ def _slice_faces(
     bad = {int(order[k]) for k in bad_sorted}
 
     # Rings: cycles of the successor permutation.
-    g = coo_matrix((np.ones(S, dtype=np.int8), (np.arange(S), nxt)), shape=(S, S))
-    n_rings, label = connected_components(g, directed=True, connection="weak")
+    n_rings, label = components(S, np.arange(S), nxt)
     area = 0.5 * np.bincount(label, weights=x * y[nxt] - x[nxt] * y, minlength=n_rings)
     rlen = np.bincount(label, minlength=n_rings)
     rlayer = np.zeros(n_rings, dtype=np.int64)
@@ -599,8 +597,7 @@ def _wedge_nodes(
         rb = np.concatenate(rows_b)
     else:
         ra = rb = np.zeros(0, dtype=np.int64)
-    g = coo_matrix((np.ones(len(ra), dtype=np.int8), (ra, rb)), shape=(n_loc, n_loc))
-    _, comp = connected_components(g, directed=False)
+    _, comp = components(n_loc, ra, rb)
     # Boundary face entries: tet ftet, edge key ekey[f, j] → local edge of that tet.
     nf = len(bidx)
     node = np.zeros((nf, 3), dtype=np.int64)
