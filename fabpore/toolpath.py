@@ -1081,7 +1081,9 @@ def _rectilinear(
         return []
     a = np.stack([xa * c - yy * sn, xa * sn + yy * c], axis=1)
     b = np.stack([xb * c - yy * sn, xb * sn + yy * c], axis=1)
-    grown = region.buffer(1e-6 + 1e-3 * spacing)
+    # A tolerance for connectors along the boundary (µm: two segments per quarter circle are
+    # within 0.15 µm of the round buffer and a quarter of its vertices).
+    grown = region.buffer(1e-6 + 1e-3 * spacing, quad_segs=2)
     shapely.prepare(grown)
     return _chain_lines(a, b, line, spacing, width, kind, grown)
 
@@ -1099,49 +1101,67 @@ def _chain_lines(
 
     From the end of the current bead, the nearest free segment end on the same or a
     neighbouring scan line is appended when it is within two spacings and the connector stays
-    inside the region; otherwise a new bead starts at the nearest free segment.
+    inside the region; otherwise a new bead starts at the nearest free segment. (Ties: a
+    segment's start before its end, then the lower scan line, then the lower index.)
+
+    Parameters
+    ----------
+    a, b : (n, 2) float64
+        Segment ends.
+    line : (n,) int64
+        Scan line of each segment.
     """
+    from scipy.spatial import cKDTree
+
     n = len(a)
-    used = np.zeros(n, dtype=bool)
-    by_line: dict[int, list[int]] = {}
-    for i, k in enumerate(line.tolist()):
-        by_line.setdefault(k, []).append(i)
-    beads: list[Bead] = []
+    used = [False] * n
+    free = np.ones(n, dtype=bool)  # = not used, for the nearest-free searches
     link = 2.0 * spacing
+    # Candidates of every segment end within ``link`` (ends 2i: a_i, 2i + 1: b_i), nearest
+    # first: the free one first in the list is the nearest free end.
+    ends = np.empty((2 * n, 2))
+    ends[0::2], ends[1::2] = a, b
+    pairs = cKDTree(ends).query_pairs(link * (1 + 1e-9) + 1e-12, output_type="ndarray")
+    pairs = np.concatenate([pairs, pairs[:, ::-1]]).reshape(-1, 2)
+    p, q = pairs[:, 0], pairs[:, 1]
+    sp, sq = p // 2, q // 2
+    d = np.hypot(*(ends[q] - ends[p]).T)
+    ok = (sp != sq) & (np.abs(line[sp] - line[sq]) <= 1) & (d <= link)
+    p, q, sq, d = p[ok], q[ok], sq[ok], d[ok]
+    o = np.lexsort((sq, line[sq], q % 2, d, p))
+    p, q, d = p[o], q[o], d[o]
+    cuts = np.searchsorted(p, np.arange(2 * n + 1))
+    ql, dl, cl = q.tolist(), d.tolist(), cuts.tolist()
+    beads: list[Bead] = []
     cur = 0
     while True:
         path = [a[cur], b[cur]]
         used[cur] = True
-        k = int(line[cur])
+        free[cur] = False
+        e = 2 * cur + 1  # the bead's last vertex: an end of its last segment
         while True:
-            cand = [i for kk in (k - 1, k, k + 1) for i in by_line.get(kk, ()) if not used[i]]
-            if not cand:
-                break
-            c = np.array(cand)
-            end = path[-1]
-            da = np.hypot(*(a[c] - end).T)
-            db = np.hypot(*(b[c] - end).T)
-            ia, ib = int(np.argmin(da)), int(np.argmin(db))
-            if da[ia] <= db[ib]:
-                j, dist, flip = int(c[ia]), da[ia], False
+            for t in range(cl[e], cl[e + 1]):
+                if not used[ql[t] // 2]:
+                    break
             else:
-                j, dist, flip = int(c[ib]), db[ib], True
-            if dist > link:
+                break  # no free end within reach
+            qe, dist = ql[t], dl[t]
+            j = qe // 2
+            p_, q_ = (b[j], a[j]) if qe % 2 else (a[j], b[j])
+            if dist > 1e-9 and not shapely.covers(inside, shapely.linestrings([path[-1], p_])):
                 break
-            p, q = (b[j], a[j]) if flip else (a[j], b[j])
-            if dist > 1e-9 and not inside.covers(shapely.LineString([end, p])):
-                break
-            path += [p, q]
+            path += [p_, q_]
             used[j] = True
-            k = int(line[j])
+            free[j] = False
+            e = qe ^ 1  # the far end of segment j
         xy = np.array(path)
         beads.append(Bead(kind, xy, False, np.full(len(xy) - 1, width)))
-        free = np.nonzero(~used)[0]
-        if len(free) == 0:
+        left = np.nonzero(free)[0]
+        if len(left) == 0:
             break
         end = path[-1]
-        dist = np.minimum(np.hypot(*(a[free] - end).T), np.hypot(*(b[free] - end).T))
-        cur = int(free[np.argmin(dist)])
+        dist = np.minimum(np.hypot(*(a[left] - end).T), np.hypot(*(b[left] - end).T))
+        cur = int(left[np.argmin(dist)])
     return beads
 
 

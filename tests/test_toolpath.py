@@ -12,7 +12,7 @@ from alpha_solids import alpha_solid
 from fabpore import slicer, toolpath
 from fabpore.design import load_design
 from fabpore.errors import InputError
-from fabpore.paths import BEAD_KINDS, LayerPlan
+from fabpore.paths import BEAD_KINDS, Bead, LayerPlan
 from fabpore.solid import Solid
 
 W, H = 0.45, 0.2
@@ -442,3 +442,96 @@ def test_prune_and_chain_medial_axes_of_shapes(monkeypatch):
     xy, _ = ring_paths[0]
     assert np.allclose(xy[0], xy[-1])
     assert np.hypot(*xy.T) == pytest.approx(4.8, abs=0.02)
+
+
+# --------------------------------------------------------------------------- infill chaining
+
+
+def reference_chain_lines(
+    a: np.ndarray,
+    b: np.ndarray,
+    line: np.ndarray,
+    spacing: float,
+    width: float,
+    kind: str,
+    inside: object,
+) -> list[Bead]:
+    """The former implementation (distances to every free end of three scan lines per step),
+    kept as the reference the candidate lists must match exactly.
+
+    Chain segments (a_i → b_i) on scan lines ``line_i`` into zigzag beads.
+
+    From the end of the current bead, the nearest free segment end on the same or a
+    neighbouring scan line is appended when it is within two spacings and the connector stays
+    inside the region; otherwise a new bead starts at the nearest free segment.
+    """
+    n = len(a)
+    used = np.zeros(n, dtype=bool)
+    by_line: dict[int, list[int]] = {}
+    for i, k in enumerate(line.tolist()):
+        by_line.setdefault(k, []).append(i)
+    beads = []
+    link = 2.0 * spacing
+    cur = 0
+    while True:
+        path = [a[cur], b[cur]]
+        used[cur] = True
+        k = int(line[cur])
+        while True:
+            cand = [i for kk in (k - 1, k, k + 1) for i in by_line.get(kk, ()) if not used[i]]
+            if not cand:
+                break
+            c = np.array(cand)
+            end = path[-1]
+            da = np.hypot(*(a[c] - end).T)
+            db = np.hypot(*(b[c] - end).T)
+            ia, ib = int(np.argmin(da)), int(np.argmin(db))
+            if da[ia] <= db[ib]:
+                j, dist, flip = int(c[ia]), da[ia], False
+            else:
+                j, dist, flip = int(c[ib]), db[ib], True
+            if dist > link:
+                break
+            p, q = (b[j], a[j]) if flip else (a[j], b[j])
+            if dist > 1e-9 and not inside.covers(shapely.LineString([end, p])):
+                break
+            path += [p, q]
+            used[j] = True
+            k = int(line[j])
+        xy = np.array(path)
+        beads.append(Bead(kind, xy, False, np.full(len(xy) - 1, width)))
+        free = np.nonzero(~used)[0]
+        if len(free) == 0:
+            break
+        end = path[-1]
+        dist = np.minimum(np.hypot(*(a[free] - end).T), np.hypot(*(b[free] - end).T))
+        cur = int(free[np.argmin(dist)])
+    return beads
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_chain_lines_matches_the_reference(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    th = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    r = rng.uniform(6, 12, len(th))
+    star = shapely.Polygon(np.c_[r * np.cos(th), r * np.sin(th)])
+    holes = shapely.union_all([shapely.Point(rng.uniform(-4, 4, 2)).buffer(1.2) for _ in range(3)])
+    region = star.difference(holes)
+    calls = []
+    real = toolpath._chain_lines
+
+    def spy(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(toolpath, "_chain_lines", spy)
+    plan(
+        region, infill=float(rng.choice([0.15, 0.5, 1.0])), infill_angle=float(rng.uniform(0, 180))
+    )
+    monkeypatch.undo()
+    assert calls
+    for args in calls:
+        got, want = real(*args), reference_chain_lines(*args)
+        assert len(got) == len(want)
+        for g, w_ in zip(got, want, strict=True):
+            assert np.array_equal(g.xy, w_.xy) and np.array_equal(g.width, w_.width)
