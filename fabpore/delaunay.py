@@ -13,11 +13,13 @@ cloud): the Delaunay tetrahedralisation is unique there, and both use exact pred
   tetrahedra (checked in ``tests/test_delaunay.py`` and by the benchmark).
 
 ``backend="auto"`` (the default, or the environment variable ``FABPORE_DELAUNAY``) takes HXT
-for clouds of at least :data:`~fabpore.constants.HXT_MIN_POINTS` distinct points when gmsh is
-installed, Qhull otherwise: below that size Qhull takes milliseconds (measured crossover
-≈ 3000 points), and the paper's designs keep the tetrahedra they always had. HXT's output is
-checked (index range, no Steiner point, every point a vertex); a failed check falls back to
-Qhull, so the result is always a Delaunay tetrahedralisation.
+when gmsh is installed, Qhull otherwise. Small clouds too: HXT is as fast there (crossover
+≈ 3000 points) and importing gmsh (≈ 0.04 s) costs far less than ``scipy.spatial`` (≈ 0.24 s,
+a quarter of ``fabpore gcode``'s time on the paper's designs). On those designs both give the
+same metrics to the last digits but one (Eq. 1's cospherical layers are triangulated
+differently, with the same hull). HXT's output is checked (index range, no Steiner point,
+every point a vertex); a failed check falls back to Qhull, so the result is always a Delaunay
+tetrahedralisation. ``FABPORE_DELAUNAY=qhull`` pins Qhull.
 """
 
 from __future__ import annotations
@@ -32,7 +34,6 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from fabpore.constants import HXT_MIN_POINTS
 from fabpore.errors import GeometryError, InputError
 
 __all__ = [
@@ -229,7 +230,7 @@ def resolve_backend(backend: str | None = None) -> str:
 
 
 def use_hxt(n: int, backend: str | None = None) -> bool:
-    """Whether a cloud of *n* points should go to HXT first (see the module docstring).
+    """Whether a cloud of *n* points goes to HXT first (see the module docstring).
 
     Parameters
     ----------
@@ -238,7 +239,6 @@ def use_hxt(n: int, backend: str | None = None) -> bool:
     backend : {"auto", "qhull", "hxt"}, optional
         ``None``: ``$FABPORE_DELAUNAY`` or ``"auto"``.
     """
-    choice = resolve_backend(backend)
-    if choice == "qhull":
+    if resolve_backend(backend) == "qhull" or n < 4:
         return False
-    return (choice == "hxt" or n >= HXT_MIN_POINTS) and have_hxt()
+    return have_hxt()

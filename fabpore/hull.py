@@ -51,6 +51,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fabpore.constants import (
+    COSPHERE_RTOL,
     DEGENERATE_ALPHA_RTOL,
     FLAT_TET_RTOL,
     SLAB_MIN_POINTS,
@@ -354,7 +355,11 @@ def _capped_qhull(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def delaunay_complex(
-    points: np.ndarray, *, capped: bool = False, backend: str | None = None
+    points: np.ndarray,
+    *,
+    capped: bool = False,
+    backend: str | None = None,
+    unique: bool = True,
 ) -> AlphaComplexData:
     """The Delaunay tetrahedralisation with alpha radii (one HXT or Qhull call).
 
@@ -367,21 +372,37 @@ def delaunay_complex(
         HXT needs no caps: it always gives all of them.
     backend : {"auto", "qhull", "hxt"}, optional
         See :mod:`fabpore.delaunay`; ``data.backend`` says which one ran.
+    unique
+        The caller needs the alpha complex, not just some tetrahedralisation of the hull. Where
+        five or more points are cospherical (Eq. 1's layers, fig1c's trapezoids) the Delaunay
+        tetrahedralisation is not unique, and so neither is the alpha complex below the
+        common radius: fabpore's answer for those clouds is Qhull's (flat tetrahedra with
+        their faces' radii, :func:`tet_geometry`), so an HXT result with cospherical
+        tetrahedra (:func:`_cospherical`) is replaced by Qhull's. A convex hull
+        (``unique=False``) takes any tetrahedralisation.
     """
     points = np.asarray(points, dtype=np.float64)
     simp, r_max, used = None, math.inf, "qhull"
     if use_hxt(len(points), backend):
         simp = hxt_tets(points)
-        used = "hxt" if simp is not None else used
+        if simp is not None:
+            simp = np.sort(simp, axis=1)
+            geometry = _tet_geometry(points, simp)
+            if unique and _cospherical(points, simp, geometry[0], geometry[2]):
+                simp = None
+            else:
+                used = "hxt"
     if simp is None and capped:
         check_volume(points)
         simp, r_max = _capped_qhull(points)
     elif simp is None:
         simp = qhull_tets(points)
-    # Vertices in index order: a tetrahedron's radius is then the same to the last bit
-    # whichever backend (or slab) produced it, and so are α auto and the kept set.
-    simp = np.sort(simp, axis=1)
-    radius, _, flat, det = _tet_geometry(points, simp)
+    if used == "qhull":
+        # Vertices in index order: a tetrahedron's radius is then the same to the last bit
+        # whichever backend (or slab) produced it, and so are α auto and the kept set.
+        simp = np.sort(simp, axis=1)
+        geometry = _tet_geometry(points, simp)
+    radius, _, flat, det = geometry
     ok = radius <= r_max
     solid = ~flat & ok
     tets = _orient(points, simp[solid], det[solid])
@@ -389,6 +410,51 @@ def delaunay_complex(
     data = AlphaComplexData(points, tets, radius[~flat & ok], simp[fl], radius[fl], r_max, 1)
     data.backend = used
     return data
+
+
+def _circumcentres(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(M, 3) circumcentres of non-flat tetrahedra (M, 4) (a few: no blocking)."""
+    p = points[tets]
+    a = p[:, 0]
+    u, v, w = p[:, 1] - a, p[:, 2] - a, p[:, 3] - a
+    num = (
+        np.einsum("ij,ij->i", u, u)[:, None] * np.cross(v, w)
+        + np.einsum("ij,ij->i", v, v)[:, None] * np.cross(w, u)
+        + np.einsum("ij,ij->i", w, w)[:, None] * np.cross(u, v)
+    )
+    det = np.einsum("ij,ij->i", u, np.cross(v, w))
+    return a + num / (2.0 * det)[:, None]
+
+
+def _cospherical(
+    points: np.ndarray, tets: np.ndarray, radius: np.ndarray, flat: np.ndarray
+) -> bool:
+    """Whether two tetrahedra share their circumsphere (or one is flat): a non-unique Delaunay.
+
+    In general position no two circumspheres coincide; cospherical groups give several
+    tetrahedra with the same sphere. Radii are sorted and each is compared with its next
+    :data:`COSPHERE_WINDOW` neighbours, centres checked where radii agree to
+    :data:`~fabpore.constants.COSPHERE_RTOL`.
+    """
+    if flat.any():
+        return True
+    order = np.argsort(radius, kind="stable")
+    r = radius[order]
+    for k in range(1, COSPHERE_WINDOW + 1):
+        close = np.flatnonzero(r[k:] - r[:-k] <= COSPHERE_RTOL * r[k:])
+        if len(close) == 0:
+            continue
+        a, b = order[close], order[close + k]
+        gap = np.linalg.norm(
+            _circumcentres(points, tets[a]) - _circumcentres(points, tets[b]), axis=1
+        )
+        if (gap <= COSPHERE_RTOL * r[close + k]).any():
+            return True
+    return False
+
+
+#: Sorted neighbours each radius is compared with in :func:`_cospherical`.
+COSPHERE_WINDOW = 3
 
 
 def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tuple[np.ndarray, ...]:
@@ -511,16 +577,16 @@ def convex_hull(points: np.ndarray, *, name: str = "", backend: str | None = Non
     hull vertex over the triangulated hull facets (zero-volume fan tetrahedra dropped), which
     needs only the hull. Either way the volume is the hull's exactly.
     """
-    from scipy.spatial import ConvexHull, QhullError
-
     points = np.asarray(points, dtype=np.float64)
     if len(points) < 4:
         raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
     if len(points) < SLAB_MIN_POINTS:
-        data = delaunay_complex(points, backend=backend)
+        data = delaunay_complex(points, backend=backend, unique=False)
         flat = _orient_flat(data.tets, _prune_flat(points, data.tets, data.flat), len(points))
         meta = {"alpha_auto": None, "slabs": 1, "delaunay": data.backend}
         return Solid(points, data.tets, "convex", None, name, meta, flat)
+    from scipy.spatial import ConvexHull, QhullError
+
     try:
         hull = ConvexHull(points - points.mean(axis=0))
     except QhullError as e:

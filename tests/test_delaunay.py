@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from fabpore import delaunay, hull
-from fabpore.constants import HXT_MIN_POINTS
 from fabpore.errors import GeometryError, InputError
 from tests.conftest import assert_clean_error, run_cli
 
@@ -52,7 +51,6 @@ def test_hxt_gives_qhulls_tetrahedra(seed):
 
 def test_alpha_complex_is_the_same_with_either_backend():
     pts = layered(200, 30, 5)
-    assert len(pts) >= HXT_MIN_POINTS
     fast = hull.alpha_complex(pts, backend="auto")
     slow = hull.alpha_complex(pts, backend="qhull")
     assert fast.meta["delaunay"] == "hxt" and slow.meta["delaunay"] == "qhull"
@@ -61,11 +59,24 @@ def test_alpha_complex_is_the_same_with_either_backend():
     assert fast.volume == pytest.approx(slow.volume, rel=1e-12)
 
 
-def test_small_clouds_stay_on_qhull():
-    pts = layered(100, 10)
-    assert len(pts) < HXT_MIN_POINTS
-    assert hull.alpha_complex(pts).meta["delaunay"] == "qhull"
-    assert hull.alpha_complex(pts, backend="hxt").meta["delaunay"] == "hxt"
+def test_the_paper_designs_are_the_same_solids_with_either_backend(monkeypatch):
+    from fabpore.design import load_design
+    from fabpore.model import build_solids
+    from fabpore.topology import betti
+
+    for name in ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6"):
+        design = load_design(name)
+        monkeypatch.setenv("FABPORE_DELAUNAY", "qhull")
+        slow = build_solids(design)
+        monkeypatch.setenv("FABPORE_DELAUNAY", "auto")
+        fast = build_solids(design)
+        for a, b in zip(fast, slow, strict=True):
+            assert a.meta["delaunay"] == "hxt" and b.meta["delaunay"] == "qhull"
+            assert a.volume == pytest.approx(b.volume, rel=1e-12), name
+            assert a.alpha == b.alpha, name
+            assert betti(a) == betti(b), name
+            if a.kind == "concave":  # general position: the very same tetrahedra
+                np.testing.assert_array_equal(rows(a.tets), rows(b.tets))
 
 
 def test_degenerate_cloud_is_still_refused_through_hxt():

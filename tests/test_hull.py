@@ -156,13 +156,17 @@ def test_uniform_gives_more_through_pores_than_normal():
     assert betti(convex_hull(pts)) == (1, 0, 0)
 
 
-def test_concave_hull_of_two_concentric_sets_has_no_flat_sheets():
-    """fig1c's sets make trapezoids of cocircular points: many flat tetrahedra. Those with a
-    side exposed are pruned, so the solid is a clean ring (checked by GF(2) homology)."""
+@pytest.mark.parametrize("backend", ["qhull", "hxt"])
+def test_concave_hull_of_two_concentric_sets_has_no_flat_sheets(backend):
+    """fig1c's sets make trapezoids of cocircular points: Qhull gives many flat tetrahedra.
+    Those with a side exposed are pruned, so the solid is a clean ring (checked by GF(2)
+    homology). Asked for HXT, the cospherical groups are detected and Qhull's answer is
+    given (HXT's other triangulation of the same groups would open three false tunnels)."""
     from fabpore.mesh import boundary_mesh, check_mesh
     from tests.test_topology import gf2_betti
 
-    solid = alpha_complex(fabpore.load_design("fig1c").cloud().points)
+    solid = alpha_complex(fabpore.load_design("fig1c").cloud().points, backend=backend)
+    assert solid.meta["delaunay"] == "qhull"
     assert len(solid.flat) > 0
     assert betti(solid) == gf2_betti(solid.complex_tets) == (1, 1, 0)
     c = check_mesh(boundary_mesh(solid))
