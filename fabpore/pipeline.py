@@ -328,22 +328,32 @@ class GcodeJob:
         """Volume of the solid(s), mm³."""
         return float(sum(s.volume for s in self.solids))
 
-    def plans(self, *, workers: int = 1) -> Iterator[LayerPlan]:
-        """The layer plans, in order, made lazily (by *workers* processes when more than one).
+    def plans(self, *, workers: int = 1, pool: PlanningPool | None = None) -> Iterator[LayerPlan]:
+        """The layer plans, in order, made lazily (by *workers* processes when more than one,
+        or by *pool*, a :class:`PlanningPool` this job belongs to).
 
         The output does not depend on *workers* (see :data:`PLAN_CHUNK`).
         """
         if self.planner is _geometry_planner:
+            key = pool.key(self) if pool is not None else 0
             return _geometry_planner(
-                self.solids, self.tops, self.mids, self.settings, workers=workers
+                self.solids,
+                self.tops,
+                self.mids,
+                self.settings,
+                workers=workers,
+                pool=pool,
+                key=key,
             )
         return self.planner(self.solids, self.tops, self.mids, self.settings)
 
-    def body(self, stats: GcodeStats, *, workers: int = 1) -> Iterator[str]:
+    def body(
+        self, stats: GcodeStats, *, workers: int = 1, pool: PlanningPool | None = None
+    ) -> Iterator[str]:
         """The printing moves alone, filling *stats*."""
         from fabpore.gcode import body_lines
 
-        return body_lines(self.plans(workers=workers), self.gcode_settings, stats)
+        return body_lines(self.plans(workers=workers, pool=pool), self.gcode_settings, stats)
 
     @property
     def lines(self) -> Iterator[str]:
@@ -372,6 +382,7 @@ class GcodeJob:
         *,
         on_line: Callable[[str], None] | None = None,
         workers: int | None = None,
+        pool: PlanningPool | None = None,
     ) -> GcodeStats:
         """Write the program to *path* atomically, totals in the header.
 
@@ -384,12 +395,12 @@ class GcodeJob:
         on_line : callable, optional
             Called with each body line (progress bars watch ``;LAYER:`` lines).
         workers : int, optional
-            Processes planning toolpaths; default: the machine's cores (at most
-            :data:`PLAN_MAX_WORKERS`). The file is the same for any number.
+            Processes planning toolpaths; default: :func:`plan_workers`. The file is the same
+            for any number.
+        pool : PlanningPool, optional
+            A pool shared with other jobs (this one among them); *workers* is then ignored.
         """
-        import os
-
-        n_workers = min(os.cpu_count() or 1, PLAN_MAX_WORKERS) if workers is None else workers
+        n_workers = plan_workers(workers)
         import shutil
         import tempfile
 
@@ -403,7 +414,7 @@ class GcodeJob:
         s = self.gcode_settings
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
             buf: list[str] = []
-            for line in self.body(stats, workers=n_workers):
+            for line in self.body(stats, workers=n_workers, pool=pool):
                 if on_line is not None:
                     on_line(line)
                 buf.append(line)
@@ -502,6 +513,13 @@ def plan_chunk(n: int) -> int:
 PLAN_MAX_WORKERS = 4
 
 
+def plan_workers(workers: int | None = None) -> int:
+    """Planning processes for *workers* (None: the machine's cores, at most PLAN_MAX_WORKERS)."""
+    import os
+
+    return min(os.cpu_count() or 1, PLAN_MAX_WORKERS) if workers is None else int(workers)
+
+
 def _plan_chunk(
     sections: list[Any],
     tops: np.ndarray,
@@ -564,19 +582,79 @@ def _plan_chunk(
         return "error", (type(e).__name__, e.where, e.what)
 
 
-#: The solids and slicing heights a forked planning pool inherits (set just before the pool
-#: starts, cleared after): workers slice their own layers instead of receiving pickled sections.
-_FORKED: tuple[Sequence[Any], np.ndarray] | None = None
+#: The solids and slicing heights of each job a forked planning pool inherits (set just before
+#: the pool's workers fork, cleared after): workers slice their own layers instead of
+#: receiving pickled sections.
+_FORKED: list[tuple[list[Any], np.ndarray]] | None = None
 
 
 def _slice_and_plan(
-    lo: int, hi: int, tops: np.ndarray, z0: float, keep: tuple[int, int], cfg: SliceSettings
+    key: int,
+    lo: int,
+    hi: int,
+    tops: np.ndarray,
+    z0: float,
+    keep: tuple[int, int],
+    cfg: SliceSettings,
 ) -> tuple[str, Any]:
-    """In a forked worker: slice layers ``lo:hi`` of the inherited solids, then plan them."""
-    if _FORKED is None:  # not forked from _geometry_planner: a programming error
+    """In a forked worker: slice layers ``lo:hi`` of job *key*'s solids, then plan them."""
+    if _FORKED is None:  # not forked by a PlanningPool: a programming error
         raise RuntimeError("_slice_and_plan runs only in a planning pool's worker")
-    solids, mids = _FORKED
+    solids, mids = _FORKED[key]
     return _plan_chunk(sections_at(solids, mids[lo:hi]), tops, z0, keep, lo, cfg)
+
+
+class PlanningPool:
+    """A forked process pool planning the toolpaths of one or more jobs (a cascade's parts).
+
+    The workers fork once, at the first task, with every job's solids in memory, and serve all
+    the jobs: a cascade pays the workers' start (and their first imports, ``scipy.spatial``
+    for medial axes ≈ 0.25 s) once, not once per part. Use as a context manager.
+
+    Parameters
+    ----------
+    jobs : sequence of GcodeJob
+    workers : int
+        Processes, ≥ 2.
+    """
+
+    def __init__(self, jobs: Sequence[GcodeJob], workers: int) -> None:
+        self._forked = [(list(j.solids), j.mids) for j in jobs]
+        self._index = {id(j): k for k, j in enumerate(jobs)}
+        self.workers = int(workers)
+        self._pool: Any = None
+
+    def key(self, job: GcodeJob) -> int:
+        """The index of *job* among the pool's jobs."""
+        return self._index[id(job)]
+
+    def submit(self, *args: Any) -> Any:
+        """Submit ``_slice_and_plan(*args)``; the first call forks the workers."""
+        global _FORKED
+        if self._pool is not None:
+            return self._pool.submit(_slice_and_plan, *args)
+        import concurrent.futures
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=ctx)
+        _FORKED = self._forked
+        try:  # a fork pool starts all its workers in the first submit
+            return self._pool.submit(_slice_and_plan, *args)
+        finally:
+            _FORKED = None
+
+    def close(self) -> None:
+        """Stop the workers (pending tasks are cancelled)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> PlanningPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _geometry_planner(
@@ -586,17 +664,19 @@ def _geometry_planner(
     cfg: SliceSettings,
     *,
     workers: int = 1,
+    pool: PlanningPool | None = None,
+    key: int = 0,
 ) -> Iterator[LayerPlan]:
     """Slice *solids* at the layers' mid-heights and plan each layer (the geometry stages).
 
     Layers are planned in tasks of :func:`plan_chunk` layers, by *workers* processes (forked) when
-    more than one; plans come back in layer order. Forked workers slice their tasks' layers
-    themselves (the solids are inherited, nothing is pickled but the plans), so slicing runs
-    in parallel too and planning starts at once.
+    more than one, or by *pool* (job *key* of a :class:`PlanningPool`); plans come back in layer
+    order. Forked workers slice their tasks' layers themselves (the solids are inherited,
+    nothing is pickled but the plans), so slicing runs in parallel too and planning starts at
+    once.
     """
     import collections
     import concurrent.futures
-    import multiprocessing
 
     from fabpore import errors
 
@@ -625,7 +705,7 @@ def _geometry_planner(
         return value
 
     starts = range(0, n, chunk)
-    if workers <= 1 or len(starts) <= 1:
+    if pool is None and (workers <= 1 or len(starts) <= 1):
         for a in starts:
             yield from unpack(_plan_chunk(*task(a)))
         return
@@ -636,27 +716,37 @@ def _geometry_planner(
         z0 = float(tops[lo - 1]) if lo else 0.0
         return (lo, hi, tops[lo:hi], z0, (a - lo, b - lo), cfg)
 
-    global _FORKED
-    ctx = multiprocessing.get_context("fork")
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-    _FORKED = (list(solids), mids)
+    own = pool is None
+    if pool is None:
+        pool = PlanningPool([_Solids(solids, mids)], workers)  # type: ignore[list-item]
+        key = 0
+    pending: collections.deque[concurrent.futures.Future] = collections.deque()
     try:
         todo = iter(starts)
-        pending: collections.deque[concurrent.futures.Future] = collections.deque()
         for a in todo:
-            pending.append(pool.submit(_slice_and_plan, *forked_task(a)))
-            if len(pending) >= 2 * workers:
+            pending.append(pool.submit(key, *forked_task(a)))
+            if len(pending) >= 2 * pool.workers:
                 break
-        _FORKED = None  # the workers have forked (the pool starts them all at the first submit)
         while pending:
             result = pending.popleft().result()
             nxt = next(todo, None)
             if nxt is not None:
-                pending.append(pool.submit(_slice_and_plan, *forked_task(nxt)))
+                pending.append(pool.submit(key, *forked_task(nxt)))
             yield from unpack(result)
     finally:
-        _FORKED = None
-        pool.shutdown(wait=True, cancel_futures=True)
+        if own:
+            pool.close()
+        else:
+            for f in pending:
+                f.cancel()
+
+
+@dataclass(frozen=True)
+class _Solids:
+    """What a :class:`PlanningPool` needs of a job: its solids and slicing heights."""
+
+    solids: Sequence[Any]
+    mids: np.ndarray
 
 
 def make_jobs(

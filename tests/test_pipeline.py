@@ -328,6 +328,24 @@ def test_parallel_planning_writes_the_same_bytes_as_the_stream(tmp_path: Path) -
 
 
 @needs_stages
+def test_one_planning_pool_serves_every_part_of_a_cascade(tmp_path: Path) -> None:
+    import fabpore
+    from fabpore.gcode import GcodeStats
+    from fabpore.pipeline import PlanningPool
+
+    jobs = gcode_jobs(fabpore.load_design("fig6"), SliceOptions())
+    assert len(jobs) == 3
+    with PlanningPool(jobs, 2) as pool:
+        for k, job in enumerate(jobs):
+            job.write(tmp_path / f"{k}.gcode", pool=pool)
+    for k, job in enumerate(jobs):
+        body = list(job.body(GcodeStats()))  # serial, in this process
+        text = (tmp_path / f"{k}.gcode").read_text().split("\n")
+        i = text.index(";LAYER:0")
+        assert text[i : i + len(body)] == body
+
+
+@needs_stages
 def test_a_geos_failure_is_retried_on_snapped_sections_then_named(monkeypatch) -> None:
     import shapely.errors
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from fabpore.commands.common import add_design_arguments, add_executor_arguments, slab_executor
@@ -31,8 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from fabpore.design import load_design
     from fabpore.fileio import part_paths
-    from fabpore.gcode import format_hms
-    from fabpore.pipeline import gcode_jobs, slice_options_from_args
+    from fabpore.pipeline import PlanningPool, gcode_jobs, plan_workers, slice_options_from_args
 
     design = load_design(args.design)
     options = slice_options_from_args(args)
@@ -41,6 +41,17 @@ def run(args: argparse.Namespace) -> int:
             design, options, realization=args.realization, seed=args.seed, executor=ex
         )
     paths = part_paths(args.output or f"{design.name}.gcode", len(jobs))
+    workers = plan_workers(args.workers)
+    with contextlib.ExitStack() as stack:
+        # one pool for all the parts of a cascade: its workers start (and import) once
+        pool = stack.enter_context(PlanningPool(jobs, workers)) if workers > 1 else None
+        _write_all(args, jobs, paths, pool)
+    return 0
+
+
+def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) -> None:
+    from fabpore.gcode import format_hms
+
     show_bar = not args.quiet and sys.stderr.isatty()
     for path, job in zip(paths, jobs, strict=True):
         bar = None
@@ -55,7 +66,10 @@ def run(args: argparse.Namespace) -> int:
 
         try:
             stats = job.write(
-                path, on_line=on_line if bar is not None else None, workers=args.workers
+                path,
+                on_line=on_line if bar is not None else None,
+                workers=args.workers,
+                pool=pool,  # type: ignore[arg-type]
             )
         finally:
             if bar is not None:
@@ -71,4 +85,3 @@ def run(args: argparse.Namespace) -> int:
                 f"dropped {dropped:.2f} mm²{share} ({job.name})",
                 file=sys.stderr,
             )
-    return 0
