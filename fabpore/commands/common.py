@@ -28,13 +28,16 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """``--workers`` and ``--scheduler``: where the z-slabs of a large alpha complex run."""
-    g = p.add_argument_group("parallel solids (clouds of ≥ 100k points are cut into z-slabs)")
+    g = p.add_argument_group(
+        "parallel work (gcode's toolpath planning; with Qhull, the z-slabs of ≥ 100k-point clouds)"
+    )
     g.add_argument(
         "--workers",
         type=nonneg_int,
         default=None,
         metavar="N",
-        help="processes computing the slabs (default: one per core; 1 = in this process)",
+        help="processes planning toolpaths or computing slabs (default: one per core; "
+        "1 = in this process)",
     )
     g.add_argument(
         "--scheduler",
