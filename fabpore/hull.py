@@ -59,7 +59,7 @@ from fabpore.constants import (
 )
 from fabpore.delaunay import check_volume, hxt_tets, qhull_tets, use_hxt
 from fabpore.errors import GeometryError
-from fabpore.solid import TET_FACES, Solid, simplex_keys
+from fabpore.solid import TET_FACES, Solid, signed_det, simplex_keys
 
 __all__ = [
     "AlphaComplexData",
@@ -173,7 +173,7 @@ _BLOCK = 1 << 14
 def _orient(points: np.ndarray, tets: np.ndarray, det: np.ndarray | None = None) -> np.ndarray:
     """(M, 4) the tetrahedra with columns 2, 3 swapped where det < 0 (*det* (M,) if known)."""
     if det is None:
-        det = _tet_geometry(points, tets)[3]
+        det = signed_det(points, tets)
     out = tets.copy()
     neg = det < 0
     out[neg, 2], out[neg, 3] = tets[neg, 3], tets[neg, 2]
