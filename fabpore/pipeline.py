@@ -686,11 +686,15 @@ def _geometry_planner(
 
     chunk = plan_chunk(n)
 
-    def task(a: int) -> tuple[Any, ...]:
+    def span(a: int) -> tuple[int, int, float, tuple[int, int]]:
+        """Layers lo:hi that task *a* looks at, the z below them, the part it keeps."""
         b = min(a + chunk, n)
         lo, hi = max(0, a - margin), min(n, b + margin)
-        z0 = float(tops[lo - 1]) if lo else 0.0
-        return (sections[lo:hi], tops[lo:hi], z0, (a - lo, b - lo), lo, cfg)
+        return lo, hi, (float(tops[lo - 1]) if lo else 0.0), (a - lo, b - lo)
+
+    def task(a: int) -> tuple[Any, ...]:
+        lo, hi, z0, keep = span(a)
+        return (sections[lo:hi], tops[lo:hi], z0, keep, lo, cfg)
 
     def unpack(result: tuple[str, Any]) -> list[LayerPlan]:
         kind, value = result
@@ -711,10 +715,8 @@ def _geometry_planner(
         return
 
     def forked_task(a: int) -> tuple[Any, ...]:
-        b = min(a + chunk, n)
-        lo, hi = max(0, a - margin), min(n, b + margin)
-        z0 = float(tops[lo - 1]) if lo else 0.0
-        return (lo, hi, tops[lo:hi], z0, (a - lo, b - lo), cfg)
+        lo, hi, z0, keep = span(a)
+        return (lo, hi, tops[lo:hi], z0, keep, cfg)
 
     own = pool is None
     if pool is None:
