@@ -41,6 +41,7 @@ __all__ = [
     "check_volume",
     "have_hxt",
     "hxt_tets",
+    "need_points",
     "qhull_tets",
     "resolve_backend",
     "use_hxt",
@@ -61,6 +62,12 @@ _GMSH_LOCK = threading.Lock()
 _GMSH_PID: int | None = None
 
 
+def need_points(points: np.ndarray) -> None:
+    """Refuse clouds of fewer than 4 points (GeometryError): no solid has fewer vertices."""
+    if len(points) < 4:
+        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+
+
 def check_volume(points: np.ndarray) -> None:
     """Refuse clouds of fewer than 4 points, or all on one plane or line (GeometryError).
 
@@ -68,8 +75,7 @@ def check_volume(points: np.ndarray) -> None:
     ----------
     points : (N, 3) float64
     """
-    if len(points) < 4:
-        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    need_points(points)
     c = points - points.mean(axis=0)
     sv = np.linalg.svd(c[:: max(1, len(c) // 20000)], compute_uv=False)
     if sv[-1] <= 1e-12 * sv[0]:
@@ -95,8 +101,7 @@ def qhull_tets(points: np.ndarray) -> np.ndarray:
     """
     from scipy.spatial import Delaunay, QhullError
 
-    if len(points) < 4:
-        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    need_points(points)
     try:
         centred = points - points.mean(axis=0)
         return np.asarray(Delaunay(centred).simplices, dtype=np.int64)

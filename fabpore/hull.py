@@ -57,7 +57,7 @@ from fabpore.constants import (
     SLAB_MIN_POINTS,
     SLAB_POINTS,
 )
-from fabpore.delaunay import check_volume, hxt_tets, qhull_tets, use_hxt
+from fabpore.delaunay import check_volume, hxt_tets, need_points, qhull_tets, use_hxt
 from fabpore.errors import GeometryError
 from fabpore.solid import TET_FACES, Solid, signed_det, simplex_keys
 
@@ -578,8 +578,7 @@ def convex_hull(points: np.ndarray, *, name: str = "", backend: str | None = Non
     needs only the hull. Either way the volume is the hull's exactly.
     """
     points = np.asarray(points, dtype=np.float64)
-    if len(points) < 4:
-        raise GeometryError("hull", f"a solid needs at least 4 points, the cloud has {len(points)}")
+    need_points(points)
     if len(points) < SLAB_MIN_POINTS:
         data = delaunay_complex(points, backend=backend, unique=False)
         flat = _orient_flat(data.tets, _prune_flat(points, data.tets, data.flat), len(points))
