@@ -754,7 +754,8 @@ def medial_axis(
     The boundary is densified to ``step``; the circumcentres of its Delaunay triangles that lie
     inside the polygon are the Voronoi vertices of the samples (medial-axis points), joined
     where their triangles are neighbours; twice a triangle's circumradius is the local width.
-    Leaf branches shorter than ``prune`` (spurs to corners) are removed.
+    Leaf branches shorter than ``prune`` (spurs to corners) are removed. The triangles are
+    GEOS's (:func:`_delaunay`).
 
     Parameters
     ----------
@@ -771,17 +772,14 @@ def medial_axis(
     list of ((k, 2) float64, (k,) float64)
         Polyline vertices and the local width at each, k ≥ 2.
     """
-    from scipy.spatial import Delaunay, QhullError
-
     dense = shapely.segmentize(poly, step)
     pts = shapely.get_coordinates(shapely.get_rings(shapely.get_parts(dense)))
     if len(pts) < 4:
         return []
-    try:
-        tri = Delaunay(pts)
-    except (QhullError, ValueError):
+    simplices, pairs = _delaunay(dense, pts)
+    if len(simplices) == 0:
         return []
-    P = pts[tri.simplices]
+    P = pts[simplices]
     a = P[:, 1] - P[:, 0]
     b = P[:, 2] - P[:, 0]
     cr = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
@@ -807,7 +805,7 @@ def medial_axis(
     kmax = np.argmax(el, axis=1)
     lmax = el[np.arange(len(c)), kmax]
     alt = np.abs(cr[c]) / np.maximum(lmax, 1e-300)
-    srt = np.sort(tri.simplices[c], axis=1)
+    srt = np.sort(simplices[c], axis=1)
     along = srt[:, 2] - srt[:, 0] <= 2  # three consecutive samples of one ring: flat
     obtuse = ~along & (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
     if obtuse.any():
@@ -818,18 +816,57 @@ def medial_axis(
         width[o] = alt[obtuse]
         inside[o] = shapely.contains_xy(poly, mid[:, 0], mid[:, 1])
     inside &= width > min_width
-    nb = tri.neighbors
-    t = np.arange(len(nb))
-    edges = []
-    for k in range(3):
-        u = nb[:, k]
-        m = (u > t) & inside & inside[np.maximum(u, 0)]
-        edges.append(np.stack([t[m], u[m]], axis=1))
-    e = np.concatenate(edges)
+    e = pairs[inside[pairs[:, 0]] & inside[pairs[:, 1]]]
     if len(e) == 0:
         return []
     paths = _prune_and_chain(cc, e, prune, width)
     return [(cc[p], width[p]) for p in paths if len(p) >= 2]
+
+
+def _delaunay(geom: Any, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Delaunay triangles of the vertices of *geom* (GEOS), as indices into *pts*.
+
+    GEOS's triangulation (``shapely.delaunay_triangles``) needs no ``scipy.spatial``, whose
+    import (≈ 0.4 s) each planning worker would otherwise pay, and is faster than Qhull's on
+    these samples. Its triangles carry the input coordinates exactly, so each vertex is found
+    back in *pts* (the first of equal points). Duplicate points count once; cocircular points
+    may be split otherwise than by Qhull.
+
+    Parameters
+    ----------
+    geom : shapely geometry
+        Whose vertices are *pts*.
+    pts : (n, 2) float64
+        Its vertices (repeats allowed).
+
+    Returns
+    -------
+    simplices : (t, 3) int64
+        Vertex indices of each triangle (t = 0 when the points span no area).
+    pairs : (e, 2) int64
+        Neighbouring triangles, each pair once (``pairs[:, 0] < pairs[:, 1]``), sorted.
+    """
+    empty = np.empty((0, 3), dtype=np.int64), np.empty((0, 2), dtype=np.int64)
+    try:
+        q = shapely.get_coordinates(shapely.delaunay_triangles(geom))
+    except shapely.errors.GEOSException:  # a degenerate configuration GEOS cannot locate in
+        return empty
+    if len(q) == 0:
+        return empty
+    q = q.reshape(-1, 4, 2)[:, :3]  # each triangle a closed ring of four
+    key = pts[:, 0] + 1j * pts[:, 1]  # complex numbers sort by (x, y): exact keys
+    order = np.argsort(key, kind="stable")
+    simplices = order[np.searchsorted(key[order], (q[..., 0] + 1j * q[..., 1]).ravel())]
+    simplices = simplices.reshape(-1, 3)
+    # Triangles sharing an edge: equal (min, max) vertex keys among the 3t edges.
+    t = len(simplices)
+    a = np.concatenate([simplices[:, [1, 2]], simplices[:, [2, 0]], simplices[:, [0, 1]]])
+    ek = np.minimum(a[:, 0], a[:, 1]) * len(pts) + np.maximum(a[:, 0], a[:, 1])
+    o = np.argsort(ek, kind="stable")
+    same = np.nonzero(ek[o][1:] == ek[o][:-1])[0]
+    tri = o % t
+    pairs = np.sort(np.stack([tri[same], tri[same + 1]], axis=1), axis=1)
+    return simplices, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 def _prune_and_chain(
@@ -1088,6 +1125,49 @@ def _rectilinear(
     return _chain_lines(a, b, line, spacing, width, kind, grown)
 
 
+def _close_pairs(pts: np.ndarray, r: float) -> np.ndarray:
+    """The pairs of points at most *r* apart (a fixed-radius search on a grid of cells *r* wide).
+
+    What ``scipy.spatial.cKDTree.query_pairs`` gives, without importing ``scipy.spatial``
+    (≈ 0.4 s in each planning worker): points are binned in square cells of side *r*, and only
+    the points of neighbouring cells are compared.
+
+    Parameters
+    ----------
+    pts : (n, 2) float64
+    r : float
+        > 0.
+
+    Returns
+    -------
+    (m, 2) int64
+        Each pair once, ``i < j``, in no particular order.
+    """
+    n = len(pts)
+    if n < 2:
+        return np.empty((0, 2), dtype=np.int64)
+    cell = np.floor((pts - pts.min(axis=0)) / r).astype(np.int64)
+    ny = int(cell[:, 1].max()) + 3  # rows of the key; +1 shift keeps cell row −1 in range
+    key = (cell[:, 0] + 1) * ny + (cell[:, 1] + 1)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    out = []
+    # Each unordered pair of cells once: the cell itself, and four of its eight neighbours.
+    for dx, dy in ((0, 0), (0, 1), (1, -1), (1, 0), (1, 1)):
+        target = key + dx * ny + dy
+        lo = np.searchsorted(ks, target, "left")
+        cnt = np.searchsorted(ks, target, "right") - lo
+        i = np.repeat(np.arange(n), cnt)
+        j = order[np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(len(i))]
+        if dx == 0 and dy == 0:
+            keep = i < j
+            i, j = i[keep], j[keep]
+        out.append(np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1))
+    pairs = np.concatenate(out)
+    d = pts[pairs[:, 0]] - pts[pairs[:, 1]]
+    return pairs[np.hypot(d[:, 0], d[:, 1]) <= r]
+
+
 def _chain_lines(
     a: np.ndarray,
     b: np.ndarray,
@@ -1111,8 +1191,6 @@ def _chain_lines(
     line : (n,) int64
         Scan line of each segment.
     """
-    from scipy.spatial import cKDTree
-
     n = len(a)
     used = [False] * n
     free = np.ones(n, dtype=bool)  # = not used, for the nearest-free searches
@@ -1121,7 +1199,7 @@ def _chain_lines(
     # first: the free one first in the list is the nearest free end.
     ends = np.empty((2 * n, 2))
     ends[0::2], ends[1::2] = a, b
-    pairs = cKDTree(ends).query_pairs(link * (1 + 1e-9) + 1e-12, output_type="ndarray")
+    pairs = _close_pairs(ends, link * (1 + 1e-9) + 1e-12)
     pairs = np.concatenate([pairs, pairs[:, ::-1]]).reshape(-1, 2)
     p, q = pairs[:, 0], pairs[:, 1]
     sp, sq = p // 2, q // 2
