@@ -24,6 +24,7 @@ that they follow, and ends with them as comments (``; filament used [mm] = …``
 from __future__ import annotations
 
 import argparse
+import collections
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -509,6 +510,9 @@ def plan_chunk(n: int) -> int:
     return max(PLAN_MIN_CHUNK, min(PLAN_CHUNK, -(-n // 4)))
 
 
+#: Tasks per worker a :class:`PlanningPool` keeps submitted ahead of the one being read.
+PLAN_AHEAD = 2
+
 #: Processes that plan toolpaths for :meth:`GcodeJob.write` (at most; default: the cores).
 PLAN_MAX_WORKERS = 4
 
@@ -604,45 +608,95 @@ def _slice_and_plan(
     return _plan_chunk(sections_at(solids, mids[lo:hi]), tops, z0, keep, lo, cfg)
 
 
+def _task_spans(n: int, margin: int) -> list[tuple[int, int, tuple[int, int]]]:
+    """The tasks of a job of *n* layers: layers ``lo:hi`` each looks at, the part it keeps.
+
+    A task plans :func:`plan_chunk` layers and sees *margin* more on either side (for the
+    solid top/bottom look-up).
+    """
+    chunk = plan_chunk(n)
+    out = []
+    for a in range(0, n, chunk):
+        b = min(a + chunk, n)
+        lo, hi = max(0, a - margin), min(n, b + margin)
+        out.append((lo, hi, (a - lo, b - lo)))
+    return out
+
+
+def _forked_tasks(tops: np.ndarray, cfg: SliceSettings) -> list[tuple[Any, ...]]:
+    """Arguments of :func:`_slice_and_plan` (after the job's key) for each task of a job."""
+    return [
+        (lo, hi, tops[lo:hi], (float(tops[lo - 1]) if lo else 0.0), keep, cfg)
+        for lo, hi, keep in _task_spans(len(tops), max(cfg.top_layers, cfg.bottom_layers))
+    ]
+
+
 class PlanningPool:
     """A forked process pool planning the toolpaths of one or more jobs (a cascade's parts).
 
     The workers fork once, at the first task, with every job's solids in memory, and serve all
-    the jobs: a cascade pays the workers' start (and their first imports, ``scipy.spatial``
-    for medial axes ≈ 0.25 s) once, not once per part. Use as a context manager.
+    the jobs: a cascade pays the workers' start once, not once per part. The tasks of all the
+    jobs form one stream, in job order, with :data:`PLAN_AHEAD` tasks per worker submitted
+    ahead of the one being read: while a part's last layers are planned, the next part's
+    first ones are too, and no core waits at a part's end. Use as a context manager.
 
     Parameters
     ----------
     jobs : sequence of GcodeJob
+        Or anything with ``solids``, ``mids``, ``tops`` and ``settings``.
     workers : int
         Processes, ≥ 2.
     """
 
-    def __init__(self, jobs: Sequence[GcodeJob], workers: int) -> None:
+    def __init__(self, jobs: Sequence[Any], workers: int) -> None:
         self._forked = [(list(j.solids), j.mids) for j in jobs]
         self._index = {id(j): k for k, j in enumerate(jobs)}
+        self._tasks = [_forked_tasks(j.tops, j.settings) for j in jobs]
+        # the stream: (job, task arguments), job by job; futures of the submitted ones by job
+        self._stream = [(k, args) for k, tasks in enumerate(self._tasks) for args in tasks]
+        self._next = 0
+        self._read: set[int] = set()
+        self._futures: list[collections.deque[Any]] = [collections.deque() for _ in jobs]
         self.workers = int(workers)
         self._pool: Any = None
 
-    def key(self, job: GcodeJob) -> int:
+    def key(self, job: Any) -> int:
         """The index of *job* among the pool's jobs."""
         return self._index[id(job)]
 
-    def submit(self, *args: Any) -> Any:
-        """Submit ``_slice_and_plan(*args)``; the first call forks the workers."""
+    def _submit_next(self) -> None:
         global _FORKED
-        if self._pool is not None:
-            return self._pool.submit(_slice_and_plan, *args)
-        import concurrent.futures
-        import multiprocessing
+        key, args = self._stream[self._next]
+        self._next += 1
+        if self._pool is None:
+            import concurrent.futures
+            import multiprocessing
 
-        ctx = multiprocessing.get_context("fork")
-        self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=ctx)
-        _FORKED = self._forked
+            ctx = multiprocessing.get_context("fork")
+            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=ctx)
+            _FORKED = self._forked
         try:  # a fork pool starts all its workers in the first submit
-            return self._pool.submit(_slice_and_plan, *args)
+            self._futures[key].append(self._pool.submit(_slice_and_plan, key, *args))
         finally:
             _FORKED = None
+
+    def results(self, key: int) -> Iterator[tuple[str, Any]]:
+        """The results of job *key*'s tasks, in order (the first call forks the workers).
+
+        A job read again has its tasks queued again, at the end of the stream.
+        """
+        if key in self._read:
+            self._stream += [(key, args) for args in self._tasks[key]]
+        self._read.add(key)
+        for _ in self._tasks[key]:
+            while not self._futures[key] or self._in_flight() <= PLAN_AHEAD * self.workers:
+                if self._next >= len(self._stream):
+                    break
+                self._submit_next()
+            yield self._futures[key].popleft().result()
+
+    def _in_flight(self) -> int:
+        return sum(len(f) for f in self._futures)
 
     def close(self) -> None:
         """Stop the workers (pending tasks are cancelled)."""
@@ -675,26 +729,7 @@ def _geometry_planner(
     nothing is pickled but the plans), so slicing runs in parallel too and planning starts at
     once.
     """
-    import collections
-    import concurrent.futures
-
     from fabpore import errors
-
-    sections = LazySections(solids, mids)
-    n = len(tops)
-    margin = max(cfg.top_layers, cfg.bottom_layers)
-
-    chunk = plan_chunk(n)
-
-    def span(a: int) -> tuple[int, int, float, tuple[int, int]]:
-        """Layers lo:hi that task *a* looks at, the z below them, the part it keeps."""
-        b = min(a + chunk, n)
-        lo, hi = max(0, a - margin), min(n, b + margin)
-        return lo, hi, (float(tops[lo - 1]) if lo else 0.0), (a - lo, b - lo)
-
-    def task(a: int) -> tuple[Any, ...]:
-        lo, hi, z0, keep = span(a)
-        return (sections[lo:hi], tops[lo:hi], z0, keep, lo, cfg)
 
     def unpack(result: tuple[str, Any]) -> list[LayerPlan]:
         kind, value = result
@@ -708,47 +743,34 @@ def _geometry_planner(
             raise getattr(errors, name, errors.FabporeError)(where, what)
         return value
 
-    starts = range(0, n, chunk)
-    if pool is None and (workers <= 1 or len(starts) <= 1):
-        for a in starts:
-            yield from unpack(_plan_chunk(*task(a)))
+    spans = _task_spans(len(tops), max(cfg.top_layers, cfg.bottom_layers))
+    if pool is None and (workers <= 1 or len(spans) <= 1):
+        sections = LazySections(solids, mids)
+        for lo, hi, keep in spans:
+            z0 = float(tops[lo - 1]) if lo else 0.0
+            yield from unpack(_plan_chunk(sections[lo:hi], tops[lo:hi], z0, keep, lo, cfg))
         return
-
-    def forked_task(a: int) -> tuple[Any, ...]:
-        lo, hi, z0, keep = span(a)
-        return (lo, hi, tops[lo:hi], z0, keep, cfg)
-
     own = pool is None
     if pool is None:
-        pool = PlanningPool([_Solids(solids, mids)], workers)  # type: ignore[list-item]
+        pool = PlanningPool([_Solids(solids, mids, tops, cfg)], workers)
         key = 0
-    pending: collections.deque[concurrent.futures.Future] = collections.deque()
     try:
-        todo = iter(starts)
-        for a in todo:
-            pending.append(pool.submit(key, *forked_task(a)))
-            if len(pending) >= 2 * pool.workers:
-                break
-        while pending:
-            result = pending.popleft().result()
-            nxt = next(todo, None)
-            if nxt is not None:
-                pending.append(pool.submit(key, *forked_task(nxt)))
+        for result in pool.results(key):
             yield from unpack(result)
     finally:
         if own:
             pool.close()
-        else:
-            for f in pending:
-                f.cancel()
 
 
 @dataclass(frozen=True)
 class _Solids:
-    """What a :class:`PlanningPool` needs of a job: its solids and slicing heights."""
+    """What a :class:`PlanningPool` needs of a job: its solids, slicing heights, layer tops and
+    settings."""
 
     solids: Sequence[Any]
     mids: np.ndarray
+    tops: np.ndarray
+    settings: SliceSettings
 
 
 def make_jobs(
