@@ -23,7 +23,10 @@ Polygons/MultiPolygons with holes, also where the boundary mesh is non-manifold.
 
 from __future__ import annotations
 
+import contextlib
+import weakref
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -179,18 +182,15 @@ def slice_solid(
         return []
     if not np.all(np.isfinite(z)):
         raise InputError("slice_solid", "slicing heights must be finite")
-    points = np.asarray(solid.points, dtype=np.float64)
-    tets = _oriented_tets(points, np.asarray(solid.tets, dtype=np.int64))
+    prep = _prepared(solid, faces=method == "faces")
+    points, tets = prep.points, prep.tets
     if len(tets) == 0:
         return [shapely.Polygon() for _ in z]
-    used = points[np.unique(tets)]
-    extent = float(np.max(used.max(axis=0) - used.min(axis=0)))
-    extent = extent if extent > 0 else 1.0
-    zs = nudge_levels(z, used[:, 2], SLICE_NUDGE_RTOL * extent)
-    area_eps = SLICE_AREA_RTOL * extent * extent
+    zs = nudge_levels(z, prep.used_z, SLICE_NUDGE_RTOL * prep.extent)
+    area_eps = SLICE_AREA_RTOL * prep.extent * prep.extent
     if method == "tets":
         return _slice_tets(points, tets, zs, area_eps)
-    out, bad = _slice_faces(points, tets, zs, area_eps, check)
+    out, bad = _slice_faces(points, zs, area_eps, check, prep.structure)
     if bad:
         idx = np.array(sorted(bad))
         redo = _slice_tets(points, tets, zs[idx], area_eps)
@@ -200,6 +200,47 @@ def slice_solid(
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+@dataclass
+class _Prepared:
+    """What slicing a solid needs whatever the heights (kept with the solid: see _prepared)."""
+
+    points: np.ndarray  # (N, 3) float64
+    tets: np.ndarray  # (M', 4) int64, positively oriented, no zero volume
+    used_z: np.ndarray  # (U,) float64: z of the points the tetrahedra use
+    extent: float  # largest side of their bounding box (1 if 0)
+    structure: Any = None  # _boundary_structure's, once computed
+    has_structure: bool = False
+
+
+#: Per solid, its :class:`_Prepared` (a solid is immutable; entries go with their solid).
+_PREPARED: weakref.WeakKeyDictionary[Any, _Prepared] = weakref.WeakKeyDictionary()
+
+
+def _prepared(solid: Solid, *, faces: bool) -> _Prepared:
+    """The height-independent part of slicing *solid*, computed once per solid and process.
+
+    A G-code job slices its solid in many calls (chunks of layers, tasks of the planning
+    workers): orienting the tetrahedra and finding the boundary's faces and edges take about
+    0.3 s for a 50k-point solid, which each call would otherwise repeat.
+    """
+    try:
+        prep = _PREPARED.get(solid)
+    except TypeError:  # not weak-referenceable: not kept
+        prep = None
+    if prep is None:
+        points = np.asarray(solid.points, dtype=np.float64)
+        tets = _oriented_tets(points, np.asarray(solid.tets, dtype=np.int64))
+        used = points[np.unique(tets)] if len(tets) else points[:0]
+        extent = float(np.max(used.max(axis=0) - used.min(axis=0))) if len(used) else 1.0
+        prep = _Prepared(points, tets, used[:, 2].copy(), extent if extent > 0 else 1.0)
+        with contextlib.suppress(TypeError):
+            _PREPARED[solid] = prep
+    if faces and not prep.has_structure and len(prep.tets):
+        prep.structure = _boundary_structure(prep.points, prep.tets)
+        prep.has_structure = True
+    return prep
 
 
 def _oriented_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -337,15 +378,29 @@ def _slice_tets(points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: 
 # --------------------------------------------------------------------------- faces method
 
 
-def _slice_faces(
-    points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: float, check: bool
-) -> tuple[list, set[int]]:
-    """Boundary-face slicing. Returns (sections, set of layer indices to redo)."""
-    L = len(zs)
-    out: list = [_empty() for _ in range(L)]
+def _boundary_structure(points: np.ndarray, tets: np.ndarray) -> tuple[Any, ...] | None:
+    """The boundary triangles of a solid and the nodes their edges chain through.
+
+    Independent of the slicing heights: :func:`slice_solid` keeps it with the solid.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    tets : (M, 4) int64
+        Positively oriented.
+
+    Returns
+    -------
+    tuple or None
+        ``(F, eid, n_edges, node, n_nodes)``: (nf, 3) outward boundary triangles, (nf, 3) the
+        id of each of their edges (``F[:, j]`` → ``F[:, j + 1]``), the number of edges, (nf, 3)
+        the node each edge chains through (the edge itself, or one wedge of a non-manifold
+        edge), the number of nodes. None when the faces method cannot run (too many points for
+        the face keys, a face of three tetrahedra, an edge on an odd number of faces).
+    """
     N = len(points)
     if N >= 2**20:  # face keys a·N² + b·N + c must fit in int64
-        return out, set(range(L))
+        return None
     faces = tets[:, _TET_FACES].reshape(-1, 3)  # (4M, 3), outward
     fs = np.sort(faces, axis=1)
     fkey = (fs[:, 0] * N + fs[:, 1]) * N + fs[:, 2]
@@ -356,13 +411,14 @@ def _slice_faces(
     last = np.r_[neq, True]
     single = first & last
     if np.any(~first[1:] & ~last[1:]):  # a face shared by three tets: not a complex
-        return out, set(range(L))
+        return None
     bidx = forder[single]  # boundary face ids in [0, 4M)
     F = faces[bidx]  # (nf, 3) outward triangles
     ftet = bidx // 4
     nf = len(F)
     if nf == 0:
-        return out, set()
+        e = np.zeros((0, 3), dtype=np.int64)
+        return F, e, 0, e, 0
 
     # Boundary edges, local edge j = (F[:, j], F[:, j+1]).
     ea = F
@@ -374,11 +430,32 @@ def _slice_faces(
     node = eid.copy()
     n_nodes = n_edges
     if np.any(ecnt % 2):
-        return out, set(range(L))
+        return None
     nm = ecnt > 2
     if nm.any():
         node, n_nodes = _wedge_nodes(tets, fkey, forder, first, last, bidx, ftet, ekey, uek, nm, N)
         node = np.where(nm[eid], node, eid)
+    return F, eid, n_edges, node, n_nodes
+
+
+def _slice_faces(
+    points: np.ndarray,
+    zs: np.ndarray,
+    area_eps: float,
+    check: bool,
+    structure: tuple[Any, ...] | None,
+) -> tuple[list, set[int]]:
+    """Boundary-face slicing. Returns (sections, set of layer indices to redo).
+
+    *structure* is :func:`_boundary_structure`'s (None: every layer is to be redone).
+    """
+    L = len(zs)
+    out: list = [_empty() for _ in range(L)]
+    if structure is None:
+        return out, set(range(L))
+    F, eid, n_edges, node, n_nodes = structure
+    if len(F) == 0:
+        return out, set()
 
     # Segments of every (face, layer) pair.
     order = np.argsort(zs, kind="stable")

@@ -233,3 +233,26 @@ def test_unsorted_heights_keep_their_order():
     s = annulus_solid()
     a = slicer.slice_solid(s, [9.0, 0.5, -3.0])
     assert not a[0].is_empty and not a[1].is_empty and a[2].is_empty
+
+
+def test_slicing_in_chunks_reuses_the_solid_and_gives_the_same_sections():
+    s = ring_solid(seed=0)
+    z0, z1 = s.bounds[:, 2]
+    _, mids = slicer.layer_levels(z0, z1, layer_height=0.2)
+    whole = slicer.slice_solid(s, mids)
+    prep = slicer._PREPARED[s]
+    assert prep.has_structure and prep.structure is not None
+    parts = [g for k in range(0, len(mids), 7) for g in slicer.slice_solid(s, mids[k : k + 7])]
+    assert slicer._PREPARED[s] is prep  # computed once for the solid
+    assert len(parts) == len(whole)
+    assert all(shapely.equals_exact(a, b, 0.0) for a, b in zip(parts, whole, strict=True))
+    # another solid with the same arrays' values is prepared on its own, and goes with it
+    other = Solid(s.points.copy(), s.tets.copy(), kind=s.kind)
+    slicer.slice_solid(other, mids[:3])
+    assert slicer._PREPARED[other] is not prep
+    n = len(slicer._PREPARED)
+    del other
+    import gc
+
+    gc.collect()
+    assert len(slicer._PREPARED) == n - 1
