@@ -484,12 +484,20 @@ def _plan_island(
     gaps) are Clipper's (:func:`_difference`).
     """
     w, s = ctx.w, ctx.s
+    # Loop k is the opening of the section's erosion by w/2 + k·s: its erosion e_k by a half
+    # spacing more, dilated back. e_k is eroded from e_(k−1) (by s), a smaller polygon than the
+    # section; and e_(k−1) is the region outside loop k (E∘D∘E = E), which gap fill needs.
     loops: list[Any] = []
-    for k in range(perimeters):
-        d = w / 2 + k * s
-        a_k = poly.buffer(-(d + s / 2), **_MITRE).buffer(s / 2, **_MITRE)
+    eroded: list[Any] = []
+    for _ in range(perimeters):
+        base, by = (eroded[-1], s) if eroded else (poly, w / 2 + s / 2)
+        e_k = base.buffer(-by, **_MITRE)
+        if e_k.is_empty:
+            break
+        a_k = e_k.buffer(s / 2, **_MITRE)
         if a_k.is_empty:
             break
+        eroded.append(e_k)
         loops.append(a_k)
     # Thin walls: what the outer loop cannot reach.
     dropped = 0.0
@@ -514,7 +522,7 @@ def _plan_island(
     gap_beads: list[Bead] = []
     r = ctx.wbead / 2
     for k in range(1, min(len(loops) + 1, perimeters)):
-        outer = loops[k - 1].buffer(-s / 2, **_MITRE)
+        outer = eroded[k - 1]  # = loops[k − 1] eroded by s/2
         # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
         inner = loops[k].buffer(s / 2, **_MITRE) if k < len(loops) else _EMPTY
         if inner.is_empty:
