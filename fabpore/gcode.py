@@ -350,7 +350,7 @@ def _tables(decimals: int) -> tuple[np.ndarray, np.ndarray]:
     return ints, np.concatenate([np.array([""], dtype=fracs.dtype), fracs])
 
 
-def numbers(values: np.ndarray, decimals: int) -> list[str]:
+def numbers(values: np.ndarray, decimals: int, *, text: bool = True) -> list[str] | np.ndarray:
     """Compact decimal strings of many values at once (the vectorised :func:`fmt`).
 
     Parameters
@@ -358,10 +358,12 @@ def numbers(values: np.ndarray, decimals: int) -> list[str]:
     values : (n,) float
     decimals : int
         3 for coordinates, 5 for E (fractional parts come from a table of 10**decimals).
+    text : bool
+        Return a list of str (default), or the (n,) numpy string array (to be joined further).
 
     Returns
     -------
-    list of str, length n
+    list of str, length n; or (n,) str_ array
     """
     scale = 10**decimals
     q = np.rint(np.asarray(values, dtype=np.float64) * scale).astype(np.int64)
@@ -373,7 +375,7 @@ def numbers(values: np.ndarray, decimals: int) -> list[str]:
     neg = q < 0
     if neg.any():
         out = np.where(neg, np.char.add("-", out), out)
-    return out.tolist()
+    return out.tolist() if text else out
 
 
 def start_lines(settings: GcodeSettings) -> list[str]:
@@ -542,7 +544,14 @@ def body_lines(
         stats.time_s += segments_time(d, lengths, v, first, last, p.accel, jd)
         de = lengths * cross_section(plan.height, width) * e_per_area
         evals = de if rel else head.e + np.cumsum(de)
-        xs, ys, es = numbers(ends[:, 0], 3), numbers(ends[:, 1], 3), numbers(evals, 5)
+        # every extruding move of the layer, "G1 X… Y… E…", built at once
+        moves = np.strings.add(
+            np.strings.add(np.strings.add("G1 X", numbers(ends[:, 0], 3, text=False)), " Y"),
+            np.strings.add(
+                np.strings.add(numbers(ends[:, 1], 3, text=False), " E"),
+                numbers(evals, 5, text=False),
+            ),
+        ).tolist()
         # travels: from where the head is (then each bead's end) to each bead's start
         printed = np.flatnonzero(counts)
         starts = np.array([verts[b][0] for b in printed])
@@ -563,13 +572,9 @@ def body_lines(
             if bead.kind != head.kind:
                 head.kind = bead.kind
                 out.append(f";TYPE:{bead.kind}")
-            k0 = len(out)
-            out += [
-                f"G1 X{a} Y{b_} E{c_}"
-                for a, b_, c_ in zip(xs[o : o + c], ys[o : o + c], es[o : o + c], strict=True)
-            ]
+            out.append(f"{moves[o]} F{feed_text[b]}")
+            out += moves[o + 1 : o + c]
             feed = speeds[b] * 60.0
-            out[k0] += f" F{feed_text[b]}"
             head.f = feed
             o += c
             head.x, head.y = float(ends[o - 1, 0]), float(ends[o - 1, 1])
