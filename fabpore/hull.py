@@ -57,7 +57,7 @@ from fabpore.constants import (
     SLAB_MIN_POINTS,
     SLAB_POINTS,
 )
-from fabpore.delaunay import check_volume, hxt_tets, need_points, qhull_tets, use_hxt
+from fabpore.delaunay import NO_VOLUME, check_volume, hxt_tets, need_points, qhull_tets, use_hxt
 from fabpore.errors import GeometryError
 from fabpore.solid import TET_FACES, Solid, signed_det, simplex_keys
 
@@ -589,9 +589,7 @@ def convex_hull(points: np.ndarray, *, name: str = "", backend: str | None = Non
     try:
         hull = ConvexHull(points - points.mean(axis=0))
     except QhullError as e:
-        raise GeometryError(
-            "hull", "the cloud spans no volume (a single layer, or coplanar points)"
-        ) from e
+        raise GeometryError("hull", NO_VOLUME) from e
     faces = np.asarray(hull.simplices, dtype=np.int64)
     v0 = int(faces[0, 0])
     faces = faces[(faces != v0).all(axis=1)]
