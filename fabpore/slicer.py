@@ -35,7 +35,7 @@ import shapely
 from fabpore.constants import LAST_LAYER_MIN_FRACTION, SLICE_AREA_RTOL, SLICE_NUDGE_RTOL
 from fabpore.errors import GeometryError, InputError
 from fabpore.graph import components
-from fabpore.solid import Solid
+from fabpore.solid import Solid, signed_det
 
 __all__ = ["layer_levels", "nudge_levels", "slice_solid"]
 
@@ -251,8 +251,7 @@ def _oriented_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
         return tets.reshape(0, 4)
     if tets.min() < 0 or tets.max() >= len(points):
         raise GeometryError("solid.tets", "tetrahedron index out of range")
-    p = points[tets]
-    det = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
+    det = signed_det(points, tets)
     tets = tets[det != 0].copy()
     neg = det[det != 0] < 0
     tets[neg, 2], tets[neg, 3] = tets[neg, 3].copy(), tets[neg, 2].copy()
