@@ -640,18 +640,29 @@ def _wedge_nodes(
     """
     n_edges = len(uek)
     nm_keys = uek[nm]
-    tk = np.minimum(tets[:, _TET_EDGES[:, 0]], tets[:, _TET_EDGES[:, 1]]) * N + np.maximum(
-        tets[:, _TET_EDGES[:, 0]], tets[:, _TET_EDGES[:, 1]]
-    )  # (M, 6)
+    # Only tetrahedra with both ends of a non-manifold edge can hold one: their rows alone.
+    ends = np.zeros(N, dtype=bool)
+    ends[nm_keys // N] = True
+    ends[nm_keys % N] = True
+    cand = np.nonzero(ends[tets].sum(axis=1) >= 2)[0]
+    row = np.full(len(tets), -1, dtype=np.int64)  # tet → its row of tk (−1: no candidate)
+    row[cand] = np.arange(len(cand))
+    tc = tets[cand]
+    tk = np.minimum(tc[:, _TET_EDGES[:, 0]], tc[:, _TET_EDGES[:, 1]]) * N + np.maximum(
+        tc[:, _TET_EDGES[:, 0]], tc[:, _TET_EDGES[:, 1]]
+    )  # (C, 6)
     pos = np.minimum(np.searchsorted(nm_keys, tk), len(nm_keys) - 1)
     on = nm_keys[pos] == tk
     nid = np.full(tk.shape, -1, dtype=np.int64)
     nid[on] = np.arange(int(on.sum()))
     n_loc = int(on.sum())
-    # Interior faces: consecutive equal keys in the sort.
+    # Interior faces: consecutive equal keys in the sort; both tets candidates (a face holding
+    # a non-manifold edge has its two ends).
     pair = np.nonzero(~last)[0]  # forder[pair], forder[pair+1] share a face
     fa, fb = forder[pair], forder[pair + 1]
-    ta, tb = fa // 4, fb // 4
+    both = (row[fa // 4] >= 0) & (row[fb // 4] >= 0)
+    fa, fb = fa[both], fb[both]
+    ta, tb = row[fa // 4], row[fb // 4]
     rows_a, rows_b = [], []
     for loc in range(6):
         # Edges of tet a on nm edges that also belong to the shared face.
@@ -676,12 +687,14 @@ def _wedge_nodes(
     _, comp = components(n_loc, ra, rb)
     # Boundary face entries: tet ftet, edge key ekey[f, j] → local edge of that tet.
     nf = len(bidx)
-    node = np.zeros((nf, 3), dtype=np.int64)
-    tkf = tk[ftet]  # (nf, 6)
+    node = np.full((nf, 3), -1, dtype=np.int64)
+    fc = np.nonzero(row[ftet] >= 0)[0]  # boundary faces of candidate tets
+    rf = row[ftet[fc]]
+    tkf = tk[rf]  # (nfc, 6)
     for j in range(3):
-        loc = np.argmax(tkf == ekey[:, j : j + 1], axis=1)
-        n_ = nid[ftet, loc]
-        node[:, j] = np.where(n_ >= 0, n_edges + comp[np.maximum(n_, 0)], -1)
+        loc = np.argmax(tkf == ekey[fc, j : j + 1], axis=1)
+        n_ = nid[rf, loc]
+        node[fc, j] = np.where(n_ >= 0, n_edges + comp[np.maximum(n_, 0)], -1)
     return node, n_edges + int(comp.max(initial=-1)) + 1
 
 
