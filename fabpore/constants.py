@@ -108,3 +108,9 @@ TOOLPATH_CLIPPER_SCALE = 2**32
 #: tetrahedralisation (:func:`fabpore.hull._cospherical`). Rounding differs by ≈ 1e-13 between
 #: vertex subsets of one sphere; distinct spheres of random clouds are never this close.
 COSPHERE_RTOL = 1e-9
+
+#: Thin walls and gap fill: a part's beads are ``h(1 − π/4) + k × (wall width)`` wide, with one
+#: factor k in [1, TOOLPATH_BALANCE_MAX] per part, so that the part deposits its own area
+#: (:func:`fabpore.toolpath._balance`; at most TOOLPATH_BALANCE_STEPS Newton/bisection steps).
+TOOLPATH_BALANCE_MAX = 2.0
+TOOLPATH_BALANCE_STEPS = 12

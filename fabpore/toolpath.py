@@ -12,14 +12,21 @@ Per island (each polygon of the section), in print order:
 2. **Thin walls** (``"thin"``): what the outer loop cannot reach — parts narrower than
    ``w + s`` (about two lines) — is printed as single beads along its medial axis (Voronoi
    vertices of the densified boundary, i.e. circumcentres of its Delaunay triangles; spurs
-   pruned), each segment as wide as the wall there, clamped to ``[min_bead, max_width]``;
-   parts smaller than 4 w get one straight bead along their long axis. A part is dropped only
-   if it is narrower than ``min_width`` everywhere (or smaller than w²/2); that area is
-   :attr:`LayerPlan.dropped_area`. Gaps between loops at least ``min_bead`` wide get medial
-   beads too (PrusaSlicer's gap fill), as wide as the gap plus ``h(1 − π/4)``.
+   pruned), each segment as wide as the wall there plus ``h(1 − π/4)`` (what the bead's
+   rounded sides leave out), clamped to ``[min_bead, max_width]``; parts smaller than 4 w get
+   one straight bead along their long axis. Each part then deposits its own area: its widths
+   grow by one factor where the medial widths fall short (between samples, at ends and
+   junctions), never reaching past the wall by more than ``min_bead − min_width``, and
+   where clamping up to ``min_bead`` over-fills, its beads are shortened at their narrow
+   ends. A part is dropped only if it is narrower than ``min_width`` everywhere (or smaller
+   than w²/2); that area is :attr:`LayerPlan.dropped_area`. Gaps between loops at least
+   ``min_bead`` wide get medial beads too (PrusaSlicer's gap fill), as wide as the gap plus
+   ``h(1 − π/4)``.
 3. **Infill**: rectilinear lines ``s / density`` apart at ``infill_angle`` (the caller alternates
    it by layer), joined into zigzags where the next line starts close by inside the region;
-   ``"solid"`` (density 1) where the layer is a top/bottom layer.
+   ``"solid"`` (density 1) where the layer is a top/bottom layer. Solid lines end ``s/2``
+   inside the last loop, where its spacing strip ends (sparse lines: ``s``), so that a solid
+   interior deposits its own area.
 
 All islands of a layer are offset together (one GEOS call per step) and the beads sorted
 back to their islands. The two differences of nearly equal regions in each layer (section −
@@ -45,6 +52,8 @@ import shapely
 from fabpore import offset
 from fabpore.constants import (
     TOOLPATH_ARC_SEGMENTS,
+    TOOLPATH_BALANCE_MAX,
+    TOOLPATH_BALANCE_STEPS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
@@ -535,29 +544,31 @@ def _plan_island(
             if len(rest):
                 multi = shapely.multipolygons(list(rest))
                 gap_beads.extend(_medial_beads(multi, ctx, widen=w - s, kind="thin"))
-    # Infill inside the last loop (or the whole island without loops).
+    # Infill inside the last loop (or the whole island without loops). Sparse lines end a
+    # spacing inside the last loop; solid lines half a spacing, where the loops' strips end, so
+    # that lines a spacing apart deposit the interior's area (PrusaSlicer's end at 0.45 s).
     infill_beads: list[Bead] = []
+    inner_region = inner_solid = _EMPTY
     if density <= 0 and solid is None:
-        inner_region = _EMPTY  # nothing to fill
+        pass  # nothing to fill
     elif perimeters == 0:
-        inner_region = poly.buffer(-w / 2, **_MITRE)
+        inner_region = inner_solid = poly.buffer(-w / 2, **_MITRE)
     elif len(loops) == perimeters:
-        inner_region = loops[-1].buffer(-s, **_MITRE)
-    else:
-        inner_region = _EMPTY
-    if not inner_region.is_empty:
-        solid_part = _EMPTY
-        if solid == "all":
-            solid_part = inner_region
-        elif solid is not None:
-            solid_part = inner_region.intersection(solid.buffer(s, **_ROUND))
-            solid_part = solid_part.buffer(-s / 2, **_ROUND).buffer(s / 2, **_ROUND)
-        if not solid_part.is_empty:
-            infill_beads += _rectilinear(solid_part, s, angle, w, "solid", ctx)
-            sparse = inner_region.difference(solid_part)
-        else:
-            sparse = inner_region
-        if density > 0 and not sparse.is_empty:
+        if solid is not None:
+            inner_solid = loops[-1].buffer(-s / 2, **_MITRE)
+        if density > 0 and solid != "all":
+            inner_region = loops[-1].buffer(-s, **_MITRE)
+    solid_part = _EMPTY
+    if solid == "all":
+        solid_part = inner_solid
+    elif solid is not None and not inner_solid.is_empty:
+        solid_part = inner_solid.intersection(solid.buffer(s, **_ROUND))
+        solid_part = solid_part.buffer(-s / 2, **_ROUND).buffer(s / 2, **_ROUND)
+    if not solid_part.is_empty:
+        infill_beads += _rectilinear(solid_part, s, angle, w, "solid", ctx)
+    if density > 0 and not inner_region.is_empty:
+        sparse = inner_region.difference(solid_part) if not solid_part.is_empty else inner_region
+        if not sparse.is_empty:
             infill_beads += _rectilinear(sparse, s / density, angle, w, "infill", ctx)
     # Loops as beads, grouped by depth.
     loop_groups: list[list[Bead]] = []
@@ -589,14 +600,16 @@ def _thin_walls(parts: np.ndarray, ctx: _Ctx) -> tuple[list[Bead], float]:
     if not fits.any():
         return [], dropped
     keep = parts[fits]
-    beads, rest = _small_beads(keep, ctx, widen=0.0, kind="thin", clamp=True)
+    beads, rest = _small_beads(keep, ctx, widen=0.0, kind="thin", clamp=True, clip=False)
     if len(rest):
         beads += _medial_beads(
-            shapely.multipolygons(list(rest)), ctx, widen=0.0, kind="thin", clamp=True
+            shapely.multipolygons(list(rest)), ctx, widen=0.0, kind="thin", clamp=True, clip=False
         )
     if beads:
-        starts = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in beads]))
         tree = shapely.STRtree(keep)
+        # A wall's bead reaches past it by no more than min_bead does past a min_width wall.
+        beads = _balance(beads, keep, tree, ctx, slack=ctx.wbead - ctx.wmin)
+        starts = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in beads]))
         hit = np.unique(tree.query(shapely.buffer(starts, ctx.wmax), predicate="intersects")[1])
         missed = np.setdiff1d(np.arange(len(keep)), hit)
         dropped += float(shapely.area(keep[missed]).sum())
@@ -605,15 +618,196 @@ def _thin_walls(parts: np.ndarray, ctx: _Ctx) -> tuple[list[Bead], float]:
     return beads, dropped
 
 
+def _balance(
+    beads: list[Bead],
+    parts: np.ndarray,
+    tree: Any,
+    ctx: _Ctx,
+    *,
+    slack: float = math.inf,
+) -> list[Bead]:
+    """Bead widths (and ends) that make each part deposit its own area, in [min_bead, max_width].
+
+    A bead of width *w* deposits ``w − h(1 − π/4)`` per unit length (:func:`flow_area`), so a
+    bead as wide as its wall falls short by ``h(1 − π/4)``; and the medial widths under-count
+    the wall where it widens between samples, at the ends and at junctions. Each segment of
+    base width *W* (the wall's width there) gets ``h(1 − π/4) + k·W``, at most ``W + slack``,
+    clamped to ``[min_bead, max_width]``, with one factor *k* in
+    ``[1, TOOLPATH_BALANCE_MAX]`` per part, the largest that does not fill the part beyond
+    its area. Where clamping up to ``min_bead`` over-fills a part even at ``k = 1`` (walls
+    narrower than ``min_bead − h(1 − π/4)``), its beads are shortened at their narrower ends
+    (:func:`_trim`, each by its share of the excess, never below ``min_bead`` long).
+
+    Parameters
+    ----------
+    beads : list of Bead
+        Open beads with their walls' (unclamped) widths as widths; each belongs to the part
+        nearest its middle (vertex, or mid-point of its middle segment).
+    parts : (p,) shapely.Polygon
+    tree : shapely.STRtree
+        Of ``parts``.
+    slack : float
+        No segment is made wider than its base width plus this (mm), unless clamped up to
+        ``min_bead``: how far a bead may reach beyond its wall.
+
+    Returns
+    -------
+    list of Bead
+        The same paths with the new widths.
+    """
+    if not beads:
+        return beads
+    nv = np.array([len(b.xy) for b in beads])
+    allxy = np.concatenate([b.xy for b in beads])
+    first = np.cumsum(nv) - nv  # index of each bead's first vertex
+    inner = np.ones(len(allxy) - 1, dtype=bool)
+    inner[first[1:] - 1] = False  # no segment from a bead's last vertex to the next bead
+    seglen = np.hypot(*np.diff(allxy, axis=0).T)[inner]
+    nseg = nv - 1
+    base = np.concatenate([b.width for b in beads])
+    mid = 0.5 * (allxy[first + (nv - 1) // 2] + allxy[first + nv // 2])
+    src, owner = tree.query_nearest(shapely.points(mid), all_matches=False)
+    ob = np.empty(len(beads), dtype=np.int64)
+    ob[src] = owner
+    o = np.repeat(ob, nseg)  # part of each segment
+    npart = len(parts)
+    target = shapely.area(parts)
+    c = ctx.w - ctx.s  # h(1 − π/4)
+    cap = np.minimum(base + slack, ctx.wmax)  # the widest each segment may get
+
+    def deposit(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each part's deposit at k, and its slope dD/dk (the segments that widen with k)."""
+        raw = c + k[o] * base
+        wk = np.maximum(np.minimum(raw, cap), ctx.wbead)
+        free = (raw > ctx.wbead) & (raw < cap)
+        return (
+            np.bincount(o, seglen * (wk - c), minlength=npart),
+            np.bincount(o, seglen * base * free, minlength=npart),
+        )
+
+    # The largest k in [1, TOOLPATH_BALANCE_MAX] with deposit(k) ≤ target: the deposit is
+    # piecewise linear and grows with k; Newton steps from below (up to the bracket's top),
+    # bisection where one overshoots.
+    lo = np.ones(npart)
+    hi = np.full(npart, TOOLPATH_BALANCE_MAX)
+    d, slope = deposit(lo)
+    hi = np.where(d >= target, lo, hi)
+    untried = np.ones(npart, dtype=bool)  # hi is TOOLPATH_BALANCE_MAX, not yet evaluated
+    for _ in range(TOOLPATH_BALANCE_STEPS):
+        todo = (hi - lo > 1e-6) & (d < target * (1 - 1e-4))
+        if not todo.any():
+            break
+        newton = lo + (target - d) / np.maximum(slope, 1e-300)
+        k = np.where(untried, hi, 0.5 * (lo + hi))
+        k = np.where((slope > 0) & (newton < hi), np.maximum(newton, lo), k)
+        k = np.where(todo, k, lo)
+        dk, sk = deposit(k)
+        over = dk > target * (1 + 1e-9)
+        untried &= ~over & (k < hi)
+        hi = np.where(over, k, hi)
+        lo = np.where(over, lo, k)
+        d, slope = np.where(over, d, dk), np.where(over, slope, sk)
+    width = np.maximum(np.minimum(c + lo[o] * base, cap), ctx.wbead)  # never above the area
+    # What clamping up to min_bead over-fills even at k = 1: cut off the beads' ends.
+    filled = np.bincount(o, seglen * (width - c), minlength=npart)
+    excess = filled - target
+    trim = (excess > 1e-9 * target)[ob]
+    s0 = np.cumsum(nseg) - nseg  # each bead's first segment
+    out = []
+    for i, (b, wb) in enumerate(zip(beads, np.split(width, s0[1:]), strict=True)):
+        if trim[i]:
+            j, sl = int(ob[i]), slice(s0[i], s0[i] + nseg[i])
+            share = float(excess[j] * (seglen[sl] * (wb - c)).sum() / filled[j])
+            pts, wb = _trim(b.xy, wb, base[sl], seglen[sl], share, c, ctx.wbead)
+            out.append(Bead(b.kind, pts, False, wb))
+        else:
+            out.append(Bead(b.kind, b.xy, False, wb))
+    return out
+
+
+def _trim(
+    xy: np.ndarray,
+    width: np.ndarray,
+    base: np.ndarray,
+    length: np.ndarray,
+    cut: float,
+    c: float,
+    min_len: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """An open bead shortened at its narrower end (both ends if alike) to deposit ``cut`` less.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Vertices.
+    width, base, length : (n − 1,) float64
+        Each segment's width, its wall's base width (which end is narrower) and its length.
+    cut : float
+        Deposit to remove (length × (width − c)), mm².
+    c : float
+        ``h(1 − π/4)``: a segment of width *w* deposits ``(w − c)`` per mm.
+    min_len : float
+        The bead keeps at least this length, mm.
+
+    Returns
+    -------
+    ((m, 2) float64, (m − 1,) float64)
+        The shortened bead's vertices and widths.
+    """
+    lens, wl, bl = length.tolist(), width.tolist(), base.tolist()
+    s, e = 0, len(wl) - 1  # segments s … e remain; p, q: their (moved) outer ends
+    p, q = xy[0], xy[-1]
+    left, total = cut, sum(lens)
+    while left > 0 and total > min_len:
+        if s == e:  # one segment: both ends move
+            d = 0.5 * min(total - min_len, left / (wl[s] - c))
+            u = (q - p) / total
+            p, q = p + u * d, q - u * d
+            break
+        alike = abs(bl[s] - bl[e]) <= 1e-9 * max(abs(bl[s]), abs(bl[e]))
+        ends = (s, e) if alike else ((s,) if bl[s] < bl[e] else (e,))
+        share, room = left / len(ends), (total - min_len) / len(ends)
+        d = [min(room, share / (wl[i] - c)) for i in ends]
+        whole = [i for i, di in zip(ends, d, strict=True) if di >= lens[i]]
+        if whole:  # an end segment goes entirely (one at a time)
+            i = whole[0]
+            left -= lens[i] * (wl[i] - c)
+            total -= lens[i]
+            if i == s:
+                s += 1
+                p = xy[s]
+            else:
+                e -= 1
+                q = xy[e + 1]
+            continue
+        for i, di in zip(ends, d, strict=True):  # the rest of the cut, or down to min_len
+            if i == s:
+                p = p + (xy[s + 1] - p) * (di / lens[s])
+                lens[s] -= di
+            else:
+                q = q + (xy[e] - q) * (di / lens[e])
+                lens[e] -= di
+        break
+    return np.vstack([p, xy[s + 1 : e + 1], q]), width[s : e + 1].copy()
+
+
 def _small_beads(
-    parts: np.ndarray, ctx: _Ctx, *, widen: float, kind: str, clamp: bool = False
+    parts: np.ndarray,
+    ctx: _Ctx,
+    *,
+    widen: float,
+    kind: str,
+    clamp: bool = False,
+    clip: bool = True,
 ) -> tuple[list[Bead], np.ndarray]:
     """One straight bead for each small part (diameter < :data:`TOOLPATH_SMALL_PART` × w).
 
     The bead runs along the long axis of the part's minimum rotated rectangle, as wide as the
     part's mean width (area / length) plus ``widen``, clamped to ``[min_bead, max_width]``,
     ending half a width short of the rectangle's ends. Parts smaller than
-    :data:`TOOLPATH_MIN_PART_AREA` × w² get no bead. Returns the beads and the other parts.
+    :data:`TOOLPATH_MIN_PART_AREA` × w² get no bead. Without ``clip`` the beads carry the
+    unclamped widths (for :func:`_balance`; the ends are placed with the clamped ones).
+    Returns the beads and the other parts.
     """
     if len(parts) == 0:
         return [], parts
@@ -639,24 +833,26 @@ def _small_beads(
         keep = ((wv >= ctx.wmin) | clamp) & (
             shapely.area(sp[ok]) >= TOOLPATH_MIN_PART_AREA * ctx.w**2
         )
-        wv = np.clip(wv, ctx.wbead, ctx.wmax)
+        wc = np.clip(wv, ctx.wbead, ctx.wmax)
         u = (m_b - m_a) / np.maximum(length, 1e-12)[:, None]
-        cut = np.minimum(0.5 * wv, 0.25 * length)[:, None]
+        cut = np.minimum(0.5 * wc, 0.25 * length)[:, None]
         pa, pb = m_a + u * cut, m_b - u * cut
+        wout = wc if clip else wv
         for k in np.nonzero(keep)[0].tolist():
-            beads.append(Bead(kind, np.array([pa[k], pb[k]]), False, np.array([wv[k]])))
+            beads.append(Bead(kind, np.array([pa[k], pb[k]]), False, np.array([wout[k]])))
     return beads, parts[~small]
 
 
 def _medial_beads(
-    poly: Any, ctx: _Ctx, *, widen: float, kind: str, clamp: bool = False
+    poly: Any, ctx: _Ctx, *, widen: float, kind: str, clamp: bool = False, clip: bool = True
 ) -> list[Bead]:
     """Single beads along the medial axis of a narrow (Multi)Polygon.
 
     Each segment's width is the local width of ``poly`` (twice the distance from the
     segment's mid-point to the boundary) plus ``widen``, clamped to ``[min_bead, max_width]``.
     Without ``clamp``, segments narrower than ``min_width`` are cut out; with it, paths are kept
-    whole (the caller has checked the part is printable).
+    whole (the caller has checked the part is printable). Without ``clip`` the beads carry the
+    unclamped widths (for :func:`_balance`; their ends are placed with the clamped ones).
     """
     paths = medial_axis(poly, step=ctx.w / 4, prune=ctx.w, min_width=0.5 * ctx.wmin)
     if not paths:
@@ -679,8 +875,8 @@ def _medial_beads(
     shapely.prepare(boundary)
     wseg = 2.0 * shapely.distance(shapely.points(mids), boundary) + widen
     ok = np.ones(len(seg), dtype=bool) if clamp else wseg >= ctx.wmin
-    wseg = np.clip(wseg, ctx.wbead, ctx.wmax)
-    seg, wseg = seg[ok], wseg[ok]
+    seg, wraw = seg[ok], wseg[ok]
+    wseg = np.clip(wraw, ctx.wbead, ctx.wmax)
     if len(seg) == 0:
         return []
     # Runs of consecutive kept segments of one path: each a bead.
@@ -703,7 +899,8 @@ def _medial_beads(
         i, j = int(a[r]), int(b[r])
         pts = xy[i : j + 1].copy()
         pts[0], pts[-1] = ends[r, 0], ends[r, 1]
-        out.append(Bead(kind, pts, False, wseg[first[r] : last[r] + 1].copy()))
+        wout = wseg if clip else wraw
+        out.append(Bead(kind, pts, False, wout[first[r] : last[r] + 1].copy()))
     return out
 
 

@@ -251,17 +251,22 @@ def test_builtin_designs_slice_and_parse_back(name: str) -> None:
 
 
 @needs_stages
-@pytest.mark.parametrize("name", ["fig1a", "fig5"])
+@pytest.mark.parametrize("name", BUILTIN)
 def test_full_infill_deposits_the_solids_volume(name: str) -> None:
     import fabpore
 
     design = fabpore.load_design(name)
-    coarse = {"layer_height": 0.3, "line_width": 0.5} if name == "fig1a" else {}  # 150 layers
+    # The thick parts at coarse layers (fig1a: 150 layers, fig3a/fig3b: 150 instead of 225,
+    # for the run time); the thin-walled fig5 and fig6 (25 layers each) at their own.
+    thick = name in ("fig1a", "fig1c", "fig3a", "fig3b")
+    coarse = {"layer_height": 0.3, "line_width": 0.5} if thick else {}
     options = SliceOptions(infill=1.0, top_layers=10_000, bottom_layers=10_000, **coarse)
-    (job,) = gcode_jobs(design, options)
-    g = parse_gcode(job.lines, paths=False)
-    deposited = g.deposited_volume(job.printer.filament_diameter)
-    assert deposited == pytest.approx(job.volume, rel=0.05)
+    jobs = gcode_jobs(design, options)
+    assert len(jobs) == (3 if name == "fig6" else 1)  # each part of the cascade on its own
+    for job in jobs:
+        g = parse_gcode(job.lines, paths=False)
+        deposited = g.deposited_volume(job.printer.filament_diameter)
+        assert deposited == pytest.approx(job.volume, rel=0.05), job.name
 
 
 @needs_stages

@@ -135,29 +135,67 @@ def test_islands_nearest_neighbour_order():
 
 
 @pytest.mark.parametrize("width", [0.3, 0.6, 0.8])
-def test_thin_strip_is_one_bead_of_its_width(width):
+def test_thin_strip_is_one_bead_that_deposits_its_area(width):
     strip = shapely.box(0, 0, 20, width)
     p = plan(strip, perimeters=2)
     check_contract(p)
     thin = [b for b in beads_of(p) if b.kind == "thin"]
     assert len(thin) == 1 and not thin[0].closed
     lw = thin[0].segment_lengths
-    assert np.sum(lw * thin[0].width) / np.sum(lw) == pytest.approx(width, abs=0.02)
+    # as wide as the strip plus what the bead's rounded sides leave out: h(1 − π/4)
+    assert np.sum(lw * thin[0].width) / np.sum(lw) == pytest.approx(width + W - S, abs=0.02)
+    assert np.sum(lw * toolpath.flow_area(thin[0].width, H)) == pytest.approx(
+        strip.area * H, rel=0.02
+    )
     assert np.sum(lw) == pytest.approx(20.0, abs=0.5)
     assert p.dropped_area == pytest.approx(0.0, abs=1e-9)
-    assert iou(coverage(p), strip) > 0.9
+    # the rectangle of the bead's cross-section (its width less h(1 − π/4)) is the strip
+    flat = [Bead(b.kind, b.xy, b.closed, b.width - (W - S)) for b in thin]
+    assert iou(toolpath.bead_coverage(flat, cap_style="round"), strip) > 0.9
 
 
 def test_narrower_than_bead_is_widened_and_narrower_than_min_width_dropped():
-    p = plan(shapely.box(0, 0, 10, 0.1), perimeters=2)
+    wall = shapely.box(0, 0, 10, 0.05)
+    p = plan(wall, perimeters=2)
     (b,) = beads_of(p)
     assert b.kind == "thin" and np.all(b.width == pytest.approx(0.3 * W))
     assert p.dropped_area == 0.0
+    # shortened (at both ends alike) so as not to deposit more than the wall's volume
+    deposit = np.sum(b.segment_lengths * toolpath.flow_area(b.width, H))
+    assert deposit == pytest.approx(wall.area * H, rel=1e-6)
+    assert wall.centroid.distance(shapely.LineString(b.xy).centroid) < 1e-6
+    # a wall narrower than min_bead but wide enough for the bead's rounded sides: no cut
+    wall = shapely.box(0, 0, 10, 0.1)
+    (b,) = beads_of(plan(wall, perimeters=2))
+    assert np.all(b.width >= 0.3 * W) and np.sum(b.segment_lengths) == pytest.approx(10, abs=0.1)
+    deposit = np.sum(b.segment_lengths * toolpath.flow_area(b.width, H))
+    assert deposit == pytest.approx(wall.area * H, rel=0.02)
     sliver = shapely.box(0, 0, 10, 0.01)
     p = plan(sliver, perimeters=2)
     assert p.islands == () and p.dropped_area == pytest.approx(sliver.area)
     p = plan(sliver, perimeters=2, min_width=0.005)
     assert len(beads_of(p)) == 1 and p.dropped_area == 0.0
+
+
+def test_thin_walls_deposit_their_area_and_stay_on_the_wall():
+    ring = (
+        shapely.Point(0, 0)
+        .buffer(5, quad_segs=32)
+        .difference(shapely.Point(0, 0).buffer(4.5, quad_segs=32))
+    )  # one bead without ends
+    tee = shapely.union_all([shapely.box(-5, 0, 5, 0.5), shapely.box(-0.25, -6, 0.25, 0.25)])
+    slack = (0.3 - 0.05) * W  # min_bead − min_width: what min_bead adds to the narrowest wall
+    for wall in (ring, tee):  # ends and a junction
+        p = plan(wall, perimeters=2)
+        check_contract(p)
+        beads = beads_of(p)
+        assert {b.kind for b in beads} == {"thin"} and p.dropped_area == 0.0
+        deposit = sum(np.sum(b.segment_lengths * toolpath.flow_area(b.width, H)) for b in beads)
+        assert deposit == pytest.approx(wall.area * H, rel=0.01)
+        widths = np.concatenate([b.width for b in beads])
+        assert widths.min() >= 0.3 * W and widths.max() <= W + S
+    cover = toolpath.bead_coverage(beads_of(plan(ring, perimeters=2)), cap_style="round")
+    assert cover.difference(ring.buffer(slack / 2)).area < 1e-9
 
 
 def test_wall_between_one_and_two_lines_has_one_loop_and_gap_fill():
