@@ -769,14 +769,14 @@ def _trim(
         share, room = left / len(ends), (total - min_len) / len(ends)
         d = [min(room, share / (wl[i] - c)) for i in ends]
         whole = [i for i, di in zip(ends, d, strict=True) if di >= lens[i]]
-        if whole:  # an end segment goes entirely (one at a time)
-            i = whole[0]
-            left -= lens[i] * (wl[i] - c)
-            total -= lens[i]
-            if i == s:
+        if whole:  # end segments go entirely (never all: each is at most ``room`` long)
+            for i in whole:
+                left -= lens[i] * (wl[i] - c)
+                total -= lens[i]
+            if s in whole:
                 s += 1
                 p = xy[s]
-            else:
+            if e in whole:
                 e -= 1
                 q = xy[e + 1]
             continue

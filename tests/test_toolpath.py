@@ -164,6 +164,13 @@ def test_narrower_than_bead_is_widened_and_narrower_than_min_width_dropped():
     deposit = np.sum(b.segment_lengths * toolpath.flow_area(b.width, H))
     assert deposit == pytest.approx(wall.area * H, rel=1e-6)
     assert wall.centroid.distance(shapely.LineString(b.xy).centroid) < 1e-6
+    zigzag = shapely.LineString([(0, 0), (2, 1), (4, 0), (6, 1), (8, 0), (10, 1), (12, 0)])
+    wall = zigzag.buffer(0.025, cap_style="flat", join_style="mitre")
+    (b,) = beads_of(plan(wall, perimeters=2))  # whole segments cut at both ends alike
+    deposit = np.sum(b.segment_lengths * toolpath.flow_area(b.width, H))
+    assert deposit == pytest.approx(wall.area * H, rel=1e-6)
+    ends = b.xy[[0, -1]]  # the mirror images of each other (x → 12 − x)
+    assert ends[:, 0].sum() == pytest.approx(12, abs=0.05) and np.ptp(ends[:, 1]) < 0.05
     # a wall narrower than min_bead but wide enough for the bead's rounded sides: no cut
     wall = shapely.box(0, 0, 10, 0.1)
     (b,) = beads_of(plan(wall, perimeters=2))
