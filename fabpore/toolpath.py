@@ -848,8 +848,9 @@ def _medial_beads(
 ) -> list[Bead]:
     """Single beads along the medial axis of a narrow (Multi)Polygon.
 
-    Each segment's width is the local width of ``poly`` (twice the distance from the
-    segment's mid-point to the boundary) plus ``widen``, clamped to ``[min_bead, max_width]``.
+    Each segment (at most ``w`` long, so that widths follow a tapering wall) is as wide as
+    ``poly`` there (twice the distance from the segment's mid-point to the boundary) plus
+    ``widen``, clamped to ``[min_bead, max_width]``.
     Without ``clamp``, segments narrower than ``min_width`` are cut out; with it, paths are kept
     whole (the caller has checked the part is printable). Without ``clip`` the beads carry the
     unclamped widths (for :func:`_balance`; their ends are placed with the clamped ones).
@@ -863,6 +864,7 @@ def _medial_beads(
     )
     if ctx.res > 0:
         lines = shapely.simplify(lines, ctx.res)
+    lines = shapely.segmentize(lines, ctx.w)  # a width at least every w along the path
     xy, which = shapely.get_coordinates(lines, return_index=True)
     if len(xy) < 2:
         return []

@@ -205,6 +205,18 @@ def test_thin_walls_deposit_their_area_and_stay_on_the_wall():
     assert cover.difference(ring.buffer(slack / 2)).area < 1e-9
 
 
+def test_a_tapering_wall_gets_a_tapering_bead():
+    # straight medial axis: one simplified segment, as wide as the middle, unless split
+    lens = shapely.Polygon([(0, 0), (4, 0.35), (8, 0), (4, -0.35)])
+    p = plan(lens, perimeters=2)
+    (b,) = beads_of(p)
+    assert b.width.min() < 0.5 * b.width.max()
+    deposit = np.sum(b.segment_lengths * toolpath.flow_area(b.width, H))
+    assert deposit == pytest.approx(lens.area * H, rel=0.01)
+    cover = toolpath.bead_coverage([b], cap_style="round")
+    assert cover.difference(lens.buffer((0.3 - 0.05) * W / 2)).area < 1e-3 * lens.area
+
+
 def test_wall_between_one_and_two_lines_has_one_loop_and_gap_fill():
     wall = shapely.box(0, 0, 30, 1.2)  # loop 0 fits, loop 1 does not: a gap in the middle
     p = plan(wall, perimeters=2)
