@@ -984,10 +984,10 @@ def medial_axis(
     pts = shapely.get_coordinates(shapely.get_rings(shapely.get_parts(dense)))
     if len(pts) < 4:
         return []
-    simplices, pairs = _delaunay(dense, pts)
-    if len(simplices) == 0:
+    P = _delaunay(dense)  # (t, 3, 2)
+    if len(P) == 0:
         return []
-    P = pts[simplices]
+    verts = _Vertices(pts)  # vertex indices only where needed: ring order, adjacency
     a = P[:, 1] - P[:, 0]
     b = P[:, 2] - P[:, 0]
     cr = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
@@ -1013,9 +1013,9 @@ def medial_axis(
     kmax = np.argmax(el, axis=1)
     lmax = el[np.arange(len(c)), kmax]
     alt = np.abs(cr[c]) / np.maximum(lmax, 1e-300)
-    srt = np.sort(simplices[c], axis=1)
-    along = srt[:, 2] - srt[:, 0] <= 2  # three consecutive samples of one ring: flat
-    obtuse = ~along & (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
+    obtuse = (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
+    srt = np.sort(verts.ids(P[c[obtuse]]), axis=1)
+    obtuse[obtuse] = srt[:, 2] - srt[:, 0] > 2  # not three consecutive samples of a ring
     if obtuse.any():
         o = c[obtuse]
         ko = kmax[obtuse]
@@ -1024,57 +1024,77 @@ def medial_axis(
         width[o] = alt[obtuse]
         inside[o] = shapely.contains_xy(poly, mid[:, 0], mid[:, 1])
     inside &= width > min_width
-    e = pairs[inside[pairs[:, 0]] & inside[pairs[:, 1]]]
+    keep = np.nonzero(inside)[0]
+    e = keep[_neighbours(verts.ids(P[keep]), verts.n)]  # neighbouring medial nodes
     if len(e) == 0:
         return []
     paths = _prune_and_chain(cc, e, prune, width)
     return [(cc[p], width[p]) for p in paths if len(p) >= 2]
 
 
-def _delaunay(geom: Any, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The Delaunay triangles of the vertices of *geom* (GEOS), as indices into *pts*.
+def _delaunay(geom: Any) -> np.ndarray:
+    """The Delaunay triangles of the vertices of *geom* (GEOS), by their corners' coordinates.
 
     GEOS's triangulation (``shapely.delaunay_triangles``) needs no ``scipy.spatial``, whose
     import (≈ 0.4 s) each planning worker would otherwise pay, and is faster than Qhull's on
-    these samples. Its triangles carry the input coordinates exactly, so each vertex is found
-    back in *pts* (the first of equal points). Duplicate points count once; cocircular points
-    may be split otherwise than by Qhull.
-
-    Parameters
-    ----------
-    geom : shapely geometry
-        Whose vertices are *pts*.
-    pts : (n, 2) float64
-        Its vertices (repeats allowed).
+    these samples. Its corners are the input coordinates exactly (:class:`_Vertices` finds
+    them back). Duplicate points count once; cocircular points may be split otherwise than by
+    Qhull.
 
     Returns
     -------
-    simplices : (t, 3) int64
-        Vertex indices of each triangle (t = 0 when the points span no area).
-    pairs : (e, 2) int64
-        Neighbouring triangles, each pair once (``pairs[:, 0] < pairs[:, 1]``), sorted.
+    (t, 3, 2) float64
+        t = 0 when the points span no area.
     """
-    empty = np.empty((0, 3), dtype=np.int64), np.empty((0, 2), dtype=np.int64)
     try:
         q = shapely.get_coordinates(shapely.delaunay_triangles(geom))
     except shapely.errors.GEOSException:  # a degenerate configuration GEOS cannot locate in
-        return empty
-    if len(q) == 0:
-        return empty
-    q = q.reshape(-1, 4, 2)[:, :3]  # each triangle a closed ring of four
-    key = pts[:, 0] + 1j * pts[:, 1]  # complex numbers sort by (x, y): exact keys
-    order = np.argsort(key, kind="stable")
-    simplices = order[np.searchsorted(key[order], (q[..., 0] + 1j * q[..., 1]).ravel())]
-    simplices = simplices.reshape(-1, 3)
-    # Triangles sharing an edge: equal (min, max) vertex keys among the 3t edges.
+        return np.empty((0, 3, 2))
+    return q.reshape(-1, 4, 2)[:, :3]  # each triangle a closed ring of four
+
+
+class _Vertices:
+    """Points found back by their exact coordinates (the first of equal points).
+
+    Parameters
+    ----------
+    pts : (n, 2) float64
+    """
+
+    def __init__(self, pts: np.ndarray) -> None:
+        key = pts[:, 0] + 1j * pts[:, 1]  # complex numbers sort by (x, y): exact keys
+        self.n = len(pts)
+        self._order = np.argsort(key, kind="stable")
+        self._sorted = key[self._order]
+
+    def ids(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) coordinates of some of the points → (...) their indices."""
+        found = np.searchsorted(self._sorted, (xy[..., 0] + 1j * xy[..., 1]).ravel())
+        return self._order[found].reshape(xy.shape[:-1])
+
+
+def _neighbours(simplices: np.ndarray, n: int) -> np.ndarray:
+    """The pairs of triangles sharing an edge.
+
+    Parameters
+    ----------
+    simplices : (t, 3) int64
+        Vertex indices, < *n*.
+    n : int
+
+    Returns
+    -------
+    (e, 2) int64
+        Indices into *simplices*, each pair once (``pairs[:, 0] < pairs[:, 1]``), sorted.
+    """
     t = len(simplices)
     a = np.concatenate([simplices[:, [1, 2]], simplices[:, [2, 0]], simplices[:, [0, 1]]])
-    ek = np.minimum(a[:, 0], a[:, 1]) * len(pts) + np.maximum(a[:, 0], a[:, 1])
+    ek = np.minimum(a[:, 0], a[:, 1]) * n + np.maximum(a[:, 0], a[:, 1])
     o = np.argsort(ek, kind="stable")
     same = np.nonzero(ek[o][1:] == ek[o][:-1])[0]
-    tri = o % t
+    tri = o % max(t, 1)
     pairs = np.sort(np.stack([tri[same], tri[same + 1]], axis=1), axis=1)
-    return simplices, pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 def _prune_and_chain(

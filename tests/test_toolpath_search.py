@@ -16,11 +16,17 @@ def triangle_set(simplices: np.ndarray) -> set[tuple[int, ...]]:
     return {tuple(t) for t in np.sort(simplices, axis=1).tolist()}
 
 
+def delaunay_ids(geom: shapely.Geometry, pts: np.ndarray) -> np.ndarray:
+    """GEOS's triangles as indices into pts, the way medial_axis finds them."""
+    return toolpath._Vertices(pts).ids(toolpath._delaunay(geom))
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_delaunay_is_qhulls_on_points_in_general_position(seed: int) -> None:
     rng = np.random.default_rng(seed)
     pts = rng.random((int(rng.integers(4, 600)), 2)) * rng.uniform(0.1, 50)
-    simplices, pairs = toolpath._delaunay(shapely.multipoints(pts), pts)
+    simplices = delaunay_ids(shapely.multipoints(pts), pts)
+    pairs = toolpath._neighbours(simplices, len(pts))
     q = Delaunay(pts)
     assert triangle_set(simplices) == triangle_set(q.simplices)
     # neighbours: the same pairs of triangles as Qhull's, once each, sorted
@@ -36,17 +42,21 @@ def test_delaunay_is_qhulls_on_points_in_general_position(seed: int) -> None:
     assert len(pairs) == len(want)
     assert (pairs[:, 0] < pairs[:, 1]).all()
     assert (np.lexsort((pairs[:, 1], pairs[:, 0])) == np.arange(len(pairs))).all()
+    # among a subset of the triangles: the pairs of that subset, in its own indices
+    sub = np.nonzero(rng.random(len(simplices)) < 0.5)[0]
+    got = {tuple(sub[p]) for p in toolpath._neighbours(simplices[sub], len(pts)).tolist()}
+    assert got == {p for p in want if p[0] in set(sub) and p[1] in set(sub)}
 
 
 def test_delaunay_maps_repeated_points_to_the_first_and_refuses_no_area() -> None:
     square = shapely.Polygon([(0, 0), (1, 0), (1, 1), (0, 1)])
     pts = shapely.get_coordinates(square.exterior)  # the first vertex twice (closed ring)
-    simplices, pairs = toolpath._delaunay(square, pts)
+    simplices = delaunay_ids(square, pts)
     assert len(simplices) == 2 and simplices.max() <= 3
-    assert pairs.tolist() == [[0, 1]]
+    assert toolpath._neighbours(simplices, len(pts)).tolist() == [[0, 1]]
     line = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]])
-    simplices, pairs = toolpath._delaunay(shapely.multipoints(line), line)
-    assert simplices.shape == (0, 3) and pairs.shape == (0, 2)
+    assert toolpath._delaunay(shapely.multipoints(line)).shape == (0, 3, 2)
+    assert toolpath._neighbours(np.empty((0, 3), dtype=np.int64), 4).shape == (0, 2)
 
 
 def test_medial_axis_of_a_strip_runs_along_its_centre() -> None:
