@@ -3,7 +3,8 @@
 Run: ``python benchmarks/bench_slicer.py [--repeat 3] [--tets] [--only NAME]``
 
 For each built-in design (and the 50k-point design of issue 4: 500 points × 100 layers 0.5 mm
-apart, r ~ U[20, 40], α auto) at 0.2 mm layers:
+apart, r ~ U[20, 40], α auto — the same design file as ``bench_slicing.py``'s ``big50k``) at
+0.2 mm layers:
 
 * ``slice faces`` — :func:`fabpore.slicer.slice_solid` (boundary faces, the default), median
   of ``--repeat`` runs;
@@ -37,14 +38,20 @@ DESIGNS = ["fig1a", "fig3a", "fig3b", "fig5", "fig6"]
 
 
 def big_solid(seed: int = 0):
-    """Issue 4's 50k design: 500 points × 100 layers 0.5 mm apart, r ~ U[20, 40], α auto."""
-    rng = np.random.default_rng(seed)
-    th = np.linspace(0, 2 * np.pi, 500, endpoint=False)
-    pts = []
-    for j in range(100):
-        r = rng.uniform(20.0, 40.0, 500)
-        pts.append(np.c_[100 + r * np.cos(th), 100 + r * np.sin(th), np.full(500, 0.5 * j)])
-    return hull.alpha_complex(np.vstack(pts), "auto", name="big-50k")
+    """Issue 4's 50k design, the very file ``bench_slicing.py`` times (``BIG50K``): 500 points ×
+    100 layers 0.5 mm apart, r ~ U[20, 40], α auto; in design coordinates."""
+    import tempfile
+    from pathlib import Path
+
+    from bench_slicing import BIG50K
+
+    from fabpore.model import build_solids
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "big50k.toml"
+        path.write_text(BIG50K.replace("{seed}", str(seed)))
+        (solid,) = build_solids(load_design(path))
+    return solid
 
 
 def solids(only: str | None):
