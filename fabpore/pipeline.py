@@ -608,27 +608,29 @@ def _slice_and_plan(
     return _plan_chunk(sections_at(solids, mids[lo:hi]), tops, z0, keep, lo, cfg)
 
 
-def _task_spans(n: int, margin: int) -> list[tuple[int, int, tuple[int, int]]]:
-    """The tasks of a job of *n* layers: layers ``lo:hi`` each looks at, the part it keeps.
+def _task_spans(
+    tops: np.ndarray, cfg: SliceSettings
+) -> list[tuple[int, int, float, tuple[int, int]]]:
+    """The tasks of a job with layer tops *tops* (L,): ``(lo, hi, z0, keep)`` each.
 
-    A task plans :func:`plan_chunk` layers and sees *margin* more on either side (for the
-    solid top/bottom look-up).
+    A task plans :func:`plan_chunk` layers and looks at layers ``lo:hi``, as many more on
+    either side as the solid top/bottom look-up needs; ``z0`` is the top of the layer below
+    ``lo`` (0 for the first), ``keep`` the part of ``lo:hi`` it plans.
     """
+    n = len(tops)
+    margin = max(cfg.top_layers, cfg.bottom_layers)
     chunk = plan_chunk(n)
     out = []
     for a in range(0, n, chunk):
         b = min(a + chunk, n)
         lo, hi = max(0, a - margin), min(n, b + margin)
-        out.append((lo, hi, (a - lo, b - lo)))
+        out.append((lo, hi, (float(tops[lo - 1]) if lo else 0.0), (a - lo, b - lo)))
     return out
 
 
 def _forked_tasks(tops: np.ndarray, cfg: SliceSettings) -> list[tuple[Any, ...]]:
     """Arguments of :func:`_slice_and_plan` (after the job's key) for each task of a job."""
-    return [
-        (lo, hi, tops[lo:hi], (float(tops[lo - 1]) if lo else 0.0), keep, cfg)
-        for lo, hi, keep in _task_spans(len(tops), max(cfg.top_layers, cfg.bottom_layers))
-    ]
+    return [(lo, hi, tops[lo:hi], z0, keep, cfg) for lo, hi, z0, keep in _task_spans(tops, cfg)]
 
 
 class PlanningPool:
@@ -743,11 +745,10 @@ def _geometry_planner(
             raise getattr(errors, name, errors.FabporeError)(where, what)
         return value
 
-    spans = _task_spans(len(tops), max(cfg.top_layers, cfg.bottom_layers))
+    spans = _task_spans(tops, cfg)
     if pool is None and (workers <= 1 or len(spans) <= 1):
         sections = LazySections(solids, mids)
-        for lo, hi, keep in spans:
-            z0 = float(tops[lo - 1]) if lo else 0.0
+        for lo, hi, z0, keep in spans:
             yield from unpack(_plan_chunk(sections[lo:hi], tops[lo:hi], z0, keep, lo, cfg))
         return
     own = pool is None
