@@ -4,36 +4,43 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
+from typing import TypeVar
+
+T = TypeVar("T", int, float)
+
+
+def _checked(text: str, parse: Callable[[str], T], ok: Callable[[T], bool], what: str) -> T:
+    """``parse(text)`` if it parses and passes *ok*; else the one-line ``must be WHAT`` error."""
+    try:
+        v = parse(text)
+    except ValueError:
+        v = None
+    if v is None or not ok(v):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return v
 
 
 def nonneg_int(text: str) -> int:
     """An integer ≥ 0 (realizations, seeds, counts, layer numbers)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
-    return v
+    return _checked(text, int, lambda v: v >= 0, "an integer ≥ 0")
 
 
 def positive_float(text: str) -> float:
     """A finite number > 0 (lengths in mm)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
-    if not v > 0 or not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
-    return v
+    return _checked(text, float, lambda v: v > 0 and math.isfinite(v), "a number > 0")
 
 
 def fraction(text: str) -> float:
     """A number in 0..1 (densities)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in 0..1, got {text!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number in 0..1, got {text!r}")
-    return v
+    return _checked(text, float, lambda v: 0.0 <= v <= 1.0, "a number in 0..1")
+
+
+def height_mm(text: str) -> float:
+    """A finite height > 0, mm (preview's ``--z``)."""
+    return _checked(text, float, lambda v: v > 0 and math.isfinite(v), "a height > 0 in mm")
+
+
+def dpi(text: str) -> float:
+    """A text scale in 10..1000 (preview's ``--dpi``)."""
+    return _checked(text, float, lambda v: 10 <= v <= 1000, "a number 10..1000")

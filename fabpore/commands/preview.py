@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
-from fabpore.argtypes import nonneg_int
+from fabpore.argtypes import dpi, height_mm, nonneg_int
 from fabpore.commands.common import add_design_arguments
 
 _VIEWS = ("cloud", "model", "layers", "all")
@@ -48,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     which.add_argument(
         "--z",
-        type=_height,
+        type=height_mm,
         default=None,
         metavar="Z",
         help="draw the layer printing height Z (mm above the bed)",
@@ -60,7 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="WxH",
         help=f"picture size in pixels (default: {_SIZES_HELP})",
     )
-    p.add_argument("--dpi", type=_dpi, default=100.0, metavar="D", help="text scale (default 100)")
+    p.add_argument("--dpi", type=dpi, default=100.0, metavar="D", help="text scale (default 100)")
     p.add_argument(
         "--palette",
         action="store_true",
@@ -126,23 +125,3 @@ def _size(text: str) -> tuple[int, int]:
             f"must be WIDTHxHEIGHT in pixels, e.g. 1600x800, got {text!r}"
         )
     return w, h
-
-
-def _height(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not math.isfinite(v) or v <= 0:
-        raise argparse.ArgumentTypeError(f"must be a height > 0 in mm, got {text!r}")
-    return v
-
-
-def _dpi(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not math.isfinite(v) or not 10 <= v <= 1000:
-        raise argparse.ArgumentTypeError(f"must be a number 10..1000, got {text!r}")
-    return v
