@@ -75,3 +75,38 @@ class LayerPlan:
     islands: tuple[tuple[Bead, ...], ...]
     section_area: float
     dropped_area: float
+
+
+@dataclass(frozen=True)
+class PlanContext:
+    """One layer's print settings, shared by the toolpath stage's modules (lengths in mm).
+
+    Attributes
+    ----------
+    w, h, s : float
+        Line width, layer height and the spacing of neighbouring beads, ``w − h(1 − π/4)``.
+    wmin, wbead, wmax : float
+        Narrowest feature printed, narrowest bead and widest bead.
+    seam : str
+        ``"aligned"``, ``"nearest"``, ``"random"`` or ``"rear"``.
+    seam_point : (2,) float or None
+        Where aligned seams go (None: the rear).
+    rng : numpy.random.Generator
+        Random seams.
+    res : float
+        Path simplification tolerance.
+    external_last : bool
+        Outer loops printed after the inner ones.
+    """
+
+    w: float
+    h: float
+    s: float
+    wmin: float
+    wbead: float
+    wmax: float
+    seam: str
+    seam_point: tuple[float, float] | None
+    rng: np.random.Generator
+    res: float
+    external_last: bool

@@ -9,7 +9,7 @@ import pytest
 import shapely
 from alpha_solids import alpha_solid
 
-from fabpore import slicer, toolpath
+from fabpore import infill, medial, slicer, toolpath
 from fabpore.design import load_design
 from fabpore.errors import InputError
 from fabpore.paths import BEAD_KINDS, Bead, LayerPlan
@@ -463,7 +463,7 @@ def test_prune_and_chain_matches_the_reference(seed):
     rng = np.random.default_rng(seed)
     nodes, edges, width = medial_like_graph(rng, int(rng.integers(3, 400)))
     for prune in (0.0, 0.2, 0.45, 5.0):
-        got = toolpath._prune_and_chain(nodes, edges, prune, width)
+        got = medial._prune_and_chain(nodes, edges, prune, width)
         want = reference_prune_and_chain(nodes, edges, prune, width)
         assert len(got) == len(want)
         for a, b in zip(got, want, strict=True):
@@ -478,15 +478,15 @@ def test_prune_and_chain_medial_axes_of_shapes(monkeypatch):
         shapely.Polygon([(0, 0), (10, 0.3), (20, 0), (20, 0.5), (10, 0.8), (0, 0.5)]),
     ]
     calls = []
-    real = toolpath._prune_and_chain
+    real = medial._prune_and_chain
 
     def spy(nodes, edges, prune, width):
         calls.append((nodes, edges, prune, width))
         return real(nodes, edges, prune, width)
 
-    monkeypatch.setattr(toolpath, "_prune_and_chain", spy)
+    monkeypatch.setattr(medial, "_prune_and_chain", spy)
     for poly in shapes:
-        paths = toolpath.medial_axis(poly, step=W / 4, prune=W, min_width=0.01)
+        paths = medial.medial_axis(poly, step=W / 4, prune=W, min_width=0.01)
         assert paths and all(len(xy) >= 2 and len(wd) == len(xy) for xy, wd in paths)
     monkeypatch.undo()
     for nodes, edges, prune, width in calls:
@@ -494,7 +494,7 @@ def test_prune_and_chain_medial_axes_of_shapes(monkeypatch):
         want = reference_prune_and_chain(nodes, edges, prune, width)
         assert [p.tolist() for p in got] == [p.tolist() for p in want]
     # the ring's axis comes out as one closed polyline (a cycle: first node = last)
-    ring_paths = toolpath.medial_axis(shapes[2], step=W / 4, prune=W)
+    ring_paths = medial.medial_axis(shapes[2], step=W / 4, prune=W)
     assert len(ring_paths) == 1
     xy, _ = ring_paths[0]
     assert np.allclose(xy[0], xy[-1])
@@ -575,13 +575,13 @@ def test_chain_lines_matches_the_reference(seed, monkeypatch):
     holes = shapely.union_all([shapely.Point(rng.uniform(-4, 4, 2)).buffer(1.2) for _ in range(3)])
     region = star.difference(holes)
     calls = []
-    real = toolpath._chain_lines
+    real = infill._chain_lines
 
     def spy(*args):
         calls.append(args)
         return real(*args)
 
-    monkeypatch.setattr(toolpath, "_chain_lines", spy)
+    monkeypatch.setattr(infill, "_chain_lines", spy)
     plan(
         region, infill=float(rng.choice([0.15, 0.5, 1.0])), infill_angle=float(rng.uniform(0, 180))
     )

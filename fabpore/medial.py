@@ -1,0 +1,361 @@
+"""Approximate medial axes of narrow polygons, as polylines with local widths.
+
+The boundary is densified; the circumcentres of its Delaunay triangles (GEOS's, no
+``scipy.spatial`` import in the planning workers) that lie inside are medial points, joined
+where their triangles share an edge; spurs to corners are pruned and the graph is chained
+into polylines between junctions (:func:`_prune_and_chain`). Pure geometry: no print
+settings.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import shapely
+
+__all__ = ["medial_axis"]
+
+
+def medial_axis(
+    poly: Any, *, step: float, prune: float, min_width: float = 0.0
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Approximate medial axis of a (Multi)Polygon as polylines with local widths.
+
+    The boundary is densified to ``step``; the circumcentres of its Delaunay triangles that lie
+    inside the polygon are the Voronoi vertices of the samples (medial-axis points), joined
+    where their triangles are neighbours; twice a triangle's circumradius is the local width.
+    Leaf branches shorter than ``prune`` (spurs to corners) are removed. The triangles are
+    GEOS's (:func:`_delaunay`).
+
+    Parameters
+    ----------
+    poly : shapely.Polygon or MultiPolygon
+    step : float
+        Boundary sampling distance, mm.
+    prune : float
+        Spurs shorter than this are pruned, mm.
+    min_width : float
+        Medial points where the polygon is narrower than this are left out, mm.
+
+    Returns
+    -------
+    list of ((k, 2) float64, (k,) float64)
+        Polyline vertices and the local width at each, k ≥ 2.
+    """
+    dense = shapely.segmentize(poly, step)
+    pts = shapely.get_coordinates(shapely.get_rings(shapely.get_parts(dense)))
+    if len(pts) < 4:
+        return []
+    P = _delaunay(dense)  # (t, 3, 2)
+    if len(P) == 0:
+        return []
+    verts = _Vertices(pts)  # vertex indices only where needed: ring order, adjacency
+    a = P[:, 1] - P[:, 0]
+    b = P[:, 2] - P[:, 0]
+    cr = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    d = 2.0 * cr
+    ok = np.abs(d) > 1e-300
+    d = np.where(ok, d, 1.0)
+    a2 = np.sum(a * a, axis=1)
+    b2 = np.sum(b * b, axis=1)
+    ux = (b[:, 1] * a2 - a[:, 1] * b2) / d
+    uy = (a[:, 0] * b2 - b[:, 0] * a2) / d
+    cc = P[:, 0] + np.stack([ux, uy], axis=1)
+    rad = np.hypot(ux, uy)
+    shapely.prepare(poly)
+    inside = ok & shapely.contains_xy(poly, cc[:, 0], cc[:, 1])
+    width = 2.0 * rad
+    # Triangles across a strip thinner than the sampling step are obtuse, with circumcentres
+    # outside the polygon: their node is the mid-point of the longest edge, the width the
+    # smallest altitude.
+    c = np.nonzero(ok & ~inside)[0]  # candidates
+    Pc = P[c]
+    e = np.stack([Pc[:, 1] - Pc[:, 0], Pc[:, 2] - Pc[:, 1], Pc[:, 0] - Pc[:, 2]], axis=1)
+    el = np.hypot(e[..., 0], e[..., 1])
+    kmax = np.argmax(el, axis=1)
+    lmax = el[np.arange(len(c)), kmax]
+    alt = np.abs(cr[c]) / np.maximum(lmax, 1e-300)
+    obtuse = (2.0 * lmax**2 > np.sum(el**2, axis=1)) & (alt < 0.5 * step)
+    srt = np.sort(verts.ids(P[c[obtuse]]), axis=1)
+    obtuse[obtuse] = srt[:, 2] - srt[:, 0] > 2  # not three consecutive samples of a ring
+    if obtuse.any():
+        o = c[obtuse]
+        ko = kmax[obtuse]
+        mid = 0.5 * (P[o, ko] + P[o, (ko + 1) % 3])
+        cc[o] = mid
+        width[o] = alt[obtuse]
+        inside[o] = shapely.contains_xy(poly, mid[:, 0], mid[:, 1])
+    inside &= width > min_width
+    keep = np.nonzero(inside)[0]
+    e = keep[_neighbours(verts.ids(P[keep]), verts.n)]  # neighbouring medial nodes
+    if len(e) == 0:
+        return []
+    paths = _prune_and_chain(cc, e, prune, width)
+    return [(cc[p], width[p]) for p in paths if len(p) >= 2]
+
+
+def _delaunay(geom: Any) -> np.ndarray:
+    """The Delaunay triangles of the vertices of *geom* (GEOS), by their corners' coordinates.
+
+    GEOS's triangulation (``shapely.delaunay_triangles``) needs no ``scipy.spatial``, whose
+    import (≈ 0.4 s) each planning worker would otherwise pay, and is faster than Qhull's on
+    these samples. Its corners are the input coordinates exactly (:class:`_Vertices` finds
+    them back). Duplicate points count once; cocircular points may be split otherwise than by
+    Qhull.
+
+    Returns
+    -------
+    (t, 3, 2) float64
+        t = 0 when the points span no area.
+    """
+    try:
+        q = shapely.get_coordinates(shapely.delaunay_triangles(geom))
+    except shapely.errors.GEOSException:  # a degenerate configuration GEOS cannot locate in
+        return np.empty((0, 3, 2))
+    return q.reshape(-1, 4, 2)[:, :3]  # each triangle a closed ring of four
+
+
+class _Vertices:
+    """Points found back by their exact coordinates (the first of equal points).
+
+    Parameters
+    ----------
+    pts : (n, 2) float64
+    """
+
+    def __init__(self, pts: np.ndarray) -> None:
+        key = pts[:, 0] + 1j * pts[:, 1]  # complex numbers sort by (x, y): exact keys
+        self.n = len(pts)
+        self._order = np.argsort(key, kind="stable")
+        self._sorted = key[self._order]
+
+    def ids(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) coordinates of some of the points → (...) their indices."""
+        found = np.searchsorted(self._sorted, (xy[..., 0] + 1j * xy[..., 1]).ravel())
+        return self._order[found].reshape(xy.shape[:-1])
+
+
+def _neighbours(simplices: np.ndarray, n: int) -> np.ndarray:
+    """The pairs of triangles sharing an edge.
+
+    Parameters
+    ----------
+    simplices : (t, 3) int64
+        Vertex indices, < *n*.
+    n : int
+
+    Returns
+    -------
+    (e, 2) int64
+        Indices into *simplices*, each pair once (``pairs[:, 0] < pairs[:, 1]``), sorted.
+    """
+    t = len(simplices)
+    a = np.concatenate([simplices[:, [1, 2]], simplices[:, [2, 0]], simplices[:, [0, 1]]])
+    ek = np.minimum(a[:, 0], a[:, 1]) * n + np.maximum(a[:, 0], a[:, 1])
+    o = np.argsort(ek, kind="stable")
+    same = np.nonzero(ek[o][1:] == ek[o][:-1])[0]
+    tri = o % max(t, 1)
+    pairs = np.sort(np.stack([tri[same], tri[same + 1]], axis=1), axis=1)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _prune_and_chain(
+    nodes: np.ndarray, edges: np.ndarray, prune: float, width: np.ndarray
+) -> list[np.ndarray]:
+    """Chain medial edges into polylines between junctions, leaf spurs removed.
+
+    A leaf branch is a spur (to a corner) when it is shorter than ``prune`` or than the local
+    width at its junction (a corner of ≥ 60° throws a spur shorter than that); three passes,
+    each removing every spur of the graph left by the previous one.
+
+    The graph is first cut into *segments* — maximal paths whose inner nodes have degree 2 —
+    with numpy (pointer jumping along directed edges), then pruned and chained segment by
+    segment; polylines come out as a walk from each junction or leaf in index order would
+    give them (cycles last, from their smallest node).
+
+    Parameters
+    ----------
+    nodes : (n, 2) float64
+    edges : (m, 2) int64
+        Undirected, each once.
+    prune : float
+    width : (n,) float64
+
+    Returns
+    -------
+    list of (k,) int64
+        Node indices along each polyline.
+    """
+    m = len(edges)
+    if m == 0:
+        return []
+    n = len(nodes)
+    e0, e1 = edges[:, 0], edges[:, 1]
+    elen = np.hypot(*(nodes[e0] - nodes[e1]).T)
+    deg = np.bincount(edges.ravel(), minlength=n)
+    # Darts (directed edges): d < m runs e0 → e1, d ≥ m the reverse; darts out of a node in
+    # dart order (= the order a CSR walk over [e0; e1] visits them).
+    M = 2 * m
+    tail = np.concatenate([e0, e1])
+    head = np.concatenate([e1, e0])
+    twin = np.concatenate([np.arange(m, M), np.arange(m)])
+    dlen = np.concatenate([elen, elen])
+    order = np.argsort(tail, kind="stable")
+    ptr = np.searchsorted(tail[order], np.arange(n + 1))
+    # The dart after d = (u → v) continues through v when v has degree 2.
+    o0 = order[np.minimum(ptr[head], M - 1)]
+    o1 = order[np.minimum(ptr[head] + 1, M - 1)]
+    nxt = np.where(deg[head] == 2, np.where(o0 == twin, o1, o0), -1)
+    # Pointer jumping: p[d] → the last dart of d's segment, r[d] = darts from d to it.
+    p = np.where(nxt >= 0, nxt, np.arange(M))
+    r = (nxt >= 0).astype(np.int64)
+    for _ in range(M.bit_length() + 1):
+        r = r + r[p]
+        p = p[p]
+    cyc = nxt[p] >= 0  # on a cycle of degree-2 nodes: no last dart
+    nc = np.nonzero(~cyc)[0]
+    o = nc[np.lexsort((-r[nc], p[nc]))]  # darts of each directed segment, first to last
+    gs = np.nonzero(np.r_[True, p[o][1:] != p[o][:-1]])[0] if len(o) else o
+    ge = np.r_[gs[1:], len(o)]
+    seg_len = np.add.reduceat(dlen[o], gs) if len(o) else np.zeros(0)
+    sd = o[gs]  # first dart of each directed segment
+    td = p[sd]  # last dart
+    keep = sd < twin[td]  # one direction of each segment
+    gs, ge, sd, td, seg_len = gs[keep], ge[keep], sd[keep], td[keep], seg_len[keep]
+    A = tail[sd].tolist()  # segment ends
+    B = head[td].tolist()
+    ka = sd.tolist()  # the dart leaving A (its walk order at A), and leaving B
+    kb = twin[td].tolist()
+    L = seg_len.tolist()
+    S = len(A)
+    alive = [True] * S
+    wl = width.tolist()
+    at: dict[int, list[int]] = {}  # segment ends at each node (a loop twice)
+    for s_ in range(S):
+        at.setdefault(A[s_], []).append(s_)
+        at.setdefault(B[s_], []).append(s_)
+
+    cdeg = {v: len(ss) for v, ss in at.items()}  # degree of each segment end
+
+    def branches() -> list[list[int]]:
+        """Alive segments joined through nodes of degree 2."""
+        parent = list(range(S))
+
+        def find(x: int) -> int:
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        for v, ss in at.items():
+            if cdeg[v] == 2:
+                a, b = (x for x in ss if alive[x])
+                ra, rb = find(a), find(b)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+        comps: dict[int, list[int]] = {}
+        for s_ in range(S):
+            if alive[s_]:
+                comps.setdefault(find(s_), []).append(s_)
+        return list(comps.values())
+
+    for _ in range(3):
+        comps = branches()
+        dead = []
+        for comp in comps:
+            ends = [v for s_ in comp for v in (A[s_], B[s_]) if cdeg[v] != 2]
+            if len(ends) != 2:
+                continue
+            d0, d1 = cdeg[ends[0]], cdeg[ends[1]]
+            if (d0 == 1 and d1 >= 3) or (d1 == 1 and d0 >= 3):
+                j = ends[1] if d0 == 1 else ends[0]
+                if sum(L[s_] for s_ in comp) < max(prune, wl[j]):
+                    dead.extend(comp)
+        if not dead:
+            break
+        for s_ in dead:
+            alive[s_] = False
+            cdeg[A[s_]] -= 1
+            cdeg[B[s_]] -= 1
+    comps = branches()
+    # Node sequence of segment s_ from A to B.
+    ol = o.tolist()
+    gsl, gel = gs.tolist(), ge.tolist()
+    headl = head.tolist()
+
+    def seq(s_: int, forward: bool) -> list[int]:
+        q = [A[s_]] + [headl[d] for d in ol[gsl[s_] : gel[s_]]]
+        return q if forward else q[::-1]
+
+    out: list[tuple[tuple[int, int], list[int]]] = []
+    cycles: list[list[int]] = []
+    for comp in comps:
+        ends = [(v, k, s_) for s_ in comp for v, k in ((A[s_], ka[s_]), (B[s_], kb[s_]))]
+        ends = [x for x in ends if cdeg[x[0]] != 2]
+        if not ends:
+            cycles.append(comp)
+            continue
+        v, k, s_ = min(ends)
+        path: list[int] = []
+        cur = v
+        members = set(comp)
+        prev_seg = -1
+        while True:
+            fwd = A[s_] == cur if A[s_] != B[s_] else ka[s_] == k
+            q = seq(s_, fwd)
+            path.extend(q if not path else q[1:])
+            cur = q[-1]
+            if cdeg[cur] != 2:
+                break
+            prev_seg = s_
+            nxt_s = [x for x in at[cur] if alive[x] and x in members and x != prev_seg]
+            if not nxt_s:
+                break
+            s_ = nxt_s[0]
+        out.append(((v, k), path))
+    out.sort(key=lambda x: x[0])
+    paths = [np.array(q, dtype=np.int64) for _, q in out]
+    # Cycles: those left by the pruning and the graph's own, from their smallest node.
+    rings: list[list[int]] = []
+    for comp in cycles:
+        s_ = comp[0]
+        ring = seq(s_, True)
+        cur = ring[-1]
+        prev_seg = s_
+        members = set(comp)
+        while cur != ring[0] or len(ring) == 1:
+            nxt_s = [x for x in at[cur] if alive[x] and x in members and x != prev_seg]
+            s_ = nxt_s[0] if nxt_s else prev_seg
+            q = seq(s_, A[s_] == cur)
+            ring.extend(q[1:])
+            cur = ring[-1]
+            prev_seg = s_
+        rings.append(ring[:-1])
+    if cyc.any():
+        seen = [False] * M
+        nxtl, twinl, taill = nxt.tolist(), twin.tolist(), tail.tolist()
+        for d in np.nonzero(cyc)[0].tolist():
+            if seen[d]:
+                continue
+            ring = []
+            x = d
+            while not seen[x]:
+                seen[x] = seen[twinl[x]] = True
+                ring.append(taill[x])
+                x = nxtl[x]
+            rings.append(ring)
+    out_c = []
+    for ring in rings:
+        i = int(np.argmin(ring))
+        ring = ring[i:] + ring[:i]
+        x, a, b = ring[0], ring[1], ring[-1]
+        # The walk leaves x by its first dart (in dart order) of the two on the cycle.
+        darts = order[ptr[x] : ptr[x + 1]]
+        da = int(darts[head[darts] == a][0])
+        db = int(darts[head[darts] == b][0])
+        if db < da:
+            ring = [x, *ring[1:][::-1]]
+        out_c.append((x, [*ring, x]))
+    out_c.sort(key=lambda t: t[0])
+    return paths + [np.array(q, dtype=np.int64) for _, q in out_c]

@@ -1,0 +1,152 @@
+"""Print order inside a layer: islands and beads by nearest neighbour, loops at their seams.
+
+Seams: ``"aligned"`` — the vertex nearest the seam point (default: the rear, +y);
+``"nearest"`` — nearest the nozzle; ``"random"`` — drawn from the layer's generator;
+``"rear"`` — the largest y.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import shapely
+
+from fabpore.paths import Bead, LayerPlan, PlanContext
+
+__all__ = ["island_order", "order_group", "plan_end"]
+
+
+def island_order(polys: list[Any], pos: np.ndarray | None) -> list[int]:
+    """Nearest-neighbour order of islands from the nozzle position."""
+    n = len(polys)
+    if n <= 1:
+        return list(range(n))
+    arr = np.array(polys, dtype=object)
+    left = list(range(n))
+    order: list[int] = []
+    if pos is None:
+        b = shapely.bounds(arr)
+        first = int(np.lexsort((b[:, 0], b[:, 1]))[0])
+    else:
+        first = int(np.argmin(shapely.distance(arr, shapely.Point(pos))))
+    order.append(first)
+    left.remove(first)
+    cur = polys[first]
+    while left:
+        d = shapely.distance(arr[left], shapely.centroid(cur))
+        nxt = left[int(np.argmin(d))]
+        order.append(nxt)
+        left.remove(nxt)
+        cur = polys[nxt]
+    return order
+
+
+def _seam_index(xy: np.ndarray, pos: np.ndarray | None, ctx: PlanContext) -> int:
+    if ctx.seam == "random":
+        return int(ctx.rng.integers(len(xy)))
+    if ctx.seam == "nearest" and pos is not None:
+        return int(np.argmin(np.hypot(xy[:, 0] - pos[0], xy[:, 1] - pos[1])))
+    if ctx.seam in ("aligned", "nearest") and ctx.seam_point is not None:
+        sp = ctx.seam_point
+        return int(np.argmin(np.hypot(xy[:, 0] - sp[0], xy[:, 1] - sp[1])))
+    # rear: largest y, then smallest x (then the first)
+    top = np.nonzero(xy[:, 1] == xy[:, 1].max())[0]
+    return int(top[np.argmin(xy[top, 0])])
+
+
+def _seams(
+    verts: np.ndarray, starts: np.ndarray, lens: list[int], sp: tuple[float, float] | None
+) -> np.ndarray:
+    """Seam vertex of each loop: the one nearest ``sp``, or the rear one (as :func:`_seam_index`).
+
+    Parameters
+    ----------
+    verts : (v, 2) float64
+        The loops' vertices, one loop after the other.
+    starts : (n,) int64
+        Index of each loop's first vertex; ``lens`` its vertex count.
+    sp : (2,) float or None
+        Seam point; None: the largest y, then the smallest x.
+
+    Returns
+    -------
+    (n,) int64
+    """
+    owner = np.repeat(np.arange(len(starts)), lens)
+    idx = np.arange(len(verts))
+    big = len(verts)
+    if sp is not None:
+        d = np.hypot(verts[:, 0] - sp[0], verts[:, 1] - sp[1])
+        best = d == np.minimum.reduceat(d, starts)[owner]
+    else:  # rear: largest y, then smallest x
+        y, x = verts[:, 1], verts[:, 0]
+        top = y == np.maximum.reduceat(y, starts)[owner]
+        xm = np.minimum.reduceat(np.where(top, x, np.inf), starts)
+        best = top & (x == xm[owner])
+    return np.minimum.reduceat(np.where(best, idx, big), starts) - starts
+
+
+def order_group(
+    group: list[Bead], pos: np.ndarray | None, ctx: PlanContext
+) -> tuple[list[Bead], np.ndarray | None]:
+    """Nearest-neighbour order inside a group; loops rotated to their seams, paths flipped.
+
+    A loop's distance is that of its nearest vertex, a path's that of its nearer end.
+    """
+    n = len(group)
+    closed = np.array([b.closed for b in group])
+    any_closed = bool(closed.any())
+    all_closed = bool(closed.all())
+    if not all_closed:
+        ends = np.array([(b.xy[0], b.xy[-1]) for b in group])  # (n, 2, 2): first, last
+        ex, ey = ends[..., 0], ends[..., 1]
+    seams: dict[int, int] = {}
+    if any_closed:
+        loops = np.nonzero(closed)[0]
+        verts = np.concatenate([group[i].xy for i in loops.tolist()])
+        lens = [len(group[i].xy) for i in loops.tolist()]
+        starts = np.cumsum([0, *lens])[:-1]
+        if ctx.seam in ("aligned", "rear"):  # seams that do not depend on the nozzle
+            sp = ctx.seam_point if ctx.seam == "aligned" else None
+            seams = dict(zip(loops.tolist(), _seams(verts, starts, lens, sp).tolist(), strict=True))
+    left = np.ones(n, dtype=bool)
+    out: list[Bead] = []
+    for step in range(n):
+        if pos is None:
+            j = step if step < n and left[step] else int(np.argmax(left))
+        else:
+            if any_closed:
+                dv = np.hypot(verts[:, 0] - pos[0], verts[:, 1] - pos[1])
+                dl = np.minimum.reduceat(dv, starts)
+            if all_closed:
+                d = dl
+            else:
+                d = np.hypot(ex - pos[0], ey - pos[1]).min(axis=1)
+                if any_closed:
+                    d[loops] = dl
+            d[~left] = np.inf
+            j = int(np.argmin(d))
+        left[j] = False
+        b = group[j]
+        if b.closed:
+            k = seams[j] if j in seams else _seam_index(b.xy, pos, ctx)
+            if k:
+                xy = np.concatenate((b.xy[k:], b.xy[:k]))
+                b = Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
+            pos = b.xy[0]
+        else:
+            if pos is not None and math.dist(b.xy[-1], pos) < math.dist(b.xy[0], pos):
+                b = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
+            pos = b.xy[-1]
+        out.append(b)
+    return out, pos
+
+
+def plan_end(plan: LayerPlan) -> tuple[float, float] | None:
+    if not plan.islands:
+        return None
+    b = plan.islands[-1][-1]
+    p = b.xy[0] if b.closed else b.xy[-1]
+    return float(p[0]), float(p[1])
