@@ -38,6 +38,9 @@ HOST_SAFETY_MARGIN = 5.0
 SLICE_NUDGE_RTOL = 1e-7
 #: Section rings and pieces with |area| below this × extent² are degenerate and dropped.
 SLICE_AREA_RTOL = 1e-14
+#: Where a layer's tet sections do not tile (degenerate clouds), the overlay of them is closed
+#: by this × extent to seal zero-width slits (1e-9: a nanometre on a 1 m part).
+SLICE_CLOSE_RTOL = 1e-9
 #: A top remainder of at least this × layer height becomes its own (thinner) last layer;
 #: a smaller one is added to the last layer.
 LAST_LAYER_MIN_FRACTION = 0.5

@@ -32,7 +32,12 @@ from typing import Any
 import numpy as np
 import shapely
 
-from fabpore.constants import LAST_LAYER_MIN_FRACTION, SLICE_AREA_RTOL, SLICE_NUDGE_RTOL
+from fabpore.constants import (
+    LAST_LAYER_MIN_FRACTION,
+    SLICE_AREA_RTOL,
+    SLICE_CLOSE_RTOL,
+    SLICE_NUDGE_RTOL,
+)
 from fabpore.errors import GeometryError, InputError
 from fabpore.graph import components
 from fabpore.solid import Solid, signed_det
@@ -189,11 +194,11 @@ def slice_solid(
     zs = nudge_levels(z, prep.used_z, SLICE_NUDGE_RTOL * prep.extent)
     area_eps = SLICE_AREA_RTOL * prep.extent * prep.extent
     if method == "tets":
-        return _slice_tets(points, tets, zs, area_eps)
+        return _slice_tets(points, tets, zs, area_eps, SLICE_CLOSE_RTOL * prep.extent)
     out, bad = _slice_faces(points, zs, area_eps, check, prep.structure)
     if bad:
         idx = np.array(sorted(bad))
-        redo = _slice_tets(points, tets, zs[idx], area_eps)
+        redo = _slice_tets(points, tets, zs[idx], area_eps, SLICE_CLOSE_RTOL * prep.extent)
         for i, g in zip(idx, redo, strict=True):
             out[int(i)] = g
     return out
@@ -318,8 +323,14 @@ def _as_single(g: Any) -> Any:
 # --------------------------------------------------------------------------- tet method
 
 
-def _slice_tets(points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: float) -> list:
-    """Reference: section every spanning tet, merge per layer with coverage_union_all."""
+def _slice_tets(
+    points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: float, close: float = 0.0
+) -> list:
+    """Reference: section every spanning tet, merge per layer with coverage_union_all.
+
+    Pieces below ``area_eps`` (mm²) are dropped; ``close`` (mm) is the closing that seals the
+    slits of a layer whose pieces do not tile (see :func:`_merge_pieces`).
+    """
     L = len(zs)
     order = np.argsort(zs, kind="stable")
     zsort = zs[order]
@@ -367,11 +378,42 @@ def _slice_tets(points: np.ndarray, tets: np.ndarray, zs: np.ndarray, area_eps: 
     for k in range(L):
         sel = srt[bounds[k] : bounds[k + 1]]
         if len(sel):
-            g = shapely.coverage_union_all(pieces[sel])
+            g = _merge_pieces(pieces[sel], close)
             out[int(order[k])] = (
                 shapely.orient_polygons(_as_single(g)) if not g.is_empty else _empty()
             )
     return out
+
+
+def _merge_pieces(pieces: np.ndarray, close: float) -> Any:
+    """One layer's tet sections merged: a coverage union, or an overlay where they do not tile.
+
+    The pieces tile the section, sharing edges vertex for vertex, except where rounding puts
+    a shared vertex a hair off its neighbours' common edge. That happens on degenerate clouds,
+    e.g. a deterministic polygon cloud (the same points in every layer, many of them on one
+    straight edge): :func:`shapely.coverage_union_all` then refuses the pieces ("incorrectly
+    noded"). GEOS's overlay union takes them, but leaves the section cut into parts along
+    zero-width slits; a closing by ``close`` (a nanometre-scale distance) seals those. Only
+    such layers pay for the overlay.
+
+    Parameters
+    ----------
+    pieces : (p,) shapely.Polygon
+    close : float
+        mm.
+
+    Returns
+    -------
+    shapely geometry
+        Valid.
+    """
+    try:
+        return shapely.coverage_union_all(pieces)
+    except shapely.errors.GEOSException:
+        g = shapely.union_all(pieces)
+        if close > 0:
+            g = g.buffer(close, join_style="mitre").buffer(-close, join_style="mitre")
+        return g if g.is_valid else shapely.make_valid(g)
 
 
 # --------------------------------------------------------------------------- faces method

@@ -256,3 +256,35 @@ def test_slicing_in_chunks_reuses_the_solid_and_gives_the_same_sections():
 
     gc.collect()
     assert len(slicer._PREPARED) == n - 1
+
+
+PRISM = """name = "prism"
+[[cloud]]
+shape = "polygon"
+center = [100.0, 100.0]
+n = 15
+vertices = [[80, 80], [125, 82], [100, 120]]
+heights = { start = 0.5, step = 0.5, count = 3 }
+[hull]
+kind = "concave"
+alpha = { scale = 3 }
+"""
+
+
+def test_degenerate_cloud_whose_tet_sections_do_not_tile_slices_to_the_whole_triangle(tmp_path):
+    # A deterministic polygon cloud (the same 45 points, 15 on each straight edge, in every
+    # layer): rounding leaves its tet sections "incorrectly noded" for GEOS's coverage union,
+    # and the faces method's rings self-intersect. The section is still the triangle.
+    from fabpore.design import load_design
+    from fabpore.model import build_solids
+
+    path = tmp_path / "prism.toml"
+    path.write_text(PRISM)
+    (solid,) = build_solids(load_design(path))
+    z0, z1 = solid.bounds[:, 2]
+    _, mids = slicer.layer_levels(z0, z1, layer_height=0.2)
+    assert len(mids) == 5
+    for method in ("faces", "tets"):
+        for g in slicer.slice_solid(solid, mids, method=method):
+            assert g.is_valid and g.geom_type == "Polygon" and not g.interiors
+            assert g.area == pytest.approx(880.0, abs=1e-6)  # |(45, 2) × (20, 40)| / 2
