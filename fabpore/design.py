@@ -93,6 +93,12 @@ class PrintSpec:
     bottom_layers: int | None = None
     seam: str | None = None
     placement: str | tuple[float, float] | None = None
+    slicer: str | None = None
+
+
+#: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
+#: (each cloud layer's own 2D hull, :mod:`fabpore.layerslice`; does not reproduce the 3D pores).
+SLICERS = ("solid", "layers")
 
 
 @dataclass(frozen=True)
@@ -568,6 +574,8 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
             if isinstance(p, str)
             else r.pair(p, "print.placement")
         )
+    if "slicer" in v:
+        out["slicer"] = r.string(v["slicer"], "print.slicer", SLICERS)
     return PrintSpec(**out)
 
 

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fabpore.argtypes import fraction, nonneg_int, positive_float
-from fabpore.design import PrintSpec
+from fabpore.design import SLICERS, PrintSpec
 from fabpore.errors import InputError
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
@@ -64,7 +64,7 @@ class SliceOptions(PrintSpec):
 
     The fields of the design's ``[print]`` table (:class:`fabpore.design.PrintSpec`: printer,
     material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
-    top_layers, bottom_layers, seam, placement), which they override, plus:
+    top_layers, bottom_layers, seam, placement, slicer), which they override, plus:
 
     Attributes
     ----------
@@ -108,6 +108,13 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         help="where the part goes on the bed (default: the bed centre)",
     )
     g.add_argument(
+        "--slicer",
+        choices=SLICERS,
+        help="solid (default): exact sections of the 3D solid; layers: each cloud layer's own "
+        "2D convex hull or alpha shape, nearest layer per printer layer (does NOT reproduce "
+        "the 3D pores: for comparison, previews and non-porous designs)",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -138,6 +145,9 @@ class SliceSettings:
     seam : str
     placement : str or (float, float)
     nested : bool
+    slicer : {"solid", "layers"}
+        Where sections come from: the 3D solid (:func:`fabpore.slicer.slice_solid`) or each
+        cloud layer's 2D region (:func:`fabpore.layerslice.slice_layers`).
     """
 
     printer: PrinterProfile
@@ -153,6 +163,7 @@ class SliceSettings:
     seam: str
     placement: str | tuple[float, float]
     nested: bool
+    slicer: str = "solid"
 
 
 _FLAG = {
@@ -166,6 +177,7 @@ _FLAG = {
     "bottom_layers": "--bottom-layers",
     "seam": "--seam",
     "placement": "--placement",
+    "slicer": "--slicer",
 }
 
 
@@ -226,6 +238,11 @@ def resolve_settings(
         values["first_layer_height"] = values["layer_height"]
         where["first_layer_height"] = where["layer_height"]
     placement, _ = pick("placement")
+    slicer, slicer_src = pick("slicer")
+    if slicer is not None and slicer not in SLICERS:
+        raise InputError(
+            slicer_src or "slicer", f"must be one of {', '.join(SLICERS)}; got {slicer!r}"
+        )
     d = printer.nozzle_diameter
     w = values["line_width"]
     if not 0.6 * d <= w <= 3.0 * d:
@@ -250,6 +267,7 @@ def resolve_settings(
         material=material,
         placement=placement or "center",
         nested=options.nested,
+        slicer=slicer or "solid",
         **values,
     )
 
@@ -371,11 +389,19 @@ class GcodeJob:
         from fabpore.gcode import end_lines, footer_lines, header_lines, start_lines
 
         s = self.gcode_settings
-        yield from header_lines(s, None)
+        yield from self._header(header_lines(s, None))
         yield from start_lines(s)
         yield from self.body(stats)
         yield from end_lines(s)
         yield from footer_lines(s, stats)
+
+    def _header(self, lines: list[str]) -> list[str]:
+        """*lines* (:func:`fabpore.gcode.header_lines`) with ``; slicer = layers`` after the
+        settings in that mode (the default solid mode's header is unchanged)."""
+        if self.settings.slicer == "solid":
+            return lines
+        at = next((i for i, x in enumerate(lines) if x.startswith("; relative_e")), len(lines))
+        return [*lines[: at + 1], f"; slicer = {self.settings.slicer}", *lines[at + 1 :]]
 
     def write(
         self,
@@ -428,7 +454,7 @@ class GcodeJob:
                 body.write("\n".join(buf))
             body.seek(0)
             with atomic_write(path, "w", encoding="utf-8", newline="\n") as f:
-                f.write("\n".join(header_lines(s, stats)) + "\n")
+                f.write("\n".join(self._header(header_lines(s, stats))) + "\n")
                 f.write("\n".join(start_lines(s)) + "\n")
                 shutil.copyfileobj(body, f, 1 << 20)
                 f.write("\n".join(end_lines(s)) + "\n")
@@ -436,8 +462,16 @@ class GcodeJob:
         return stats
 
 
-def sections_at(solids: Sequence[Any], zs: np.ndarray) -> list[Any]:
+def sections_at(solids: Sequence[Any], zs: np.ndarray, slicer: str = "solid") -> list[Any]:
     """The sections of *solids* (merged per layer when several) at the heights *zs* (L,).
+
+    Parameters
+    ----------
+    solids : sequence of Solid
+    zs : (L,) float
+    slicer : {"solid", "layers"}
+        Exact sections of each solid (:func:`fabpore.slicer.slice_solid`), or the nearest
+        cloud layer's 2D region of each (:func:`fabpore.layerslice.slice_layers`).
 
     Returns
     -------
@@ -445,9 +479,12 @@ def sections_at(solids: Sequence[Any], zs: np.ndarray) -> list[Any]:
     """
     import shapely
 
-    from fabpore.slicer import slice_solid
+    if slicer == "layers":
+        from fabpore.layerslice import slice_layers as cut
+    else:
+        from fabpore.slicer import slice_solid as cut
 
-    per_solid = [slice_solid(s, zs) for s in solids]
+    per_solid = [cut(s, zs) for s in solids]
     if len(per_solid) == 1:
         return list(per_solid[0])
     return [shapely.union_all(list(g)) for g in zip(*per_solid, strict=True)]
@@ -466,11 +503,14 @@ class LazySections(Sequence[Any]):
         Placed solids (bed coordinates).
     mids : (L,) float
         Slicing heights.
+    slicer : {"solid", "layers"}
+        See :func:`sections_at`.
     """
 
-    def __init__(self, solids: Sequence[Any], mids: Any) -> None:
+    def __init__(self, solids: Sequence[Any], mids: Any, slicer: str = "solid") -> None:
         self._solids = list(solids)
         self._mids = mids
+        self._slicer = slicer
         self._cache: dict[int, list[Any]] = {}
 
     def __len__(self) -> int:
@@ -479,7 +519,7 @@ class LazySections(Sequence[Any]):
     def _chunk(self, c: int) -> list[Any]:
         if c not in self._cache:
             zs = self._mids[c * CHUNK_LAYERS : (c + 1) * CHUNK_LAYERS]
-            chunk = sections_at(self._solids, zs)
+            chunk = sections_at(self._solids, zs, self._slicer)
             while len(self._cache) >= 2:
                 del self._cache[min(self._cache)]
             self._cache[c] = chunk
@@ -605,7 +645,7 @@ def _slice_and_plan(
     if _FORKED is None:  # not forked by a PlanningPool: a programming error
         raise RuntimeError("_slice_and_plan runs only in a planning pool's worker")
     solids, mids = _FORKED[key]
-    return _plan_chunk(sections_at(solids, mids[lo:hi]), tops, z0, keep, lo, cfg)
+    return _plan_chunk(sections_at(solids, mids[lo:hi], cfg.slicer), tops, z0, keep, lo, cfg)
 
 
 def _task_spans(
@@ -747,7 +787,7 @@ def _geometry_planner(
 
     spans = _task_spans(tops, cfg)
     if pool is None and (workers <= 1 or len(spans) <= 1):
-        sections = LazySections(solids, mids)
+        sections = LazySections(solids, mids, cfg.slicer)
         for lo, hi, z0, keep in spans:
             yield from unpack(_plan_chunk(sections[lo:hi], tops[lo:hi], z0, keep, lo, cfg))
         return
