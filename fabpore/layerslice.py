@@ -4,8 +4,9 @@ Each cloud layer (the points sharing one height) gets a 2D region built from its
 
 * a **convex** design: the layer's 2D convex hull;
 * a **concave** design: the layer's 2D alpha shape at the part's α (the resolved value the 3D
-  solid used, :attr:`fabpore.solid.Solid.alpha`): the union of the layer's 2D Delaunay
-  triangles whose circumradius is at most α.
+  solid used, :attr:`fabpore.solid.Solid.alpha`), or at the layer's own 2D α_cover when that
+  is larger (every point of the layer in a kept triangle: thin rings are not left empty): the
+  union of the layer's 2D Delaunay triangles whose circumradius is at most that α.
 
 A printer layer sliced at mid-height *m* takes the region of the cloud layer nearest to *m*
 (the "nearest-layer band"; a tie goes to the lower layer), and nothing outside the cloud's
@@ -128,7 +129,7 @@ def triangle_circumradii(tri: np.ndarray) -> np.ndarray:
     return np.where(twice_area > 0, r, np.inf)
 
 
-def alpha_shape_2d(xy: np.ndarray, alpha: float) -> Any:
+def alpha_shape_2d(xy: np.ndarray, alpha: float, *, cover: bool = False) -> Any:
     """The 2D alpha shape of one layer's points: Delaunay triangles with circumradius ≤ α.
 
     The same rule as the 3D alpha complex (:func:`fabpore.hull.alpha_complex`), one dimension
@@ -141,6 +142,9 @@ def alpha_shape_2d(xy: np.ndarray, alpha: float) -> Any:
         The layer's points.
     alpha : float
         α in mm (> 0).
+    cover : bool
+        Use at least the layer's own 2D α_cover: the smallest α for which every point lies in
+        a kept triangle (the 2D analogue of α auto), so that no point is left out.
 
     Returns
     -------
@@ -163,7 +167,10 @@ def alpha_shape_2d(xy: np.ndarray, alpha: float) -> Any:
     if len(tris) == 0:
         return shapely.Polygon()
     corners = shapely.get_coordinates(tris).reshape(len(tris), 4, 2)[:, :3]
-    keep = triangle_circumradii(corners) <= a
+    radii = triangle_circumradii(corners)
+    if cover:
+        a = max(a, _alpha_cover(corners, radii))
+    keep = radii <= a
     if not keep.any():
         return shapely.Polygon()
     g = shapely.coverage_union_all(tris[keep])
@@ -172,8 +179,30 @@ def alpha_shape_2d(xy: np.ndarray, alpha: float) -> Any:
     return _polygonal(g)
 
 
+def _alpha_cover(corners: np.ndarray, radii: np.ndarray) -> float:
+    """The smallest α for which every corner lies in a triangle of circumradius ≤ α.
+
+    Parameters
+    ----------
+    corners : (T, 3, 2) float64
+        Delaunay triangles by their corners (the input points exactly).
+    radii : (T,) float64
+        Their circumradii.
+    """
+    key = (corners[..., 0] + 1j * corners[..., 1]).ravel()  # exact: the points themselves
+    _, inv = np.unique(key, return_inverse=True)
+    best = np.full(inv.max() + 1, np.inf)
+    np.minimum.at(best, inv, np.repeat(radii, 3))
+    finite = best[np.isfinite(best)]
+    return float(finite.max()) if len(finite) else 0.0
+
+
 def layer_region(xy: np.ndarray, kind: str, alpha: float | None) -> Any:
     """One cloud layer's region: the convex hull (``kind="convex"``) or the 2D alpha shape.
+
+    The alpha shape is taken at the larger of the part's α and the layer's own 2D α_cover
+    (``alpha_shape_2d(..., cover=True)``): the 3D α is often smaller than a thin ring's
+    in-plane spacing, and would leave such layers empty.
 
     Parameters
     ----------
@@ -184,7 +213,7 @@ def layer_region(xy: np.ndarray, kind: str, alpha: float | None) -> Any:
     """
     if kind == "convex" or alpha is None:
         return convex_region(xy)
-    return alpha_shape_2d(xy, alpha)
+    return alpha_shape_2d(xy, alpha, cover=True)
 
 
 def nearest_layers(z_layers: np.ndarray, zs: np.ndarray) -> np.ndarray:

@@ -70,6 +70,10 @@ def test_alpha_shape_of_a_grid_is_the_filled_square_or_nothing():
     assert alpha_shape_2d(pts, 0.4).is_empty
     assert alpha_shape_2d(pts, 0.7).is_empty  # just below √2/2
     assert alpha_shape_2d(pts, 100.0).area == 25.0
+    # cover: at least the α at which every point lies in a kept triangle (√2/2 here)
+    assert alpha_shape_2d(pts, 0.4, cover=True).area == 25.0
+    ring = np.c_[np.cos(np.arange(12) * np.pi / 6), np.sin(np.arange(12) * np.pi / 6)]
+    assert alpha_shape_2d(ring, 0.01, cover=True).area > 0  # a 12-gon: never empty
 
 
 def test_alpha_shape_keeps_holes():
@@ -249,32 +253,34 @@ def test_concave_regions_use_the_solids_resolved_alpha():
     assert len(z) == 10
     got = slice_layers(s, z)  # at each cloud layer's own height: that layer's region
     for g, pts in zip(got, xy, strict=True):
-        assert shapely.equals(g, alpha_shape_2d(pts, s.alpha))
+        assert shapely.equals(g, alpha_shape_2d(pts, s.alpha, cover=True))
+    # fig3a's 3D α covers every point of most layers: there the region is the 2D alpha shape at α
+    same = [shapely.equals(g, alpha_shape_2d(p, s.alpha)) for g, p in zip(got, xy, strict=True)]
+    assert sum(same) >= 5
 
 
 # --------------------------------------------------------------------------- cascades
 
 
-def test_cascade_nested_parts_each_from_their_own_layers(tmp_path):
-    text = (REPO / "profiles" / "designs" / "fig6.toml").read_text(encoding="utf-8")
-    design = tmp_path / "f6.toml"
-    design.write_text(text.replace('alpha = "auto"', "alpha = { scale = 2.0 }"), encoding="utf-8")
-    (job,) = gcode_jobs(fabpore.load_design(design), SliceOptions(slicer="layers", nested=True))
-    assert len(job.solids) == 3
-    per_part = [slice_layers(s, job.mids) for s in job.solids]
-    merged = sections_at(job.solids, job.mids, "layers")
-    for k in range(job.layers):
-        parts = [p[k] for p in per_part]
-        assert all(not p.is_empty for p in parts)
-        # the rings' regions are disjoint: each comes from its own part's points
-        assert merged[k].area == pytest.approx(sum(p.area for p in parts), rel=1e-9)
+def test_cascade_parts_each_from_their_own_layers_and_nested_is_refused(tmp_path):
+    design = fabpore.load_design("fig6")
+    jobs = gcode_jobs(design, SliceOptions(slicer="layers"))
+    assert len(jobs) == 3
+    for job in jobs:
+        (solid,) = job.solids
+        z, xy = cloud_layers(solid.points)
+        assert all(not g.is_empty for g in slice_layers(solid, job.mids))
+        # at α auto the thin rings' 2D alpha shapes would be empty: each layer's own α_cover
+        # is used, and every point of the layer lies in its region
+        for pts, g in zip(xy, slice_layers(solid, z), strict=True):
+            assert shapely.covers(g, shapely.points(pts)).all()
+    # --nested needs the clearance, which per-layer regions do not keep: refused, nothing written
     out = tmp_path / "n.gcode"
-    proc = cli(
-        "gcode", str(design), "--slicer", "layers", "--nested", "-q", "-o", str(out), cwd=tmp_path
+    line = assert_clean_error(
+        cli("gcode", "fig6", "--slicer", "layers", "--nested", "-o", str(out), cwd=tmp_path)
     )
-    assert proc.returncode == 0, proc.stderr
-    g = read_gcode(out)
-    assert len(g.layers) == job.layers and not g.bad_lines
+    assert line.startswith("fabpore: error: --nested: needs the solid slicer")
+    assert not out.exists()
 
 
 # --------------------------------------------------------------------------- errors
