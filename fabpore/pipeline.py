@@ -652,8 +652,14 @@ def _slice_and_plan(
     """In a forked worker: slice layers ``lo:hi`` of job *key*'s solids, then plan them."""
     if _FORKED is None:  # not forked by a PlanningPool: a programming error
         raise RuntimeError("_slice_and_plan runs only in a planning pool's worker")
+    import shapely.errors
+
     solids, mids = _FORKED[key]
-    return _plan_chunk(sections_at(solids, mids[lo:hi], cfg.slicer), tops, z0, keep, lo, cfg)
+    try:
+        sections = sections_at(solids, mids[lo:hi], cfg.slicer)
+    except shapely.errors.GEOSException as e:
+        return "slice", (lo, hi, str(e))
+    return _plan_chunk(sections, tops, z0, keep, lo, cfg)
 
 
 def _task_spans(
@@ -779,10 +785,18 @@ def _geometry_planner(
     nothing is pickled but the plans), so slicing runs in parallel too and planning starts at
     once.
     """
+    import shapely.errors
+
     from fabpore import errors
 
     def unpack(result: tuple[str, Any]) -> list[LayerPlan]:
         kind, value = result
+        if kind == "slice":
+            lo, hi, msg = value
+            raise errors.GeometryError(
+                f"layers {lo}–{hi - 1} (z = {tops[lo]:.3f}–{tops[hi - 1]:.3f} mm)",
+                f"slicing the solid failed in GEOS: {msg}",
+            )
         if kind == "geos":
             k, msg = value
             raise errors.GeometryError(
@@ -797,7 +811,11 @@ def _geometry_planner(
     if pool is None and (workers <= 1 or len(spans) <= 1):
         sections = LazySections(solids, mids, cfg.slicer)
         for lo, hi, z0, keep in spans:
-            yield from unpack(_plan_chunk(sections[lo:hi], tops[lo:hi], z0, keep, lo, cfg))
+            try:
+                secs = sections[lo:hi]
+            except shapely.errors.GEOSException as e:
+                unpack(("slice", (lo, hi, str(e))))
+            yield from unpack(_plan_chunk(secs, tops[lo:hi], z0, keep, lo, cfg))
         return
     own = pool is None
     if pool is None:

@@ -377,3 +377,27 @@ def test_a_geos_failure_is_retried_on_snapped_sections_then_named(monkeypatch) -
     monkeypatch.setattr(toolpath, "plan_layers", broken)
     with pytest.raises(GeometryError, match=r"layer 3 \(z = 0.800 mm\): planning the toolpath"):
         list(job.plans())
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_geos_failure_in_slicing_is_a_geometry_error_naming_the_layers(
+    tmp_path: Path, monkeypatch, workers: int
+) -> None:
+    # Fault injection: GEOS giving up on a layer's sections (as coverage_union_all did on a
+    # degenerate cloud) must reach the user as one GeometryError (exit 2), from the serial
+    # path and from the forked workers alike, and leave no file.
+    import shapely.errors
+
+    import fabpore.pipeline as pipeline
+
+    def failing(solids, zs, slicer="solid"):
+        raise shapely.errors.GEOSException("TopologyException: injected")
+
+    monkeypatch.setattr(pipeline, "sections_at", failing)
+    (job,) = make_jobs([ring_solid()], resolve_settings(None, SliceOptions()), title="ring")
+    out = tmp_path / "ring.gcode"
+    with pytest.raises(GeometryError) as e:
+        job.write(out, workers=workers)
+    assert e.value.where.startswith("layers 0–")
+    assert "slicing the solid failed in GEOS: TopologyException: injected" in e.value.what
+    assert not out.exists()
