@@ -3,6 +3,9 @@
 The toolpath stage (:mod:`fabpore.toolpath`) turns each layer's section into a
 :class:`LayerPlan`; the G-code writer (:mod:`fabpore.gcode`) turns plans into lines,
 adding travels, retractions and z-hops. Coordinates are bed coordinates in mm.
+:class:`PlanContext` is the toolpath stage's own: one layer's settings, passed between its
+modules (:mod:`fabpore.toolpath`, :mod:`fabpore.thinwall`, :mod:`fabpore.infill`,
+:mod:`fabpore.ordering`).
 """
 
 from __future__ import annotations
