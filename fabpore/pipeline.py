@@ -243,14 +243,6 @@ def resolve_settings(
         raise InputError(
             slicer_src or "slicer", f"must be one of {', '.join(SLICERS)}; got {slicer!r}"
         )
-    if slicer == "layers" and options.nested:
-        # Each ring's 2D alpha shape reaches across the clearance where its chords are long
-        # (fig6: 5 mm² of overlap in 5 of 25 layers): the parts would print fused.
-        raise InputError(
-            "--nested",
-            f"needs the solid slicer ({slicer_src or 'slicer'} is 'layers'): per-cloud-layer 2D "
-            "regions do not keep a cascade's clearance, neighbouring rings can overlap",
-        )
     d = printer.nozzle_diameter
     w = values["line_width"]
     if not 0.6 * d <= w <= 3.0 * d:
@@ -874,6 +866,14 @@ def make_jobs(
     from fabpore.slicer import layer_levels
 
     planner = planner or _geometry_planner
+    if settings.nested and settings.slicer == "layers" and len(solids) > 1:
+        # Each ring's 2D alpha shape reaches across the clearance where its chords are long
+        # (fig6: 5 mm² of overlap in 5 of 25 layers): the parts would print fused.
+        raise InputError(
+            "--nested",
+            "needs the solid slicer (this is slicer = 'layers'): per-cloud-layer 2D regions do "
+            "not keep a cascade's clearance, neighbouring rings can overlap",
+        )
     groups: list[list[Any]] = [list(solids)] if settings.nested else [[s] for s in solids]
     jobs = []
     lift = effective_retraction(settings.printer, settings.material).lift
