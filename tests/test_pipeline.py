@@ -401,3 +401,48 @@ def test_a_geos_failure_in_slicing_is_a_geometry_error_naming_the_layers(
     assert e.value.where.startswith("layers 0–")
     assert "slicing the solid failed in GEOS: TopologyException: injected" in e.value.what
     assert not out.exists()
+
+
+def _run_on_a_pty(args: list[str], cwd: Path, size: tuple[int, int] | None) -> bytes:
+    """Run ``python -m fabpore *args`` with stdout and stderr on a pseudo-terminal; its output."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import subprocess
+    import sys
+    import termios
+
+    master, slave = pty.openpty()
+    if size is not None:
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", size[1], size[0], 0, 0))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fabpore", *args], stdout=slave, stderr=slave, cwd=cwd
+    )
+    os.close(slave)
+    out = b""
+    while True:
+        try:
+            chunk = os.read(master, 1 << 16)
+        except OSError:  # the child closed its side
+            break
+        if not chunk:
+            break
+        out += chunk
+    os.close(master)
+    assert proc.wait(timeout=120) == 0, out
+    return out
+
+
+@pytest.mark.parametrize("size", [(100, 30), (0, 0)])
+def test_gcode_shows_a_progress_bar_on_a_terminal(tmp_path: Path, size) -> None:
+    # (0, 0): a pseudo-terminal without a size (script(1), IDE consoles), where tqdm alone
+    # would draw nothing
+    out = _run_on_a_pty(["gcode", "fig5", "-o", "f.gcode"], tmp_path, size)
+    frames = out.split(b"\r")
+    bars = [f for f in frames if f.startswith(b"fig5:") and b"/25 [" in f and b"layer/s" in f]
+    assert len(bars) >= 2, out  # drawn at 0/25, then updated
+    assert b"f.gcode: 25 layers" in out
+    # not on a pipe
+    piped = run_cli("gcode", "fig5", "-o", "g.gcode", cwd=tmp_path)
+    assert piped.returncode == 0 and "layer/s" not in piped.stderr and "\r" not in piped.stderr
