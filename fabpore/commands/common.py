@@ -77,3 +77,23 @@ def slab_executor(args: argparse.Namespace) -> Iterator[Any]:
         yield pool
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def progress_bar(**kwargs: Any) -> Any:
+    """A tqdm bar on stderr (``kwargs`` are tqdm's), drawn also on a 0 × 0 pseudo-terminal.
+
+    A terminal that reports no size (script(1), some IDE consoles) gets no bar from tqdm, which
+    hides bars below the last row: 80 × 24 is assumed there.
+    """
+    import sys
+
+    from tqdm import tqdm
+
+    try:
+        size = os.get_terminal_size(sys.stderr.fileno())
+        sized = bool(size.columns and size.lines)
+    except (OSError, ValueError):
+        sized = False
+    if not sized:
+        kwargs.update(ncols=80, nrows=24, dynamic_ncols=False)
+    return tqdm(file=sys.stderr, **kwargs)

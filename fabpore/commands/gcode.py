@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import sys
 
-from fabpore.commands.common import add_design_arguments, add_executor_arguments, slab_executor
+from fabpore.commands.common import (
+    add_design_arguments,
+    add_executor_arguments,
+    progress_bar,
+    slab_executor,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,21 +61,7 @@ def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) 
     for path, job in zip(paths, jobs, strict=True):
         bar = None
         if show_bar:
-            from tqdm import tqdm
-
-            # A pseudo-terminal that reports a 0 × 0 size (script(1), some IDE consoles) gets
-            # no bar from tqdm (it hides bars below the last row): assume 80 × 24 then.
-            size = os.get_terminal_size(sys.stderr.fileno())
-            cols, rows = (None, None) if size.columns and size.lines else (80, 24)
-            bar = tqdm(
-                total=job.layers,
-                desc=job.name,
-                unit="layer",
-                leave=False,
-                file=sys.stderr,
-                ncols=cols,
-                nrows=rows,
-            )
+            bar = progress_bar(total=job.layers, desc=job.name, unit="layer", leave=False)
 
         def on_line(line: str, bar: object = bar) -> None:
             if line.startswith(";LAYER:"):

@@ -82,11 +82,9 @@ class _Bar:
         if not self.enabled:
             return
         if self.bar is None:
-            from tqdm import tqdm
+            from fabpore.commands.common import progress_bar
 
-            self.bar = tqdm(
-                total=total, initial=done, unit="row", file=sys.stderr, dynamic_ncols=True
-            )
+            self.bar = progress_bar(total=total, initial=done, unit="row", dynamic_ncols=True)
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
