@@ -6,15 +6,10 @@ It agrees with the exact sections on a prism (fig1a), differs from them on a por
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import shapely
-from conftest import REPO, assert_clean_error
+from conftest import REPO, assert_clean_error, run_cli
 
 import fabpore
 from fabpore.errors import InputError
@@ -28,20 +23,6 @@ from fabpore.layerslice import (
     triangle_circumradii,
 )
 from fabpore.pipeline import SliceOptions, gcode_jobs, resolve_settings, sections_at
-
-
-def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    """``python -m fabpore ARGS`` in a subprocess, on this checkout's package."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    return subprocess.run(
-        [sys.executable, "-m", "fabpore", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=env,
-        timeout=120,
-    )
 
 
 def iou(a, b) -> float:
@@ -173,7 +154,7 @@ def test_fig1a_layers_sections_equal_the_solid_sections():
 
 def test_fig1a_layers_gcode_parses_back_inside_the_build_volume(tmp_path):
     out = tmp_path / "a.gcode"
-    proc = cli("gcode", "fig1a", "--slicer", "layers", "-q", "-o", str(out), cwd=tmp_path)
+    proc = run_cli("gcode", "fig1a", "--slicer", "layers", "-q", "-o", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     g = read_gcode(out)
     assert not g.bad_lines
@@ -193,8 +174,8 @@ def test_fig1a_layers_gcode_parses_back_inside_the_build_volume(tmp_path):
 
 def test_default_gcode_is_unchanged_by_slicer_solid(tmp_path):
     a, b = tmp_path / "a.gcode", tmp_path / "b.gcode"
-    assert cli("gcode", "fig1a", "-q", "-o", str(a), cwd=tmp_path).returncode == 0
-    proc = cli("gcode", "fig1a", "--slicer", "solid", "-q", "-o", str(b), cwd=tmp_path)
+    assert run_cli("gcode", "fig1a", "-q", "-o", str(a), cwd=tmp_path).returncode == 0
+    proc = run_cli("gcode", "fig1a", "--slicer", "solid", "-q", "-o", str(b), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert a.read_bytes() == b.read_bytes()
     assert b"slicer" not in a.read_bytes()
@@ -205,7 +186,7 @@ def test_default_gcode_is_unchanged_by_slicer_solid(tmp_path):
 
 def test_fig3a_layers_mode_end_to_end_differs_from_the_solid(tmp_path):
     out = tmp_path / "b.gcode"
-    proc = cli("gcode", "fig3a", "--slicer", "layers", "-q", "-o", str(out), cwd=tmp_path)
+    proc = run_cli("gcode", "fig3a", "--slicer", "layers", "-q", "-o", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     g = read_gcode(out)
     assert not g.bad_lines and g.header["slicer"] == "layers"
@@ -277,7 +258,7 @@ def test_cascade_parts_each_from_their_own_layers_and_nested_is_refused(tmp_path
     # --nested needs the clearance, which per-layer regions do not keep: refused, nothing written
     out = tmp_path / "n.gcode"
     line = assert_clean_error(
-        cli("gcode", "fig6", "--slicer", "layers", "--nested", "-o", str(out), cwd=tmp_path)
+        run_cli("gcode", "fig6", "--slicer", "layers", "--nested", "-o", str(out), cwd=tmp_path)
     )
     assert line.startswith("fabpore: error: --nested: needs the solid slicer")
     assert not out.exists()
@@ -291,7 +272,7 @@ def test_bad_slicer_in_the_design_file(tmp_path):
     design = tmp_path / "bad.toml"
     design.write_text(text + '\n[print]\nslicer = "tets"\n', encoding="utf-8")
     out = tmp_path / "bad.gcode"
-    line = assert_clean_error(cli("gcode", str(design), "-o", str(out), cwd=tmp_path))
+    line = assert_clean_error(run_cli("gcode", str(design), "-o", str(out), cwd=tmp_path))
     assert line.startswith("fabpore: error: bad.toml: print.slicer: ")
     assert "solid, layers" in line and "'tets'" in line
     assert not out.exists()
@@ -300,7 +281,7 @@ def test_bad_slicer_in_the_design_file(tmp_path):
 def test_bad_slicer_on_the_command_line(tmp_path):
     out = tmp_path / "bad.gcode"
     line = assert_clean_error(
-        cli("gcode", "fig1a", "--slicer", "tets", "-o", str(out), cwd=tmp_path)
+        run_cli("gcode", "fig1a", "--slicer", "tets", "-o", str(out), cwd=tmp_path)
     )
     assert "--slicer" in line and "'tets'" in line
     assert not out.exists()
