@@ -153,7 +153,8 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
         "betti": list(b),
         "through_pores": max(b[1] - bore, 0),
         "closed_cells": b[2],
-        "porosity": 1.0 - volume / env_volume if env_volume > 0 else None,
+        # rounded to 1e-12: a solid that fills its envelope reads 0, not 1.1e-16 of rounding
+        "porosity": round(1.0 - volume / env_volume, 12) + 0.0 if env_volume > 0 else None,
         "envelope": env_kind,
         "watertight": watertight,
     }

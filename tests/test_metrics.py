@@ -106,3 +106,20 @@ def test_cli_detailed_json():
     det = json.loads(proc.stdout)["parts"][0]["detailed"]
     assert det["line_width"] == 0.4
     assert {"interconnectivity", "pore_diameter", "wall_thickness", "thin_wall_share"} <= set(det)
+
+
+def test_a_solid_that_fills_its_envelope_has_porosity_exactly_zero(tmp_path):
+    # a deterministic triangle prism (the same points in every layer) fills its convex
+    # envelope: 1 − V/V_env is 1.1e-16 of rounding, reported as 0
+    design = tmp_path / "prism.toml"
+    design.write_text(
+        'name = "prism"\n[[cloud]]\nshape = "polygon"\ncenter = [100.0, 100.0]\nn = 15\n'
+        "vertices = [[80, 80], [125, 82], [100, 120]]\n"
+        "heights = { start = 0.5, step = 0.5, count = 3 }\n"
+        '[hull]\nkind = "concave"\nalpha = { scale = 3 }\n'
+    )
+    proc = run_cli("info", str(design), "--json")
+    assert proc.returncode == 0, proc.stderr
+    (part,) = json.loads(proc.stdout)["parts"]
+    assert part["volume"] == pytest.approx(880.0) and part["envelope"] == "convex"
+    assert part["porosity"] == 0.0 and "e-" not in proc.stdout.split('"porosity":')[1][:12]
