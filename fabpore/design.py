@@ -94,6 +94,7 @@ class PrintSpec:
     seam: str | None = None
     placement: str | tuple[float, float] | None = None
     slicer: str | None = None
+    outer_first: bool | None = None
 
 
 #: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
@@ -307,6 +308,11 @@ class _Reader:
             raise self.fail(key, f"must be an integer, got {_show(v)}")
         if v < ge:
             raise self.fail(key, f"must be ≥ {ge}, got {v!r}")
+        return v
+
+    def boolean(self, v: Any, key: str) -> bool:
+        if not isinstance(v, bool):
+            raise self.fail(key, f"must be true or false, got {_show(v)}")
         return v
 
     def string(self, v: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
@@ -576,6 +582,8 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
         )
     if "slicer" in v:
         out["slicer"] = r.string(v["slicer"], "print.slicer", SLICERS)
+    if "outer_first" in v:
+        out["outer_first"] = r.boolean(v["outer_first"], "print.outer_first")
     return PrintSpec(**out)
 
 

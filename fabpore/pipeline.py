@@ -64,7 +64,7 @@ class SliceOptions(PrintSpec):
 
     The fields of the design's ``[print]`` table (:class:`fabpore.design.PrintSpec`: printer,
     material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
-    top_layers, bottom_layers, seam, placement, slicer), which they override, plus:
+    top_layers, bottom_layers, seam, placement, slicer, outer_first), which they override, plus:
 
     Attributes
     ----------
@@ -115,6 +115,13 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "the 3D pores: for comparison, previews and non-porous designs)",
     )
     g.add_argument(
+        "--outer-first",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="print each island's outer perimeter before its inner ones (default: last, so "
+        "that the visible surface is laid against the inner loops)",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -148,6 +155,8 @@ class SliceSettings:
     slicer : {"solid", "layers"}
         Where sections come from: the 3D solid (:func:`fabpore.slicer.slice_solid`) or each
         cloud layer's 2D region (:func:`fabpore.layerslice.slice_layers`).
+    outer_first : bool
+        Outer perimeters before the inner ones (default: after).
     """
 
     printer: PrinterProfile
@@ -164,6 +173,7 @@ class SliceSettings:
     placement: str | tuple[float, float]
     nested: bool
     slicer: str = "solid"
+    outer_first: bool = False
 
 
 _FLAG = {
@@ -178,6 +188,7 @@ _FLAG = {
     "seam": "--seam",
     "placement": "--placement",
     "slicer": "--slicer",
+    "outer_first": "--outer-first",
 }
 
 
@@ -268,6 +279,7 @@ def resolve_settings(
         placement=placement or "center",
         nested=options.nested,
         slicer=slicer or "solid",
+        outer_first=bool(pick("outer_first")[0]),
         **values,
     )
 
@@ -601,6 +613,7 @@ def _plan_chunk(
             top_layers=cfg.top_layers,
             bottom_layers=cfg.bottom_layers,
             seam=cfg.seam,
+            external_last=not cfg.outer_first,
             seed=offset,
         )
         out = []

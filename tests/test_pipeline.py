@@ -446,3 +446,36 @@ def test_gcode_shows_a_progress_bar_on_a_terminal(tmp_path: Path, size) -> None:
     # not on a pipe
     piped = run_cli("gcode", "fig5", "-o", "g.gcode", cwd=tmp_path)
     assert piped.returncode == 0 and "layer/s" not in piped.stderr and "\r" not in piped.stderr
+
+
+def _first_types(path: Path) -> list[str]:
+    """The first ``;TYPE:`` of every layer of a G-code file."""
+    out, want = [], False
+    for line in path.read_text().splitlines():
+        if line.startswith(";LAYER:"):
+            want = True
+        elif want and line.startswith(";TYPE:"):
+            out.append(line[6:])
+            want = False
+    return out
+
+
+def test_outer_first_from_the_cli_and_the_design(tmp_path: Path, write_design) -> None:
+    # fig1a: one island a layer, two loops; the outer loop is printed last by default
+    base = ["gcode", "fig1a", "-q", "--perimeters", "2"]
+    assert run_cli(*base, "-o", "a.gcode", cwd=tmp_path).returncode == 0
+    assert set(_first_types(tmp_path / "a.gcode")) == {"inner"}
+    assert run_cli(*base, "--outer-first", "-o", "b.gcode", cwd=tmp_path).returncode == 0
+    first = _first_types(tmp_path / "b.gcode")
+    assert len(first) == 225 and set(first) == {"outer"}
+    text = (Path(__file__).parents[1] / "profiles" / "designs" / "fig1a.toml").read_text()
+    design = write_design(text + "\n[print]\nouter_first = true\n")
+    assert run_cli("gcode", str(design), "-q", "-o", "c.gcode", cwd=tmp_path).returncode == 0
+    assert set(_first_types(tmp_path / "c.gcode")) == {"outer"}
+    # the command line overrides the design
+    proc = run_cli("gcode", str(design), "-q", "--no-outer-first", "-o", "d.gcode", cwd=tmp_path)
+    assert proc.returncode == 0 and set(_first_types(tmp_path / "d.gcode")) == {"inner"}
+    bad = write_design(text + '\n[print]\nouter_first = "yes"\n', "bad.toml")
+    line = assert_clean_error(run_cli("gcode", str(bad), "-o", "e.gcode", cwd=tmp_path))
+    assert "print.outer_first: must be true or false" in line
+    assert not (tmp_path / "e.gcode").exists()
