@@ -24,21 +24,44 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
     >>> with atomic_write("/tmp/out.csv") as f:  # doctest: +SKIP
     ...     f.write("x,y,z\\n")
     """
-    target = Path(path)
+    target = check_writable(path)
     directory = target.parent if str(target.parent) else Path(".")
-    if not directory.is_dir():
-        raise InputError(str(target), f"directory {str(directory)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=directory)
+    except OSError as e:
+        raise InputError(str(target), f"cannot write here: {e.strerror or e}") from e
     os.close(fd)
     try:
         with open(tmp, mode, **kwargs) as f:
             yield f
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs follow the umask
-        os.replace(tmp, target)
+        try:
+            os.replace(tmp, target)
+        except OSError as e:  # e.g. the target became a directory meanwhile
+            raise InputError(str(target), f"cannot write here: {e.strerror or e}") from e
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def check_writable(path: str | os.PathLike[str]) -> Path:
+    """*path* as a Path, if an output file can be written there; checked before any work.
+
+    Raises
+    ------
+    InputError
+        Its directory does not exist or cannot be written to, or *path* is a directory.
+    """
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise InputError(str(target), f"directory {str(directory)!r} does not exist")
+    if target.is_dir():
+        raise InputError(str(target), "is a directory, not a file")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise InputError(str(target), f"directory {str(directory)!r} is not writable")
+    return target
 
 
 def _umask() -> int:

@@ -443,12 +443,10 @@ class GcodeJob:
         import shutil
         import tempfile
 
-        from fabpore.fileio import atomic_write
+        from fabpore.fileio import atomic_write, check_writable
         from fabpore.gcode import GcodeStats, end_lines, header_lines, start_lines
 
-        target = Path(path)
-        if not (target.parent if str(target.parent) else Path(".")).is_dir():
-            raise InputError(str(target), f"directory {str(target.parent)!r} does not exist")
+        check_writable(path)  # before a layer is sliced
         stats = GcodeStats()
         s = self.gcode_settings
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:

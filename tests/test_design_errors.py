@@ -180,3 +180,32 @@ def test_debug_shows_the_traceback(tmp_path, write_design):
     proc = run_cli("--debug", "cloud", str(design), "-o", str(tmp_path / "o.csv"))
     assert proc.returncode != 0
     assert "Traceback" in proc.stderr and "DesignError" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["gcode", "fig5", "-o", "out"],
+        ["model", "fig5", "-o", "out"],
+        ["cloud", "fig5", "-o", "out"],
+        ["preview", "fig5", "-o", "out"],
+        ["sweep", "fig5", "--realizations", "0:2", "-o", "out"],
+    ],
+)
+def test_an_output_path_that_is_a_directory_is_refused_cleanly(tmp_path, args):
+    # was a traceback (IsADirectoryError from the final rename), after all the work
+    (tmp_path / "out").mkdir()
+    line = assert_clean_error(run_cli(*args, cwd=tmp_path))
+    assert line.startswith("fabpore: error: out")
+    # model, cloud and preview check the suffix first (no suffix: not one of theirs)
+    assert "is a directory" in line or "format" in line or ".png" in line
+    assert [p.name for p in tmp_path.iterdir()] == ["out"] and not any((tmp_path / "out").iterdir())
+
+
+def test_an_output_directory_is_a_directory_named_like_a_file(tmp_path):
+    (tmp_path / "part.stl").mkdir()
+    line = assert_clean_error(run_cli("model", "fig5", "-o", "part.stl", cwd=tmp_path))
+    assert line == "fabpore: error: part.stl: is a directory, not a file"
+    (tmp_path / "p.gcode").mkdir()
+    line = assert_clean_error(run_cli("gcode", "fig5", "-o", "p.gcode", cwd=tmp_path))
+    assert line == "fabpore: error: p.gcode: is a directory, not a file"

@@ -102,6 +102,7 @@ def _cores() -> int:
 def run(args: argparse.Namespace) -> int:
     from fabpore.design import load_design
     from fabpore.errors import InputError
+    from fabpore.fileio import check_writable
     from fabpore.sweep import (
         MetricsRow,
         RowStore,
@@ -127,6 +128,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--workers", "does not apply with --scheduler (the cluster has its own)")
     if args.plot and not args.plot.lower().endswith(".png"):
         raise InputError(f"--plot {args.plot}", "must be a .png file")
+    for out in (args.output, summary_path(args.output), args.plot):
+        if out:
+            check_writable(out)
     RowStore(Path(args.output), plan).close()  # refuse a foreign CSV now
 
     bar = _Bar(enabled=not args.quiet and sys.stderr.isatty())
