@@ -75,11 +75,12 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from fabpore.errors import InputError
-    from fabpore.fileio import atomic_write
+    from fabpore.fileio import atomic_write, check_writable
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise InputError(str(out), f"a preview is a .png file, got {out.suffix or 'no suffix'!r}")
+    check_writable(out)  # before the figure is drawn
     width, height = args.size if args.size else (None, None)
     common = dict(layer=args.layer, z=args.z, width_px=width, height_px=height, dpi=args.dpi)
 
