@@ -640,6 +640,8 @@ def load_design(path_or_name: str | Path) -> Design:
             raw = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise DesignError(path.name, f"not valid TOML: {e}") from e
+    except UnicodeDecodeError as e:  # TOML is UTF-8
+        raise DesignError(path.name, f"not UTF-8 text (byte {e.start}): not a TOML file") from e
     except OSError as e:
         raise DesignError(str(path), f"cannot read: {e.strerror}") from e
     return design_from_mapping(raw, path.name, default_name=path.stem)

@@ -234,6 +234,8 @@ def _read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ProfileError(str(path), f"not valid TOML: {e}") from e
+    except UnicodeDecodeError as e:  # TOML is UTF-8
+        raise ProfileError(str(path), f"not UTF-8 text (byte {e.start}): not a TOML file") from e
     except OSError as e:
         raise ProfileError(str(path), f"cannot read: {e.strerror}") from e
 

@@ -38,6 +38,8 @@ def resolve(kind: str, name_or_path: str | Path) -> Path:
     """
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
+        if p.is_dir():
+            raise InputError(str(p), "is a directory, not a file")
         if not p.is_file():
             raise InputError(str(p), "no such file")
         return p

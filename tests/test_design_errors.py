@@ -209,3 +209,18 @@ def test_an_output_directory_is_a_directory_named_like_a_file(tmp_path):
     (tmp_path / "p.gcode").mkdir()
     line = assert_clean_error(run_cli("gcode", "fig5", "-o", "p.gcode", cwd=tmp_path))
     assert line == "fabpore: error: p.gcode: is a directory, not a file"
+
+
+def test_binary_and_directory_inputs_are_refused_cleanly(tmp_path):
+    # were UnicodeDecodeError tracebacks (tomllib decodes UTF-8), and "no such file"
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe not text")
+    (tmp_path / "dir.toml").mkdir()
+    for args, want in [
+        (["gcode", "bin.toml"], "fabpore: error: bin.toml: not UTF-8 text (byte 0)"),
+        (["gcode", "fig5", "--printer", "bin.toml"], "bin.toml: not UTF-8 text (byte 0)"),
+        (["gcode", "fig5", "--material", "bin.toml"], "bin.toml: not UTF-8 text (byte 0)"),
+        (["info", "dir.toml"], "fabpore: error: dir.toml: is a directory, not a file"),
+    ]:
+        line = assert_clean_error(run_cli(*args, cwd=tmp_path))
+        assert want in line, (args, line)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bin.toml", "dir.toml"]
