@@ -84,3 +84,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except MemoryError:  # the work failed; a traceback would say no more
+        if debug:
+            raise
+        msg = "out of memory: the design is too large for this machine"
+        sys.stderr.write(f"fabpore: error: {msg}\n")
+        return 1

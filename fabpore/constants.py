@@ -117,3 +117,11 @@ COSPHERE_RTOL = 1e-9
 #: (:func:`fabpore.toolpath._balance`; at most TOOLPATH_BALANCE_STEPS Newton/bisection steps).
 TOOLPATH_BALANCE_MAX = 2.0
 TOOLPATH_BALANCE_STEPS = 12
+
+#: Largest design accepted: layers of one [[cloud]] set, and points of the whole cloud (its
+#: sets' n × points-per-layer × layers, a stochastic n at the top of its nominal range). A
+#: typo in ``count`` or ``n`` is refused at once instead of filling memory: the 3D Delaunay of
+#: 10 M points would need far more than this machine's 24 GiB (400 k points take 1.2 GB in
+#: ``fabpore gcode``).
+DESIGN_MAX_LAYERS = 100_000
+DESIGN_MAX_POINTS = 10_000_000

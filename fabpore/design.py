@@ -28,6 +28,7 @@ import numpy as np
 
 from fabpore import resources
 from fabpore.cloud import LayeredCloud, chord_factor, generate_set
+from fabpore.constants import DESIGN_MAX_LAYERS, DESIGN_MAX_POINTS
 from fabpore.errors import DesignError
 from fabpore.process import Constant, Process, Value
 
@@ -402,6 +403,8 @@ def _parse_heights(r: _Reader, v: Any, key: str) -> tuple[float, ...]:
         start = r.number(v["start"], f"{key}.start")
         step = r.number(v["step"], f"{key}.step", gt=0.0)
         count = r.integer(v["count"], f"{key}.count", ge=1)
+        if count > DESIGN_MAX_LAYERS:
+            raise r.fail(f"{key}.count", f"at most {DESIGN_MAX_LAYERS:,} layers, got {count:,}")
         return tuple(float(x) for x in start + step * np.arange(count))
     if not isinstance(v, list):
         raise r.fail(key, f"must be a list of heights or {{start, step, count}}, got {_show(v)}")
@@ -616,6 +619,16 @@ def design_from_mapping(raw: dict[str, Any], source: str, default_name: str = "d
     if not isinstance(sets, list) or not sets:
         raise r.fail("cloud", "must hold at least one [[cloud]] set")
     clouds = tuple(_parse_cloud(r, c, f"cloud.{i}") for i, c in enumerate(sets))
+    total = sum(
+        math.ceil(c.n.nominal_range()[1]) * (len(c.vertices) if c.vertices else 1) * len(c.heights)
+        for c in clouds
+    )
+    if total > DESIGN_MAX_POINTS:
+        raise r.fail(
+            "cloud",
+            f"{total:,} points (n × layers) is more than fabpore builds solids of "
+            f"({DESIGN_MAX_POINTS:,})",
+        )
     hull = _parse_hull(r, raw["hull"]) if "hull" in raw else HullSpec()
     cascade = _parse_cascade(r, raw["cascade"], clouds) if "cascade" in raw else None
     pr = _parse_print(r, raw["print"]) if "print" in raw else PrintSpec()

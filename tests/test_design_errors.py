@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 from conftest import assert_clean_error, run_cli
 
@@ -224,3 +228,37 @@ def test_binary_and_directory_inputs_are_refused_cleanly(tmp_path):
         line = assert_clean_error(run_cli(*args, cwd=tmp_path))
         assert want in line, (args, line)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bin.toml", "dir.toml"]
+
+
+def test_a_design_past_the_size_limits_is_refused_at_once(tmp_path, write_design):
+    many_layers = GOOD_CLOUD.replace("count = 10", "count = 100000000")
+    assert "count = 100000000" in many_layers
+    line = assert_clean_error(run_cli("info", str(write_design(many_layers)), cwd=tmp_path))
+    assert line.endswith("cloud.0.heights.count: at most 100,000 layers, got 100,000,000")
+    many_points = GOOD_CLOUD.replace("n = 50", "n = 2000000")
+    line = assert_clean_error(run_cli("info", str(write_design(many_points)), cwd=tmp_path))
+    assert "cloud: 20,000,000 points (n × layers) is more than fabpore builds solids of" in line
+
+
+def test_running_out_of_memory_is_one_line(tmp_path, write_design):
+    # within the size limits, but not within a 2 GB address space
+    import resource
+
+    design = write_design(GOOD_CLOUD.replace("n = 50", "n = 900000"))
+
+    def small() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "fabpore", "info", str(design)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+        preexec_fn=small,
+        env={**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"},
+    )
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert (
+        proc.stderr == "fabpore: error: out of memory: the design is too large for this machine\n"
+    )
