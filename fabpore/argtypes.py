@@ -31,6 +31,11 @@ def positive_float(text: str) -> float:
     return _checked(text, float, lambda v: v > 0 and math.isfinite(v), "a number > 0")
 
 
+def finite_float(text: str) -> float:
+    """Any finite number (angles in degrees)."""
+    return _checked(text, float, math.isfinite, "a finite number")
+
+
 def fraction(text: str) -> float:
     """A number in 0..1 (densities)."""
     return _checked(text, float, lambda v: 0.0 <= v <= 1.0, "a number in 0..1")

@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import argparse
 import collections
+import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from fabpore.argtypes import fraction, nonneg_int, positive_float
+from fabpore.argtypes import finite_float, fraction, nonneg_int, positive_float
 from fabpore.design import SLICERS, PrintSpec
 from fabpore.errors import InputError
 
@@ -81,9 +82,9 @@ def _placement(text: str) -> str | tuple[float, float]:
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"must be 'center', 'design' or X,Y in mm, got {text!r}"
-        ) from None
+        x = y = math.nan
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"must be 'center', 'design' or X,Y in mm, got {text!r}")
     return (x, y)
 
 
@@ -97,7 +98,7 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--line-width", type=positive_float, metavar="MM")
     g.add_argument("--perimeters", type=nonneg_int, metavar="N")
     g.add_argument("--infill", type=fraction, metavar="0..1", help="sparse infill density")
-    g.add_argument("--infill-angle", type=float, metavar="DEG")
+    g.add_argument("--infill-angle", type=finite_float, metavar="DEG")
     g.add_argument("--top-layers", type=nonneg_int, metavar="N", help="solid top layers")
     g.add_argument("--bottom-layers", type=nonneg_int, metavar="N", help="solid bottom layers")
     g.add_argument("--seam", choices=SEAMS)

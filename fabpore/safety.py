@@ -56,6 +56,11 @@ def check_temperatures(printer: PrinterProfile, material: MaterialProfile) -> No
             )
 
 
+def _mm(v: float) -> str:
+    """A length for a message: µm precision, or 4 significant digits when it is absurd."""
+    return f"{v:.3f}" if abs(v) < 1e9 else f"{v:.4g}"
+
+
 def check_placement(
     points: np.ndarray,
     layer_tops: np.ndarray,
@@ -86,6 +91,8 @@ def check_placement(
     bx, by, bz = printer.build_volume
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     tops = np.asarray(layer_tops, dtype=np.float64)
+    if not (np.isfinite(pts).all() and np.isfinite(tops).all()):
+        raise SafetyError(where, "the placed part has coordinates that are not finite (NaN or ∞)")
     worst: tuple[int, str] | None = None
     if len(tops) and tops[-1] + lift > bz + SAFETY_SLACK:
         k = int(np.searchsorted(tops + lift, bz + SAFETY_SLACK, side="right"))
@@ -99,11 +106,11 @@ def check_placement(
     for axis, hi in ((0, bx), (1, by)):
         c = pts[:, axis]
         for bad, text in (
-            (c < -slack, lambda v, a=axis: f"{'XY'[a]} {v:.3f} is below 0 by {-v:.3f} mm"),
+            (c < -slack, lambda v, a=axis: f"{'XY'[a]} {_mm(v)} is below 0 by {_mm(-v)} mm"),
             (
                 c > hi + slack,
                 lambda v, a=axis, h=hi: (
-                    f"{'XY'[a]} {v:.3f} is beyond the bed's {h:g} mm by {v - h:.3f} mm"
+                    f"{'XY'[a]} {_mm(v)} is beyond the bed's {h:g} mm by {_mm(v - h)} mm"
                 ),
             ),
         ):
@@ -219,6 +226,8 @@ class LineChecker:
                     continue
                 base = self._pos[i] if self._relative else 0.0
                 v = (0.0 if math.isnan(base) else base) + p[axis]
+                if not math.isfinite(v):
+                    raise SafetyError(self._where(), f"{axis} {p[axis]:g} is not a finite number")
                 if v < lo[i] - SAFETY_SLACK:
                     raise SafetyError(
                         self._where(),
@@ -248,6 +257,8 @@ class LineChecker:
                 return
             hot = cmd in _HOTEND
             limit = self.printer.max_hotend_temp if hot else self.printer.max_bed_temp
+            if not math.isfinite(value):
+                raise SafetyError(self._where(), f"{cmd} S{value:g} is not a finite temperature")
             if value > limit:
                 raise SafetyError(
                     self._where(),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import assert_clean_error, run_cli
 
 from fabpore.errors import SafetyError
 from fabpore.profiles import load_material, load_printer
@@ -23,6 +24,11 @@ ENDER = load_printer("creality-ender3")  # 220 × 220 × 250, hotend ≤ 260, be
         (["M109 R270 ; wait"], "M109 S270 exceeds the maximum hotend temperature"),
         (["G92 X0", "G91", "G1 X-1"], "X -1 is below"),
         (["N12 G1 X300*45"], "X 300 is beyond"),
+        # NaN compares false with every bound: it must be refused, not let through
+        (["G1 Xnan Y10"], "line 1: X nan is not a finite number"),
+        (["G91", "G1 Zinf"], "line 2: Z inf is not a finite number"),
+        (["M104 Snan"], "line 1: M104 Snan is not a finite temperature"),
+        (["M140 Sinf"], "line 1: M140 Sinf is not a finite temperature"),
     ],
 )
 def test_line_checker_refuses(lines: list[str], message: str) -> None:
@@ -97,3 +103,31 @@ def test_check_job_runs_the_start_gcode_through_the_line_checker() -> None:
     check_job(pts, tops, ENDER, load_material("pla"), fixed_lines=["G28", "G1 X2 Y10"])
     with pytest.raises(SafetyError, match="line 2"):
         check_job(pts, tops, ENDER, load_material("pla"), fixed_lines=["G28", "G1 X-2 Y10"])
+
+
+def test_placement_with_non_finite_coordinates_is_refused() -> None:
+    tops = 0.2 * np.arange(1, 51)
+    pts = _ring(110, 110, 40, 0, 10)
+    pts[3, 0] = np.nan
+    with pytest.raises(SafetyError, match="part: the placed part has coordinates that are not"):
+        check_placement(pts, tops, ENDER)
+    with pytest.raises(SafetyError, match="not finite"):
+        check_placement(_ring(110, 110, 40, 0, 10), np.r_[tops, np.inf], ENDER)
+    # an absurd excess is said in a few digits, not three hundred
+    far = _ring(110, 110, 40, 0, 10) + np.array([1e300, 0.0, 0.0])
+    with pytest.raises(SafetyError, match=r"X 1e\+300 is beyond the bed's 220 mm by 1e\+300 mm"):
+        check_placement(far, tops, ENDER)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--placement=nan,100"], "argument --placement: must be 'center', 'design' or X,Y"),
+        (["--placement=100,inf"], "argument --placement: must be 'center', 'design' or X,Y"),
+        (["--infill-angle", "nan"], "argument --infill-angle: must be a finite number"),
+    ],
+)
+def test_non_finite_slicing_options_are_refused(tmp_path, args, needle) -> None:
+    line = assert_clean_error(run_cli("gcode", "fig5", *args, "-o", "x.gcode", cwd=tmp_path))
+    assert needle in line
+    assert not (tmp_path / "x.gcode").exists()
