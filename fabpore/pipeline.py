@@ -733,7 +733,10 @@ class PlanningPool:
             import multiprocessing
 
             ctx = multiprocessing.get_context("fork")
-            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=ctx)
+            # never more processes than tasks: a fork pool starts them all at once, each with
+            # the solids in memory (``--workers 64`` on fig5 forked 64)
+            n = max(1, min(self.workers, len(self._stream)))
+            self._pool = concurrent.futures.ProcessPoolExecutor(n, mp_context=ctx)
             _FORKED = self._forked
         try:  # a fork pool starts all its workers in the first submit
             self._futures[key].append(self._pool.submit(_slice_and_plan, key, *args))

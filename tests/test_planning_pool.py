@@ -43,3 +43,13 @@ def test_a_job_read_twice_is_planned_twice_the_same(fig6_jobs: list, tmp_path: P
         b = job.write(tmp_path / "b.gcode", pool=pool)
     assert (tmp_path / "a.gcode").read_bytes() == (tmp_path / "b.gcode").read_bytes()
     assert a.layers == b.layers == job.layers
+
+
+def test_never_more_processes_than_tasks(fig6_jobs: list, tmp_path: Path) -> None:
+    # a fork pool starts every worker at its first task, each with the solids in memory
+    job = fig6_jobs[0]
+    with PlanningPool([job], 64) as pool:
+        tasks = len(pool._tasks[0])
+        assert 1 < tasks < 64
+        job.write(tmp_path / "a.gcode", pool=pool)
+        assert len(pool._pool._processes) == tasks
