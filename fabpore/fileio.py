@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -68,6 +69,19 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def file_stem(name: str) -> str:
+    """*name* (a design's) as a file name in the current folder: no directories, no hidden file.
+
+    Characters other than letters, digits, ``-``, ``_`` and ``.`` become ``_``, and leading dots
+    go: a design named ``../x`` must not write outside the folder it is sliced in.
+
+    >>> file_stem("fig3a-uniform"), file_stem("../../etc/x"), file_stem("a b/c")
+    ('fig3a-uniform', '_.._etc_x', 'a_b_c')
+    """
+    stem = re.sub(r"[^\w.-]", "_", name, flags=re.ASCII).lstrip(".")
+    return stem or "design"
 
 
 def part_paths(path: str | os.PathLike[str], count: int) -> list[Path]:

@@ -262,3 +262,14 @@ def test_running_out_of_memory_is_one_line(tmp_path, write_design):
     assert (
         proc.stderr == "fabpore: error: out of memory: the design is too large for this machine\n"
     )
+
+
+def test_a_design_name_never_writes_outside_the_folder(tmp_path, write_design):
+    # gcode's default output is DESIGN-NAME.gcode in the current folder
+    work = tmp_path / "work"
+    work.mkdir()
+    design = write_design('name = "../escaped"\n' + GOOD_CLOUD)
+    proc = run_cli("gcode", str(design), "-q", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    assert [p.name for p in work.iterdir()] == ["_escaped.gcode"]
+    assert not (tmp_path / "escaped.gcode").exists()

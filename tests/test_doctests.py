@@ -8,7 +8,7 @@ import importlib
 import pytest
 
 
-@pytest.mark.parametrize("module", ["fabpore", "fabpore.design"])
+@pytest.mark.parametrize("module", ["fabpore", "fabpore.design", "fabpore.fileio"])
 def test_docstring_examples(module):
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0

@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from fabpore.design import load_design
-    from fabpore.fileio import part_paths
+    from fabpore.fileio import file_stem, part_paths
     from fabpore.pipeline import PlanningPool, gcode_jobs, plan_workers, slice_options_from_args
 
     design = load_design(args.design)
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         jobs = gcode_jobs(
             design, options, realization=args.realization, seed=args.seed, executor=ex
         )
-    paths = part_paths(args.output or f"{design.name}.gcode", len(jobs))
+    paths = part_paths(args.output or f"{file_stem(design.name)}.gcode", len(jobs))
     workers = plan_workers(args.workers)
     with contextlib.ExitStack() as stack:
         # one pool for all the parts of a cascade: its workers start (and import) once
