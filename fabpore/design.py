@@ -610,6 +610,9 @@ def design_from_mapping(raw: dict[str, Any], source: str, default_name: str = "d
         {"cloud"},
     )
     name = r.string(raw.get("name", default_name), "name")
+    if not name or any(ord(c) < 32 or ord(c) == 127 for c in name):
+        # the name goes into file names and G-code comments: a newline there is a G-code line
+        raise r.fail("name", f"must be one line of printable text, got {name!r}")
     description = r.string(raw.get("description", ""), "description")
     seed = r.integer(raw.get("seed", 0), "seed", ge=0)
     realization = r.integer(raw.get("realization", 0), "realization", ge=0)

@@ -21,6 +21,8 @@ heights = { start = 5.0, step = 5.0, count = 10 }
 # (id, design text, substring the message must hold: the key and the value)
 BAD = [
     ("n<3", GOOD_CLOUD.replace("n = 50", "n = 2"), "cloud.0.n: must be ≥ 3, got 2"),
+    # a newline in the name would start a G-code line in the header's "; title = …"
+    ("name\\n", 'name = "x\\nG1 X500"\n' + GOOD_CLOUD, "name: must be one line of printable text"),
     ("a>b", GOOD_CLOUD.replace("a = 20.0, b = 40.0", "a = 40.0, b = 20.0"), "cloud.0.radius.b"),
     ("a=b", GOOD_CLOUD.replace("a = 20.0, b = 40.0", "a = 20.0, b = 20.0"), "cloud.0.radius.b"),
     (
@@ -273,3 +275,16 @@ def test_a_design_name_never_writes_outside_the_folder(tmp_path, write_design):
     assert proc.returncode == 0, proc.stderr
     assert [p.name for p in work.iterdir()] == ["_escaped.gcode"]
     assert not (tmp_path / "escaped.gcode").exists()
+
+
+def test_a_profile_name_cannot_inject_a_gcode_line(tmp_path):
+    # profile names are file stems, and a file name may hold a newline
+    from conftest import REPO
+
+    evil = tmp_path / "evil\nG1 X500 Y500.toml"
+    evil.write_text((REPO / "profiles" / "printers" / "generic-marlin.toml").read_text())
+    proc = run_cli("gcode", "fig5", "--printer", str(evil), "-q", "-o", "x.gcode", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = (tmp_path / "x.gcode").read_text().splitlines()
+    assert "; printer = evil G1 X500 Y500" in lines
+    assert not any(line.startswith("G1 X500") for line in lines)
