@@ -118,6 +118,9 @@ class GcodeSettings:
         Top of the print, mm (for end G-code templates).
     title : str
         Named in the header (design and part).
+    slicer : {"solid", "layers"}
+        Where the sections came from; the header names ``layers`` (the default, solid,
+        leaves the header as it always was).
     """
 
     printer: PrinterProfile
@@ -128,6 +131,7 @@ class GcodeSettings:
     line_width: float
     print_max_z: float
     title: str = ""
+    slicer: str = "solid"
 
     @property
     def retraction(self) -> Retraction:
@@ -421,6 +425,8 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         f"; filament_diameter = {fmt(p.filament_diameter)}",
         f"; relative_e = {int(p.relative_e)}",
     ]
+    if settings.slicer != "solid":
+        out.append(f"; slicer = {settings.slicer}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
     else:

@@ -402,19 +402,11 @@ class GcodeJob:
         from fabpore.gcode import end_lines, footer_lines, header_lines, start_lines
 
         s = self.gcode_settings
-        yield from self._header(header_lines(s, None))
+        yield from header_lines(s, None)
         yield from start_lines(s)
         yield from self.body(stats)
         yield from end_lines(s)
         yield from footer_lines(s, stats)
-
-    def _header(self, lines: list[str]) -> list[str]:
-        """*lines* (:func:`fabpore.gcode.header_lines`) with ``; slicer = layers`` after the
-        settings in that mode (the default solid mode's header is unchanged)."""
-        if self.settings.slicer == "solid":
-            return lines
-        at = next((i for i, x in enumerate(lines) if x.startswith("; relative_e")), len(lines))
-        return [*lines[: at + 1], f"; slicer = {self.settings.slicer}", *lines[at + 1 :]]
 
     def write(
         self,
@@ -465,7 +457,7 @@ class GcodeJob:
                 body.write("\n".join(buf))
             body.seek(0)
             with atomic_write(path, "w", encoding="utf-8", newline="\n") as f:
-                f.write("\n".join(self._header(header_lines(s, stats))) + "\n")
+                f.write("\n".join(header_lines(s, stats)) + "\n")
                 f.write("\n".join(start_lines(s)) + "\n")
                 shutil.copyfileobj(body, f, 1 << 20)
                 f.write("\n".join(end_lines(s)) + "\n")
@@ -914,6 +906,7 @@ def make_jobs(
             line_width=settings.line_width,
             print_max_z=float(tops[-1]) if len(tops) else 0.0,
             title=f"{title} / {name}" if title and title != name else name,
+            slicer=settings.slicer,
         )
         fixed = [*start_lines(gs), *end_lines(gs)]
         pts = np.concatenate([np.asarray(s.points)[np.unique(s.tets)] for s in placed])
