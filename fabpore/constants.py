@@ -101,10 +101,6 @@ TOOLPATH_MIN_PART_AREA = 0.5
 #: G-code pipeline: when GEOS fails on a layer's toolpath (a TopologyException from floating
 #: point noding), the layers are planned again with their sections snapped to this grid, mm.
 GEOS_RETRY_GRID = 1e-6
-#: Toolpath offsets and booleans (:mod:`fabpore.offset`, Clipper) work on an integer grid of
-#: 1 / this mm (2³² ≈ 4.3e9: 0.23 nm, far below any printed feature; coordinates of a 1 m bed
-#: stay below 2^42, well inside Clipper's 62-bit range).
-TOOLPATH_CLIPPER_SCALE = 2**32
 
 #: Two tetrahedra whose circumradii and circumcentres agree to this relative tolerance share
 #: their circumsphere: the cloud has cospherical points and no unique Delaunay

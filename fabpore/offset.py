@@ -1,214 +1,170 @@
-"""Differences of nearly equal polygonal regions, on Clipper's integer grid.
+"""Polygon offsets and booleans for toolpaths, by Clipper 2 (manifold3d's ``CrossSection``).
 
-Why Clipper (pyclipper, Angus Johnson's Clipper 1 — what Cura and PrusaSlicer use): the
-toolpath stage needs two differences of nearly identical regions in every layer — the section
-minus the reach of its outer loop (what is left for thin walls), and the region outside one
-loop minus the region inside the next (the gap). The pair shares most of its boundary, up to
-rounding, and GEOS's overlay nodes every such near-coincident edge pair in floating point:
-about 3 ms a layer on the 50k-point design, three times as long as converting both regions to
-Clipper's integer grid, taking the difference there exactly and converting back. (Clipper's
-offsets are no faster than GEOS's buffers — about as fast on 700-vertex sections, slower on
-small ones — and square sharp corners off differently, so the buffers stay GEOS's.)
+Why Clipper 2: the toolpath stage offsets every section several times (each loop is an
+opening: an erosion and a dilation; then the reach of the outer loop, the inside of the next
+loop, the gaps' openings) and takes two differences of nearly equal regions (the section less
+the reach of its outer loop, and a gap's outside less its inside). On the 50k-point design's
+sections (about 1000 vertices and 50 holes each) Clipper 2 offsets a section 2.7 × faster
+than GEOS's buffer, and its differences of such pairs, exact on its integer grid, beat
+GEOS's floating-point overlay (which nodes every near-coincident edge pair) by more still.
+Clipper is what Cura and PrusaSlicer offset with; manifold3d (Apache-2.0) ships Clipper 2 with
+numpy in and out.
 
-A *region* is a list of closed paths — outer contours counter-clockwise, holes clockwise, no
-repeated closing vertex — each a list of ``[x, y]`` integer pairs in units of ``1 / SCALE`` mm
-(pyclipper's own format).
+A *region* is a :class:`manifold3d.CrossSection`: contours counter-clockwise, holes
+clockwise, free of self-intersections, coordinates on Clipper 2's grid of 1e-8 mm
+(manifold's precision). Shapely geometry goes in through :func:`region` and comes back out
+through :func:`polygons` (valid polygons) or :func:`rings` (closed paths, for beads).
 """
 
 from __future__ import annotations
 
-import contextlib
-import itertools
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import pyclipper
 import shapely
+from manifold3d import CrossSection, FillRule, JoinType
 
-from fabpore.constants import TOOLPATH_CLIPPER_SCALE
+from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_MITRE_LIMIT
 from fabpore.errors import GeometryError
 
-__all__ = [
-    "SCALE",
-    "Region",
-    "difference",
-    "from_polygons",
-    "path_areas",
-    "polygons",
-    "split",
-    "to_shapely",
-]
+__all__ = ["COORD_LIMIT", "empty", "offset", "opening", "polygons", "region", "rings"]
 
-SCALE = float(TOOLPATH_CLIPPER_SCALE)
-#: Clipper 1's largest coordinate (its ``hiRange``), grid units.
-CLIPPER_RANGE = float(0x3FFFFFFFFFFFFFFF)
-#: Vertices this close (grid units) to a neighbour or to the line through their neighbours
-#: are cleaned off a difference (pyclipper.CleanPolygons): 1e-7 mm.
-CLEAN_DISTANCE = 1e-7 * SCALE
-Region = list[list[list[int]]]
+#: Largest coordinate a region takes (mm): Clipper 2 keeps coordinates as 64-bit integers in
+#: units of 1e-8 mm; a thousand kilometres leaves ample headroom for the offsets.
+COORD_LIMIT = 1e9
+
+_JOINS = {"mitre": JoinType.Miter, "round": JoinType.Round}
 
 
-def from_polygons(polys: Sequence[Any] | np.ndarray) -> Region:
-    """Shapely polygons (valid, non-empty) → a region, vertices rounded to the grid.
+def empty() -> CrossSection:
+    """The empty region."""
+    return CrossSection()
+
+
+def region(geom: Any) -> CrossSection:
+    """Shapely polygons → a region (their union, even-odd: the rings' orientation is ignored).
 
     Parameters
     ----------
-    polys : sequence of shapely.Polygon, length n
+    geom : shapely geometry, or (n,) array of geometries
+        Its polygons (anything else is left out), valid; they may touch but not overlap.
 
     Returns
     -------
-    Region
+    CrossSection
 
     Raises
     ------
     GeometryError
-        A coordinate (or NaN) outside Clipper's range.
+        A coordinate beyond :data:`COORD_LIMIT` (or not finite).
     """
-    if len(polys) == 0:
-        return []
-    g = shapely.orient_polygons(np.asarray(polys, dtype=object))
-    r = shapely.get_rings(g)
-    xy = shapely.get_coordinates(r)
-    if len(xy) and not np.abs(xy).max() * SCALE < CLIPPER_RANGE:
-        raise GeometryError("offset", f"coordinates beyond ±{CLIPPER_RANGE / SCALE:.3g} mm")
-    n = shapely.get_num_coordinates(r).tolist()
-    flat = np.rint(xy * SCALE).astype(np.int64).tolist()
-    out, i = [], 0
-    for k in n:
-        if k >= 4:
-            out.append(flat[i : i + k - 1])
-        i += k
-    return out
+    parts = shapely.get_parts(np.asarray(geom, dtype=object).reshape(-1))
+    while np.isin(shapely.get_type_id(parts), (6, 7)).any():  # collections of collections
+        parts = shapely.get_parts(parts)
+    parts = parts[(shapely.get_type_id(parts) == 3) & ~shapely.is_empty(parts)]
+    if len(parts) == 0:
+        return CrossSection()
+    rings_ = shapely.get_rings(parts)
+    xy = shapely.get_coordinates(rings_)
+    if len(xy) == 0:
+        return CrossSection()
+    if not np.abs(xy).max() < COORD_LIMIT:  # NaN fails too
+        raise GeometryError("offset", f"coordinates beyond ±{COORD_LIMIT:.3g} mm")
+    n = shapely.get_num_coordinates(rings_)
+    ends = np.cumsum(n)
+    paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
+    return CrossSection(paths, FillRule.EvenOdd)
 
 
-def difference(a: Region, b: Region) -> Region:
-    """``a − b`` (non-zero fill): contours counter-clockwise, holes clockwise.
-
-    Polygons of the result may touch each other, or themselves, at a vertex (Clipper's output
-    is not *strictly* simple: that costs half as much again), and where the two boundaries run
-    within a grid unit of each other a polygon can keep a spike one unit wide (see
-    :func:`split`, which cleans them off).
-    """
-    if not a or not b:
-        return list(a)
-    c = pyclipper.Pyclipper()
-    try:
-        c.AddPaths(a, pyclipper.PT_SUBJECT, True)
-    except pyclipper.ClipperException:  # no valid subject path
-        return []
-    with contextlib.suppress(pyclipper.ClipperException):  # no valid clip path: none
-        c.AddPaths(b, pyclipper.PT_CLIP, True)
-    return c.Execute(pyclipper.CT_DIFFERENCE, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
+def offset(r: CrossSection, delta: float, join: str = "mitre") -> CrossSection:
+    """*r* grown by *delta* (mm; negative: shrunk), mitre joins limited at
+    :data:`~fabpore.constants.TOOLPATH_MITRE_LIMIT` × delta, or round ones of
+    4 × :data:`~fabpore.constants.TOOLPATH_ARC_SEGMENTS` segments a turn (GEOS's
+    ``quad_segs``)."""
+    if r.is_empty():
+        return r
+    return r.offset(float(delta), _JOINS[join], TOOLPATH_MITRE_LIMIT, 4 * TOOLPATH_ARC_SEGMENTS)
 
 
-def _tree(region: Region) -> Any:
-    """A region as a PolyTree (a union)."""
-    c = pyclipper.Pyclipper()
-    if not region:
-        return pyclipper.PyPolyNode()
-    try:
-        c.AddPaths(region, pyclipper.PT_SUBJECT, True)
-    except pyclipper.ClipperException:
-        return pyclipper.PyPolyNode()
-    return c.Execute2(pyclipper.CT_UNION, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
-
-
-def _flat(region: Region) -> tuple[np.ndarray, np.ndarray]:
-    """All vertices of a region, (v, 2) float64 grid units; (n,) vertex count of each path."""
-    cnt = np.fromiter(map(len, region), dtype=np.int64, count=len(region))
-    xy = np.array(list(itertools.chain.from_iterable(region)), dtype=np.float64).reshape(-1, 2)
-    return xy, cnt
-
-
-def path_areas(region: Region) -> np.ndarray:
-    """(n,) float64: signed area of each path, mm² (holes negative)."""
-    if not region:
-        return np.zeros(0)
-    xy, cnt = _flat(region)
+def _signed_areas(paths: list[np.ndarray]) -> np.ndarray:
+    """(p,) float64: signed area of each closed path (counter-clockwise positive), mm²."""
+    cnt = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
+    xy = np.concatenate(paths)
     starts = np.cumsum(cnt) - cnt
-    xy = xy - np.repeat(xy[starts], cnt, axis=0)  # exact in float64, and no cancellation
+    xy = xy - np.repeat(xy[starts], cnt, axis=0)  # relative to each path's first vertex
     nxt = np.arange(1, len(xy) + 1)
     nxt[starts + cnt - 1] = starts
     cross = xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1]
-    return np.add.reduceat(cross, starts) / (2.0 * SCALE * SCALE)
+    return np.add.reduceat(cross, starts) / 2.0
 
 
-def split(region: Region, *, min_area: float = 0.0) -> tuple[list[Region], np.ndarray, float]:
-    """The polygons of a region (each a contour followed by its holes), small ones left out.
+def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, float]:
+    """The polygons of a region as valid shapely Polygons, small ones left out.
 
-    Contours and holes of less than ``min_area`` (mm²) are dropped first (a tiny hole is
-    filled), then polygons whose area, holes deducted, is below it. The paths kept are cleaned
-    of vertices within :data:`CLEAN_DISTANCE` of a neighbour or of the line through their
-    neighbours (pyclipper.CleanPolygons): spikes of a grid unit's width go.
-
-    Returns
-    -------
-    list of Region, length n
-    (n,) float64
-        Their areas, mm².
-    float
-        The area of the contours dropped, mm².
-    """
-    if not region:
-        return [], np.zeros(0), 0.0
-    a = path_areas(region)
-    keep = np.abs(a) >= min_area
-    lost = float(a[~keep & (a > 0)].sum())
-    paths = [p for p, k in zip(region, keep.tolist(), strict=True) if k]
-    paths = pyclipper.CleanPolygons(paths, CLEAN_DISTANCE)
-    ok = [len(p) >= 3 for p in paths]
-    paths = [p for p, k in zip(paths, ok, strict=True) if k]
-    a = a[keep][ok]
-    if not (a < 0).any():
-        return [[p] for p in paths], a, lost
-    polys, areas = polygons(_tree(paths))
-    small = areas < min_area
-    return (
-        [p for p, s in zip(polys, small.tolist(), strict=True) if not s],
-        areas[~small],
-        (lost + float(areas[small].sum())),
-    )
-
-
-def polygons(tree: Any) -> tuple[list[Region], np.ndarray]:
-    """The polygons of a PolyTree: each a contour followed by its holes; and their areas.
-
-    Parameters
-    ----------
-    tree : pyclipper.PyPolyNode
-
-    Returns
-    -------
-    list of Region, length n
-        Depth-first order (a polygon inside a hole comes after the polygon with the hole).
-    (n,) float64
-        Their areas, mm².
-    """
-    out: list[Region] = []
-    stack = list(reversed(tree.Childs))
-    while stack:
-        node = stack.pop()
-        out.append([node.Contour] + [h.Contour for h in node.Childs])
-        for h in reversed(node.Childs):
-            stack.extend(reversed(h.Childs))
-    if not out:
-        return [], np.zeros(0)
-    pa = path_areas([p for poly in out for p in poly])
-    return out, np.add.reduceat(pa, np.cumsum([0] + [len(poly) for poly in out])[:-1])
-
-
-def to_shapely(polys: Sequence[Region]) -> np.ndarray:
-    """Polygons (each a contour and its holes, as from :func:`polygons`) → shapely.
+    Holes smaller than *min_area* (mm²) are filled; then polygons whose area (holes deducted)
+    is below it are dropped, and their area returned. A polygon Clipper returns touching
+    itself at a vertex, or with a spike of zero width, is made valid by shapely (its contour
+    less its holes, as Clipper means).
 
     Returns
     -------
     (n,) object
         shapely.Polygon each.
+    float
+        The area dropped, mm².
     """
-    if len(polys) == 0:
-        return np.empty(0, dtype=object)
-    xy, counts = _flat([p for poly in polys for p in poly])
-    ring = shapely.linearrings(xy / SCALE, indices=np.repeat(np.arange(len(counts)), counts))
-    owner = np.repeat(np.arange(len(polys)), [len(poly) for poly in polys])
-    return shapely.polygons(ring, indices=owner)
+    if r.is_empty():
+        return np.empty(0, dtype=object), 0.0
+    paths: list[np.ndarray] = []
+    owner: list[int] = []
+    for k, part in enumerate(r.decompose()):
+        ps = part.to_polygons()
+        paths.extend(ps)
+        owner.extend([k] * len(ps))
+    own = np.asarray(owner)
+    a = _signed_areas(paths)
+    keep = (a > 0) | (-a >= min_area)  # contours, and the holes that stay
+    net = np.bincount(own[keep], weights=a[keep], minlength=int(own.max()) + 1)
+    small = net < min_area
+    lost = float(net[small].sum())
+    keep &= ~small[own]
+    idx = np.flatnonzero(keep)
+    idx = idx[np.lexsort((a[idx] < 0, own[idx]))]  # by polygon, its contour first
+    if len(idx) == 0:
+        return np.empty(0, dtype=object), lost
+    cnt = [len(paths[i]) for i in idx.tolist()]
+    ring = shapely.linearrings(
+        np.concatenate([paths[i] for i in idx.tolist()]),
+        indices=np.repeat(np.arange(len(idx)), cnt),
+    )
+    geoms = shapely.polygons(ring, indices=np.unique(own[idx], return_inverse=True)[1])
+    bad = ~shapely.is_valid(geoms)
+    if bad.any():
+        fixed = shapely.make_valid(geoms[bad], method="structure", keep_collapsed=False)
+        fixed = shapely.get_parts(fixed)
+        fixed = fixed[(shapely.get_type_id(fixed) == 3) & (shapely.area(fixed) >= min_area)]
+        geoms = np.concatenate([geoms[~bad], fixed])
+    return geoms, lost
+
+
+def rings(r: CrossSection, res: float = 0.0) -> list[tuple[np.ndarray, bool]]:
+    """The closed paths of a region, simplified to *res* (mm): ``(xy (k, 2), is_hole)`` each.
+
+    Contours run counter-clockwise, holes clockwise; no repeated closing vertex; paths of
+    fewer than 3 vertices left out.
+    """
+    if r.is_empty():
+        return []
+    if res > 0:
+        r = r.simplify(res)
+    paths = [p for p in r.to_polygons() if len(p) >= 3]
+    if not paths:
+        return []
+    a = _signed_areas(paths)
+    return [(p, bool(h)) for p, h in zip(paths, (a < 0).tolist(), strict=True)]
+
+
+def opening(r: CrossSection, radius: float, join: str = "mitre") -> CrossSection:
+    """*r* shrunk by *radius* and grown back (:func:`offset`): what is narrower than twice
+    *radius* goes."""
+    return offset(offset(r, -radius, join), radius, join)

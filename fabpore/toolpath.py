@@ -28,18 +28,20 @@ Per island (each polygon of the section), in print order:
    inside the last loop, where its spacing strip ends (sparse lines: ``s``), so that a solid
    interior deposits its own area.
 
-All islands of a layer are offset together (one GEOS call per step) and the beads sorted
-back to their islands. The two differences of nearly equal regions in each layer (section −
-reach of the outer loop, and a gap's outside − inside) are taken on Clipper's integer grid
-(:mod:`fabpore.offset`: three times faster than GEOS's overlay of such pairs, see there).
-Islands, and the beads of each group (loops of one depth, thin walls, gap fill, infill), are
-chained by nearest neighbour from the nozzle's position.
+All islands of a layer are offset together (one call per step) and the beads sorted back to
+their islands. Offsets and booleans are Clipper 2's, on its integer grid of 1e-8 mm
+(:mod:`fabpore.offset`: 2–3 × faster than GEOS's buffers and overlays on these sections, see
+there); mitre joins are squared off beyond 3 × the offset, as Clipper (and so PrusaSlicer)
+does. What the outer loop cannot reach loses its parts narrower than ``min_width`` (an
+opening) before thin walls are looked for; that area counts as dropped. Islands, and the beads
+of each group (loops of one depth, thin walls, gap fill, infill), are chained by nearest
+neighbour from the nozzle's position.
 
 This module makes the loops and the layer's plan; the rest lives along the same stage:
 :mod:`fabpore.thinwall` (thin walls and gap fill), :mod:`fabpore.medial` (medial axes),
 :mod:`fabpore.infill` (rectilinear lines and zigzags), :mod:`fabpore.ordering` (print order
-and seams), :mod:`fabpore.offset` (Clipper differences); :class:`~fabpore.paths.PlanContext`
-carries a layer's settings between them.
+and seams), :mod:`fabpore.offset` (Clipper 2 offsets and booleans);
+:class:`~fabpore.paths.PlanContext` carries a layer's settings between them.
 
 Seams: ``"aligned"`` — the vertex nearest ``seam_point`` (default: the rear, +y); ``"nearest"`` —
 nearest the nozzle; ``"random"`` — drawn from ``rng``; ``"rear"`` — the largest y.
@@ -52,19 +54,16 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
-import pyclipper
 import shapely
 
 from fabpore import offset
 from fabpore.constants import (
-    TOOLPATH_ARC_SEGMENTS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
-    TOOLPATH_MITRE_LIMIT,
     TOOLPATH_RESOLUTION,
 )
-from fabpore.errors import GeometryError, InputError
+from fabpore.errors import InputError
 from fabpore.infill import rectilinear
 from fabpore.ordering import island_order, order_group, plan_end
 from fabpore.paths import Bead, LayerPlan, PlanContext
@@ -73,9 +72,6 @@ from fabpore.thinwall import medial_beads, small_beads, thin_walls
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
 
 SEAMS = ("aligned", "nearest", "random", "rear")
-_ROUND = {"join_style": "round", "quad_segs": TOOLPATH_ARC_SEGMENTS}
-_MITRE = {"join_style": "mitre", "mitre_limit": TOOLPATH_MITRE_LIMIT}
-_EMPTY = shapely.Polygon()
 
 
 # --------------------------------------------------------------------------- flow model
@@ -418,98 +414,49 @@ def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any
     return shapely.union_all(exposed) if exposed else None
 
 
-def _loop_rings(geom: Any, res: float) -> list[tuple[np.ndarray, bool]]:
-    """Closed rings (without the repeated vertex) of a loop's region: (xy, is_hole).
-
-    Each ring is simplified to ``res`` on its own (topology kept: it stays simple); contours
-    run counter-clockwise, holes clockwise.
-    """
-    parts = shapely.get_parts(geom)
-    rings = shapely.get_rings(parts)  # each polygon's exterior, then its interiors
-    nr = shapely.get_num_interior_rings(parts) + 1
-    hole = np.ones(len(rings), dtype=bool)
-    hole[np.cumsum(nr) - nr] = False
-    if res > 0:
-        rings = shapely.simplify(rings, res)
-    flip = (shapely.is_ccw(rings) == hole).tolist()
-    xy = shapely.get_coordinates(rings)
-    out = []
-    i = 0
-    for c, h, f in zip(
-        shapely.get_num_coordinates(rings).tolist(), hole.tolist(), flip, strict=True
-    ):
-        if c >= 4:
-            ring = xy[i : i + c - 1]
-            out.append((ring[::-1].copy() if f else ring, h))
-        i += c
-    return out
-
-
-def _difference(a: Any, b: Any, min_area: float) -> tuple[np.ndarray, float]:
-    """``a − b`` of two nearly equal polygonal regions, by Clipper: (n,) valid Polygons, lost area.
-
-    GEOS's overlay of such a pair (a section and the reach of its outer loop, or the regions
-    either side of a gap) is about three times slower than converting both to Clipper's grid
-    and back. Parts (and holes) smaller than ``min_area`` (mm²) are left out; their area is
-    returned. A part Clipper returns touching itself, or its hole at a vertex, or with a spike
-    of zero width, is made valid by shapely (its contours less its holes, as Clipper means).
-    """
-    try:
-        pa = offset.from_polygons(shapely.get_parts(a))
-        pb = offset.from_polygons(shapely.get_parts(b))
-        parts, _, lost = offset.split(offset.difference(pa, pb), min_area=min_area)
-    except (pyclipper.ClipperException, GeometryError):  # e.g. beyond Clipper's range: GEOS
-        geoms = np.array(_polygons(a.difference(b), valid=True), dtype=object)
-        small = shapely.area(geoms) < min_area
-        return geoms[~small], float(shapely.area(geoms[small]).sum())
-    geoms = offset.to_shapely(parts)
-    bad = ~shapely.is_valid(geoms)
-    if bad.any():
-        # "structure": contours united, holes taken out (Clipper's reading of the rings)
-        fixed = shapely.make_valid(geoms[bad], method="structure", keep_collapsed=False)
-        fixed = shapely.get_parts(fixed)
-        fixed = fixed[(shapely.get_type_id(fixed) == 3) & (shapely.area(fixed) >= min_area)]
-        geoms = np.concatenate([geoms[~bad], fixed])
-    return geoms, lost
-
-
 def _plan_island(
     poly: Any, ctx: PlanContext, *, perimeters: int, density: float, angle: float, solid: Any
 ) -> tuple[list[list[Bead]], float]:
     """Beads of the islands ``poly`` in groups (each group ordered later), and the dropped area.
 
-    Offsets are shapely (GEOS) buffers; the two differences of nearly equal regions (thin walls,
-    gaps) are Clipper's (:func:`_difference`).
+    Offsets and the differences of nearly equal regions (thin walls, gaps) are Clipper 2's
+    (:mod:`fabpore.offset`); what becomes beads goes back to shapely.
     """
     w, s = ctx.w, ctx.s
+    section = offset.region(poly)
     # Loop k is the opening of the section's erosion by w/2 + k·s: its erosion e_k by a half
     # spacing more, dilated back. e_k is eroded from e_(k−1) (by s), a smaller polygon than the
     # section; and e_(k−1) is the region outside loop k (E∘D∘E = E), which gap fill needs.
     loops: list[Any] = []
     eroded: list[Any] = []
     for _ in range(perimeters):
-        base, by = (eroded[-1], s) if eroded else (poly, w / 2 + s / 2)
-        e_k = base.buffer(-by, **_MITRE)
-        if e_k.is_empty:
+        base, by = (eroded[-1], s) if eroded else (section, w / 2 + s / 2)
+        e_k = offset.offset(base, -by)
+        if e_k.is_empty():
             break
-        a_k = e_k.buffer(s / 2, **_MITRE)
-        if a_k.is_empty:
+        a_k = offset.offset(e_k, s / 2)
+        if a_k.is_empty():
             break
         eroded.append(e_k)
         loops.append(a_k)
     # Thin walls: what the outer loop cannot reach.
     dropped = 0.0
-    tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the overlay
+    tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the difference
     thin: np.ndarray = np.empty(0, dtype=object)
     if loops:
-        reach = loops[0].buffer(w / 2, **_MITRE)
-        missing = poly.area - reach.area
+        reach = offset.offset(loops[0], w / 2)
+        missing = poly.area - reach.area()
         if missing < tiny:
             dropped += max(missing, 0.0)
         else:
-            # No disc of min_width fits in a part this small: dropped without a look.
-            thin, lost = _difference(poly, reach, 0.5 * (0.5 * ctx.wmin) ** 2)
-            dropped += lost
+            # What is narrower than min_width goes (an opening): hairlines along the edge, where
+            # the opening that made the loop took off sub-micron bumps, and the thin ends of
+            # slivers; no bead would print them. No disc of min_width fits in a part smaller
+            # than the area below: dropped without a look.
+            unreached = section - reach
+            thin_region = offset.opening(unreached, ctx.wmin / 2) ^ unreached
+            thin, lost = offset.polygons(thin_region, min_area=0.5 * (0.5 * ctx.wmin) ** 2)
+            dropped += lost + max(unreached.area() - thin_region.area(), 0.0)
     elif perimeters > 0:
         thin = np.asarray(shapely.get_parts(poly))
     thin_beads: list[Bead] = []
@@ -522,21 +469,17 @@ def _plan_island(
     for k in range(1, min(len(loops) + 1, perimeters)):
         outer = eroded[k - 1]  # = loops[k − 1] eroded by s/2
         # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
-        inner = loops[k].buffer(s / 2, **_MITRE) if k < len(loops) else _EMPTY
-        if inner.is_empty:
+        inner = offset.offset(loops[k], s / 2) if k < len(loops) else offset.empty()
+        if inner.is_empty():
             gap = outer
-        elif outer.area - inner.area < tiny:
+        elif outer.area() - inner.area() < tiny:
             continue
         else:
-            # An opening by r leaves nothing of a part smaller than a 12-gon of radius r.
-            gap = shapely.multipolygons(list(_difference(outer, inner, 2 * r * r)[0]))
-        if gap.is_empty:
-            continue
-        gap = gap.buffer(-r, **_ROUND).buffer(r, **_ROUND)
-        if not gap.is_empty:
-            small, rest = small_beads(
-                np.array(_polygons(gap, valid=True), dtype=object), ctx, widen=w - s, kind="thin"
-            )
+            gap = outer - inner
+        gap = offset.opening(gap, r, "round")
+        parts, _ = offset.polygons(gap)
+        if len(parts):
+            small, rest = small_beads(parts, ctx, widen=w - s, kind="thin")
             gap_beads.extend(small)
             if len(rest):
                 multi = shapely.multipolygons(list(rest))
@@ -545,33 +488,35 @@ def _plan_island(
     # spacing inside the last loop; solid lines half a spacing, where the loops' strips end, so
     # that lines a spacing apart deposit the interior's area (PrusaSlicer's end at 0.45 s).
     infill_beads: list[Bead] = []
-    inner_region = inner_solid = _EMPTY
+    inner_region = inner_solid = offset.empty()
     if density <= 0 and solid is None:
         pass  # nothing to fill
     elif perimeters == 0:
-        inner_region = inner_solid = poly.buffer(-w / 2, **_MITRE)
+        inner_region = inner_solid = offset.offset(section, -w / 2)
     elif len(loops) == perimeters:
         if solid is not None:
-            inner_solid = loops[-1].buffer(-s / 2, **_MITRE)
+            inner_solid = offset.offset(loops[-1], -s / 2)
         if density > 0 and solid != "all":
-            inner_region = loops[-1].buffer(-s, **_MITRE)
-    solid_part = _EMPTY
+            inner_region = offset.offset(loops[-1], -s)
+    solid_part = offset.empty()
     if solid == "all":
         solid_part = inner_solid
-    elif solid is not None and not inner_solid.is_empty:
-        solid_part = inner_solid.intersection(solid.buffer(s, **_ROUND))
-        solid_part = solid_part.buffer(-s / 2, **_ROUND).buffer(s / 2, **_ROUND)
-    if not solid_part.is_empty:
-        infill_beads += rectilinear(solid_part, s, angle, w, "solid", ctx)
-    if density > 0 and not inner_region.is_empty:
-        sparse = inner_region.difference(solid_part) if not solid_part.is_empty else inner_region
-        if not sparse.is_empty:
-            infill_beads += rectilinear(sparse, s / density, angle, w, "infill", ctx)
+    elif solid is not None and not inner_solid.is_empty():
+        solid_part = inner_solid ^ offset.offset(offset.region(solid), s, "round")
+        solid_part = offset.opening(solid_part, s / 2, "round")
+    if not solid_part.is_empty():
+        fill = shapely.multipolygons(list(offset.polygons(solid_part)[0]))
+        infill_beads += rectilinear(fill, s, angle, w, "solid", ctx)
+    if density > 0 and not inner_region.is_empty():
+        sparse = inner_region - solid_part if not solid_part.is_empty() else inner_region
+        if not sparse.is_empty():
+            fill = shapely.multipolygons(list(offset.polygons(sparse)[0]))
+            infill_beads += rectilinear(fill, s / density, angle, w, "infill", ctx)
     # Loops as beads, grouped by depth.
     loop_groups: list[list[Bead]] = []
     for k, a_k in enumerate(loops):
         kind = "outer" if k == 0 else "inner"
-        group = [Bead(kind, xy, True, np.full(len(xy), w)) for xy, _h in _loop_rings(a_k, ctx.res)]
+        group = [Bead(kind, xy, True, np.full(len(xy), w)) for xy, _h in offset.rings(a_k, ctx.res)]
         loop_groups.append(group)
     if ctx.external_last:
         loop_groups = loop_groups[1:][::-1] + loop_groups[:1]

@@ -87,7 +87,7 @@ def test_square_perimeters_offsets_order_and_orientation():
         assert b.closed
         x0, y0 = b.xy.min(axis=0)
         x1, y1 = b.xy.max(axis=0)
-        assert (x0, y0, x1, y1) == pytest.approx((d, d, 20 - d, 20 - d), abs=1e-9)
+        assert (x0, y0, x1, y1) == pytest.approx((d, d, 20 - d, 20 - d), abs=1e-8)  # grid
         assert shapely.LinearRing(b.xy).is_ccw
         assert np.all(b.width == W)
     assert p.dropped_area == 0.0
