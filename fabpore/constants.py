@@ -41,6 +41,9 @@ SLICE_AREA_RTOL = 1e-14
 #: Where a layer's tet sections do not tile (degenerate clouds), the overlay of them is closed
 #: by this × extent to seal zero-width slits (1e-9: a nanometre on a 1 m part).
 SLICE_CLOSE_RTOL = 1e-9
+#: Slicing heights that reach fewer than this fraction of a solid's tetrahedra (a planning
+#: task's layers) get the boundary of those tetrahedra alone, not the whole solid's.
+SLICE_SUBCOMPLEX_FRACTION = 0.5
 #: A top remainder of at least this × layer height becomes its own (thinner) last layer;
 #: a smaller one is added to the last layer.
 LAST_LAYER_MIN_FRACTION = 0.5

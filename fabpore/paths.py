@@ -113,3 +113,53 @@ class PlanContext:
     rng: np.random.Generator
     res: float
     external_last: bool
+
+
+def pack_plans(plans: list[LayerPlan]) -> tuple[Any, ...]:
+    """Plans as a few flat arrays and a list of per-layer facts, to pickle cheaply.
+
+    A planning worker sends its layers' plans to the G-code writer this way: pickling tens of
+    thousands of beads' small arrays one by one costs about 20 µs each, a flat array almost
+    nothing. :func:`unpack_plans` is the inverse.
+
+    Returns
+    -------
+    tuple
+        ``(layers, xy (V, 2), width (W,), counts (B, 2) int64, kind (B,) int8,
+        closed (B,) bool, island_sizes (I,) int64)``; *layers* holds one
+        ``(index, z, height, region, section_area, dropped_area, n_islands)`` per plan.
+    """
+    beads = [b for p in plans for island in p.islands for b in island]
+    layers = [
+        (p.index, p.z, p.height, p.region, p.section_area, p.dropped_area, len(p.islands))
+        for p in plans
+    ]
+    sizes = np.array([len(i) for p in plans for i in p.islands], dtype=np.int64)
+    xy = np.concatenate([b.xy for b in beads] or [np.zeros((0, 2))]).astype(np.float64)
+    width = np.concatenate([b.width for b in beads] or [np.zeros(0)]).astype(np.float64)
+    counts = np.array([(len(b.xy), len(b.width)) for b in beads], dtype=np.int64).reshape(-1, 2)
+    kind = np.array([BEAD_KINDS.index(b.kind) for b in beads], dtype=np.int8)
+    closed = np.array([b.closed for b in beads], dtype=bool)
+    return layers, xy, width, counts, kind, closed, sizes
+
+
+def unpack_plans(packed: tuple[Any, ...]) -> list[LayerPlan]:
+    """The plans :func:`pack_plans` packed; each bead's arrays are views of the flat ones."""
+    layers, xy, width, counts, kind, closed, sizes = packed
+    ends = np.cumsum(counts, axis=0).tolist()
+    starts = [[0, 0], *ends[:-1]] if ends else []
+    beads = [
+        Bead(BEAD_KINDS[k], xy[s[0] : e[0]], c, width[s[1] : e[1]])
+        for s, e, k, c in zip(starts, ends, kind.tolist(), closed.tolist(), strict=True)
+    ]
+    out: list[LayerPlan] = []
+    b = i = 0
+    size = sizes.tolist()
+    for index, z, height, region, area, dropped, n_islands in layers:
+        islands = []
+        for n in size[i : i + n_islands]:
+            islands.append(tuple(beads[b : b + n]))
+            b += n
+        i += n_islands
+        out.append(LayerPlan(index, z, height, region, tuple(islands), area, dropped))
+    return out

@@ -645,17 +645,20 @@ def _slice_and_plan(
     keep: tuple[int, int],
     cfg: SliceSettings,
 ) -> tuple[str, Any]:
-    """In a forked worker: slice layers ``lo:hi`` of job *key*'s solids, then plan them."""
+    """In a forked worker: slice layers ``lo:hi`` of job *key*'s solids, plan them, pack the plans."""
     if _FORKED is None:  # not forked by a PlanningPool: a programming error
         raise RuntimeError("_slice_and_plan runs only in a planning pool's worker")
     import shapely.errors
+
+    from fabpore.paths import pack_plans
 
     solids, mids = _FORKED[key]
     try:
         sections = sections_at(solids, mids[lo:hi], cfg.slicer)
     except shapely.errors.GEOSException as e:
         return "slice", (lo, hi, str(e))
-    return _plan_chunk(sections, tops, z0, keep, lo, cfg)
+    kind, value = _plan_chunk(sections, tops, z0, keep, lo, cfg)
+    return ("packed", pack_plans(value)) if kind == "ok" else (kind, value)
 
 
 def _task_spans(
@@ -804,6 +807,10 @@ def _geometry_planner(
         if kind == "error":
             name, where, what = value
             raise getattr(errors, name, errors.FabporeError)(where, what)
+        if kind == "packed":
+            from fabpore.paths import unpack_plans
+
+            return unpack_plans(value)
         return value
 
     spans = _task_spans(tops, cfg)

@@ -37,6 +37,7 @@ from fabpore.constants import (
     SLICE_AREA_RTOL,
     SLICE_CLOSE_RTOL,
     SLICE_NUDGE_RTOL,
+    SLICE_SUBCOMPLEX_FRACTION,
 )
 from fabpore.errors import GeometryError, InputError
 from fabpore.graph import components
@@ -187,7 +188,7 @@ def slice_solid(
         return []
     if not np.all(np.isfinite(z)):
         raise InputError("slice_solid", "slicing heights must be finite")
-    prep = _prepared(solid, faces=method == "faces")
+    prep = _prepared(solid)
     points, tets = prep.points, prep.tets
     if len(tets) == 0:
         return [shapely.Polygon() for _ in z]
@@ -195,7 +196,7 @@ def slice_solid(
     area_eps = SLICE_AREA_RTOL * prep.extent * prep.extent
     if method == "tets":
         return _slice_tets(points, tets, zs, area_eps, SLICE_CLOSE_RTOL * prep.extent)
-    out, bad = _slice_faces(points, zs, area_eps, check, prep.structure)
+    out, bad = _slice_faces(points, zs, area_eps, check, _structure(prep, zs))
     if bad:
         idx = np.array(sorted(bad))
         redo = _slice_tets(points, tets, zs[idx], area_eps, SLICE_CLOSE_RTOL * prep.extent)
@@ -215,7 +216,9 @@ class _Prepared:
     tets: np.ndarray  # (M', 4) int64, positively oriented, no zero volume
     used_z: np.ndarray  # (U,) float64: z of the points the tetrahedra use
     extent: float  # largest side of their bounding box (1 if 0)
-    structure: Any = None  # _boundary_structure's, once computed
+    tet_zmin: np.ndarray  # (M',) float64: lowest z of each tetrahedron
+    tet_zmax: np.ndarray  # (M',) float64: highest
+    structure: Any = None  # _boundary_structure's of all the tetrahedra, once computed
     has_structure: bool = False
 
 
@@ -223,12 +226,11 @@ class _Prepared:
 _PREPARED: weakref.WeakKeyDictionary[Any, _Prepared] = weakref.WeakKeyDictionary()
 
 
-def _prepared(solid: Solid, *, faces: bool) -> _Prepared:
+def _prepared(solid: Solid) -> _Prepared:
     """The height-independent part of slicing *solid*, computed once per solid and process.
 
     A G-code job slices its solid in many calls (chunks of layers, tasks of the planning
-    workers): orienting the tetrahedra and finding the boundary's faces and edges take about
-    0.3 s for a 50k-point solid, which each call would otherwise repeat.
+    workers): orienting the tetrahedra, which each call would otherwise repeat.
     """
     try:
         prep = _PREPARED.get(solid)
@@ -239,13 +241,32 @@ def _prepared(solid: Solid, *, faces: bool) -> _Prepared:
         tets = _oriented_tets(points, np.asarray(solid.tets, dtype=np.int64))
         used = points[np.unique(tets)] if len(tets) else points[:0]
         extent = float(np.max(used.max(axis=0) - used.min(axis=0))) if len(used) else 1.0
-        prep = _Prepared(points, tets, used[:, 2].copy(), extent if extent > 0 else 1.0)
+        tz = points[tets, 2] if len(tets) else np.zeros((0, 4))
+        prep = _Prepared(
+            points, tets, used[:, 2].copy(), extent if extent > 0 else 1.0, tz.min(1), tz.max(1)
+        )
         with contextlib.suppress(TypeError):
             _PREPARED[solid] = prep
-    if faces and not prep.has_structure and len(prep.tets):
+    return prep
+
+
+def _structure(prep: _Prepared, zs: np.ndarray) -> tuple[Any, ...] | None:
+    """The boundary structure (:func:`_boundary_structure`) that slicing at *zs* needs.
+
+    When the heights span most of the solid, that of the whole solid, computed once and kept;
+    otherwise that of the tetrahedra reaching into ``[min zs, max zs]`` alone (a planning
+    task's layers: finding the faces and edges of the whole 50k-point solid takes about 0.5 s,
+    which every worker would repeat). The sub-complex's boundary has the solid's boundary
+    faces in that range and faces shared with the tetrahedra left out; those lie wholly above
+    or below every plane, and slicing cuts only faces that span a plane strictly.
+    """
+    sel = (prep.tet_zmax >= zs.min()) & (prep.tet_zmin <= zs.max())
+    if sel.mean() < SLICE_SUBCOMPLEX_FRACTION:
+        return _boundary_structure(prep.points, prep.tets[sel])
+    if not prep.has_structure:
         prep.structure = _boundary_structure(prep.points, prep.tets)
         prep.has_structure = True
-    return prep
+    return prep.structure
 
 
 def _oriented_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ def test_the_next_part_is_planned_while_a_part_ends(fig6_jobs: list, tmp_path: P
         results = pool.results(0)
         for _ in range(first):
             kind, _plans = next(results)
-            assert kind == "ok"
+            assert kind == "packed"
         # job 0 read to its end: the window already holds job 1's first tasks
         ahead = PLAN_AHEAD * pool.workers
         assert pool._next == first + ahead
@@ -53,3 +53,30 @@ def test_never_more_processes_than_tasks(fig6_jobs: list, tmp_path: Path) -> Non
         assert 1 < tasks < 64
         job.write(tmp_path / "a.gcode", pool=pool)
         assert len(pool._pool._processes) == tasks
+
+
+def test_plans_travel_packed_and_come_back_the_same(fig6_jobs: list) -> None:
+    import pickle
+
+    import numpy as np
+
+    from fabpore.paths import LayerPlan, pack_plans, unpack_plans
+
+    plans = list(fig6_jobs[0].plans(workers=1))
+    empty = LayerPlan(len(plans), 99.0, 0.2, None, (), 0.0, 0.0)
+    for batch in (plans, [*plans, empty], [empty], []):
+        back = unpack_plans(pickle.loads(pickle.dumps(pack_plans(batch))))
+        assert len(back) == len(batch)
+        for a, b in zip(batch, back, strict=True):
+            assert (a.index, a.z, a.height, a.section_area, a.dropped_area) == (
+                b.index, b.z, b.height, b.section_area, b.dropped_area
+            )  # fmt: skip
+            assert (a.region is None) == (b.region is None)
+            assert a.region is None or a.region.equals_exact(b.region, 0.0)
+            assert [len(i) for i in a.islands] == [len(i) for i in b.islands]
+            for x, y in zip(
+                [q for i in a.islands for q in i], [q for i in b.islands for q in i], strict=True
+            ):
+                assert (x.kind, x.closed) == (y.kind, y.closed)
+                assert np.array_equal(x.xy, y.xy) and np.array_equal(x.width, y.width)
+    assert sum(len(i) for p in plans for i in p.islands) > 10

@@ -246,6 +246,9 @@ def test_slicing_in_chunks_reuses_the_solid_and_gives_the_same_sections():
     assert slicer._PREPARED[s] is prep  # computed once for the solid
     assert len(parts) == len(whole)
     assert all(shapely.equals_exact(a, b, 0.0) for a, b in zip(parts, whole, strict=True))
+    # a chunk's layers reach few of the tetrahedra: their own boundary is cut, not the solid's
+    sel = (prep.tet_zmax >= mids[7:14].min()) & (prep.tet_zmin <= mids[7:14].max())
+    assert sel.mean() < slicer.SLICE_SUBCOMPLEX_FRACTION
     # another solid with the same arrays' values is prepared on its own, and goes with it
     other = Solid(s.points.copy(), s.tets.copy(), kind=s.kind)
     slicer.slice_solid(other, mids[:3])
@@ -256,6 +259,22 @@ def test_slicing_in_chunks_reuses_the_solid_and_gives_the_same_sections():
 
     gc.collect()
     assert len(slicer._PREPARED) == n - 1
+
+
+@pytest.mark.parametrize("name", sorted(NON_MANIFOLD))
+def test_a_sub_complex_boundary_slices_like_the_whole_at_non_manifold_edges(name):
+    # layer by layer, each slice cuts only the tetrahedra of its own storey (and those of the
+    # neighbouring storeys, touching at the shared vertices' heights)
+    s = grid_solid(NON_MANIFOLD[name], zs=np.arange(7.0))
+    mids = np.arange(0.25, 6.0, 0.5)
+    whole = slicer.slice_solid(s, mids)
+    for z, w in zip(mids, whole, strict=True):
+        (one,) = slicer.slice_solid(s, [z])
+        assert shapely.equals_exact(one, w, 0.0)
+        # cut by the faces method on the sub-complex (not redone by the tets method)
+        sub = slicer._structure(slicer._PREPARED[s], np.array([z]))
+        assert sub is not None and len(sub[0]) < len(slicer._PREPARED[s].structure[0])
+        assert one.area == pytest.approx(len(NON_MANIFOLD[name]), rel=1e-12)
 
 
 PRISM = """name = "prism"
