@@ -5,13 +5,14 @@ Run: ``python benchmarks/bench_floor.py [--seed 0] [--rounds 3]``
 Takes the 50k-point design that ``bench_slicing.py`` times (``BIG50K``: 500 points × 100
 layers 0.5 mm apart, r ~ U[20, 40], α auto) through fabpore's own pipeline, in one process,
 with the real design loading, solid, slicer and G-code writer, but a planner that only makes
-the two loops of each layer (an opening each: two GEOS mitre buffers per loop) — no thin
-walls, no gap fill, no ordering, no seams. It reports CPU seconds per stage and the wall time
-an ideal two-core run would take (start-up with imports, and the solid, serial; slicing, loops and
-G-code writing split evenly over two cores, with no inter-process cost).
+the two loops of each layer (an opening each: two Clipper 2 mitre offsets per loop, the
+planner's own :mod:`fabpore.offset`) — no thin walls, no gap fill, no ordering, no seams.
+It reports CPU seconds per stage and the wall time an ideal two-core run would take (start-up
+with imports, and the solid, serial; slicing, loops and G-code writing split evenly over two
+cores, with no inter-process cost).
 
-That is a lower bound for any planner built on GEOS's (or Clipper's, measured no faster)
-offsets that still prints the loops issue 4 asks for. Compare it with a third of the fastest
+That is a lower bound for any planner built on Clipper 2's offsets (2–3 × GEOS's on these
+sections) that still prints the loops issue 4 asks for. Compare it with a third of the fastest
 workflow's time (``fabpore model`` + CuraEngine, ``bench_slicing.py``). Medians of
 ``--rounds``; CPU time (``time.process_time``) because the machine is shared.
 """
@@ -31,13 +32,12 @@ import numpy as np
 import shapely
 from bench_slicing import BIG50K
 
+from fabpore import offset
 from fabpore.design import load_design
 from fabpore.model import build_solids
 from fabpore.paths import Bead, LayerPlan
 from fabpore.pipeline import SliceOptions, make_jobs, resolve_settings
 from fabpore.slicer import slice_solid
-
-MITRE = {"join_style": "mitre", "mitre_limit": 3.0}
 
 
 def loops_only(times: dict[str, float]):
@@ -54,14 +54,12 @@ def loops_only(times: dict[str, float]):
         for k, sec in enumerate(secs):
             t = time.process_time()
             beads = []
-            e = sec
+            e = offset.region(sec)
             for d in (w / 2 + s / 2, s):
-                e = e.buffer(-d, **MITRE)
-                loop = e.buffer(s / 2, **MITRE)
-                for ring in shapely.get_rings(shapely.get_parts(loop)):
-                    xy = shapely.get_coordinates(ring)[:-1]
-                    if len(xy) >= 3:
-                        beads.append(Bead("outer", xy, True, np.full(len(xy), w)))
+                e = offset.offset(e, -d)
+                loop = offset.offset(e, s / 2)
+                for xy, _hole in offset.rings(loop):
+                    beads.append(Bead("outer", xy, True, np.full(len(xy), w)))
             times["loops"] += time.process_time() - t
             yield LayerPlan(k, float(tops[k]), h, sec, (tuple(beads),), sec.area, 0.0)
 
