@@ -541,7 +541,9 @@ class LazySections(Sequence[Any]):
 #: Layers planned per task. The toolpath stage chains layers (each starts where the previous
 #: ended) within a task, so the output depends on this number but never on how many processes
 #: run the tasks: ``fabpore gcode`` (parallel) and a streamed job (serial) write the same bytes.
-PLAN_CHUNK = 40
+#: 20 rather than 40: the writer formats a task's layers only once it arrives, so the last
+#: task's are the run's tail (0.25 s less at 50k; 12 measured no better).
+PLAN_CHUNK = 20
 
 #: Fewest layers a task plans: short parts (thin walls, cascades) are split into about four
 #: tasks so that both cores work on them too.
