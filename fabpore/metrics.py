@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from fabpore.constants import DETAILED_MAX_VOXELS, MESH_VOLUME_RTOL
-from fabpore.solid import Solid
+from fabpore.solid import Solid, used_vertices
 
 __all__ = [
     "axis_meets_solid",
@@ -82,7 +82,7 @@ def radial_extent(solid: Solid, center: tuple[float, float]) -> tuple[float, flo
         return (math.nan, math.nan)
     c = np.asarray(center, dtype=np.float64)
     r_min = float(_footprint_distance(solid.points, solid.tets, c).min())
-    used = solid.points[np.unique(solid.tets)][:, :2] - c
+    used = solid.points[used_vertices(len(solid.points), solid.tets)][:, :2] - c
     r_max = float(np.hypot(used[:, 0], used[:, 1]).max())
     return r_min, r_max
 

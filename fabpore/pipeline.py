@@ -647,7 +647,7 @@ def _slice_and_plan(
     keep: tuple[int, int],
     cfg: SliceSettings,
 ) -> tuple[str, Any]:
-    """In a forked worker: slice layers ``lo:hi`` of job *key*'s solids, plan them, pack the plans."""
+    """In a forked worker: slice layers ``lo:hi`` of job *key*'s solids, plan them, pack them."""
     if _FORKED is None:  # not forked by a PlanningPool: a programming error
         raise RuntimeError("_slice_and_plan runs only in a planning pool's worker")
     import shapely.errors
@@ -880,6 +880,7 @@ def make_jobs(
     from fabpore.profiles import effective_retraction
     from fabpore.safety import check_job
     from fabpore.slicer import layer_levels
+    from fabpore.solid import used_vertices
 
     planner = planner or _geometry_planner
     if settings.nested and settings.slicer == "layers" and len(solids) > 1:
@@ -918,7 +919,9 @@ def make_jobs(
             slicer=settings.slicer,
         )
         fixed = [*start_lines(gs), *end_lines(gs)]
-        pts = np.concatenate([np.asarray(s.points)[np.unique(s.tets)] for s in placed])
+        pts = np.concatenate(
+            [np.asarray(s.points)[used_vertices(len(s.points), s.tets)] for s in placed]
+        )
         check_job(
             pts, tops, settings.printer, settings.material, lift=lift, fixed_lines=fixed, where=name
         )

@@ -41,7 +41,7 @@ from fabpore.constants import (
 )
 from fabpore.errors import GeometryError, InputError
 from fabpore.graph import components
-from fabpore.solid import Solid, signed_det
+from fabpore.solid import Solid, signed_det, used_vertices
 
 __all__ = ["layer_levels", "nudge_levels", "slice_solid"]
 
@@ -239,7 +239,7 @@ def _prepared(solid: Solid) -> _Prepared:
     if prep is None:
         points = np.asarray(solid.points, dtype=np.float64)
         tets = _oriented_tets(points, np.asarray(solid.tets, dtype=np.int64))
-        used = points[np.unique(tets)] if len(tets) else points[:0]
+        used = points[used_vertices(len(points), tets)]
         extent = float(np.max(used.max(axis=0) - used.min(axis=0))) if len(used) else 1.0
         tz = points[tets, 2] if len(tets) else np.zeros((0, 4))
         prep = _Prepared(
