@@ -481,23 +481,30 @@ def body_lines(
     rel = p.relative_e
     z_f, travel_f = fmt(z_feed, 0), fmt(travel_feed, 0)
 
-    def e_move(de: float, feed: float) -> str:
-        # absolute E: a retraction goes to head.e − length, the priming back to head.e exactly
-        e = de if rel else (head.e + de if de < 0 else head.e)
-        return f"G1 E{fmt(e, 5)} F{fmt(feed, 0)}"
+    retract_f, deretract_f = fmt(retract_feed, 0), fmt(deretract_feed, 0)
+    # relative E: every retraction (and priming) is the same line
+    retract_rel = f"G1 E{fmt(-r.length, 5)} F{retract_f}"
+    deretract_rel = f"G1 E{fmt(r.length, 5)} F{deretract_f}"
+    feed_texts: dict[float, str] = {}  # print feed (mm/min) → its text
+
+    def feed_text(v: float) -> str:
+        if v not in feed_texts:
+            feed_texts[v] = fmt(v * 60.0, 0)
+        return feed_texts[v]
 
     def retract(out: list[str]) -> None:
         if r.length > 0 and not head.retracted:
             head.retracted = True
             stats.retractions += 1
             stats.time_s += r.length / r.speed
-            out.append(e_move(-r.length, retract_feed))
+            # absolute E: a retraction goes to head.e − length, the priming back to head.e
+            out.append(retract_rel if rel else f"G1 E{fmt(head.e - r.length, 5)} F{retract_f}")
 
     def deretract(out: list[str]) -> None:
         if head.retracted:
             head.retracted = False
             stats.time_s += r.length / (r.deretract_speed or r.speed)
-            out.append(e_move(r.length, deretract_feed))
+            out.append(deretract_rel if rel else f"G1 E{fmt(head.e, 5)} F{deretract_f}")
 
     def travel(out: list[str], x: float, y: float, text: str, d: float, leaves: bool) -> None:
         """Move to (x, y) (*text*: its ``X… Y…`` words), retracting and hopping if it *leaves*."""
@@ -548,7 +555,7 @@ def body_lines(
         width = width[_segment_index(keep, ob)]
         counts = np.bincount(seg_bead, minlength=len(beads))
         speeds = np.array([_kind_speed(p, bead.kind, plan.index) for bead in beads])
-        feed_text = [fmt(v * 60.0, 0) for v in speeds]
+        feeds = [feed_text(v) for v in speeds.tolist()]
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
         last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
@@ -583,7 +590,7 @@ def body_lines(
             if bead.kind != head.kind:
                 head.kind = bead.kind
                 out.append(f";TYPE:{bead.kind}")
-            out.append(f"{moves[o]} F{feed_text[b]}")
+            out.append(f"{moves[o]} F{feeds[b]}")
             out += moves[o + 1 : o + c]
             feed = speeds[b] * 60.0
             head.f = feed
