@@ -592,3 +592,11 @@ def test_chain_lines_matches_the_reference(seed, monkeypatch):
         assert len(got) == len(want)
         for g, w_ in zip(got, want, strict=True):
             assert np.array_equal(g.xy, w_.xy) and np.array_equal(g.width, w_.width)
+
+
+def test_beads_go_to_the_island_holding_them_or_the_nearest():
+    a, b = shapely.box(0, 0, 10, 10), shapely.box(20, 0, 30, 10)
+    xy = np.array([[25.0, 5.0], [5.0, 5.0], [10.0, 5.0], [14.0, 5.0], [16.0, 5.0], [50.0, 0.0]])
+    # inside b, inside a, on a's edge, outside both (nearer a, nearer b, far right)
+    assert toolpath._owners([a, b], xy).tolist() == [1, 0, 0, 0, 1, 1]
+    assert toolpath._owners([a, b], np.zeros((0, 2))).tolist() == []
