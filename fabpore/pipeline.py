@@ -608,6 +608,7 @@ def _plan_chunk(
             seam=cfg.seam,
             external_last=not cfg.outer_first,
             seed=offset,
+            valid=True,  # sections_at's are (and so are the snapped ones of the retry)
         )
         out = []
         for i, p in enumerate(plans):

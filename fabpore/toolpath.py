@@ -120,6 +120,7 @@ def plan_layer(
     external_last: bool = True,
     resolution: float = TOOLPATH_RESOLUTION,
     solid: bool | None = None,
+    valid: bool = False,
 ) -> LayerPlan:
     """Plan one layer: perimeters, thin walls, gap fill, infill, ordered, seams placed.
 
@@ -169,6 +170,10 @@ def plan_layer(
         Path simplification tolerance, mm.
     solid : bool, optional
         Alias of ``solid_infill``.
+    valid : bool
+        *region* is known valid (a section from :func:`fabpore.slicer.slice_solid`): its
+        validity check (0.7 ms on a 50k-point solid's sections) is skipped. Otherwise an
+        invalid region is made valid first.
 
     Returns
     -------
@@ -194,7 +199,7 @@ def plan_layer(
     wbead = max(wmin, w * TOOLPATH_MIN_BEAD_FRACTION if min_bead is None else float(min_bead))
     wmax = w + s if max_width is None else float(max_width)
     rng = np.random.default_rng(index) if rng is None else rng
-    polys = _polygons(region)
+    polys = _polygons(region, valid=valid)
     area = float(sum(p.area for p in polys))
     if not polys:
         return LayerPlan(index, float(z), h, region, (), area, 0.0)
@@ -270,6 +275,7 @@ def plan_layers(
     seed: int = 0,
     external_last: bool = True,
     resolution: float = TOOLPATH_RESOLUTION,
+    valid: bool = False,
 ) -> Iterator[LayerPlan]:
     """Plan every layer, lazily (one :class:`LayerPlan` at a time).
 
@@ -289,8 +295,8 @@ def plan_layers(
     z0 : float
         Bed height under layer 0 (mm).
     line_width, perimeters, infill, infill_angle, seam, seam_point, min_width, min_bead, max_width,
-    external_last, resolution :
-        As :func:`plan_layer`.
+    external_last, resolution, valid :
+        As :func:`plan_layer` (*valid*: every section is).
     top_layers, bottom_layers : int
         Solid layer counts, ≥ 0.
     seed : int
@@ -336,6 +342,7 @@ def plan_layers(
             start=pos,
             external_last=external_last,
             resolution=resolution,
+            valid=valid,
         )
         end = plan_end(plan)
         if end is not None:
