@@ -463,6 +463,9 @@ def _boundary_structure(points: np.ndarray, tets: np.ndarray) -> tuple[Any, ...]
     N = len(points)
     if N >= 2**20:  # face keys a·N² + b·N + c must fit in int64
         return None
+    if len(tets) == 0:  # no boundary (heights no tetrahedron reaches)
+        e = np.zeros((0, 3), dtype=np.int64)
+        return e, e, 0, e, 0
     faces = tets[:, _TET_FACES].reshape(-1, 3)  # (4M, 3), outward
     fs = np.sort(faces, axis=1)
     fkey = (fs[:, 0] * N + fs[:, 1]) * N + fs[:, 2]

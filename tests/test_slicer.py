@@ -154,6 +154,10 @@ def test_outside_the_solid_is_empty():
     s = annulus_solid()
     secs = slicer.slice_solid(s, [-1.0, 11.0])
     assert all(g.is_empty and g.geom_type == "Polygon" for g in secs)
+    # heights that no tetrahedron reaches (a planning task's, above the part): an empty
+    # sub-complex, not a crash
+    for zs in ([11.0], [11.0, 12.0], [-2.0, -1.0]):
+        assert all(g.is_empty for g in slicer.slice_solid(s, zs))
     assert slicer.slice_solid(s, []) == []
     empty = Solid(np.zeros((0, 3)), np.zeros((0, 4), dtype=np.int64), "concave")
     assert slicer.slice_solid(empty, [1.0])[0].is_empty
