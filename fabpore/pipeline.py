@@ -730,6 +730,10 @@ class PlanningPool:
             import concurrent.futures
             import multiprocessing
 
+            # np.unique imports numpy.ma on its first call (numpy ≥ 2.3): once here, where the
+            # workers inherit it, not once in each worker (≈ 40 ms there, 15 ms here)
+            import numpy.ma  # noqa: F401
+
             ctx = multiprocessing.get_context("fork")
             # never more processes than tasks: a fork pool starts them all at once, each with
             # the solids in memory (``--workers 64`` on fig5 forked 64)

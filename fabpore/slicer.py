@@ -136,7 +136,7 @@ def nudge_levels(z: np.ndarray, vertex_z: np.ndarray, eps: float) -> np.ndarray:
         The heights, each at least ``eps`` from every vertex height.
     """
     z = np.array(z, dtype=np.float64, copy=True)
-    vz = np.unique(np.asarray(vertex_z, dtype=np.float64))
+    vz = np.sort(np.asarray(vertex_z, dtype=np.float64).ravel())  # repeats do no harm
     if len(vz) == 0 or len(z) == 0:
         return z
     for _ in range(64):
@@ -583,7 +583,7 @@ def _slice_faces(
     pkey = lay * n_edges + eid[item, s_loc]
     srt = np.lexsort((pkey, label))
     rep = srt[1:][(label[srt[1:]] == label[srt[:-1]]) & (pkey[srt[1:]] == pkey[srt[:-1]])]
-    split_set = set(np.unique(label[rep]).tolist())
+    split_set = set(label[rep].tolist())
 
     lab_seq = label[seq]
     cut = np.nonzero(np.r_[True, lab_seq[1:] != lab_seq[:-1], True])[0]

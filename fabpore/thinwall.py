@@ -57,9 +57,10 @@ def thin_walls(parts: np.ndarray, ctx: PlanContext) -> tuple[list[Bead], float]:
         # A wall's bead reaches past it by no more than min_bead does past a min_width wall.
         beads = balance(beads, keep, tree, ctx, slack=ctx.wbead - ctx.wmin)
         starts = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in beads]))
-        hit = np.unique(tree.query(shapely.buffer(starts, ctx.wmax), predicate="intersects")[1])
-        missed = np.setdiff1d(np.arange(len(keep)), hit)
-        dropped += float(shapely.area(keep[missed]).sum())
+        # a mask, not np.unique: that imports numpy.ma (≈ 40 ms) in each planning worker
+        hit = np.zeros(len(keep), dtype=bool)
+        hit[tree.query(shapely.buffer(starts, ctx.wmax), predicate="intersects")[1]] = True
+        dropped += float(shapely.area(keep[~hit]).sum())
     else:
         dropped += float(shapely.area(keep).sum())
     return beads, dropped
