@@ -63,6 +63,16 @@ TOOLPATH_MIN_FEATURE_FRACTION = 0.05
 TOOLPATH_MIN_BEAD_FRACTION = 0.3
 #: Path simplification tolerance, mm (PrusaSlicer's ``gcode_resolution``).
 TOOLPATH_RESOLUTION = 0.0125
+#: Boundary sampling of a thin wall or gap for its medial axis (fractions of the line width
+#: w): each part's mean width (2 · area / perimeter), clipped to this range. A wall much
+#: thinner than its sampling has a medial axis in pieces (a 2.5 mm sliver 0.04 mm wide of
+#: fig5 came out as seven pieces of 0.06–0.15 mm at w/4, two of them printed); sampling at
+#: its width joins them (fig5's dropped area 2.01 → 1.20 %). Samples δ ≤ t apart on a strip
+#: t wide put its medial nodes within δ²/(8t) ≤ t/8 of the centre line, which the smoothing
+#: of :func:`fabpore.medial._smooth` cancels; wide parts sampled at up to w/2 take fewer
+#: samples than at w/4 (the beads' widths come from distances to the boundary, not from the
+#: samples).
+TOOLPATH_MEDIAL_STEP = (0.0625, 0.5)
 
 # --- Solids (hull, topology, mesh, metrics) -------------------------------------------
 

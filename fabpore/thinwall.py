@@ -20,6 +20,7 @@ import shapely
 from fabpore.constants import (
     TOOLPATH_BALANCE_MAX,
     TOOLPATH_BALANCE_STEPS,
+    TOOLPATH_MEDIAL_STEP,
     TOOLPATH_MIN_PART_AREA,
     TOOLPATH_SMALL_PART,
 )
@@ -166,7 +167,7 @@ def balance(
         if trim[i]:
             j, sl = int(ob[i]), slice(s0[i], s0[i] + nseg[i])
             share = float(excess[j] * (seglen[sl] * (wb - c)).sum() / filled[j])
-            pts, wb = _trim(b.xy, wb, base[sl], seglen[sl], share, c, ctx.wbead)
+            pts, wb = _trim(b.xy, wb, base[sl], seglen[sl], share, c, ctx.wbead, ctx.wmin)
             out.append(Bead(b.kind, pts, False, wb))
         else:
             out.append(Bead(b.kind, b.xy, False, wb))
@@ -181,6 +182,7 @@ def _trim(
     cut: float,
     c: float,
     min_len: float,
+    alike: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """An open bead shortened at its narrower end (both ends if alike) to deposit ``cut`` less.
 
@@ -196,6 +198,9 @@ def _trim(
         ``h(1 − π/4)``: a segment of width *w* deposits ``(w − c)`` per mm.
     min_len : float
         The bead keeps at least this length, mm.
+    alike : float
+        End segments whose walls' widths differ by no more than this (mm; ``min_width``) are
+        alike: the two ends of a uniform wall differ by the noise of its medial axis alone.
 
     Returns
     -------
@@ -212,8 +217,7 @@ def _trim(
             u = (q - p) / total
             p, q = p + u * d, q - u * d
             break
-        alike = abs(bl[s] - bl[e]) <= 1e-9 * max(abs(bl[s]), abs(bl[e]))
-        ends = (s, e) if alike else ((s,) if bl[s] < bl[e] else (e,))
+        ends = (s, e) if abs(bl[s] - bl[e]) <= alike else ((s,) if bl[s] < bl[e] else (e,))
         share, room = left / len(ends), (total - min_len) / len(ends)
         d = [min(room, share / (wl[i] - c)) for i in ends]
         whole = [i for i, di in zip(ends, d, strict=True) if di >= lens[i]]
@@ -302,8 +306,14 @@ def medial_beads(
     Without ``clamp``, segments narrower than ``min_width`` are cut out; with it, paths are kept
     whole (the caller has checked the part is printable). Without ``clip`` the beads carry the
     unclamped widths (for :func:`balance`; their ends are placed with the clamped ones).
+    Each part's boundary is sampled at its mean width, within
+    :data:`~fabpore.constants.TOOLPATH_MEDIAL_STEP` × ``w``.
     """
-    paths = medial_axis(poly, step=ctx.w / 4, prune=ctx.w, min_width=0.5 * ctx.wmin)
+    parts = shapely.get_parts(poly)
+    mean_width = 2.0 * shapely.area(parts) / np.maximum(shapely.length(parts), 1e-300)
+    lo, hi = TOOLPATH_MEDIAL_STEP
+    step = np.clip(mean_width, lo * ctx.w, hi * ctx.w)  # one per part
+    paths = medial_axis(poly, step=step, prune=ctx.w, min_width=0.5 * ctx.wmin)
     if not paths:
         return []
     allxy = np.concatenate([xy for xy, _ in paths])

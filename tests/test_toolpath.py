@@ -501,6 +501,54 @@ def test_prune_and_chain_medial_axes_of_shapes(monkeypatch):
     assert np.hypot(*xy.T) == pytest.approx(4.8, abs=0.02)
 
 
+def test_smoothing_cancels_the_alternation_of_medial_nodes():
+    zig = np.array([[0, 0], [1, 0.1], [2, -0.1], [3, 0.1], [4, -0.1], [5, 0]], dtype=float)
+    ring = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 65)[:-1]])
+    ring[::2] *= 1.01  # every other node out: alternates
+    nodes = np.vstack([zig, ring])
+    cyc = np.r_[np.arange(6, 6 + 64), 6]
+    a, b = medial._smooth(nodes, [np.arange(6), cyc])
+    assert np.array_equal(a[[0, -1]], zig[[0, -1]])  # open ends (and junctions) stay
+    assert np.allclose(a[2:4, 1], 0.0)  # an alternation between fixed ends is cancelled
+    assert np.array_equal(b[0], b[-1])  # a cycle stays closed, its closing node smoothed too
+    r = np.hypot(*b.T)
+    assert np.ptp(r) < 1e-4 and 1.0 < r.mean() < 1.005  # round (was 0.01), a little inside
+
+
+def test_sliver_far_thinner_than_the_line_is_one_bead_along_it():
+    # a part of fig5's layer 10 (2.4 mm × 0.047 mm): sampled at w/4 its medial axis came in
+    # seven pieces, two of them printed as 0.15 mm specks
+    sliver = shapely.from_wkt(
+        "POLYGON ((128.82049 117.0877, 130.16215 115.08997, 130.0601 115.32598,"
+        " 128.71845 117.32371, 128.82049 117.0877))"
+    )
+    p = plan(sliver, perimeters=2)
+    (b,) = beads_of(p)
+    assert b.kind == "thin" and p.dropped_area == 0.0
+    deposit = np.sum(b.segment_lengths * toolpath.flow_area(b.width, H))
+    assert deposit == pytest.approx(sliver.area * H, rel=1e-6)  # shortened to its volume
+    assert np.sum(b.segment_lengths) > 1.0  # along the sliver, not a speck
+    axis = shapely.LineString([(128.77, 117.21), (130.11, 115.21)])  # the sliver's centre line
+    assert shapely.hausdorff_distance(shapely.LineString(b.xy), axis) < 0.7
+
+
+def test_thin_wall_beads_are_smooth():
+    tops, secs, _z0 = sliced("fig5")
+    turn = length = 0.0
+    for i in range(2, len(secs), 5):
+        p = plan(secs[i], index=i, z=tops[i])
+        for b in beads_of(p):
+            if b.kind != "thin" or len(b.xy) < 3:
+                continue
+            d = np.diff(b.xy, axis=0)
+            seg = np.hypot(*d.T)
+            u = d / seg[:, None]
+            turn += float(np.sum(np.arccos(np.clip(np.sum(u[1:] * u[:-1], axis=1), -1, 1))))
+            length += float(seg.sum())
+    # fig5's walls bend gently (r ≈ 20 mm): zigzagging medial nodes turned them 6.9 rad/mm
+    assert length > 100 and turn / length < 0.5
+
+
 # --------------------------------------------------------------------------- infill chaining
 
 
