@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from manifold3d import CrossSection, FillRule, JoinType
+from manifold3d import CrossSection, JoinType
 
 from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_MITRE_LIMIT
 from fabpore.errors import GeometryError
@@ -34,6 +34,14 @@ __all__ = ["COORD_LIMIT", "empty", "offset", "opening", "polygons", "region", "r
 COORD_LIMIT = 1e9
 
 _JOINS = {"mitre": JoinType.Miter, "round": JoinType.Round}
+
+if hasattr(CrossSection, "even_odd"):  # manifold3d ≥ 4: a constructor of its own
+    _even_odd = CrossSection.even_odd
+else:  # manifold3d 3.x: a fill rule given to the constructor
+    import manifold3d
+
+    def _even_odd(paths: list[np.ndarray]) -> CrossSection:
+        return CrossSection(paths, manifold3d.FillRule.EvenOdd)
 
 
 def empty() -> CrossSection:
@@ -73,7 +81,7 @@ def region(geom: Any) -> CrossSection:
     n = shapely.get_num_coordinates(rings_)
     ends = np.cumsum(n)
     paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
-    return CrossSection(paths, FillRule.EvenOdd)
+    return _even_odd(paths)
 
 
 def offset(r: CrossSection, delta: float, join: str = "mitre") -> CrossSection:
