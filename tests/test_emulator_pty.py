@@ -113,7 +113,7 @@ def test_pty_disconnect_fault_closes_the_device():
         port.close()
     finally:
         proc.send_signal(signal.SIGTERM)
-        out, _ = proc.communicate(timeout=30)
-    assert proc.returncode == 0
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err.decode()
     report = json.loads(out.decode().strip().splitlines()[-1])
     assert report["halt_reason"] == "disconnect" and report["lines_executed"] == 2

@@ -121,8 +121,8 @@ class PtyServer:
 
     def _unplug(self, stop: Callable[[], bool] | None) -> None:
         """Close the pty (the client's reads and writes fail) and idle until stopped."""
-        os.close(self.master)
-        self.master = -1
+        fd, self.master = self.master, -1  # forgotten first: a SIGTERM between the two would
+        os.close(fd)  # otherwise leave close() closing it again (EBADF, exit 1)
         while stop is None or not stop():
             time.sleep(MAX_WAIT)  # nothing left to serve: wait for SIGINT/SIGTERM
 
@@ -157,5 +157,5 @@ class PtyServer:
                 for text in self.executed_texts():
                     f.write(text + "\n")
         if self.master >= 0:
-            os.close(self.master)
-            self.master = -1
+            fd, self.master = self.master, -1
+            os.close(fd)
