@@ -117,3 +117,27 @@ def test_pty_disconnect_fault_closes_the_device():
     assert proc.returncode == 0, err.decode()
     report = json.loads(out.decode().strip().splitlines()[-1])
     assert report["halt_reason"] == "disconnect" and report["lines_executed"] == 2
+
+
+def test_a_signal_right_after_the_unplug_close_leaves_nothing_to_close_twice(monkeypatch):
+    # SIGTERM can land the moment the disconnect fault's close returns (the client sees the
+    # device go and the test, or a user, stops the emulator): the KeyboardInterrupt is raised
+    # there, and close() must not close the descriptor again (EBADF: exit 1, seen under load).
+    from fabpore.emulator import pty as pty_mod
+    from fabpore.emulator.options import EmulatorOptions
+
+    server = pty_mod.PtyServer(EmulatorOptions())
+    real_close = pty_mod.os.close
+    master = server.master
+
+    def close_then_signal(fd: int) -> None:
+        real_close(fd)
+        if fd == master:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(pty_mod.os, "close", close_then_signal)
+    with pytest.raises(KeyboardInterrupt):
+        server._unplug(None)
+    monkeypatch.setattr(pty_mod.os, "close", real_close)
+    server.close()  # raised OSError (EBADF) when the master was forgotten after its close
+    assert server.master == -1
