@@ -17,6 +17,9 @@ no skirt, 0.4 mm nozzle, 1.75 mm filament, 210/60 °C:
 3. the slicers alone on ``part.stl``;
 4. in-process: fabpore's slicing stage alone (solid → layer polygons, ``slice_solid``).
 
+The header gives the CPU time of a fixed pure-Python loop before and after the rounds
+(:func:`python_speed`): compare runs on machines whose loop times agree.
+
 A cascade (fig6) has one STL and one G-code file per part; the slicers run once per part and
 their times are summed. Filament is the E fed by extruding moves, read back with
 :mod:`fabpore.gcodeio` (the same reader for all three).
@@ -135,6 +138,18 @@ def slicing_stage_time(design: str, repeat: int) -> tuple[float, int]:
     return statistics.median(times), layers
 
 
+def python_speed() -> float:
+    """CPU seconds this machine takes for a fixed pure-Python loop (``sum(range(3e7))``).
+
+    Printed before and after the rounds: machines of one kind differ (0.55 s on one of this
+    project's VMs, 1.4–1.9 s on another), and fabpore's run is Python driving C in small calls
+    where the slicers are C++, so the ratios move with it.
+    """
+    t = time.process_time()
+    sum(range(3 * 10**7))
+    return time.process_time() - t
+
+
 def precompile() -> None:
     """Byte-compile fabpore's modules, as ``pip install`` does for a user.
 
@@ -164,6 +179,7 @@ def main() -> None:
     (work / "big50k-s1.toml").write_text(seed1)
     py = [sys.executable, "-m", "fabpore"]
     precompile()
+    speed_before = python_speed()
     defs = find_cura_defs()
     have_prusa = shutil.which("prusa-slicer") is not None
     have_cura = shutil.which("CuraEngine") is not None and defs is not None
@@ -221,7 +237,8 @@ def main() -> None:
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, "
         f"{platform.python_implementation()} {platform.python_version()}, "
-        f"numpy {np.__version__}; {args.rounds} interleaved rounds; outputs in {work}"
+        f"numpy {np.__version__}; {args.rounds} interleaved rounds; outputs in {work}; "
+        f"fixed Python loop {speed_before:.2f} s CPU before, {python_speed():.2f} s after"
     )
     print()
     print("| design | tool | median s | min s | G-code MB | filament mm | layers |")
