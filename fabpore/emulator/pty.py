@@ -121,8 +121,7 @@ class PtyServer:
 
     def _unplug(self, stop: Callable[[], bool] | None) -> None:
         """Close the pty (the client's reads and writes fail) and idle until stopped."""
-        fd, self.master = self.master, -1  # forgotten first: a SIGTERM between the two would
-        os.close(fd)  # otherwise leave close() closing it again (EBADF, exit 1)
+        self._close_master()
         while stop is None or not stop():
             time.sleep(MAX_WAIT)  # nothing left to serve: wait for SIGINT/SIGTERM
 
@@ -156,6 +155,11 @@ class PtyServer:
             with atomic_write(self.options.log, "w", encoding="latin-1", newline="\n") as f:
                 for text in self.executed_texts():
                     f.write(text + "\n")
+        self._close_master()
+
+    def _close_master(self) -> None:
+        """Close the pty's master once: forgotten before it is closed, so that a SIGTERM landing
+        right after the close cannot leave it to be closed again (EBADF, exit 1)."""
         if self.master >= 0:
             fd, self.master = self.master, -1
             os.close(fd)
