@@ -110,6 +110,13 @@ TOOLPATH_SMALL_PART = 4.0
 EMULATOR_BYTE_SLACK = 1e-9
 #: Thin parts smaller than this × line width² get no bead of their own (a dab, not a line).
 TOOLPATH_MIN_PART_AREA = 0.5
+#: The regions subtracted to find thin walls and gaps (the outer loop's reach, the next loop's
+#: outside) are grown by this much more, mm (100 units of Clipper's grid): an offset of an
+#: offset puts its edges back within a few grid units of where they were, and a difference
+#: along those edges is a hairline the whole boundary long (5 × the vertices of the real thin
+#: parts at 50k) that the openings after it then had to remove. Costs ≤ this × perimeter of
+#: the thin parts' area.
+TOOLPATH_REACH_EPS = 1e-6
 
 #: G-code pipeline: when GEOS fails on a layer's toolpath (a TopologyException from floating
 #: point noding), the layers are planned again with their sections snapped to this grid, mm.

@@ -123,14 +123,18 @@ def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, flo
     """
     if r.is_empty():
         return np.empty(0, dtype=object), 0.0
-    paths: list[np.ndarray] = []
-    owner: list[int] = []
-    for k, part in enumerate(r.decompose()):
-        ps = part.to_polygons()
-        paths.extend(ps)
-        owner.extend([k] * len(ps))
-    own = np.asarray(owner)
+    paths: list[np.ndarray] = r.to_polygons()
     a = _signed_areas(paths)
+    if (a > 0).all():  # no holes (thin walls and gaps, nearly always): a polygon per path
+        own = np.arange(len(paths))
+    else:  # which contour each hole belongs to: Clipper's own nesting
+        paths, owner = [], []
+        for k, part in enumerate(r.decompose()):
+            ps = part.to_polygons()
+            paths.extend(ps)
+            owner.extend([k] * len(ps))
+        own = np.asarray(owner)
+        a = _signed_areas(paths)
     keep = (a > 0) | (-a >= min_area)  # contours, and the holes that stay
     net = np.bincount(own[keep], weights=a[keep], minlength=int(own.max()) + 1)
     small = net < min_area

@@ -88,13 +88,103 @@ def _seams(
     return np.minimum.reduceat(np.where(best, idx, big), starts) - starts
 
 
+#: Largest (positions × vertices) table :func:`order_group` builds to order a group at once.
+ORDER_TABLE_MAX = 1 << 20
+
+
 def order_group(
     group: list[Bead], pos: np.ndarray | None, ctx: PlanContext
 ) -> tuple[list[Bead], np.ndarray | None]:
     """Nearest-neighbour order inside a group; loops rotated to their seams, paths flipped.
 
-    A loop's distance is that of its nearest vertex, a path's that of its nearer end.
+    A loop's distance is that of its nearest vertex, a path's that of its nearer end. With
+    seams that do not depend on the nozzle (``"aligned"``, ``"rear"``) the nozzle can only be
+    where it starts, at a loop's seam or at a path's end: the distances from all of those to
+    every bead are one table (:func:`_order_by_table`), and the chaining is a walk over it:
+    the same order (but for exact ties) without a numpy pass per bead.
     """
+    n = len(group)
+    if pos is not None and n > 1 and ctx.seam in ("aligned", "rear"):
+        fast = _order_by_table(group, pos, ctx)
+        if fast is not None:
+            return fast
+    return _order_stepwise(group, pos, ctx)
+
+
+def _order_by_table(
+    group: list[Bead], pos: np.ndarray, ctx: PlanContext
+) -> tuple[list[Bead], np.ndarray] | None:
+    """:func:`order_group` for nozzle-independent seams, from a table of distances.
+
+    Positions: 0 the start *pos*; then each loop's seam vertex; then each path's first and
+    last vertex. ``table[p, j]`` is the squared distance from position p to bead j (the
+    order differs from the stepwise walk's only where two distances tie to rounding). None
+    when the table would exceed :data:`ORDER_TABLE_MAX` entries.
+    """
+    n = len(group)
+    closed = [b.closed for b in group]
+    loops = [i for i in range(n) if closed[i]]
+    paths = [i for i in range(n) if not closed[i]]
+    lens = [len(group[i].xy) for i in loops]
+    npos = 1 + len(loops) + 2 * len(paths)
+    if npos * (sum(lens) + 2 * len(paths)) > ORDER_TABLE_MAX:
+        return None
+    seam_of: dict[int, int] = {}
+    where = [np.asarray(pos, dtype=np.float64).reshape(1, 2)]
+    if loops:
+        verts = np.concatenate([group[i].xy for i in loops])
+        starts = np.cumsum([0, *lens])[:-1]
+        sp = ctx.seam_point if ctx.seam == "aligned" else None
+        k = _seams(verts, starts, lens, sp)
+        seam_of = dict(zip(loops, k.tolist(), strict=True))
+        where.append(verts[starts + k])
+    if paths:
+        ends = np.array([(group[i].xy[0], group[i].xy[-1]) for i in paths])  # (m, 2, 2)
+        where.append(ends.reshape(-1, 2))
+    P = np.concatenate(where)  # (npos, 2)
+    table = np.empty((npos, n))  # squared distances: the same minima, half the time of hypot
+    if loops:
+        dx = verts[None, :, 0] - P[:, None, 0]
+        dy = verts[None, :, 1] - P[:, None, 1]
+        table[:, loops] = np.minimum.reduceat(dx * dx + dy * dy, starts, axis=1)
+    if paths:
+        dx = ends[None, :, :, 0] - P[:, None, None, 0]
+        dy = ends[None, :, :, 1] - P[:, None, None, 1]
+        table[:, paths] = (dx * dx + dy * dy).min(axis=2)
+    rows = table.tolist()
+    slot = {j: 1 + t for t, j in enumerate(loops)}  # position of each loop's seam
+    first_end = {j: 1 + len(loops) + 2 * t for t, j in enumerate(paths)}
+    left = list(range(n))
+    cur = 0
+    out: list[Bead] = []
+    here = P[0]
+    for _ in range(n):
+        row = rows[cur]
+        j = min(left, key=row.__getitem__)  # the first of equal distances, as argmin
+        left.remove(j)
+        b = group[j]
+        if b.closed:
+            k = seam_of[j]
+            if k:
+                xy = np.concatenate((b.xy[k:], b.xy[:k]))
+                b = Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
+            cur = slot[j]
+        else:
+            e = first_end[j]
+            if math.dist(b.xy[-1], here) < math.dist(b.xy[0], here):
+                b = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
+                cur = e  # leaves at its (original) first vertex
+            else:
+                cur = e + 1
+        here = b.xy[0] if b.closed else b.xy[-1]
+        out.append(b)
+    return out, here
+
+
+def _order_stepwise(
+    group: list[Bead], pos: np.ndarray | None, ctx: PlanContext
+) -> tuple[list[Bead], np.ndarray | None]:
+    """:func:`order_group` one bead at a time (any seam; the first bead when *pos* is None)."""
     n = len(group)
     closed = np.array([b.closed for b in group])
     any_closed = bool(closed.any())

@@ -30,20 +30,24 @@ from fabpore.paths import Bead, PlanContext
 __all__ = ["balance", "medial_beads", "small_beads", "thin_walls"]
 
 
-def thin_walls(parts: np.ndarray, ctx: PlanContext) -> tuple[list[Bead], float]:
+def thin_walls(
+    parts: np.ndarray, ctx: PlanContext, *, opened: bool = False
+) -> tuple[list[Bead], float]:
     """Single beads for the parts of an island the outer loop cannot reach; dropped area.
 
     A part is dropped only if it is narrower than ``min_width`` everywhere (no disc of that
     diameter fits in it); the others get medial beads whose widths are clamped to
     ``[min_bead, max_width]``. The dropped area is the area of the dropped parts (and of any
     printable part the medial axis gave no bead). ``parts``: (n,) shapely.Polygon.
+    ``opened``: the parts are what an opening by ``min_width / 2`` left, so a disc of
+    ``min_width`` fits in each (the erosion that would check it again is skipped).
     """
     if len(parts) == 0:
         return [], 0.0
-    core = shapely.buffer(parts, -ctx.wmin / 2, quad_segs=2)
     b = shapely.bounds(parts)
-    big = np.hypot(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]) >= ctx.w
-    fits = ~shapely.is_empty(core) & big
+    fits = np.hypot(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]) >= ctx.w
+    if not opened:
+        fits &= ~shapely.is_empty(shapely.buffer(parts, -ctx.wmin / 2, quad_segs=2))
     dropped = float(shapely.area(parts[~fits]).sum())
     if not fits.any():
         return [], dropped
@@ -323,6 +327,9 @@ def medial_beads(
     if ctx.res > 0:
         # Douglas–Peucker alone: an open path needs no topology kept (9 × faster)
         lines = shapely.simplify(lines, ctx.res, preserve_topology=False)
+        # a cycle within res of its first node collapses to that node twice, which GEOS's
+        # segmentize refuses (and no bead could print)
+        lines = lines[shapely.length(lines) > 0]
     lines = shapely.segmentize(lines, ctx.w)  # a width at least every w along the path
     xy, which = shapely.get_coordinates(lines, return_index=True)
     if len(xy) < 2:

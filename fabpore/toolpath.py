@@ -61,6 +61,7 @@ from fabpore.constants import (
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
+    TOOLPATH_REACH_EPS,
     TOOLPATH_RESOLUTION,
 )
 from fabpore.errors import InputError
@@ -469,7 +470,8 @@ def _plan_island(
     tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the difference
     thin: np.ndarray = np.empty(0, dtype=object)
     if loops:
-        reach = offset.offset(loops[0], w / 2)
+        # (grown by a hair more: see TOOLPATH_REACH_EPS; likewise the gaps' inner regions)
+        reach = offset.offset(loops[0], w / 2 + TOOLPATH_REACH_EPS)
         missing = poly.area - reach.area()
         if missing < tiny:
             dropped += max(missing, 0.0)
@@ -486,7 +488,7 @@ def _plan_island(
         thin = np.asarray(shapely.get_parts(poly))
     thin_beads: list[Bead] = []
     if len(thin):
-        thin_beads, drop = thin_walls(thin, ctx)
+        thin_beads, drop = thin_walls(thin, ctx, opened=bool(loops))
         dropped += drop
     # Gap fill between consecutive loops.
     gap_beads: list[Bead] = []
@@ -494,7 +496,8 @@ def _plan_island(
     for k in range(1, min(len(loops) + 1, perimeters)):
         outer = eroded[k - 1]  # = loops[k − 1] eroded by s/2
         # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
-        inner = offset.offset(loops[k], s / 2) if k < len(loops) else offset.empty()
+        grown = s / 2 + TOOLPATH_REACH_EPS
+        inner = offset.offset(loops[k], grown) if k < len(loops) else offset.empty()
         if inner.is_empty():
             gap = outer
         elif outer.area() - inner.area() < tiny:

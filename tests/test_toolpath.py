@@ -515,6 +515,25 @@ def test_smoothing_cancels_the_alternation_of_medial_nodes():
     assert np.ptp(r) < 1e-4 and 1.0 < r.mean() < 1.005  # round (was 0.01), a little inside
 
 
+def test_a_medial_cycle_smaller_than_the_resolution_is_no_error():
+    # a ring 0.02 mm wide around a 0.01 mm hole: its medial axis is a cycle 0.03 mm across,
+    # which simplification at 0.05 mm collapsed to one point twice — GEOS's segmentize raised
+    from fabpore.paths import PlanContext
+    from fabpore.thinwall import medial_beads
+
+    w = 0.45
+    s = toolpath.flow_spacing(w, H)
+    ctx = PlanContext(
+        w=w, h=H, s=s, wmin=0.0225, wbead=0.135, wmax=w + s, seam="aligned", seam_point=None,
+        rng=np.random.default_rng(0), res=0.05, external_last=True,
+    )  # fmt: skip
+    ring = shapely.Point(0, 0).buffer(0.025, 16).difference(shapely.Point(0, 0).buffer(0.005, 16))
+    assert medial_beads(shapely.multipolygons([ring]), ctx, widen=0.0, kind="thin") == []
+    strip = shapely.box(0, 0, 5, 0.3)  # and a part beside it still gets its bead
+    (b,) = medial_beads(shapely.multipolygons([ring, strip]), ctx, widen=0.0, kind="thin")
+    assert np.sum(b.segment_lengths) > 4.0
+
+
 def test_sliver_far_thinner_than_the_line_is_one_bead_along_it():
     # a part of fig5's layer 10 (2.4 mm × 0.047 mm): sampled at w/4 its medial axis came in
     # seven pieces, two of them printed as 0.15 mm specks
@@ -648,3 +667,39 @@ def test_beads_go_to_the_island_holding_them_or_the_nearest():
     # inside b, inside a, on a's edge, outside both (nearer a, nearer b, far right)
     assert toolpath._owners([a, b], xy).tolist() == [1, 0, 0, 0, 1, 1]
     assert toolpath._owners([a, b], np.zeros((0, 2))).tolist() == []
+
+
+@pytest.mark.parametrize("seam", ["aligned", "rear"])
+@pytest.mark.parametrize("seed", range(6))
+def test_ordering_by_table_is_the_stepwise_walk(seam, seed):
+    from fabpore import ordering
+    from fabpore.paths import PlanContext
+
+    rng = np.random.default_rng(seed)
+    group = []
+    for _ in range(int(rng.integers(2, 40))):
+        c = rng.uniform(0, 50, 2)
+        if rng.random() < 0.5:  # a loop (a jittered polygon), else an open path
+            k = int(rng.integers(3, 30))
+            t = np.sort(rng.uniform(0, 2 * np.pi, k))
+            xy = c + rng.uniform(0.5, 3, (k, 1)) * np.c_[np.cos(t), np.sin(t)]
+            group.append(Bead("inner", xy, True, rng.uniform(0.3, 0.6, k)))
+        else:
+            k = int(rng.integers(2, 8))
+            xy = c + np.cumsum(rng.normal(0, 1, (k, 2)), axis=0)
+            group.append(Bead("thin", xy, False, rng.uniform(0.1, 0.8, k - 1)))
+    ctx = PlanContext(
+        w=W, h=H, s=toolpath.flow_spacing(W, H), wmin=0.02, wbead=0.13, wmax=0.85, seam=seam,
+        seam_point=(25.0, 80.0) if seam == "aligned" else None, rng=np.random.default_rng(0),
+        res=0.0125, external_last=True,
+    )  # fmt: skip
+    pos = rng.uniform(0, 50, 2)
+    fast, end_fast = ordering._order_by_table(group, pos, ctx)
+    slow, end_slow = ordering._order_stepwise(group, pos, ctx)
+    assert len(fast) == len(slow) == len(group)
+    for a, b in zip(fast, slow, strict=True):
+        assert a.kind == b.kind and a.closed == b.closed
+        assert np.array_equal(a.xy, b.xy) and np.array_equal(a.width, b.width)
+    assert np.array_equal(end_fast, end_slow)
+    placed, _ = ordering.order_group(group, pos, ctx)  # which takes the table
+    assert all(np.array_equal(a.xy, b.xy) for a, b in zip(placed, fast, strict=True))
