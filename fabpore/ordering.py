@@ -88,6 +88,21 @@ def _seams(
     return np.minimum.reduceat(np.where(best, idx, big), starts) - starts
 
 
+def _from_seam(b: Bead, k: int) -> Bead:
+    """Loop *b* started at its vertex *k* (itself when k = 0)."""
+    if not k:
+        return b
+    xy = np.concatenate((b.xy[k:], b.xy[:k]))
+    return Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
+
+
+def _toward(b: Bead, pos: np.ndarray | None) -> Bead:
+    """Path *b* reversed when its last vertex is nearer *pos* than its first (else itself)."""
+    if pos is not None and math.dist(b.xy[-1], pos) < math.dist(b.xy[0], pos):
+        return Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
+    return b
+
+
 #: Largest (positions × vertices) table :func:`order_group` builds to order a group at once.
 ORDER_TABLE_MAX = 1 << 20
 
@@ -164,20 +179,15 @@ def _order_by_table(
         left.remove(j)
         b = group[j]
         if b.closed:
-            k = seam_of[j]
-            if k:
-                xy = np.concatenate((b.xy[k:], b.xy[:k]))
-                b = Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
+            placed = _from_seam(b, seam_of[j])
             cur = slot[j]
+            here = placed.xy[0]
         else:
-            e = first_end[j]
-            if math.dist(b.xy[-1], here) < math.dist(b.xy[0], here):
-                b = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
-                cur = e  # leaves at its (original) first vertex
-            else:
-                cur = e + 1
-        here = b.xy[0] if b.closed else b.xy[-1]
-        out.append(b)
+            placed = _toward(b, here)
+            # reversed, it leaves at its (original) first vertex
+            cur = first_end[j] + (placed is b)
+            here = placed.xy[-1]
+        out.append(placed)
     return out, here
 
 
@@ -221,14 +231,10 @@ def _order_stepwise(
         left[j] = False
         b = group[j]
         if b.closed:
-            k = seams[j] if j in seams else _seam_index(b.xy, pos, ctx)
-            if k:
-                xy = np.concatenate((b.xy[k:], b.xy[:k]))
-                b = Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
+            b = _from_seam(b, seams[j] if j in seams else _seam_index(b.xy, pos, ctx))
             pos = b.xy[0]
         else:
-            if pos is not None and math.dist(b.xy[-1], pos) < math.dist(b.xy[0], pos):
-                b = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
+            b = _toward(b, pos)
             pos = b.xy[-1]
         out.append(b)
     return out, pos
