@@ -493,10 +493,10 @@ def _plan_island(
     # Gap fill between consecutive loops.
     gap_beads: list[Bead] = []
     r = ctx.wbead / 2
+    grown = s / 2 + TOOLPATH_REACH_EPS  # a loop's outside (see TOOLPATH_REACH_EPS)
     for k in range(1, min(len(loops) + 1, perimeters)):
         outer = eroded[k - 1]  # = loops[k − 1] eroded by s/2
         # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
-        grown = s / 2 + TOOLPATH_REACH_EPS
         inner = offset.offset(loops[k], grown) if k < len(loops) else offset.empty()
         if inner.is_empty():
             gap = outer
