@@ -26,6 +26,7 @@ from manifold3d import CrossSection, JoinType
 
 from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_MITRE_LIMIT
 from fabpore.errors import GeometryError
+from fabpore.shoelace import signed_areas
 
 __all__ = ["COORD_LIMIT", "empty", "offset", "opening", "polygons", "region", "rings"]
 
@@ -97,13 +98,7 @@ def offset(r: CrossSection, delta: float, join: str = "mitre") -> CrossSection:
 def _signed_areas(paths: list[np.ndarray]) -> np.ndarray:
     """(p,) float64: signed area of each closed path (counter-clockwise positive), mm²."""
     cnt = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
-    xy = np.concatenate(paths)
-    starts = np.cumsum(cnt) - cnt
-    xy = xy - np.repeat(xy[starts], cnt, axis=0)  # relative to each path's first vertex
-    nxt = np.arange(1, len(xy) + 1)
-    nxt[starts + cnt - 1] = starts
-    cross = xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1]
-    return np.add.reduceat(cross, starts) / 2.0
+    return signed_areas(np.concatenate(paths), cnt)
 
 
 def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, float]:

@@ -41,6 +41,7 @@ from fabpore.constants import (
 )
 from fabpore.errors import GeometryError, InputError
 from fabpore.graph import components
+from fabpore.shoelace import signed_areas
 from fabpore.solid import Solid, signed_det, used_vertices
 
 __all__ = ["layer_levels", "nudge_levels", "slice_solid"]
@@ -593,27 +594,25 @@ def _slice_faces(
         keys_seq = pkey[seq]
         parts: list[np.ndarray] = []
         p_layer: list[int] = []
-        p_area: list[float] = []
         for a, b, r in zip(cut[:-1], cut[1:], rids.tolist(), strict=True):
             if r in split_set:
-                for part in _split_walk(xy[a:b], keys_seq[a:b]):
-                    parts.append(part)
-                    p_layer.append(int(rlayer[r]))
-                    p_area.append(_shoelace(part))
+                split = _split_walk(xy[a:b], keys_seq[a:b])
+                parts.extend(split)
+                p_layer.extend([int(rlayer[r])] * len(split))
             else:
                 parts.append(xy[a:b])
                 p_layer.append(int(rlayer[r]))
-                p_area.append(float(area[r]))
-        ra = np.array(p_area)
-        rl = np.array(p_layer, dtype=np.int64)
         lens = np.array([len(c) for c in parts], dtype=np.int64)
+        coords = np.concatenate(parts) if parts else np.zeros((0, 2))
+        ra = signed_areas(coords, lens)
+        rl = np.array(p_layer, dtype=np.int64)
         keep = (np.abs(ra) > area_eps) & (lens >= 3)
-        kept = np.nonzero(keep)[0]
-        if len(kept) == 0:
+        if not keep.any():
             return out, bad
-        coords = np.concatenate([parts[i] for i in kept])
-        ring_index = np.repeat(np.arange(len(kept)), lens[kept])
-        ra, rl = ra[kept], rl[kept]
+        if not keep.all():
+            coords = coords[np.repeat(keep, lens)]
+        ring_index = np.repeat(np.arange(int(keep.sum())), lens[keep])
+        ra, rl = ra[keep], rl[keep]
     else:
         coords = xy
         ring_index = np.repeat(np.arange(len(rids)), np.diff(cut))
@@ -626,11 +625,6 @@ def _slice_faces(
             valid = shapely.is_valid(np.array([out[k] for k in idx], dtype=object))
             bad.update(k for k, v in zip(idx, valid, strict=True) if not v)
     return out, bad
-
-
-def _shoelace(c: np.ndarray) -> float:
-    x, y = c[:, 0], c[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
 def _ring_rank(nxt: np.ndarray, label: np.ndarray, n_rings: int) -> np.ndarray:
@@ -655,26 +649,65 @@ def _ring_rank(nxt: np.ndarray, label: np.ndarray, n_rings: int) -> np.ndarray:
 
 
 def _split_walk(xy: np.ndarray, keys: np.ndarray) -> list[np.ndarray]:
-    """Split a closed walk that passes a point twice into simple closed loops."""
+    """Split a closed walk that passes a point twice into simple closed loops.
+
+    Walking the points in order onto a stack, a point whose key is already on the stack closes
+    a loop: the stack from that key's point to the top comes off as one loop (the point stays,
+    the repeat is not pushed); what is left at the end is the last loop. Only the points of
+    repeated keys change the stack other than by a push, so the walk visits those alone and
+    the stack is a list of index ranges.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+    keys : (n,) int64
+        The point each vertex is (equal keys: the same point).
+
+    Returns
+    -------
+    list of (k, 2) float64
+        The loops of 3 or more points, in the order they close.
+    """
+    n = len(keys)
+    o = np.argsort(keys, kind="stable")
+    ks = keys[o]
+    same = ks[1:] == ks[:-1]
+    rep = np.zeros(n, dtype=bool)
+    rep[o[1:][same]] = True
+    rep[o[:-1][same]] = True
+    events = np.flatnonzero(rep).tolist()
+    keyl = keys[events].tolist()
+    runs: list[list[int]] = []  # the stack: ranges [a, b) of point indices, increasing
+    where: dict[int, int] = {}  # key → index of its point on the stack
     loops: list[np.ndarray] = []
-    stack_xy: list[np.ndarray] = []
-    stack_k: list[int] = []
-    where: dict[int, int] = {}
-    for p, k in zip(xy, keys.tolist(), strict=True):
-        if k in where:
-            i = where[k]
-            loop = np.array(stack_xy[i:])
-            for kk in stack_k[i + 1 :]:
-                where.pop(kk, None)
-            del stack_xy[i + 1 :]
-            del stack_k[i + 1 :]
-            loops.append(loop)
-        else:
-            where[k] = len(stack_xy)
-            stack_xy.append(p)
-            stack_k.append(k)
-    if stack_xy:
-        loops.append(np.array(stack_xy))
+    top = 0  # points top … below the next event are pushed when it comes
+    for q, k in zip(events, keyl, strict=True):
+        if top < q:
+            runs.append([top, q])
+        p = where.get(k)
+        if p is None:
+            where[k] = q
+            top = q
+            continue
+        # pop everything from p to the top: one loop; p itself stays on the stack
+        taken: list[np.ndarray] = []
+        while runs and runs[-1][1] > p:
+            a, b = runs.pop()
+            if a <= p:
+                taken.append(xy[p:b])
+                if a < p:
+                    runs.append([a, p])
+                break
+            taken.append(xy[a:b])
+        loops.append(np.concatenate(taken[::-1]))
+        runs.append([p, p + 1])
+        for kk in [kk for kk, i in where.items() if i > p]:
+            del where[kk]
+        top = q + 1
+    if top < n:
+        runs.append([top, n])
+    if runs:
+        loops.append(np.concatenate([xy[a:b] for a, b in runs]))
     return [lp for lp in loops if len(lp) >= 3]
 
 
@@ -764,6 +797,73 @@ def _wedge_nodes(
     return node, n_edges + int(comp.max(initial=-1)) + 1
 
 
+def _hole_owners(
+    rings: np.ndarray, rl: np.ndarray, ra: np.ndarray, hole_ids: np.ndarray, L: int
+) -> np.ndarray:
+    """The shell each hole belongs to: the smallest of its layer that contains it (−1: none).
+
+    A hole goes to the only shell of its layer without a test; otherwise each (hole, shell)
+    pair of a layer is a candidate when the shell is larger than the hole and its bounding box
+    holds a point of the hole, and the smallest candidate that contains the point wins (the
+    lowest ring index among equal areas). All pairs at once: a layer has tens of shells and
+    holes, not thousands.
+
+    Parameters
+    ----------
+    rings : (r,) shapely.LinearRing
+    rl : (r,) int64
+        Layer of each ring (0 … L − 1).
+    ra : (r,) float64
+        Signed area of each ring (shells positive).
+    hole_ids : (h,) int64
+        The holes, indices into *rings*.
+    L : int
+
+    Returns
+    -------
+    (h,) int64
+        Index into *rings* of each hole's shell, or −1.
+    """
+    sid = np.nonzero(ra > 0)[0]
+    per = np.bincount(rl[sid], minlength=L)  # shells per layer
+    first = np.cumsum(per) - per
+    by_layer = sid[np.argsort(rl[sid], kind="stable")]  # shells layer by layer, ids increasing
+    hl = rl[hole_ids]
+    owner = np.full(len(hole_ids), -1, dtype=np.int64)
+    alone = per[hl] == 1
+    owner[alone] = by_layer[first[hl[alone]]]
+    multi = np.flatnonzero(per[hl] > 1)
+    if len(multi) == 0:
+        return owner
+    hpts = shapely.point_on_surface(shapely.polygons(rings[hole_ids[multi]]))
+    hx, hy = shapely.get_x(hpts), shapely.get_y(hpts)
+    cnt = per[hl[multi]]
+    pair_h = np.repeat(np.arange(len(multi)), cnt)  # index into multi
+    start = np.cumsum(cnt) - cnt
+    pair_c = by_layer[first[hl[multi]][pair_h] + np.arange(len(pair_h)) - start[pair_h]]
+    sb = shapely.bounds(rings[pair_c])
+    px, py = hx[pair_h], hy[pair_h]
+    ok = (
+        (ra[pair_c] > -ra[hole_ids[multi]][pair_h])
+        & (sb[:, 0] <= px)
+        & (sb[:, 2] >= px)
+        & (sb[:, 1] <= py)
+        & (sb[:, 3] >= py)
+    )
+    pair_h, pair_c, px, py = pair_h[ok], pair_c[ok], px[ok], py[ok]
+    if len(pair_h) == 0:
+        return owner
+    shells, inv = np.unique(pair_c, return_inverse=True)
+    polys = shapely.polygons(rings[shells])
+    shapely.prepare(polys)
+    inside = shapely.contains_xy(polys[inv.reshape(-1)], px, py)
+    pair_h, pair_c = pair_h[inside], pair_c[inside]
+    o = np.lexsort((pair_c, ra[pair_c], pair_h))  # by hole, then area, then ring index
+    pick = o[np.r_[True, pair_h[o][1:] != pair_h[o][:-1]]] if len(o) else o
+    owner[multi[pair_h[pick]]] = pair_c[pick]
+    return owner
+
+
 def _assemble(
     rings: np.ndarray,
     rl: np.ndarray,
@@ -783,41 +883,7 @@ def _assemble(
     owner[shell] = np.nonzero(shell)[0]
     hole_ids = np.nonzero(~shell)[0]
     if len(hole_ids):
-        hpts = shapely.point_on_surface(shapely.polygons(rings[hole_ids]))
-        hx, hy = shapely.get_x(hpts), shapely.get_y(hpts)
-        shells_by_layer: dict[int, np.ndarray] = {}
-        sid = np.nonzero(shell)[0]
-        sl = rl[sid]
-        srt = np.argsort(sl, kind="stable")
-        cuts = np.searchsorted(sl[srt], np.arange(L + 1))
-        for k in np.unique(rl[hole_ids]):
-            shells_by_layer[int(k)] = sid[srt[cuts[k] : cuts[k + 1]]]
-        sb = shapely.bounds(rings)
-        shell_polys: dict[int, Any] = {}
-        for n, h in enumerate(hole_ids):
-            cand = shells_by_layer[int(rl[h])]
-            if len(cand) == 1:
-                owner[h] = cand[0]
-                continue
-            cand = cand[
-                (ra[cand] > -ra[h])
-                & (sb[cand, 0] <= hx[n])
-                & (sb[cand, 2] >= hx[n])
-                & (sb[cand, 1] <= hy[n])
-                & (sb[cand, 3] >= hy[n])
-            ]
-            if len(cand) == 0:
-                continue
-            polys = []
-            for c in cand.tolist():
-                if c not in shell_polys:
-                    shell_polys[c] = shapely.polygons(rings[c])
-                    shapely.prepare(shell_polys[c])
-                polys.append(shell_polys[c])
-            inside = shapely.contains_xy(np.array(polys, dtype=object), hx[n], hy[n])
-            if inside.any():
-                c = cand[inside]
-                owner[h] = c[np.argmin(ra[c])]
+        owner[hole_ids] = _hole_owners(rings, rl, ra, hole_ids, L)
     orphan = owner < 0
     if orphan.any():
         bad.update(int(order[k]) for k in np.unique(rl[orphan]))

@@ -8,7 +8,9 @@ import importlib
 import pytest
 
 
-@pytest.mark.parametrize("module", ["fabpore", "fabpore.design", "fabpore.fileio"])
+@pytest.mark.parametrize(
+    "module", ["fabpore", "fabpore.design", "fabpore.fileio", "fabpore.shoelace"]
+)
 def test_docstring_examples(module):
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0

@@ -311,3 +311,67 @@ def test_degenerate_cloud_whose_tet_sections_do_not_tile_slices_to_the_whole_tri
         for g in slicer.slice_solid(solid, mids, method=method):
             assert g.is_valid and g.geom_type == "Polygon" and not g.interiors
             assert g.area == pytest.approx(880.0, abs=1e-6)  # |(45, 2) × (20, 40)| / 2
+
+
+# --------------------------------------------------------------------------- rings to polygons
+
+
+def _split_walk_reference(xy, keys):
+    """The split point by point: a stack, and a loop off it at each key seen on it."""
+    loops, stack, stack_k, where = [], [], [], {}
+    for p, k in zip(xy, keys.tolist(), strict=True):
+        if k in where:
+            i = where[k]
+            loops.append(np.array(stack[i:]))
+            for kk in stack_k[i + 1 :]:
+                where.pop(kk, None)
+            del stack[i + 1 :], stack_k[i + 1 :]
+        else:
+            where[k] = len(stack)
+            stack.append(p)
+            stack_k.append(k)
+    if stack:
+        loops.append(np.array(stack))
+    return [lp for lp in loops if len(lp) >= 3]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_split_walk_is_the_point_by_point_stack(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 60))
+    keys = rng.integers(0, max(1, n // int(rng.integers(1, 5))), n)  # many repeats, or few
+    xy = rng.random((n, 2))
+    got = slicer._split_walk(xy, keys)
+    want = _split_walk_reference(xy, keys)
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w)
+
+
+def nested_annuli() -> Solid:
+    """Two tubes, the small one standing in the bore of the large one (and a third beside)."""
+    parts_ = [annulus_solid(10.0, 20.0), annulus_solid(3.0, 6.0)]
+    far = annulus_solid(2.0, 4.0)
+    parts_.append(Solid(far.points + np.array([50.0, 0.0, 0.0]), far.tets, "concave"))
+    pts, tets, n = [], [], 0
+    for p in parts_:
+        pts.append(p.points)
+        tets.append(p.tets + n)
+        n += len(p.points)
+    return Solid(np.vstack(pts), np.vstack(tets), "concave")
+
+
+def test_holes_go_to_the_smallest_shell_that_holds_them():
+    s = nested_annuli()
+    # check=False: a wrong owner must show here, not be mended by the tets method
+    (sec,) = slicer.slice_solid(s, [2.0], method="faces", check=False)
+    (ref,) = slicer.slice_solid(s, [2.0], method="tets")
+    assert sec.is_valid and parts(sec) == 3 and holes(sec) == 3
+    assert shapely.symmetric_difference(sec, ref).area < 1e-9
+    want = ngon_area(20, 32) - ngon_area(10, 32) + ngon_area(6, 32) - ngon_area(3, 32)
+    want += ngon_area(4, 32) - ngon_area(2, 32)
+    assert sec.area == pytest.approx(want, rel=1e-12)
+    for p in sec.geoms:  # each part is a tube: one hole, centred in it
+        assert len(p.interiors) == 1
+        c = shapely.Polygon(p.interiors[0]).centroid
+        assert p.exterior.centroid.distance(c) < 1e-9
