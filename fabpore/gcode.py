@@ -468,6 +468,23 @@ def body_lines(
     str
         One G-code line.
     """
+    for block in body_blocks(plans, settings, stats):
+        yield from block
+
+
+def body_blocks(
+    plans: Iterable[LayerPlan], settings: GcodeSettings, stats: GcodeStats
+) -> Iterator[list[str]]:
+    """The lines of :func:`body_lines` a layer at a time (and the closing retraction last).
+
+    For writers that join a layer's lines at once: half a million lines passed one by one
+    through generators cost about half a second at 50k points.
+
+    Yields
+    ------
+    list of str
+        A layer's lines; *stats* covers them when the list is yielded.
+    """
     p, m = settings.printer, settings.material
     r = settings.retraction
     jd = p.junction_deviation
@@ -639,11 +656,11 @@ def body_lines(
     for plan in plans:
         out = layer_lines(plan)
         stats.lines += len(out)
-        yield from out
+        yield out
     out = []
     retract(out)
     stats.lines += len(out)
-    yield from out
+    yield out
 
 
 def kind_names() -> tuple[str, ...]:

@@ -387,6 +387,14 @@ class GcodeJob:
 
         return body_lines(self.plans(workers=workers, pool=pool), self.gcode_settings, stats)
 
+    def body_blocks(
+        self, stats: GcodeStats, *, workers: int = 1, pool: PlanningPool | None = None
+    ) -> Iterator[list[str]]:
+        """:meth:`body` a layer's lines at a time (:func:`fabpore.gcode.body_blocks`)."""
+        from fabpore.gcode import body_blocks
+
+        return body_blocks(self.plans(workers=workers, pool=pool), self.gcode_settings, stats)
+
     @property
     def lines(self) -> Iterator[str]:
         """The whole program for streaming: header, start G-code, body, end G-code, totals.
@@ -443,18 +451,13 @@ class GcodeJob:
         stats = GcodeStats()
         s = self.gcode_settings
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
-            buf: list[str] = []
-            for line in self.body(stats, workers=n_workers, pool=pool):
+            for block in self.body_blocks(stats, workers=n_workers, pool=pool):
                 if on_line is not None:
-                    on_line(line)
-                buf.append(line)
-                if len(buf) >= 8192:  # one write per block: per-line writes cost ≈ 2 µs each
-                    buf.append("")
-                    body.write("\n".join(buf))
-                    buf.clear()
-            if buf:
-                buf.append("")
-                body.write("\n".join(buf))
+                    for line in block:
+                        on_line(line)
+                if block:  # one write per layer: per-line writes cost ≈ 2 µs each
+                    block.append("")
+                    body.write("\n".join(block))
             body.seek(0)
             with atomic_write(path, "w", encoding="utf-8", newline="\n") as f:
                 f.write("\n".join(header_lines(s, stats)) + "\n")
