@@ -470,8 +470,11 @@ def _plan_island(
     tiny = TOOLPATH_MIN_PART_AREA * w * w  # less than one printable part: skip the difference
     thin: np.ndarray = np.empty(0, dtype=object)
     if loops:
-        # (grown by a hair more: see TOOLPATH_REACH_EPS; likewise the gaps' inner regions)
-        reach = offset.offset(loops[0], w / 2 + TOOLPATH_REACH_EPS)
+        # The outer loop dilated by w/2: e_0 dilated by s/2 + w/2 at once (mitre dilations
+        # compose: the same region but where a corner is squared off at the mitre limit),
+        # one full-section offset less. Grown by a hair more: see TOOLPATH_REACH_EPS;
+        # likewise the gaps' inner regions.
+        reach = offset.offset(eroded[0], s / 2 + w / 2 + TOOLPATH_REACH_EPS)
         missing = poly.area - reach.area()
         if missing < tiny:
             dropped += max(missing, 0.0)
@@ -493,11 +496,12 @@ def _plan_island(
     # Gap fill between consecutive loops.
     gap_beads: list[Bead] = []
     r = ctx.wbead / 2
-    grown = s / 2 + TOOLPATH_REACH_EPS  # a loop's outside (see TOOLPATH_REACH_EPS)
+    # a loop's outside: loop k dilated by s/2, i.e. e_k by s (see TOOLPATH_REACH_EPS)
+    grown = s + TOOLPATH_REACH_EPS
     for k in range(1, min(len(loops) + 1, perimeters)):
         outer = eroded[k - 1]  # = loops[k − 1] eroded by s/2
         # Past the last loop (it collapsed before ``perimeters``) the whole rest is a gap.
-        inner = offset.offset(loops[k], grown) if k < len(loops) else offset.empty()
+        inner = offset.offset(eroded[k], grown) if k < len(loops) else offset.empty()
         if inner.is_empty():
             gap = outer
         elif outer.area() - inner.area() < tiny:
