@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-__all__ = ["medial_axis"]
+__all__ = ["medial_axes", "medial_axis"]
 
 
 def medial_axis(
@@ -44,20 +44,61 @@ def medial_axis(
     list of ((k, 2) float64, (k,) float64)
         Polyline vertices and the local width at each, k ≥ 2.
     """
-    parts = shapely.get_parts(poly)
+    return medial_axes(np.array([poly], dtype=object), step=step, prune=prune, min_width=min_width)[
+        0
+    ]
+
+
+def medial_axes(
+    polys: np.ndarray, *, step: float | np.ndarray, prune: float, min_width: float = 0.0
+) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """:func:`medial_axis` of each of several (Multi)Polygons, in one pass.
+
+    The same polylines as one :func:`medial_axis` call per polygon, bit for bit (each group
+    has its own triangulation, containment tests and boundary), for a fixed cost paid once:
+    about 3 ms a call on a slow machine, whatever its size, which the layers of a planning
+    task would each pay twice (thin walls, gaps).
+
+    Parameters
+    ----------
+    polys : (g,) shapely.Polygon or MultiPolygon
+        The groups; they may overlap each other (layers of one part).
+    step : float or (p,) float
+        One for all, or one for each of the p polygons of ``shapely.get_parts(polys)``, group
+        by group.
+    prune, min_width : float
+        As :func:`medial_axis`.
+
+    Returns
+    -------
+    list (g) of list of ((k, 2) float64, (k,) float64)
+        Each group's polylines, in the order :func:`medial_axis` gives them.
+    """
+    g = len(polys)
+    out: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(g)]
+    parts, part_group = shapely.get_parts(polys, return_index=True)
     steps = np.broadcast_to(np.asarray(step, dtype=np.float64), (len(parts),))
     dense = shapely.segmentize(parts, steps)
+    n_rings = shapely.get_num_interior_rings(dense) + 1
     rings = shapely.get_rings(dense)
+    n_coords = shapely.get_num_coordinates(rings)
     pts = shapely.get_coordinates(rings)
-    if len(pts) < 4:
-        return []
+    pt_group = np.repeat(np.repeat(part_group, n_rings), n_coords)
     # the sampling distance at each sample
-    per_ring = np.repeat(steps, shapely.get_num_interior_rings(dense) + 1)
-    pt_step = np.repeat(per_ring, shapely.get_num_coordinates(rings))
-    P = _delaunay(shapely.multipolygons(dense))  # (t, 3, 2)
+    pt_step = np.repeat(np.repeat(steps, n_rings), n_coords)
+    live = np.bincount(pt_group, minlength=g) >= 4  # fewer points: no axis
+    if not live.any():
+        return out
+    # each group's samples as one geometry, as medial_axis triangulates them
+    groups = np.flatnonzero(np.bincount(part_group, minlength=g) > 0)
+    local = np.searchsorted(groups, part_group)
+    geoms = np.full(g, None, dtype=object)
+    geoms[groups] = shapely.multipolygons(dense, indices=local)
+    geoms[~live] = None
+    P, tri_group = _delaunay_groups(geoms)  # (t, 3, 2), (t,)
     if len(P) == 0:
-        return []
-    verts = _Vertices(pts)  # vertex indices only where needed: ring order, adjacency
+        return out
+    verts = _Vertices(pts, pt_group)
     a = P[:, 1] - P[:, 0]
     b = P[:, 2] - P[:, 0]
     cr = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
@@ -70,8 +111,9 @@ def medial_axis(
     uy = (a[:, 0] * b2 - b[:, 0] * a2) / d
     cc = P[:, 0] + np.stack([ux, uy], axis=1)
     rad = np.hypot(ux, uy)
-    shapely.prepare(poly)
-    inside = ok & shapely.contains_xy(poly, cc[:, 0], cc[:, 1])
+    shapely.prepare(polys)
+    owner = polys[tri_group]
+    inside = ok & shapely.contains_xy(owner, cc[:, 0], cc[:, 1])
     width = 2.0 * rad
     # Triangles across a strip thinner than the sampling step are obtuse, with circumcentres
     # outside the polygon: their node is the mid-point of the longest edge, the width the
@@ -84,7 +126,7 @@ def medial_axis(
     lmax = el[np.arange(len(c)), kmax]
     alt = np.abs(cr[c]) / np.maximum(lmax, 1e-300)
     obtuse = 2.0 * lmax**2 > np.sum(el**2, axis=1)
-    ids = verts.ids(P[c[obtuse]])
+    ids = verts.ids(P[c[obtuse]], tri_group[c[obtuse]])
     thin = alt[obtuse] < 0.5 * pt_step[ids].max(axis=1)  # than the coarsest sampling there
     obtuse[obtuse] = thin
     srt = np.sort(ids[thin], axis=1)
@@ -95,17 +137,21 @@ def medial_axis(
         mid = 0.5 * (P[o, ko] + P[o, (ko + 1) % 3])
         cc[o] = mid
         width[o] = alt[obtuse]
-        inside[o] = shapely.contains_xy(poly, mid[:, 0], mid[:, 1])
+        inside[o] = shapely.contains_xy(owner[o], mid[:, 0], mid[:, 1])
     inside &= width > min_width
     keep = np.nonzero(inside)[0]
-    e = keep[_neighbours(verts.ids(P[keep]), verts.n)]  # neighbouring medial nodes
+    # neighbouring medial nodes (triangles of different groups share no vertex)
+    e = keep[_neighbours(verts.ids(P[keep], tri_group[keep]), verts.n)]
     if len(e) == 0:
-        return []
+        return out
     paths = [p for p in _prune_and_chain(cc, e, prune, width) if len(p) >= 2]
     if not paths:
-        return []
+        return out
     xy = _smooth(cc, paths)
-    return [(x, width[p]) for x, p in zip(xy, paths, strict=True)]
+    # a path's nodes are one group's: the paths of each group come out in their own order
+    for x, p in zip(xy, paths, strict=True):
+        out[int(tri_group[p[0]])].append((x, width[p]))
+    return out
 
 
 def _smooth(nodes: np.ndarray, paths: list[np.ndarray]) -> list[np.ndarray]:
@@ -166,23 +212,56 @@ def _delaunay(geom: Any) -> np.ndarray:
     return q.reshape(-1, 4, 2)[:, :3]  # each triangle a closed ring of four
 
 
+def _delaunay_groups(geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_delaunay` of each geometry of *geoms* (g,), in one call (None: no triangles).
+
+    Returns
+    -------
+    (t, 3, 2) float64
+        The triangles of all the geometries, geometry by geometry.
+    (t,) int64
+        The geometry of each.
+    """
+    try:
+        q, which = shapely.get_coordinates(shapely.delaunay_triangles(geoms), return_index=True)
+    except shapely.errors.GEOSException:  # one of them: each on its own, that one without
+        tris = [_delaunay(x) if x is not None else np.empty((0, 3, 2)) for x in geoms]
+        n = np.fromiter(map(len, tris), dtype=np.int64, count=len(tris))
+        return np.concatenate(tris), np.repeat(np.arange(len(tris)), n)
+    return q.reshape(-1, 4, 2)[:, :3], which[::4]
+
+
 class _Vertices:
-    """Points found back by their exact coordinates (the first of equal points).
+    """Points found back by their exact coordinates (the first of equal points), within groups.
 
     Parameters
     ----------
     pts : (n, 2) float64
+    group : (n,) int64, optional
+        Group of each point (a point is looked for among its group's); default: one group.
     """
 
-    def __init__(self, pts: np.ndarray) -> None:
+    def __init__(self, pts: np.ndarray, group: np.ndarray | None = None) -> None:
         key = pts[:, 0] + 1j * pts[:, 1]  # complex numbers sort by (x, y): exact keys
         self.n = len(pts)
-        self._order = np.argsort(key, kind="stable")
-        self._sorted = key[self._order]
+        if group is None:
+            self._keys = None
+            self._order = np.argsort(key, kind="stable")
+            self._sorted = key[self._order]
+        else:  # (group, rank of the exact coordinates): one exact integer key
+            self._keys, rank = np.unique(key, return_inverse=True)
+            k = np.asarray(group, dtype=np.int64) * len(self._keys) + rank.reshape(-1)
+            self._order = np.argsort(k, kind="stable")
+            self._sorted = k[self._order]
 
-    def ids(self, xy: np.ndarray) -> np.ndarray:
-        """(..., 2) coordinates of some of the points → (...) their indices."""
-        found = np.searchsorted(self._sorted, (xy[..., 0] + 1j * xy[..., 1]).ravel())
+    def ids(self, xy: np.ndarray, group: np.ndarray | None = None) -> np.ndarray:
+        """(..., 2) coordinates of some of the points (of *group* (...) each) → (...) indices."""
+        key = (xy[..., 0] + 1j * xy[..., 1]).ravel()
+        if self._keys is not None:
+            rank = np.searchsorted(self._keys, key)
+            gk = np.broadcast_to(np.asarray(group, dtype=np.int64)[..., None], xy.shape[:-1])
+            key = gk.ravel() * len(self._keys) + rank
+        found = np.searchsorted(self._sorted, key)
         return self._order[found].reshape(xy.shape[:-1])
 
 

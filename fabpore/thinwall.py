@@ -11,7 +11,9 @@ their long axis (:func:`small_beads`). Called by :func:`fabpore.toolpath.plan_la
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -24,10 +26,17 @@ from fabpore.constants import (
     TOOLPATH_MIN_PART_AREA,
     TOOLPATH_SMALL_PART,
 )
-from fabpore.medial import medial_axis
+from fabpore.medial import medial_axes
 from fabpore.paths import Bead, PlanContext
 
-__all__ = ["balance", "medial_beads", "small_beads", "thin_walls"]
+__all__ = [
+    "balance",
+    "medial_beads",
+    "medial_beads_groups",
+    "small_beads",
+    "thin_walls",
+    "thin_walls_groups",
+]
 
 
 def thin_walls(
@@ -42,33 +51,106 @@ def thin_walls(
     ``opened``: the parts are what an opening by ``min_width / 2`` left, so a disc of
     ``min_width`` fits in each (the erosion that would check it again is skipped).
     """
-    if len(parts) == 0:
-        return [], 0.0
+    return thin_walls_groups([parts], ctx, opened=[opened])[0]
+
+
+def thin_walls_groups(
+    groups: Sequence[np.ndarray], ctx: PlanContext, *, opened: Sequence[bool]
+) -> list[tuple[list[Bead], float]]:
+    """:func:`thin_walls` of several groups of parts (the layers of a task), in one pass.
+
+    The same beads and dropped areas as one call per group, bit for bit, for the fixed costs
+    of one call (see :func:`fabpore.medial.medial_axes`).
+
+    Parameters
+    ----------
+    groups : sequence (g) of (n_i,) shapely.Polygon
+        Each group's parts; groups may overlap each other, parts of one group may not.
+    ctx : PlanContext
+        The settings of every group.
+    opened : sequence (g) of bool
+        As :func:`thin_walls`, for each group.
+
+    Returns
+    -------
+    list (g) of (list of Bead, float)
+    """
+    G = len(groups)
+    out: list[tuple[list[Bead], float]] = [([], 0.0) for _ in range(G)]
+    counts = np.fromiter(map(len, groups), dtype=np.int64, count=G)
+    if counts.sum() == 0:
+        return out
+    parts = np.concatenate([np.asarray(g, dtype=object) for g in groups])
+    grp = np.repeat(np.arange(G), counts)
     b = shapely.bounds(parts)
     fits = np.hypot(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]) >= ctx.w
-    if not opened:
-        fits &= ~shapely.is_empty(shapely.buffer(parts, -ctx.wmin / 2, quad_segs=2))
-    dropped = float(shapely.area(parts[~fits]).sum())
-    if not fits.any():
-        return [], dropped
-    keep = parts[fits]
-    beads, rest = small_beads(keep, ctx, widen=0.0, kind="thin", clamp=True, clip=False)
-    if len(rest):
-        beads += medial_beads(
-            shapely.multipolygons(list(rest)), ctx, widen=0.0, kind="thin", clamp=True, clip=False
+    check = ~np.asarray(opened, dtype=bool)[grp]
+    if check.any():
+        fits[check] &= ~shapely.is_empty(shapely.buffer(parts[check], -ctx.wmin / 2, quad_segs=2))
+    area = shapely.area(parts)
+    bounds = np.r_[0, np.cumsum(counts)]
+    dropped = [float(area[a:z][~fits[a:z]].sum()) for a, z in itertools.pairwise(bounds)]
+    keep, kgrp = parts[fits], grp[fits]
+    kcount = np.bincount(kgrp, minlength=G)
+    kfirst = np.cumsum(kcount) - kcount
+    beads: list[list[Bead]] = [[] for _ in range(G)]
+    if len(keep):
+        small, small_part, rest = _small_beads(
+            keep, ctx, widen=0.0, kind="thin", clamp=True, clip=False
         )
-    if beads:
-        tree = shapely.STRtree(keep)
+        for bead, i in zip(small, small_part.tolist(), strict=True):
+            beads[int(kgrp[i])].append(bead)
+        medial = medial_beads_groups(
+            keep[rest], kgrp[rest], G, ctx, widen=0.0, kind="thin", clamp=True, clip=False
+        )
+        for g in range(G):
+            beads[g] += medial[g]
+    flat = [bead for g in range(G) for bead in beads[g]]
+    if flat:
+        # each bead's part: the nearest part of its own group to its middle (balance's rule)
+        owner = np.empty(len(flat), dtype=np.int64)
+        trees: dict[int, Any] = {}
+        o = 0
+        for g in range(G):
+            n = len(beads[g])
+            if n:
+                a = int(kfirst[g])
+                trees[g] = tree = shapely.STRtree(keep[a : a + int(kcount[g])])
+                src, dst = tree.query_nearest(_bead_middles(beads[g]), all_matches=False)
+                owner[o + src] = a + dst
+            o += n
         # A wall's bead reaches past it by no more than min_bead does past a min_width wall.
-        beads = balance(beads, keep, tree, ctx, slack=ctx.wbead - ctx.wmin)
-        starts = shapely.points(np.array([b.xy[len(b.xy) // 2] for b in beads]))
+        flat = _balance(flat, keep, owner, ctx, slack=ctx.wbead - ctx.wmin)
+        reach = shapely.buffer(
+            shapely.points(np.array([bd.xy[len(bd.xy) // 2] for bd in flat])), ctx.wmax
+        )
         # a mask, not np.unique: that imports numpy.ma (≈ 40 ms) in each planning worker
         hit = np.zeros(len(keep), dtype=bool)
-        hit[tree.query(shapely.buffer(starts, ctx.wmax), predicate="intersects")[1]] = True
-        dropped += float(shapely.area(keep[~hit]).sum())
-    else:
-        dropped += float(shapely.area(keep).sum())
-    return beads, dropped
+        o = 0
+        for g in range(G):
+            n = len(beads[g])
+            beads[g] = flat[o : o + n]
+            if n:
+                found = trees[g].query(reach[o : o + n], predicate="intersects")[1]
+                hit[int(kfirst[g]) + found] = True
+            o += n
+    for g in range(G):
+        a, z = int(kfirst[g]), int(kfirst[g] + kcount[g])
+        if beads[g]:
+            lost = float(shapely.area(keep[a:z][~hit[a:z]]).sum())
+        else:
+            lost = float(shapely.area(keep[a:z]).sum())
+        out[g] = (beads[g], dropped[g] + lost if z > a else dropped[g])
+    return out
+
+
+def _bead_middles(beads: list[Bead]) -> np.ndarray:
+    """(n,) shapely.Point: the middle of each open bead (its middle vertex, or the mid-point
+    of its middle segment), which :func:`balance` gives the bead's part by."""
+    nv = np.array([len(b.xy) for b in beads])
+    allxy = np.concatenate([b.xy for b in beads])
+    first = np.cumsum(nv) - nv
+    return shapely.points(0.5 * (allxy[first + (nv - 1) // 2] + allxy[first + nv // 2]))
 
 
 def balance(
@@ -110,6 +192,18 @@ def balance(
     """
     if not beads:
         return beads
+    src, owner = tree.query_nearest(_bead_middles(beads), all_matches=False)
+    ob = np.empty(len(beads), dtype=np.int64)
+    ob[src] = owner
+    return _balance(beads, parts, ob, ctx, slack=slack)
+
+
+def _balance(
+    beads: list[Bead], parts: np.ndarray, ob: np.ndarray, ctx: PlanContext, *, slack: float
+) -> list[Bead]:
+    """:func:`balance` with each bead's part given: *ob* (n,) indices into *parts*."""
+    if not beads:
+        return beads
     nv = np.array([len(b.xy) for b in beads])
     allxy = np.concatenate([b.xy for b in beads])
     first = np.cumsum(nv) - nv  # index of each bead's first vertex
@@ -118,10 +212,6 @@ def balance(
     seglen = np.hypot(*np.diff(allxy, axis=0).T)[inner]
     nseg = nv - 1
     base = np.concatenate([b.width for b in beads])
-    mid = 0.5 * (allxy[first + (nv - 1) // 2] + allxy[first + nv // 2])
-    src, owner = tree.query_nearest(shapely.points(mid), all_matches=False)
-    ob = np.empty(len(beads), dtype=np.int64)
-    ob[src] = owner
     o = np.repeat(ob, nseg)  # part of each segment
     npart = len(parts)
     target = shapely.area(parts)
@@ -265,16 +355,43 @@ def small_beads(
     unclamped widths (for :func:`balance`; the ends are placed with the clamped ones).
     Returns the beads and the other parts.
     """
+    beads, _, rest = _small_beads(parts, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip)
+    return beads, parts[rest]
+
+
+def _small_beads(
+    parts: np.ndarray,
+    ctx: PlanContext,
+    *,
+    widen: float,
+    kind: str,
+    clamp: bool = False,
+    clip: bool = True,
+) -> tuple[list[Bead], np.ndarray, np.ndarray]:
+    """:func:`small_beads`, with the part of each bead ((b,) indices into *parts*) and the
+    mask of the other parts instead of the parts themselves.
+
+    One straight bead for each small part (diameter < :data:`TOOLPATH_SMALL_PART` × w).
+
+    The bead runs along the long axis of the part's minimum rotated rectangle, as wide as the
+    part's mean width (area / length) plus ``widen``, clamped to ``[min_bead, max_width]``,
+    ending half a width short of the rectangle's ends. Parts smaller than
+    :data:`TOOLPATH_MIN_PART_AREA` × w² get no bead. Without ``clip`` the beads carry the
+    unclamped widths (for :func:`balance`; the ends are placed with the clamped ones).
+    Returns the beads and the other parts.
+    """
+    none = np.empty(0, dtype=np.int64)
     if len(parts) == 0:
-        return [], parts
+        return [], none, np.zeros(0, dtype=bool)
     b = shapely.bounds(parts)
     small = np.hypot(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]) < TOOLPATH_SMALL_PART * ctx.w
     if not small.any():
-        return [], parts
+        return [], none, ~small
     sp = parts[small]
     rect = shapely.oriented_envelope(sp)
     ok = shapely.get_type_id(rect) == 3
     beads: list[Bead] = []
+    which: list[int] = []
     if ok.any():
         rc = shapely.get_coordinates(shapely.get_exterior_ring(rect[ok])).reshape(-1, 5, 2)[:, :4]
         e01 = np.hypot(*(rc[:, 1] - rc[:, 0]).T)
@@ -294,9 +411,11 @@ def small_beads(
         cut = np.minimum(0.5 * wc, 0.25 * length)[:, None]
         pa, pb = m_a + u * cut, m_b - u * cut
         wout = wc if clip else wv
+        idx = np.flatnonzero(small)[ok]
         for k in np.nonzero(keep)[0].tolist():
             beads.append(Bead(kind, np.array([pa[k], pb[k]]), False, np.array([wout[k]])))
-    return beads, parts[~small]
+            which.append(int(idx[k]))
+    return beads, np.array(which, dtype=np.int64), ~small
 
 
 def medial_beads(
@@ -314,12 +433,56 @@ def medial_beads(
     :data:`~fabpore.constants.TOOLPATH_MEDIAL_STEP` × ``w``.
     """
     parts = shapely.get_parts(poly)
+    group = np.zeros(len(parts), dtype=np.int64)
+    return medial_beads_groups(
+        parts, group, 1, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip
+    )[0]
+
+
+def medial_beads_groups(
+    parts: np.ndarray,
+    group: np.ndarray,
+    n_groups: int,
+    ctx: PlanContext,
+    *,
+    widen: float,
+    kind: str,
+    clamp: bool = False,
+    clip: bool = True,
+) -> list[list[Bead]]:
+    """:func:`medial_beads` of several groups of parts (a task's layers), in one pass.
+
+    Group *g* is the MultiPolygon of the parts with ``group == g``, in their order; its beads
+    are those :func:`medial_beads` gives it, bit for bit.
+
+    Parameters
+    ----------
+    parts : (n,) shapely.Polygon
+    group : (n,) int64
+        Group of each part, in ``0 … n_groups − 1``; groups may overlap each other.
+    n_groups : int
+    ctx, widen, kind, clamp, clip :
+        As :func:`medial_beads`, the same for every group.
+
+    Returns
+    -------
+    list (n_groups) of list of Bead
+    """
+    out: list[list[Bead]] = [[] for _ in range(n_groups)]
+    if len(parts) == 0:
+        return out
+    o = np.argsort(group, kind="stable")
+    parts, group = parts[o], np.asarray(group, dtype=np.int64)[o]
+    present = np.flatnonzero(np.bincount(group, minlength=n_groups))
+    polys = shapely.multipolygons(parts, indices=np.searchsorted(present, group))
     mean_width = 2.0 * shapely.area(parts) / np.maximum(shapely.length(parts), 1e-300)
     lo, hi = TOOLPATH_MEDIAL_STEP
     step = np.clip(mean_width, lo * ctx.w, hi * ctx.w)  # one per part
-    paths = medial_axis(poly, step=step, prune=ctx.w, min_width=0.5 * ctx.wmin)
+    axes = medial_axes(polys, step=step, prune=ctx.w, min_width=0.5 * ctx.wmin)
+    paths = [p for ax in axes for p in ax]
     if not paths:
-        return []
+        return out
+    path_group = np.repeat(np.arange(len(axes)), [len(ax) for ax in axes])
     allxy = np.concatenate([xy for xy, _ in paths])
     lines = shapely.linestrings(
         allxy, indices=np.repeat(np.arange(len(paths)), [len(xy) for xy, _ in paths])
@@ -329,30 +492,33 @@ def medial_beads(
         lines = shapely.simplify(lines, ctx.res, preserve_topology=False)
         # a cycle within res of its first node collapses to that node twice, which GEOS's
         # segmentize refuses (and no bead could print)
-        lines = lines[shapely.length(lines) > 0]
+        live = shapely.length(lines) > 0
+        lines, path_group = lines[live], path_group[live]
     lines = shapely.segmentize(lines, ctx.w)  # a width at least every w along the path
     xy, which = shapely.get_coordinates(lines, return_index=True)
     if len(xy) < 2:
-        return []
+        return out
     # Segments: consecutive vertices of one path.
     seg = np.nonzero(which[1:] == which[:-1])[0]  # segment i runs xy[i] → xy[i + 1]
     if len(seg) == 0:
-        return []
+        return out
+    seg_group = path_group[which[seg]]  # index into polys
     mids = 0.5 * (xy[seg] + xy[seg + 1])
-    boundary = shapely.boundary(poly)
+    boundary = shapely.boundary(polys)
     shapely.prepare(boundary)
-    wseg = 2.0 * shapely.distance(shapely.points(mids), boundary) + widen
+    wseg = 2.0 * shapely.distance(shapely.points(mids), boundary[seg_group]) + widen
     ok = np.ones(len(seg), dtype=bool) if clamp else wseg >= ctx.wmin
-    seg, wraw = seg[ok], wseg[ok]
+    seg, wraw, seg_group = seg[ok], wseg[ok], seg_group[ok]
     wseg = np.clip(wraw, ctx.wbead, ctx.wmax)
     if len(seg) == 0:
-        return []
+        return out
     # Runs of consecutive kept segments of one path: each a bead.
     new_run = np.r_[True, seg[1:] != seg[:-1] + 1]
     first = np.nonzero(new_run)[0]  # index into seg of each run's first segment
     last = np.r_[first[1:], len(seg)] - 1
     a, b = seg[first], seg[last] + 1  # vertex range xy[a : b + 1] of each run
-    ends = _extend_ends(xy, a, b, wseg[first], wseg[last], poly)
+    run_group = seg_group[first]
+    ends = _extend_ends(xy, a, b, wseg[first], wseg[last], polys[run_group])
     # Length of each run with its ends moved: inner segments as they are, end segments anew.
     seglen = np.hypot(*(xy[seg + 1] - xy[seg]).T)
     run_len = np.add.reduceat(seglen, first)
@@ -362,13 +528,13 @@ def medial_beads(
     run_len = np.where(
         one, np.hypot(*(ends[:, 1] - ends[:, 0]).T), run_len + d0 + np.where(one, 0.0, d1)
     )
-    out: list[Bead] = []
+    wout = wseg if clip else wraw
     for r in np.nonzero(run_len >= ctx.wbead)[0].tolist():
         i, j = int(a[r]), int(b[r])
         pts = xy[i : j + 1].copy()
         pts[0], pts[-1] = ends[r, 0], ends[r, 1]
-        wout = wseg if clip else wraw
-        out.append(Bead(kind, pts, False, wout[first[r] : last[r] + 1].copy()))
+        bead = Bead(kind, pts, False, wout[first[r] : last[r] + 1].copy())
+        out[int(present[run_group[r]])].append(bead)
     return out
 
 
@@ -384,7 +550,7 @@ def _extend_ends(
     a, b : (r,) int64
     wa, wb : (r,) float64
         Widths of each path's first and last segments.
-    poly : shapely geometry (prepared)
+    poly : shapely geometry (prepared), or (r,) of them: each path's own
 
     Returns
     -------
@@ -401,6 +567,8 @@ def _extend_ends(
     half = 0.5 * np.stack([wa, wb], axis=1)  # (r, 2)
     fs = np.array([1.0, 0.999, 0.75, 0.5, 0.25])
     cand = end[:, :, None, :] + u[:, :, None, :] * (half[:, :, None] * fs)[..., None]
+    if isinstance(poly, np.ndarray):  # one geometry per path: one per candidate
+        poly = np.repeat(poly, cand.shape[1] * cand.shape[2])
     inside = shapely.intersects_xy(poly, cand[..., 0].ravel(), cand[..., 1].ravel())
     inside = inside.reshape(cand.shape[:3]) & good[..., None]
     hit = inside.any(axis=2)
