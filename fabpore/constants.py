@@ -117,6 +117,9 @@ TOOLPATH_MIN_PART_AREA = 0.5
 #: parts at 50k) that the openings after it then had to remove. Costs ≤ this × perimeter of
 #: the thin parts' area.
 TOOLPATH_REACH_EPS = 1e-6
+#: Layers whose thin walls and gap fill :func:`fabpore.toolpath.plan_layers` makes in one pass
+#: (the beads are the same for any number; a pass has a fixed cost of some milliseconds).
+TOOLPATH_BATCH_LAYERS = 16
 
 #: G-code pipeline: when GEOS fails on a layer's toolpath (a TopologyException from floating
 #: point noding), the layers are planned again with their sections snapped to this grid, mm.

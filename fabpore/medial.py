@@ -78,6 +78,9 @@ def medial_axes(
     out: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(g)]
     parts, part_group = shapely.get_parts(polys, return_index=True)
     steps = np.broadcast_to(np.asarray(step, dtype=np.float64), (len(parts),))
+    solid = ~shapely.is_empty(parts)  # an empty polygon is a part without rings
+    if not solid.all():
+        parts, part_group, steps = parts[solid], part_group[solid], steps[solid]
     dense = shapely.segmentize(parts, steps)
     n_rings = shapely.get_num_interior_rings(dense) + 1
     rings = shapely.get_rings(dense)

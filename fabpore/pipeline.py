@@ -612,6 +612,7 @@ def _plan_chunk(
             external_last=not cfg.outer_first,
             seed=offset,
             valid=True,  # sections_at's are (and so are the snapped ones of the retry)
+            stop=keep[1],  # the layers after keep serve the solid look-ups alone
         )
         out = []
         for i, p in enumerate(plans):

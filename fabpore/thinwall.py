@@ -34,6 +34,7 @@ __all__ = [
     "medial_beads",
     "medial_beads_groups",
     "small_beads",
+    "small_beads_indexed",
     "thin_walls",
     "thin_walls_groups",
 ]
@@ -95,7 +96,7 @@ def thin_walls_groups(
     kfirst = np.cumsum(kcount) - kcount
     beads: list[list[Bead]] = [[] for _ in range(G)]
     if len(keep):
-        small, small_part, rest = _small_beads(
+        small, small_part, rest = small_beads_indexed(
             keep, ctx, widen=0.0, kind="thin", clamp=True, clip=False
         )
         for bead, i in zip(small, small_part.tolist(), strict=True):
@@ -355,11 +356,11 @@ def small_beads(
     unclamped widths (for :func:`balance`; the ends are placed with the clamped ones).
     Returns the beads and the other parts.
     """
-    beads, _, rest = _small_beads(parts, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip)
+    beads, _, rest = small_beads_indexed(parts, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip)
     return beads, parts[rest]
 
 
-def _small_beads(
+def small_beads_indexed(
     parts: np.ndarray,
     ctx: PlanContext,
     *,

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -58,6 +59,7 @@ import shapely
 
 from fabpore import offset
 from fabpore.constants import (
+    TOOLPATH_BATCH_LAYERS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
@@ -68,7 +70,7 @@ from fabpore.errors import InputError
 from fabpore.infill import rectilinear
 from fabpore.ordering import island_order, order_group, plan_end
 from fabpore.paths import Bead, LayerPlan, PlanContext
-from fabpore.thinwall import medial_beads, small_beads, thin_walls
+from fabpore.thinwall import medial_beads_groups, small_beads_indexed, thin_walls_groups
 
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
 
@@ -180,8 +182,75 @@ def plan_layer(
     -------
     LayerPlan
     """
-    if solid is not None:
-        solid_infill = bool(solid) or solid_infill
+    layer = _prepare_layer(
+        region,
+        index=index,
+        z=z,
+        height=height,
+        line_width=line_width,
+        perimeters=perimeters,
+        infill=infill,
+        infill_angle=infill_angle,
+        solid_infill=bool(solid) or solid_infill if solid is not None else solid_infill,
+        solid_region=solid_region,
+        seam=seam,
+        seam_point=seam_point,
+        min_width=min_width,
+        min_bead=min_bead,
+        max_width=max_width,
+        rng=np.random.default_rng(index) if rng is None else rng,
+        external_last=external_last,
+        resolution=resolution,
+        valid=valid,
+    )
+    if isinstance(layer, LayerPlan):
+        return layer
+    return _finish_layer(layer, _narrow_beads([layer])[0], start)
+
+
+@dataclass
+class _Layer:
+    """A layer planned up to its narrow features (thin walls, gap fill), which
+    :func:`_narrow_beads` makes for several layers at once."""
+
+    index: int
+    z: float
+    h: float
+    region: Any
+    polys: list[Any]
+    area: float
+    ctx: PlanContext
+    groups: list[list[Bead]]  # loop groups in print order, then infill
+    thin: np.ndarray  # (n,) shapely.Polygon: what the outer loop cannot reach
+    opened: bool  # thin comes from an opening (see thin_walls)
+    gaps: list[np.ndarray]  # the gap parts between each pair of loops
+    dropped: float
+
+
+def _prepare_layer(
+    region: Any,
+    *,
+    index: int,
+    z: float,
+    height: float,
+    line_width: float,
+    perimeters: int,
+    infill: float,
+    infill_angle: float,
+    solid_infill: bool,
+    solid_region: Any,
+    seam: str,
+    seam_point: tuple[float, float] | None,
+    min_width: float | None,
+    min_bead: float | None,
+    max_width: float | None,
+    rng: np.random.Generator,
+    external_last: bool,
+    resolution: float,
+    valid: bool,
+) -> _Layer | LayerPlan:
+    """:func:`plan_layer` up to the narrow features: checks, settings, loops, infill; an
+    empty layer's finished plan."""
     w, h = float(line_width), float(height)
     if not (h > 0 and math.isfinite(h)):
         raise InputError(f"layer {index}", f"layer height must be > 0, got {height!r}")
@@ -199,7 +268,6 @@ def plan_layer(
     wmin = w * TOOLPATH_MIN_FEATURE_FRACTION if min_width is None else float(min_width)
     wbead = max(wmin, w * TOOLPATH_MIN_BEAD_FRACTION if min_bead is None else float(min_bead))
     wmax = w + s if max_width is None else float(max_width)
-    rng = np.random.default_rng(index) if rng is None else rng
     polys = _polygons(region, valid=valid)
     area = float(sum(p.area for p in polys))
     if not polys:
@@ -225,7 +293,7 @@ def plan_layer(
     # Offsets, thin walls and infill of all islands at once (islands never merge: every
     # region derived here lies inside its island), then beads are sorted back to islands.
     whole = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
-    groups, dropped = _plan_island(
+    groups, thin, opened, gaps, dropped = _plan_island(
         whole,
         ctx,
         perimeters=int(perimeters),
@@ -233,6 +301,54 @@ def plan_layer(
         angle=infill_angle,
         solid=fill,
     )
+    return _Layer(index, float(z), h, region, polys, area, ctx, groups, thin, opened, gaps, dropped)
+
+
+def _narrow_beads(layers: Sequence[_Layer]) -> list[tuple[list[Bead], list[Bead], float]]:
+    """Thin walls and gap fill of several layers: ``(thin beads, gap beads, dropped area)``
+    each, what one layer at a time gives, in one :func:`~fabpore.thinwall.thin_walls_groups`
+    and one :func:`~fabpore.thinwall.medial_beads_groups` call per kind of settings."""
+    out: list[tuple[list[Bead], list[Bead], float]] = [([], [], 0.0) for _ in layers]
+    by_ctx: dict[tuple[float, ...], list[int]] = {}
+    for i, lay in enumerate(layers):
+        c = lay.ctx
+        by_ctx.setdefault((c.w, c.s, c.wmin, c.wbead, c.wmax, c.res), []).append(i)
+    for members in by_ctx.values():
+        ctx = layers[members[0]].ctx
+        w, s = ctx.w, ctx.s
+        walls = thin_walls_groups(
+            [layers[i].thin for i in members], ctx, opened=[layers[i].opened for i in members]
+        )
+        # gap fill: group (member, k) for the gap between loops k − 1 and k
+        keys = [(m, k) for m, i in enumerate(members) for k in range(len(layers[i].gaps))]
+        gap_beads: list[list[Bead]] = [[] for _ in members]
+        if keys:
+            parts = [layers[members[m]].gaps[k] for m, k in keys]
+            n = np.fromiter(map(len, parts), dtype=np.int64, count=len(parts))
+            allp = np.concatenate([np.asarray(p, dtype=object) for p in parts])
+            grp = np.repeat(np.arange(len(keys)), n)
+            small, which, rest = small_beads_indexed(allp, ctx, widen=w - s, kind="thin")
+            per: list[list[Bead]] = [[] for _ in keys]
+            for bead, j in zip(small, which.tolist(), strict=True):
+                per[int(grp[j])].append(bead)
+            medial = medial_beads_groups(
+                allp[rest], grp[rest], len(keys), ctx, widen=w - s, kind="thin"
+            )
+            for g, (m, _k) in enumerate(keys):
+                gap_beads[m] += per[g] + medial[g]
+        for m, i in enumerate(members):
+            thin_beads, drop = walls[m]
+            out[i] = (thin_beads, gap_beads[m], layers[i].dropped + drop)
+    return out
+
+
+def _finish_layer(
+    layer: _Layer, narrow: tuple[list[Bead], list[Bead], float], start: tuple[float, float] | None
+) -> LayerPlan:
+    """The layer's plan: its beads sorted back to islands, islands and beads ordered."""
+    thin_beads, gap_beads, dropped = narrow
+    ctx, polys = layer.ctx, layer.polys
+    groups = [*layer.groups[:-1], thin_beads, gap_beads, layer.groups[-1]]
     per_island: list[list[list[Bead]]] = [[[] for _ in groups] for _ in polys]
     if len(polys) == 1:
         per_island[0] = groups
@@ -254,7 +370,9 @@ def plan_layer(
                 beads.extend(placed)
         if beads:
             islands.append(tuple(beads))
-    return LayerPlan(index, float(z), h, region, tuple(islands), area, float(dropped))
+    return LayerPlan(
+        layer.index, layer.z, layer.h, layer.region, tuple(islands), layer.area, float(dropped)
+    )
 
 
 def plan_layers(
@@ -277,8 +395,10 @@ def plan_layers(
     external_last: bool = True,
     resolution: float = TOOLPATH_RESOLUTION,
     valid: bool = False,
+    stop: int | None = None,
 ) -> Iterator[LayerPlan]:
-    """Plan every layer, lazily (one :class:`LayerPlan` at a time).
+    """Plan every layer, lazily (a batch of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS`
+    at a time, yielded one :class:`LayerPlan` at a time).
 
     Solid layers: a layer is filled solid where its section is not covered by the sections of
     all ``top_layers`` layers above it or of all ``bottom_layers`` below it (the part's own top
@@ -302,6 +422,9 @@ def plan_layers(
         Solid layer counts, ≥ 0.
     seed : int
         Seed of the random seams (``numpy.random.default_rng(seed)``, one stream for the part).
+    stop : int, optional
+        Plan layers ``0 … stop − 1`` only (the later sections serve the solid look-ups);
+        default: all.
 
     Yields
     ------
@@ -316,14 +439,15 @@ def plan_layers(
     heights = np.diff(tops, prepend=float(z0))
     rng = np.random.default_rng(seed)
     pos: tuple[float, float] | None = None
-    L = len(tops)
-    for i in range(L):
+    L = len(tops) if stop is None else max(0, min(int(stop), len(tops)))
+
+    def prepare(i: int) -> _Layer | LayerPlan:
         region = sections[i]
         solid_region = None
         if (top_layers or bottom_layers) and not region.is_empty:
             solid_region = _solid_region(sections, i, top_layers, bottom_layers)
         full = solid_region is not None and solid_region.area >= region.area * (1 - 1e-9)
-        plan = plan_layer(
+        return _prepare_layer(
             region,
             index=i,
             z=float(tops[i]),
@@ -340,15 +464,23 @@ def plan_layers(
             min_bead=min_bead,
             max_width=max_width,
             rng=rng,
-            start=pos,
             external_last=external_last,
             resolution=resolution,
             valid=valid,
         )
-        end = plan_end(plan)
-        if end is not None:
-            pos = end
-        yield plan
+
+    # Layers a batch at a time: their narrow features in one pass (the same beads as layer
+    # by layer: see _narrow_beads), then each layer finished in order from where the last ended.
+    for b0 in range(0, L, TOOLPATH_BATCH_LAYERS):
+        batch = [prepare(i) for i in range(b0, min(b0 + TOOLPATH_BATCH_LAYERS, L))]
+        todo = [lay for lay in batch if isinstance(lay, _Layer)]
+        narrow = iter(_narrow_beads(todo)) if todo else iter(())
+        for lay in batch:
+            plan = lay if isinstance(lay, LayerPlan) else _finish_layer(lay, next(narrow), pos)
+            end = plan_end(plan)
+            if end is not None:
+                pos = end
+            yield plan
 
 
 def bead_coverage(beads: Sequence[Bead], *, cap_style: str = "flat") -> Any:
@@ -442,11 +574,24 @@ def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any
 
 def _plan_island(
     poly: Any, ctx: PlanContext, *, perimeters: int, density: float, angle: float, solid: Any
-) -> tuple[list[list[Bead]], float]:
-    """Beads of the islands ``poly`` in groups (each group ordered later), and the dropped area.
+) -> tuple[list[list[Bead]], np.ndarray, bool, list[np.ndarray], float]:
+    """The islands ``poly``: their loops and infill, and the regions of their narrow features.
 
     Offsets and the differences of nearly equal regions (thin walls, gaps) are Clipper 2's
     (:mod:`fabpore.offset`); what becomes beads goes back to shapely.
+
+    Returns
+    -------
+    groups : list of list of Bead
+        The loops by depth, in print order, then the infill (each group ordered later).
+    thin : (n,) shapely.Polygon
+        What the outer loop cannot reach, for :func:`~fabpore.thinwall.thin_walls`.
+    opened : bool
+        *thin* is what an opening left (see there).
+    gaps : list of (m_k,) shapely.Polygon
+        The gaps between consecutive loops, each pair's parts, for gap fill.
+    dropped : float
+        The area dropped so far, mm².
     """
     w, s = ctx.w, ctx.s
     section = offset.region(poly)
@@ -489,12 +634,8 @@ def _plan_island(
             dropped += lost + max(unreached.area() - thin_region.area(), 0.0)
     elif perimeters > 0:
         thin = np.asarray(shapely.get_parts(poly))
-    thin_beads: list[Bead] = []
-    if len(thin):
-        thin_beads, drop = thin_walls(thin, ctx, opened=bool(loops))
-        dropped += drop
     # Gap fill between consecutive loops.
-    gap_beads: list[Bead] = []
+    gaps: list[np.ndarray] = []
     r = ctx.wbead / 2
     # a loop's outside: loop k dilated by s/2, i.e. e_k by s (see TOOLPATH_REACH_EPS)
     grown = s + TOOLPATH_REACH_EPS
@@ -511,11 +652,7 @@ def _plan_island(
         gap = offset.opening(gap, r, "round")
         parts, _ = offset.polygons(gap)
         if len(parts):
-            small, rest = small_beads(parts, ctx, widen=w - s, kind="thin")
-            gap_beads.extend(small)
-            if len(rest):
-                multi = shapely.multipolygons(list(rest))
-                gap_beads.extend(medial_beads(multi, ctx, widen=w - s, kind="thin"))
+            gaps.append(parts)
     # Infill inside the last loop (or the whole island without loops). Sparse lines end a
     # spacing inside the last loop; solid lines half a spacing, where the loops' strips end, so
     # that lines a spacing apart deposit the interior's area (PrusaSlicer's end at 0.45 s).
@@ -552,5 +689,4 @@ def _plan_island(
         loop_groups.append(group)
     if ctx.external_last:
         loop_groups = loop_groups[1:][::-1] + loop_groups[:1]
-    groups = [*loop_groups, thin_beads, gap_beads, infill_beads]
-    return groups, dropped
+    return [*loop_groups, infill_beads], thin, bool(loops), gaps, dropped

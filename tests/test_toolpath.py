@@ -703,3 +703,113 @@ def test_ordering_by_table_is_the_stepwise_walk(seam, seed):
     assert np.array_equal(end_fast, end_slow)
     placed, _ = ordering.order_group(group, pos, ctx)  # which takes the table
     assert all(np.array_equal(a.xy, b.xy) for a, b in zip(placed, fast, strict=True))
+
+
+# --------------------------------------------------------------------------- batches of layers
+
+
+def same_plans(a: LayerPlan, b: LayerPlan) -> bool:
+    """Bit for bit: the same beads (kind, vertices, widths) in the same order, same totals."""
+    if (a.index, a.z, a.height, a.section_area, a.dropped_area) != (
+        b.index,
+        b.z,
+        b.height,
+        b.section_area,
+        b.dropped_area,
+    ):
+        return False
+    if len(a.islands) != len(b.islands):
+        return False
+    for ia, ib in zip(a.islands, b.islands, strict=True):
+        if len(ia) != len(ib):
+            return False
+        for x, y in zip(ia, ib, strict=True):
+            if (x.kind, x.closed) != (y.kind, y.closed):
+                return False
+            if not (np.array_equal(x.xy, y.xy) and np.array_equal(x.width, y.width)):
+                return False
+    return True
+
+
+@pytest.mark.parametrize(
+    ("name", "kw"),
+    [
+        ("fig5", dict(perimeters=3)),  # thin walls everywhere, two gaps per layer
+        ("fig6", dict(seam="random")),
+        ("fig3a", dict(infill=0.3, top_layers=2, bottom_layers=2)),
+    ],
+)
+def test_plan_layers_in_batches_is_plan_layer_one_at_a_time(name, kw):
+    tops, secs, z0 = sliced(name)
+    secs = list(secs[:40])
+    tops = tops[:40]
+    secs[5] = shapely.Polygon()  # an empty layer inside a batch
+    got = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, seed=3, **kw))
+    # layer by layer, as plan_layers did before it batched the narrow features
+    heights = np.diff(tops, prepend=z0)
+    rng = np.random.default_rng(3)
+    pos = None
+    tb = (kw.get("top_layers", 0), kw.get("bottom_layers", 0))
+    assert len(secs) > toolpath.TOOLPATH_BATCH_LAYERS  # several batches, one partial
+    for i, g in enumerate(got):
+        solid = toolpath._solid_region(secs, i, *tb) if any(tb) and not secs[i].is_empty else None
+        full = solid is not None and solid.area >= secs[i].area * (1 - 1e-9)
+        want = toolpath.plan_layer(
+            secs[i],
+            index=i,
+            z=float(tops[i]),
+            height=float(heights[i]),
+            line_width=W,
+            perimeters=kw.get("perimeters", 2),
+            infill=kw.get("infill", 0.0),
+            infill_angle=45.0 + 90.0 * (i % 2),
+            solid_infill=bool(full),
+            solid_region=None if full else solid,
+            seam=kw.get("seam", "aligned"),
+            rng=rng,
+            start=pos,
+        )
+        assert same_plans(g, want), i
+        end = toolpath.plan_end(want)
+        pos = end if end is not None else pos
+    assert sum(b.kind == "thin" for p in got for b in beads_of(p)) > 0
+    # stop: the first layers alone, the same as in the whole run
+    part = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, seed=3, stop=7, **kw))
+    assert len(part) == 7 and all(same_plans(a, b) for a, b in zip(part, got, strict=False))
+
+
+def test_medial_axes_of_groups_are_each_groups_own_even_where_they_coincide():
+    strip = shapely.box(0, 0, 5, 0.3)
+    ring = shapely.Point(0, 0).buffer(2.0, 32).difference(shapely.Point(0, 0).buffer(1.7, 32))
+    tee = shapely.union(shapely.box(0, 0, 4, 0.4), shapely.box(1.8, 0, 2.2, 3))
+    # the same polygon in two groups (a deterministic cloud's identical layers), an empty group
+    groups = [strip, shapely.multipolygons([ring, strip]), strip, shapely.Polygon(), tee]
+    got = medial.medial_axes(np.array(groups, dtype=object), step=W / 4, prune=W)
+    for g, paths in zip(groups, got, strict=True):
+        want = medial.medial_axis(g, step=W / 4, prune=W) if not g.is_empty else []
+        assert len(paths) == len(want)
+        for (x, wx), (y, wy) in zip(paths, want, strict=True):
+            assert np.array_equal(x, y) and np.array_equal(wx, wy)
+    assert got[0] and got[4]
+
+
+def test_thin_walls_of_coinciding_groups_are_each_groups_own():
+    from fabpore.paths import PlanContext
+    from fabpore.thinwall import thin_walls, thin_walls_groups
+
+    ctx = PlanContext(
+        w=W, h=H, s=S, wmin=0.0225, wbead=0.135, wmax=W + S, seam="aligned", seam_point=None,
+        rng=np.random.default_rng(0), res=0.0125, external_last=True,
+    )  # fmt: skip
+    a = np.array(
+        [shapely.box(0, 0, 5, 0.3), shapely.box(0, 1, 0.8, 1.1), shapely.box(3, 3, 3.01, 9)]
+    )
+    b = np.array([shapely.box(0, 0, 5, 0.25), shapely.box(6, 0, 6.6, 2)])  # overlaps a's first
+    groups = [a, b, np.empty(0, dtype=object), a]
+    got = thin_walls_groups(groups, ctx, opened=[False, True, False, False])
+    for g, opened, (beads, dropped) in zip(groups, [False, True, False, False], got, strict=True):
+        want, want_drop = thin_walls(g, ctx, opened=opened)
+        assert dropped == want_drop and len(beads) == len(want)
+        for x, y in zip(beads, want, strict=True):
+            assert np.array_equal(x.xy, y.xy) and np.array_equal(x.width, y.width)
+    assert got[0][0] and got[0][1] > 0  # beads, and the 0.01 mm sliver dropped
