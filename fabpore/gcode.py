@@ -523,23 +523,97 @@ def body_blocks(
             stats.time_s += r.length / (r.deretract_speed or r.speed)
             out.append(deretract_rel if rel else f"G1 E{fmt(head.e, 5)} F{deretract_f}")
 
-    def travel(out: list[str], x: float, y: float, text: str, d: float, leaves: bool) -> None:
-        """Move to (x, y) (*text*: its ``X… Y…`` words), retracting and hopping if it *leaves*."""
-        if d < 1e-6:
-            return
-        if leaves:
-            retract(out)
-        hop = leaves and r.lift > 0 and not math.isnan(head.z)
-        if hop:
-            stats.time_s += 2 * r.lift / p.speeds["z"]
-            out.append(f"G1 Z{fmt(head.z + r.lift)} F{z_f}")
-        out.append(f"G0 {text} F{travel_f}")
-        if math.isfinite(d):
-            stats.travel_mm += d
-            stats.time_s += stop_to_stop_time(d, travel_v, p.travel_accel)
-        head.x, head.y, head.f = x, y, travel_feed
-        if hop:
-            out.append(f"G1 Z{fmt(head.z)} F{z_f}")
+    def _assemble_beads(
+        out: list[str],
+        beads: list[Bead],
+        printed: np.ndarray,
+        counts: np.ndarray,
+        starts: np.ndarray,
+        dist: np.ndarray,
+        leaves: np.ndarray,
+        moves: list[str],
+        feeds: list[str],
+        evals_end: np.ndarray,
+    ) -> None:
+        """A layer's beads in print order, each after its travel, all at once.
+
+        Before bead *t* (in ``printed``): if the travel to it is at least 1e-6 mm, a retraction
+        when it *leaves* (unless the head is retracted already), a hop up when it leaves and
+        ``lift`` is set, the ``G0``, the hop down; then the priming when retracted; a
+        ``;TYPE:`` line when the kind changes; then its moves, the first with its feed rate.
+        Only the first bead can find the head retracted (the layer change's retraction):
+        every bead primes. Times are added to *stats* in that order, one by one, as the
+        writer always did (the same sums to the last bit).
+        """
+        n = len(printed)
+        moved = dist >= 1e-6
+        go = moved & leaves
+        was = np.zeros(n, dtype=bool)
+        was[0] = head.retracted
+        has_r = go & ~was & (r.length > 0)
+        hop = go & (r.lift > 0) & (not math.isnan(head.z))
+        has_dr = was | has_r
+        kinds = [beads[b].kind for b in printed.tolist()]
+        has_type = np.array([k != p for k, p in zip(kinds, [head.kind, *kinds[:-1]], strict=True)])
+        c = counts[printed]
+        flags = np.stack([has_r, hop, moved, hop, has_dr, has_type], axis=1)  # (n, 6) lines
+        pre = flags.sum(axis=1)
+        size = pre + c
+        off = np.cumsum(size) - size
+        lines = np.empty(int(size.sum()), dtype=object)
+        slot = off[:, None] + np.cumsum(flags, axis=1) - 1  # each prefix line's position
+        # absolute E: the head's E before each bead (a retraction pulls back from it)
+        if rel:
+            lines[slot[has_r, 0]] = retract_rel
+            lines[slot[has_dr, 4]] = deretract_rel
+        else:
+            e_before = np.r_[head.e, evals_end[:-1]] if n else np.zeros(0)
+            lines[slot[has_r, 0]] = [
+                f"G1 E{fmt(e - r.length, 5)} F{retract_f}" for e in e_before[has_r].tolist()
+            ]
+            lines[slot[has_dr, 4]] = [
+                f"G1 E{fmt(e, 5)} F{deretract_f}" for e in e_before[has_dr].tolist()
+            ]
+        if hop.any():
+            lines[slot[hop, 1]] = f"G1 Z{fmt(head.z + r.lift)} F{z_f}"
+            lines[slot[hop, 3]] = f"G1 Z{fmt(head.z)} F{z_f}"
+        xs, ys = numbers(starts[moved, 0], 3, text=False), numbers(starts[moved, 1], 3, text=False)
+        g0 = np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys)
+        lines[slot[moved, 2]] = np.strings.add(g0, f" F{travel_f}").tolist()
+        lines[slot[has_type, 5]] = [f";TYPE:{k}" for k, t in zip(kinds, has_type, strict=True) if t]
+        # the moves: bead t's at off + pre … off + size − 1, its first with " F…"
+        mv = np.empty(len(moves), dtype=object)
+        mv[:] = moves
+        mfirst = np.cumsum(c) - c
+        mv[mfirst] = [
+            m + " F" + feeds[b] for m, b in zip(mv[mfirst].tolist(), printed.tolist(), strict=True)
+        ]
+        where = np.repeat(off + pre - mfirst, c) + np.arange(len(moves))
+        lines[where] = mv
+        out += lines.tolist()
+        # the time and length of each bead's prefix, added in the order of its lines
+        rt, dt = r.length / r.speed, r.length / (r.deretract_speed or r.speed)
+        ht = 2 * r.lift / p.speeds["z"]
+        fin = moved & np.isfinite(dist)
+        tt = np.zeros(n)
+        d = dist[fin]
+        tt[fin] = np.where(
+            d <= travel_v * travel_v / p.travel_accel,
+            2.0 * np.sqrt(d / p.travel_accel),
+            d / travel_v + travel_v / p.travel_accel,
+        )
+        for t in np.flatnonzero(has_r | hop | fin | has_dr).tolist():
+            if has_r[t]:
+                stats.time_s += rt
+            if hop[t]:
+                stats.time_s += ht
+            if fin[t]:
+                stats.travel_mm += float(dist[t])
+                stats.time_s += float(tt[t])
+            if has_dr[t]:
+                stats.time_s += dt
+        stats.retractions += int(has_r.sum())
+        head.retracted = False
 
     def leaving(region: object, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(m,) bool: travels a → b that retract (long enough, and not inside the region)."""
@@ -596,25 +670,14 @@ def body_blocks(
             dist = np.hypot(*(starts - froms).T)
         dist[np.isnan(dist)] = math.inf  # the very first move: from wherever the start G-code left
         leaves = leaving(region, froms, starts, dist)
-        sx, sy = numbers(starts[:, 0], 3), numbers(starts[:, 1], 3)
-        o = 0
-        for t, b in enumerate(printed.tolist()):
-            bead = beads[b]
-            c = int(counts[b])
-            x0, y0 = float(starts[t, 0]), float(starts[t, 1])
-            travel(out, x0, y0, f"X{sx[t]} Y{sy[t]}", float(dist[t]), bool(leaves[t]))
-            deretract(out)
-            if bead.kind != head.kind:
-                head.kind = bead.kind
-                out.append(f";TYPE:{bead.kind}")
-            out.append(f"{moves[o]} F{feeds[b]}")
-            out += moves[o + 1 : o + c]
-            feed = speeds[b] * 60.0
-            head.f = feed
-            o += c
-            head.x, head.y = float(ends[o - 1, 0]), float(ends[o - 1, 1])
-            if not rel:
-                head.e = float(evals[o - 1])
+        evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
+        _assemble_beads(out, beads, printed, counts, starts, dist, leaves, moves, feeds, evals_end)
+        last = int(printed[-1])
+        head.kind = beads[last].kind
+        head.f = speeds[last] * 60.0
+        head.x, head.y = float(ends[-1, 0]), float(ends[-1, 1])
+        if not rel:
+            head.e = float(evals[-1])
         stats.filament_mm += float(de.sum())
         stats.extrusion_length_mm += float(lengths.sum())
 
