@@ -9,10 +9,13 @@ settings.
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
 import shapely
+
+from fabpore.graph import components
 
 __all__ = ["medial_axes", "medial_axis"]
 
@@ -292,6 +295,39 @@ def _neighbours(simplices: np.ndarray, n: int) -> np.ndarray:
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
+def _branches(
+    alive: np.ndarray, A: np.ndarray, B: np.ndarray, deg: np.ndarray
+) -> tuple[np.ndarray, int]:
+    """The branches of a segment graph: alive segments joined through nodes of degree 2.
+
+    Parameters
+    ----------
+    alive : (S,) bool
+    A, B : (S,) int64
+        The segments' end nodes.
+    deg : (n,) int64
+        Alive segment ends at each node (a loop counts twice).
+
+    Returns
+    -------
+    (S,) int64
+        Branch of each segment, numbered by their smallest segments (a dead segment is a
+        branch of its own).
+    int
+        The number of labels.
+    """
+    S = len(A)
+    live = np.flatnonzero(alive)
+    v = np.concatenate([A[live], B[live]])
+    sg = np.concatenate([live, live])
+    two = deg[v] == 2
+    v, sg = v[two], sg[two]
+    o = np.argsort(v, kind="stable")  # the two alive ends at each such node, side by side
+    sg = sg[o]
+    count, lab = components(S, sg[0::2], sg[1::2])
+    return lab, count
+
+
 def _prune_and_chain(
     nodes: np.ndarray, edges: np.ndarray, prune: float, width: np.ndarray
 ) -> list[np.ndarray]:
@@ -302,9 +338,10 @@ def _prune_and_chain(
     each removing every spur of the graph left by the previous one.
 
     The graph is first cut into *segments* — maximal paths whose inner nodes have degree 2 —
-    with numpy (pointer jumping along directed edges), then pruned and chained segment by
-    segment; polylines come out as a walk from each junction or leaf in index order would
-    give them (cycles last, from their smallest node).
+    with numpy (pointer jumping along directed edges); the pruning passes run on the segments
+    with numpy too (branches are connected components, :func:`_branches`); then the branches
+    left are chained segment by segment; polylines come out as a walk from each junction or
+    leaf in index order would give them (cycles last, from their smallest node).
 
     Parameters
     ----------
@@ -355,62 +392,51 @@ def _prune_and_chain(
     td = p[sd]  # last dart
     keep = sd < twin[td]  # one direction of each segment
     gs, ge, sd, td, seg_len = gs[keep], ge[keep], sd[keep], td[keep], seg_len[keep]
-    A = tail[sd].tolist()  # segment ends
-    B = head[td].tolist()
+    An, Bn = tail[sd], head[td]  # segment ends
+    S = len(An)
+    alive_a = np.ones(S, dtype=bool)
+    deg_a = np.bincount(An, minlength=n) + np.bincount(Bn, minlength=n)  # segment ends a node
+    for _ in range(3):
+        # a spur: a branch (segments joined through nodes of degree 2) from a leaf to a junction
+        lab, ncomp = _branches(alive_a, An, Bn, deg_a)
+        live = np.flatnonzero(alive_a)
+        ev = np.concatenate([An[live], Bn[live]])
+        ec = np.concatenate([lab[live], lab[live]])
+        through = deg_a[ev] != 2  # branch ends only
+        ev, ec = ev[through], ec[through]
+        leaf = deg_a[ev] == 1
+        junc = deg_a[ev] >= 3
+        spur = (
+            (np.bincount(ec, minlength=ncomp) == 2)
+            & (np.bincount(ec[leaf], minlength=ncomp) == 1)
+            & (np.bincount(ec[junc], minlength=ncomp) == 1)
+        )
+        jw = np.zeros(ncomp)
+        jw[ec[junc]] = width[ev[junc]]
+        total = np.bincount(lab[live], weights=seg_len[live], minlength=ncomp)
+        short = spur & (total < np.maximum(prune, jw))
+        dead = np.zeros(S, dtype=bool)
+        dead[live] = short[lab[live]]
+        if not dead.any():
+            break
+        alive_a &= ~dead
+        deg_a -= np.bincount(An[dead], minlength=n) + np.bincount(Bn[dead], minlength=n)
+    lab, _ = _branches(alive_a, An, Bn, deg_a)
+    live = np.flatnonzero(alive_a)
+    cut = np.flatnonzero(np.r_[True, np.diff(np.sort(lab[live])) != 0, True])
+    members_by_label = live[np.argsort(lab[live], kind="stable")]
+    comps = [members_by_label[a:b].tolist() for a, b in itertools.pairwise(cut.tolist())]
+    if len(live) == 0:
+        comps = []
+    A, B = An.tolist(), Bn.tolist()
     ka = sd.tolist()  # the dart leaving A (its walk order at A), and leaving B
     kb = twin[td].tolist()
-    L = seg_len.tolist()
-    S = len(A)
-    alive = [True] * S
-    wl = width.tolist()
+    alive = alive_a.tolist()
+    cdeg = deg_a.tolist()
     at: dict[int, list[int]] = {}  # segment ends at each node (a loop twice)
     for s_ in range(S):
         at.setdefault(A[s_], []).append(s_)
         at.setdefault(B[s_], []).append(s_)
-
-    cdeg = {v: len(ss) for v, ss in at.items()}  # degree of each segment end
-
-    def branches() -> list[list[int]]:
-        """Alive segments joined through nodes of degree 2."""
-        parent = list(range(S))
-
-        def find(x: int) -> int:
-            while parent[x] != x:
-                parent[x] = parent[parent[x]]
-                x = parent[x]
-            return x
-
-        for v, ss in at.items():
-            if cdeg[v] == 2:
-                a, b = (x for x in ss if alive[x])
-                ra, rb = find(a), find(b)
-                if ra != rb:
-                    parent[max(ra, rb)] = min(ra, rb)
-        comps: dict[int, list[int]] = {}
-        for s_ in range(S):
-            if alive[s_]:
-                comps.setdefault(find(s_), []).append(s_)
-        return list(comps.values())
-
-    for _ in range(3):
-        comps = branches()
-        dead = []
-        for comp in comps:
-            ends = [v for s_ in comp for v in (A[s_], B[s_]) if cdeg[v] != 2]
-            if len(ends) != 2:
-                continue
-            d0, d1 = cdeg[ends[0]], cdeg[ends[1]]
-            if (d0 == 1 and d1 >= 3) or (d1 == 1 and d0 >= 3):
-                j = ends[1] if d0 == 1 else ends[0]
-                if sum(L[s_] for s_ in comp) < max(prune, wl[j]):
-                    dead.extend(comp)
-        if not dead:
-            break
-        for s_ in dead:
-            alive[s_] = False
-            cdeg[A[s_]] -= 1
-            cdeg[B[s_]] -= 1
-    comps = branches()
     # Node sequence of segment s_ from A to B.
     ol = o.tolist()
     gsl, gel = gs.tolist(), ge.tolist()
