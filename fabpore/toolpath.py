@@ -35,7 +35,10 @@ there); mitre joins are squared off beyond 3 × the offset, as Clipper (and so P
 does. What the outer loop cannot reach loses its parts narrower than ``min_width`` (an
 opening) before thin walls are looked for; that area counts as dropped. Islands, and the beads
 of each group (loops of one depth, thin walls, gap fill, infill), are chained by nearest
-neighbour from the nozzle's position.
+neighbour from the nozzle's position. :func:`plan_layers` makes the thin walls and gap fill
+of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS` layers in one pass
+(:func:`~fabpore.thinwall.thin_walls_groups`, :func:`~fabpore.thinwall.medial_beads_groups`):
+the beads are those of one layer at a time, bit for bit, for one pass's fixed cost.
 
 This module makes the loops and the layer's plan; the rest lives along the same stage:
 :mod:`fabpore.thinwall` (thin walls and gap fill), :mod:`fabpore.medial` (medial axes),
