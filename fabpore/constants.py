@@ -118,8 +118,9 @@ TOOLPATH_MIN_PART_AREA = 0.5
 #: the thin parts' area.
 TOOLPATH_REACH_EPS = 1e-6
 #: Layers whose thin walls and gap fill :func:`fabpore.toolpath.plan_layers` makes in one pass
-#: (the beads are the same for any number; a pass has a fixed cost of some milliseconds).
-TOOLPATH_BATCH_LAYERS = 16
+#: (the beads are the same for any number; a pass has a fixed cost of some milliseconds). At
+#: least a planning task's layers (``fabpore.pipeline.PLAN_CHUNK``, 20): one pass a task.
+TOOLPATH_BATCH_LAYERS = 24
 
 #: G-code pipeline: when GEOS fails on a layer's toolpath (a TopologyException from floating
 #: point noding), the layers are planned again with their sections snapped to this grid, mm.
