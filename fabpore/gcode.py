@@ -273,11 +273,23 @@ def segments_time(
     return float(_move_times(lengths, v, a, v_in, v_out).sum())
 
 
-def stop_to_stop_time(length: float, v: float, a: float) -> float:
-    """Time of one straight move from a stop to a stop (trapezoid or triangle), s."""
-    if length <= v * v / a:  # never reaches v: a triangle
-        return 2.0 * math.sqrt(length / a)
-    return length / v + v / a
+def stop_to_stop_time(length: np.ndarray, v: float, a: float) -> np.ndarray:
+    """Time of each straight move from a stop to a stop (trapezoid or triangle), s.
+
+    Parameters
+    ----------
+    length : (n,) float
+        Move lengths, mm.
+    v, a : float
+        Cruise speed (mm/s) and acceleration (mm/s²).
+
+    Returns
+    -------
+    (n,) float64
+    """
+    length = np.asarray(length, dtype=np.float64)
+    # a triangle where the move never reaches v
+    return np.where(length <= v * v / a, 2.0 * np.sqrt(length / a), length / v + v / a)
 
 
 def path_time(xy: np.ndarray, v: float, a: float, jd: float) -> float:
@@ -554,7 +566,7 @@ def body_blocks(
         hop = go & (r.lift > 0) & (not math.isnan(head.z))
         has_dr = was | has_r
         kinds = [beads[b].kind for b in printed.tolist()]
-        has_type = np.array([k != p for k, p in zip(kinds, [head.kind, *kinds[:-1]], strict=True)])
+        has_type = np.array([k != q for k, q in zip(kinds, [head.kind, *kinds[:-1]], strict=True)])
         c = counts[printed]
         flags = np.stack([has_r, hop, moved, hop, has_dr, has_type], axis=1)  # (n, 6) lines
         pre = flags.sum(axis=1)
@@ -596,21 +608,26 @@ def body_blocks(
         ht = 2 * r.lift / p.speeds["z"]
         fin = moved & np.isfinite(dist)
         tt = np.zeros(n)
-        d = dist[fin]
-        tt[fin] = np.where(
-            d <= travel_v * travel_v / p.travel_accel,
-            2.0 * np.sqrt(d / p.travel_accel),
-            d / travel_v + travel_v / p.travel_accel,
+        tt[fin] = stop_to_stop_time(dist[fin], travel_v, p.travel_accel)
+        some = np.flatnonzero(has_r | hop | fin | has_dr)
+        rows = zip(
+            has_r[some].tolist(),
+            hop[some].tolist(),
+            fin[some].tolist(),
+            dist[some].tolist(),
+            tt[some].tolist(),
+            has_dr[some].tolist(),
+            strict=True,
         )
-        for t in np.flatnonzero(has_r | hop | fin | has_dr).tolist():
-            if has_r[t]:
+        for r_, h_, f_, d_, t_, dr_ in rows:
+            if r_:
                 stats.time_s += rt
-            if hop[t]:
+            if h_:
                 stats.time_s += ht
-            if fin[t]:
-                stats.travel_mm += float(dist[t])
-                stats.time_s += float(tt[t])
-            if has_dr[t]:
+            if f_:
+                stats.travel_mm += d_
+                stats.time_s += t_
+            if dr_:
                 stats.time_s += dt
         stats.retractions += int(has_r.sum())
         head.retracted = False
