@@ -3,7 +3,7 @@
 Not a test (pytest does not collect it): a robustness sweep to run by hand, e.g. after a change
 to the slicer or the toolpath stage::
 
-    python tests/fuzz_gcode.py 0 200
+    python tests/fuzz_gcode.py 0 200      # cases 0 … 199: the first case, then how many
 
 Each case ``i`` draws (from ``random.Random(i)``, so a failure is reproducible by its number) a
 circle or polygon cloud — deterministic or stochastic radii and offsets, 3–12 layers 0.5–5 mm
