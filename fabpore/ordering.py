@@ -144,14 +144,12 @@ def _order_by_table(
     npos = 1 + len(loops) + 2 * len(paths)
     if npos * (sum(lens) + 2 * len(paths)) > ORDER_TABLE_MAX:
         return None
-    seam_of: dict[int, int] = {}
     where = [np.asarray(pos, dtype=np.float64).reshape(1, 2)]
     if loops:
         verts = np.concatenate([group[i].xy for i in loops])
         starts = np.cumsum([0, *lens])[:-1]
         sp = ctx.seam_point if ctx.seam == "aligned" else None
         k = _seams(verts, starts, lens, sp)
-        seam_of = dict(zip(loops, k.tolist(), strict=True))
         where.append(verts[starts + k])
     if paths:
         ends = np.array([(group[i].xy[0], group[i].xy[-1]) for i in paths])  # (m, 2, 2)
@@ -169,24 +167,45 @@ def _order_by_table(
     rows = table.tolist()
     slot = {j: 1 + t for t, j in enumerate(loops)}  # position of each loop's seam
     first_end = {j: 1 + len(loops) + 2 * t for t, j in enumerate(paths)}
+    started: dict[int, Bead] = {}
+    if loops:  # every loop started at its seam, in one gather (as _from_seam would)
+        cnt = np.array(lens)
+        at = np.repeat(starts, cnt)
+        local = np.arange(len(verts)) - at
+        rot = at + (local + np.repeat(k, cnt)) % np.repeat(cnt, cnt)
+        widths = np.concatenate([group[i].width for i in loops])[rot]
+        cuts = starts[1:].tolist()
+        for j, xy, wd, kj in zip(
+            loops, np.split(verts[rot], cuts), np.split(widths, cuts), k.tolist(), strict=True
+        ):
+            b = group[j]
+            started[j] = Bead(b.kind, xy, True, wd) if kj else b
+    # path ends as Python floats: math.dist on them, as _toward does on the arrays
+    end_xy = {j: (ends[t, 0].tolist(), ends[t, 1].tolist()) for t, j in enumerate(paths)}
     left = list(range(n))
     cur = 0
     out: list[Bead] = []
     here = P[0]
+    here_l = here.tolist()
     for _ in range(n):
         row = rows[cur]
         j = min(left, key=row.__getitem__)  # the first of equal distances, as argmin
         left.remove(j)
         b = group[j]
         if b.closed:
-            placed = _from_seam(b, seam_of[j])
+            placed = started[j]
             cur = slot[j]
             here = placed.xy[0]
         else:
-            placed = _toward(b, here)
+            first, last = end_xy[j]
+            if math.dist(last, here_l) < math.dist(first, here_l):  # _toward
+                placed = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
+            else:
+                placed = b
             # reversed, it leaves at its (original) first vertex
             cur = first_end[j] + (placed is b)
             here = placed.xy[-1]
+        here_l = here.tolist()
         out.append(placed)
     return out, here
 
