@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+import shapely.errors
 
 from fabpore import offset
 from fabpore.constants import (
@@ -474,16 +475,35 @@ def plan_layers(
 
     # Layers a batch at a time: their narrow features in one pass (the same beads as layer
     # by layer: see _narrow_beads), then each layer finished in order from where the last ended.
+    # A GEOS failure still comes after the plans of the layers before it (the caller names the
+    # layer it failed on): a batch is cut at a layer that fails, and a batched pass that fails
+    # is redone layer by layer.
     for b0 in range(0, L, TOOLPATH_BATCH_LAYERS):
-        batch = [prepare(i) for i in range(b0, min(b0 + TOOLPATH_BATCH_LAYERS, L))]
+        batch: list[_Layer | LayerPlan] = []
+        failed: Exception | None = None
+        for i in range(b0, min(b0 + TOOLPATH_BATCH_LAYERS, L)):
+            try:
+                batch.append(prepare(i))
+            except shapely.errors.GEOSException as e:
+                failed = e
+                break
         todo = [lay for lay in batch if isinstance(lay, _Layer)]
-        narrow = iter(_narrow_beads(todo)) if todo else iter(())
+        try:
+            narrow = iter(_narrow_beads(todo)) if todo else iter(())
+        except shapely.errors.GEOSException:
+            narrow = None
         for lay in batch:
-            plan = lay if isinstance(lay, LayerPlan) else _finish_layer(lay, next(narrow), pos)
+            if isinstance(lay, LayerPlan):
+                plan = lay
+            else:
+                nb = next(narrow) if narrow is not None else _narrow_beads([lay])[0]
+                plan = _finish_layer(lay, nb, pos)
             end = plan_end(plan)
             if end is not None:
                 pos = end
             yield plan
+        if failed is not None:
+            raise failed
 
 
 def bead_coverage(beads: Sequence[Bead], *, cap_style: str = "flat") -> Any:

@@ -813,3 +813,35 @@ def test_thin_walls_of_coinciding_groups_are_each_groups_own():
         for x, y in zip(beads, want, strict=True):
             assert np.array_equal(x.xy, y.xy) and np.array_equal(x.width, y.width)
     assert got[0][0] and got[0][1] > 0  # beads, and the 0.01 mm sliver dropped
+
+
+@pytest.mark.parametrize("where", ["prepare", "narrow"])
+def test_a_geos_failure_in_a_batch_comes_after_the_layers_before_it(monkeypatch, where):
+    # the pipeline names the layer planning failed on by the plans it received before the
+    # error: a batch must not swallow them, whichever phase fails
+    import shapely.errors
+
+    tops, secs, z0 = sliced("fig5")
+    bad = toolpath.TOOLPATH_BATCH_LAYERS // 2 + 1  # inside the first batch
+    real_prepare, real_narrow = toolpath._prepare_layer, toolpath._narrow_beads
+
+    def prepare(region, **kw):
+        if where == "prepare" and kw["index"] == bad:
+            raise shapely.errors.GEOSException("TopologyException: side location conflict")
+        return real_prepare(region, **kw)
+
+    def narrow(layers):
+        if where == "narrow" and any(lay.index == bad for lay in layers):
+            raise shapely.errors.GEOSException("TopologyException: side location conflict")
+        return real_narrow(layers)
+
+    monkeypatch.setattr(toolpath, "_prepare_layer", prepare)
+    monkeypatch.setattr(toolpath, "_narrow_beads", narrow)
+    got = []
+    with pytest.raises(shapely.errors.GEOSException):
+        for p in toolpath.plan_layers(secs, tops, z0=z0, line_width=W):
+            got.append(p)
+    assert [p.index for p in got] == list(range(bad))
+    monkeypatch.undo()
+    want = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, stop=bad))
+    assert all(same_plans(a, b) for a, b in zip(got, want, strict=True))
