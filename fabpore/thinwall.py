@@ -33,8 +33,8 @@ __all__ = [
     "balance",
     "medial_beads",
     "medial_beads_groups",
+    "single_beads_groups",
     "small_beads",
-    "small_beads_indexed",
     "thin_walls",
     "thin_walls_groups",
 ]
@@ -94,18 +94,7 @@ def thin_walls_groups(
     keep, kgrp = parts[fits], grp[fits]
     kcount = np.bincount(kgrp, minlength=G)
     kfirst = np.cumsum(kcount) - kcount
-    beads: list[list[Bead]] = [[] for _ in range(G)]
-    if len(keep):
-        small, small_part, rest = small_beads_indexed(
-            keep, ctx, widen=0.0, kind="thin", clamp=True, clip=False
-        )
-        for bead, i in zip(small, small_part.tolist(), strict=True):
-            beads[int(kgrp[i])].append(bead)
-        medial = medial_beads_groups(
-            keep[rest], kgrp[rest], G, ctx, widen=0.0, kind="thin", clamp=True, clip=False
-        )
-        for g in range(G):
-            beads[g] += medial[g]
+    beads = single_beads_groups(keep, kgrp, G, ctx, widen=0.0, kind="thin", clamp=True, clip=False)
     flat = [bead for g in range(G) for bead in beads[g]]
     if flat:
         # each bead's part: the nearest part of its own group to its middle (balance's rule)
@@ -356,11 +345,13 @@ def small_beads(
     unclamped widths (for :func:`balance`; the ends are placed with the clamped ones).
     Returns the beads and the other parts.
     """
-    beads, _, rest = small_beads_indexed(parts, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip)
+    beads, _, rest = _small_beads_indexed(
+        parts, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip
+    )
     return beads, parts[rest]
 
 
-def small_beads_indexed(
+def _small_beads_indexed(
     parts: np.ndarray,
     ctx: PlanContext,
     *,
@@ -369,18 +360,8 @@ def small_beads_indexed(
     clamp: bool = False,
     clip: bool = True,
 ) -> tuple[list[Bead], np.ndarray, np.ndarray]:
-    """:func:`small_beads`, with the part of each bead ((b,) indices into *parts*) and the
-    mask of the other parts instead of the parts themselves.
-
-    One straight bead for each small part (diameter < :data:`TOOLPATH_SMALL_PART` × w).
-
-    The bead runs along the long axis of the part's minimum rotated rectangle, as wide as the
-    part's mean width (area / length) plus ``widen``, clamped to ``[min_bead, max_width]``,
-    ending half a width short of the rectangle's ends. Parts smaller than
-    :data:`TOOLPATH_MIN_PART_AREA` × w² get no bead. Without ``clip`` the beads carry the
-    unclamped widths (for :func:`balance`; the ends are placed with the clamped ones).
-    Returns the beads and the other parts.
-    """
+    """:func:`small_beads`, returning instead of the other parts: the part of each bead
+    ((b,) int64, indices into *parts*) and the mask of the other parts ((n,) bool)."""
     none = np.empty(0, dtype=np.int64)
     if len(parts) == 0:
         return [], none, np.zeros(0, dtype=bool)
@@ -417,6 +398,49 @@ def small_beads_indexed(
             beads.append(Bead(kind, np.array([pa[k], pb[k]]), False, np.array([wout[k]])))
             which.append(int(idx[k]))
     return beads, np.array(which, dtype=np.int64), ~small
+
+
+def single_beads_groups(
+    parts: np.ndarray,
+    group: np.ndarray,
+    n_groups: int,
+    ctx: PlanContext,
+    *,
+    widen: float,
+    kind: str,
+    clamp: bool = False,
+    clip: bool = True,
+) -> list[list[Bead]]:
+    """Each group's single beads: a straight one for each small part (:func:`small_beads`),
+    then medial beads for the others (:func:`medial_beads_groups`).
+
+    Parameters
+    ----------
+    parts : (n,) shapely.Polygon
+    group : (n,) int64
+        Group of each part, in ``0 … n_groups − 1``.
+    n_groups : int
+    ctx, widen, kind, clamp, clip :
+        As :func:`small_beads` and :func:`medial_beads`, the same for every group.
+
+    Returns
+    -------
+    list (n_groups) of list of Bead
+    """
+    out: list[list[Bead]] = [[] for _ in range(n_groups)]
+    if len(parts) == 0:
+        return out
+    small, which, rest = _small_beads_indexed(
+        parts, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip
+    )
+    for bead, i in zip(small, which.tolist(), strict=True):
+        out[int(group[i])].append(bead)
+    medial = medial_beads_groups(
+        parts[rest], group[rest], n_groups, ctx, widen=widen, kind=kind, clamp=clamp, clip=clip
+    )
+    for g in range(n_groups):
+        out[g] += medial[g]
+    return out
 
 
 def medial_beads(

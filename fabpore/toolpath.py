@@ -37,7 +37,7 @@ opening) before thin walls are looked for; that area counts as dropped. Islands,
 of each group (loops of one depth, thin walls, gap fill, infill), are chained by nearest
 neighbour from the nozzle's position. :func:`plan_layers` makes the thin walls and gap fill
 of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS` layers in one pass
-(:func:`~fabpore.thinwall.thin_walls_groups`, :func:`~fabpore.thinwall.medial_beads_groups`):
+(:func:`~fabpore.thinwall.thin_walls_groups`, :func:`~fabpore.thinwall.single_beads_groups`):
 the beads are those of one layer at a time, bit for bit, for one pass's fixed cost.
 
 This module makes the loops and the layer's plan; the rest lives along the same stage:
@@ -74,7 +74,7 @@ from fabpore.errors import InputError
 from fabpore.infill import rectilinear
 from fabpore.ordering import island_order, order_group, plan_end
 from fabpore.paths import Bead, LayerPlan, PlanContext
-from fabpore.thinwall import medial_beads_groups, small_beads_indexed, thin_walls_groups
+from fabpore.thinwall import single_beads_groups, thin_walls_groups
 
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
 
@@ -311,7 +311,7 @@ def _prepare_layer(
 def _narrow_beads(layers: Sequence[_Layer]) -> list[tuple[list[Bead], list[Bead], float]]:
     """Thin walls and gap fill of several layers: ``(thin beads, gap beads, dropped area)``
     each, what one layer at a time gives, in one :func:`~fabpore.thinwall.thin_walls_groups`
-    and one :func:`~fabpore.thinwall.medial_beads_groups` call per kind of settings."""
+    and one :func:`~fabpore.thinwall.single_beads_groups` call per kind of settings."""
     out: list[tuple[list[Bead], list[Bead], float]] = [([], [], 0.0) for _ in layers]
     by_ctx: dict[tuple[float, ...], list[int]] = {}
     for i, lay in enumerate(layers):
@@ -331,15 +331,9 @@ def _narrow_beads(layers: Sequence[_Layer]) -> list[tuple[list[Bead], list[Bead]
             n = np.fromiter(map(len, parts), dtype=np.int64, count=len(parts))
             allp = np.concatenate([np.asarray(p, dtype=object) for p in parts])
             grp = np.repeat(np.arange(len(keys)), n)
-            small, which, rest = small_beads_indexed(allp, ctx, widen=w - s, kind="thin")
-            per: list[list[Bead]] = [[] for _ in keys]
-            for bead, j in zip(small, which.tolist(), strict=True):
-                per[int(grp[j])].append(bead)
-            medial = medial_beads_groups(
-                allp[rest], grp[rest], len(keys), ctx, widen=w - s, kind="thin"
-            )
+            per = single_beads_groups(allp, grp, len(keys), ctx, widen=w - s, kind="thin")
             for g, (m, _k) in enumerate(keys):
-                gap_beads[m] += per[g] + medial[g]
+                gap_beads[m] += per[g]
         for m, i in enumerate(members):
             thin_beads, drop = walls[m]
             out[i] = (thin_beads, gap_beads[m], layers[i].dropped + drop)
