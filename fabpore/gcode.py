@@ -521,19 +521,27 @@ def body_blocks(
             feed_texts[v] = fmt(v * 60.0, 0)
         return feed_texts[v]
 
+    def retract_text(e: float) -> str:
+        """The retraction from E = *e* (absolute E; relative: always the same line)."""
+        return retract_rel if rel else f"G1 E{fmt(e - r.length, 5)} F{retract_f}"
+
+    def deretract_text(e: float) -> str:
+        """The priming back to E = *e*."""
+        return deretract_rel if rel else f"G1 E{fmt(e, 5)} F{deretract_f}"
+
     def retract(out: list[str]) -> None:
         if r.length > 0 and not head.retracted:
             head.retracted = True
             stats.retractions += 1
             stats.time_s += r.length / r.speed
             # absolute E: a retraction goes to head.e − length, the priming back to head.e
-            out.append(retract_rel if rel else f"G1 E{fmt(head.e - r.length, 5)} F{retract_f}")
+            out.append(retract_text(head.e))
 
     def deretract(out: list[str]) -> None:
         if head.retracted:
             head.retracted = False
             stats.time_s += r.length / (r.deretract_speed or r.speed)
-            out.append(deretract_rel if rel else f"G1 E{fmt(head.e, 5)} F{deretract_f}")
+            out.append(deretract_text(head.e))
 
     def _assemble_beads(
         out: list[str],
@@ -574,18 +582,13 @@ def body_blocks(
         off = np.cumsum(size) - size
         lines = np.empty(int(size.sum()), dtype=object)
         slot = off[:, None] + np.cumsum(flags, axis=1) - 1  # each prefix line's position
-        # absolute E: the head's E before each bead (a retraction pulls back from it)
         if rel:
             lines[slot[has_r, 0]] = retract_rel
             lines[slot[has_dr, 4]] = deretract_rel
-        else:
-            e_before = np.r_[head.e, evals_end[:-1]] if n else np.zeros(0)
-            lines[slot[has_r, 0]] = [
-                f"G1 E{fmt(e - r.length, 5)} F{retract_f}" for e in e_before[has_r].tolist()
-            ]
-            lines[slot[has_dr, 4]] = [
-                f"G1 E{fmt(e, 5)} F{deretract_f}" for e in e_before[has_dr].tolist()
-            ]
+        else:  # the head's E before each bead: a retraction pulls back from it
+            e_before = np.r_[head.e, evals_end[:-1]]
+            lines[slot[has_r, 0]] = [retract_text(e) for e in e_before[has_r].tolist()]
+            lines[slot[has_dr, 4]] = [deretract_text(e) for e in e_before[has_dr].tolist()]
         if hop.any():
             lines[slot[hop, 1]] = f"G1 Z{fmt(head.z + r.lift)} F{z_f}"
             lines[slot[hop, 3]] = f"G1 Z{fmt(head.z)} F{z_f}"

@@ -96,9 +96,16 @@ def _from_seam(b: Bead, k: int) -> Bead:
     return Bead(b.kind, xy, True, np.concatenate((b.width[k:], b.width[:k])))
 
 
-def _toward(b: Bead, pos: np.ndarray | None) -> Bead:
-    """Path *b* reversed when its last vertex is nearer *pos* than its first (else itself)."""
-    if pos is not None and math.dist(b.xy[-1], pos) < math.dist(b.xy[0], pos):
+def _toward(b: Bead, pos: Any, ends: tuple[Any, Any] | None = None) -> Bead:
+    """Path *b* reversed when its last vertex is nearer *pos* than its first (else itself).
+
+    *ends*: its first and last vertex, if at hand as Python floats (faster than the arrays'
+    rows; the same distances).
+    """
+    if pos is None:
+        return b
+    first, last = (b.xy[0], b.xy[-1]) if ends is None else ends
+    if math.dist(last, pos) < math.dist(first, pos):
         return Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
     return b
 
@@ -180,7 +187,7 @@ def _order_by_table(
         ):
             b = group[j]
             started[j] = Bead(b.kind, xy, True, wd) if kj else b
-    # path ends as Python floats: math.dist on them, as _toward does on the arrays
+    # path ends as Python floats, for _toward
     end_xy = {j: (ends[t, 0].tolist(), ends[t, 1].tolist()) for t, j in enumerate(paths)}
     left = list(range(n))
     cur = 0
@@ -197,11 +204,7 @@ def _order_by_table(
             cur = slot[j]
             here = placed.xy[0]
         else:
-            first, last = end_xy[j]
-            if math.dist(last, here_l) < math.dist(first, here_l):  # _toward
-                placed = Bead(b.kind, b.xy[::-1].copy(), False, b.width[::-1].copy())
-            else:
-                placed = b
+            placed = _toward(b, here_l, end_xy[j])
             # reversed, it leaves at its (original) first vertex
             cur = first_end[j] + (placed is b)
             here = placed.xy[-1]
