@@ -587,8 +587,11 @@ def body_blocks(
             lines[slot[has_dr, 4]] = deretract_rel
         else:  # the head's E before each bead: a retraction pulls back from it
             e_before = np.r_[head.e, evals_end[:-1]]
-            lines[slot[has_r, 0]] = [retract_text(e) for e in e_before[has_r].tolist()]
-            lines[slot[has_dr, 4]] = [deretract_text(e) for e in e_before[has_dr].tolist()]
+            # as retract_text / deretract_text, the numbers formatted at once (as the moves' E)
+            e_r = numbers(e_before[has_r] - r.length, 5)
+            e_dr = numbers(e_before[has_dr], 5)
+            lines[slot[has_r, 0]] = [f"G1 E{t} F{retract_f}" for t in e_r]
+            lines[slot[has_dr, 4]] = [f"G1 E{t} F{deretract_f}" for t in e_dr]
         if hop.any():
             lines[slot[hop, 1]] = f"G1 Z{fmt(head.z + r.lift)} F{z_f}"
             lines[slot[hop, 3]] = f"G1 Z{fmt(head.z)} F{z_f}"
@@ -646,13 +649,16 @@ def body_blocks(
 
     def beads_lines(out: list[str], beads: list[Bead], plan: LayerPlan, region: object) -> None:
         """Every bead of a layer: numbers, flow and time computed for the layer at once."""
-        verts, owner = [], []
-        for b, bead in enumerate(beads):
-            xy = np.asarray(bead.xy, dtype=np.float64)
-            verts.append(np.vstack([xy, xy[:1]]) if bead.closed else xy)
-            owner.append(np.full(len(verts[-1]), b))
-        vv = np.concatenate(verts)
-        ob = np.concatenate(owner)
+        # every bead's vertices (a loop's first once more at its end), concatenated at once
+        k = np.fromiter((len(b.xy) for b in beads), dtype=np.int64, count=len(beads))
+        loop = np.fromiter((b.closed for b in beads), dtype=bool, count=len(beads))
+        xy_all = np.concatenate([b.xy for b in beads]).astype(np.float64, copy=False)
+        first_v = np.cumsum(k) - k  # each bead's first vertex in xy_all
+        m_b = k + loop  # its vertices in vv
+        ob = np.repeat(np.arange(len(beads)), m_b)
+        src = np.arange(len(ob)) - np.repeat(np.cumsum(m_b) - m_b - first_v, m_b)
+        src[(np.cumsum(m_b) - 1)[loop]] = first_v[loop]  # a loop closes on its first vertex
+        vv = xy_all[src]
         d = np.diff(vv, axis=0)
         lengths = np.hypot(d[:, 0], d[:, 1])
         keep = (ob[1:] == ob[:-1]) & (lengths > GCODE_MIN_SEGMENT)
@@ -660,12 +666,12 @@ def body_blocks(
             return
         seg_bead = ob[1:][keep]
         d, lengths, ends = d[keep], lengths[keep], vv[1:][keep]
-        width = np.concatenate(
-            [np.asarray(bead.width, dtype=np.float64) for bead in beads]
-        )  # one per raw segment of each bead, in the same order as the kept mask's segments
+        # one per raw segment of each bead, in the same order as the kept mask's segments
+        width = np.concatenate([b.width for b in beads]).astype(np.float64, copy=False)
         width = width[_segment_index(keep, ob)]
         counts = np.bincount(seg_bead, minlength=len(beads))
-        speeds = np.array([_kind_speed(p, bead.kind, plan.index) for bead in beads])
+        kind_v = {kd: _kind_speed(p, kd, plan.index) for kd in {b.kind for b in beads}}
+        speeds = np.array([kind_v[b.kind] for b in beads])
         feeds = [feed_text(v) for v in speeds.tolist()]
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
@@ -683,7 +689,7 @@ def body_blocks(
         ).tolist()
         # travels: from where the head is (then each bead's end) to each bead's start
         printed = np.flatnonzero(counts)
-        starts = np.array([verts[b][0] for b in printed])
+        starts = xy_all[first_v[printed]]
         last_end = ends[np.cumsum(counts[printed]) - 1]
         froms = np.vstack([[head.x, head.y], last_end[:-1]])
         with np.errstate(invalid="ignore"):
