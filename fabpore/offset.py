@@ -28,7 +28,7 @@ from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_MITRE_LIMIT
 from fabpore.errors import GeometryError
 from fabpore.shoelace import signed_areas
 
-__all__ = ["COORD_LIMIT", "empty", "offset", "opening", "polygons", "region", "rings"]
+__all__ = ["COORD_LIMIT", "empty", "loops", "offset", "opening", "polygons", "region", "rings"]
 
 #: Largest coordinate a region takes (mm): Clipper 2 keeps coordinates as 64-bit integers in
 #: units of 1e-8 mm; a thousand kilometres leaves ample headroom for the offsets.
@@ -144,7 +144,8 @@ def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, flo
         np.concatenate([paths[i] for i in idx.tolist()]),
         indices=np.repeat(np.arange(len(idx)), cnt),
     )
-    geoms = shapely.polygons(ring, indices=np.unique(own[idx], return_inverse=True)[1])
+    own_s = own[idx]  # sorted: each polygon's rank is a count of changes (np.unique's inverse)
+    geoms = shapely.polygons(ring, indices=np.cumsum(np.r_[False, own_s[1:] != own_s[:-1]]))
     bad = ~shapely.is_valid(geoms)
     if bad.any():
         fixed = shapely.make_valid(geoms[bad], method="structure", keep_collapsed=False)
@@ -154,8 +155,8 @@ def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, flo
     return geoms, lost
 
 
-def rings(r: CrossSection, res: float = 0.0) -> list[tuple[np.ndarray, bool]]:
-    """The closed paths of a region, simplified to *res* (mm): ``(xy (k, 2), is_hole)`` each.
+def loops(r: CrossSection, res: float = 0.0) -> list[np.ndarray]:
+    """The closed paths of a region, simplified to *res* (mm): (k, 2) float64 each.
 
     Contours run counter-clockwise, holes clockwise; no repeated closing vertex; paths of
     fewer than 3 vertices left out.
@@ -164,7 +165,12 @@ def rings(r: CrossSection, res: float = 0.0) -> list[tuple[np.ndarray, bool]]:
         return []
     if res > 0:
         r = r.simplify(res)
-    paths = [p for p in r.to_polygons() if len(p) >= 3]
+    return [p for p in r.to_polygons() if len(p) >= 3]
+
+
+def rings(r: CrossSection, res: float = 0.0) -> list[tuple[np.ndarray, bool]]:
+    """:func:`loops`, each with whether it is a hole: ``(xy (k, 2), is_hole)``."""
+    paths = loops(r, res)
     if not paths:
         return []
     a = _signed_areas(paths)

@@ -180,13 +180,14 @@ def _order_by_table(
         at = np.repeat(starts, cnt)
         local = np.arange(len(verts)) - at
         rot = at + (local + np.repeat(k, cnt)) % np.repeat(cnt, cnt)
-        widths = np.concatenate([group[i].width for i in loops])[rot]
-        cuts = starts[1:].tolist()
-        for j, xy, wd, kj in zip(
-            loops, np.split(verts[rot], cuts), np.split(widths, cuts), k.tolist(), strict=True
+        rv = verts[rot]
+        rw = np.concatenate([group[i].width for i in loops])[rot]
+        # views of the rotated arrays (slices: np.split costs ≈ 3 µs a piece)
+        for j, a, e, kj in zip(
+            loops, starts.tolist(), (starts + cnt).tolist(), k.tolist(), strict=True
         ):
             b = group[j]
-            started[j] = Bead(b.kind, xy, True, wd) if kj else b
+            started[j] = Bead(b.kind, rv[a:e], True, rw[a:e]) if kj else b
     # path ends as Python floats, for _toward
     end_xy = {j: (ends[t, 0].tolist(), ends[t, 1].tolist()) for t, j in enumerate(paths)}
     left = list(range(n))

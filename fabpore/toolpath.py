@@ -702,7 +702,13 @@ def _plan_island(
     loop_groups: list[list[Bead]] = []
     for k, a_k in enumerate(loops):
         kind = "outer" if k == 0 else "inner"
-        group = [Bead(kind, xy, True, np.full(len(xy), w)) for xy, _h in offset.rings(a_k, ctx.res)]
+        paths = offset.loops(a_k, ctx.res)
+        # every loop's widths a view of one array (np.full per loop costs more than the slice)
+        wall = np.full(sum(map(len, paths)), w)
+        group, at = [], 0
+        for xy in paths:
+            group.append(Bead(kind, xy, True, wall[at : at + len(xy)]))
+            at += len(xy)
         loop_groups.append(group)
     if ctx.external_last:
         loop_groups = loop_groups[1:][::-1] + loop_groups[:1]
