@@ -29,9 +29,9 @@ from fabpore.pipeline import (
     gcode_jobs,
     make_jobs,
     placement_offset,
-    plan_chunk,
     resolve_settings,
     slice_options_from_args,
+    task_bounds,
 )
 from fabpore.profiles import load_printer
 
@@ -332,6 +332,17 @@ def test_parallel_planning_writes_the_same_bytes_as_the_stream(tmp_path: Path) -
     assert len({ln for ln in body if ln.startswith(";TYPE:")}) >= 3  # inner/outer/infill/solid
 
 
+def test_task_bounds_cover_every_layer_once_and_shrink_towards_the_end() -> None:
+    for n in range(300):
+        bounds = task_bounds(n)
+        sizes = [b - a for a, b in bounds]
+        assert [a for a, _ in bounds] == [0, *[b for _, b in bounds[:-1]]][: len(bounds)]
+        assert sum(sizes) == n and all(0 < k <= PLAN_CHUNK for k in sizes)
+        assert sizes == sorted(sizes, reverse=True) or n < 2 * PLAN_CHUNK
+    sizes = [b - a for a, b in task_bounds(247)]  # the 50k design at 0.2 mm
+    assert sizes[0] >= 19 and sizes[-2:] == [2, 2] and len(sizes) == 16
+
+
 @needs_stages
 def test_one_planning_pool_serves_every_part_of_a_cascade(tmp_path: Path) -> None:
     import fabpore
@@ -367,7 +378,7 @@ def test_a_geos_failure_is_retried_on_snapped_sections_then_named(monkeypatch) -
 
     monkeypatch.setattr(toolpath, "plan_layers", flaky)
     (job,) = make_jobs([ring_solid()], resolve_settings(None, SliceOptions()))
-    tasks = -(-50 // plan_chunk(50))
+    tasks = len(task_bounds(50))
     assert len(list(job.plans())) == 50 and len(calls) == tasks + 1  # the first task twice
 
     def broken(sections, *a, **kw):
