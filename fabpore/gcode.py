@@ -366,6 +366,12 @@ def _tables(decimals: int) -> tuple[np.ndarray, np.ndarray]:
     return ints, np.concatenate([np.array([""], dtype=fracs.dtype), fracs])
 
 
+@functools.cache
+def _padded_thousandths() -> np.ndarray:
+    """``"000"`` … ``"999"``: the last three digits of an integer part of 1000 or more."""
+    return np.strings.zfill(np.arange(1000).astype("U3"), 3)
+
+
 def numbers(values: np.ndarray, decimals: int, *, text: bool = True) -> list[str] | np.ndarray:
     """Compact decimal strings of many values at once (the vectorised :func:`fmt`).
 
@@ -386,7 +392,14 @@ def numbers(values: np.ndarray, decimals: int, *, text: bool = True) -> list[str
     a = np.abs(q)
     ip = a // scale
     ints, fracs = _tables(decimals)
-    istr = ints[ip] if len(ip) and ip.max() < _INT_TABLE else ip.astype(str)
+    top = int(ip.max()) if len(ip) else 0
+    if top < _INT_TABLE:
+        istr = ints[ip]
+    elif top < 1000 * _INT_TABLE:  # absolute E: thousands and the three digits after them
+        hi, lo = np.divmod(ip, 1000)
+        istr = np.where(hi > 0, np.strings.add(ints[hi], _padded_thousandths()[lo]), ints[lo])
+    else:
+        istr = ip.astype(str)
     out = np.char.add(istr, fracs[a % scale])
     neg = q < 0
     if neg.any():

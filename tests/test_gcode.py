@@ -206,7 +206,10 @@ def test_vectorised_numbers_match_fmt() -> None:
     from fabpore.gcode import numbers
 
     rng = np.random.default_rng(1)
-    v = np.concatenate([rng.uniform(-300, 300, 2000), [0.0, -0.0, 1e-7, -1e-7, 100.0, 5000.25]])
+    edges = [0.0, -0.0, 1e-7, -1e-7, 100.0, 5000.25, 999.99, 1000.0, 4095999.5, 4096000.0]
+    # absolute E runs into the thousands (and past the integer table): both branches
+    big = [rng.uniform(-2e4, 2e4, 2000), rng.uniform(4e6, 5e6, 200)]
+    v = np.concatenate([rng.uniform(-300, 300, 2000), *big, edges])
     for d in (3, 5):
         got = numbers(np.round(v, d), d)
         assert got == [fmt(x, d) for x in np.round(v, d)]
