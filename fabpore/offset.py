@@ -28,7 +28,17 @@ from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_MITRE_LIMIT
 from fabpore.errors import GeometryError
 from fabpore.shoelace import signed_areas
 
-__all__ = ["COORD_LIMIT", "empty", "loops", "offset", "opening", "polygons", "region", "rings"]
+__all__ = [
+    "COORD_LIMIT",
+    "as_region",
+    "empty",
+    "loops",
+    "offset",
+    "opening",
+    "polygons",
+    "region",
+    "rings",
+]
 
 #: Largest coordinate a region takes (mm): Clipper 2 keeps coordinates as 64-bit integers in
 #: units of 1e-8 mm; a thousand kilometres leaves ample headroom for the offsets.
@@ -83,6 +93,11 @@ def region(geom: Any) -> CrossSection:
     ends = np.cumsum(n)
     paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
     return _even_odd(paths)
+
+
+def as_region(geom: Any) -> CrossSection:
+    """*geom* itself if it is a region already, else :func:`region` of it."""
+    return geom if isinstance(geom, CrossSection) else region(geom)
 
 
 def offset(r: CrossSection, delta: float, join: str = "mitre") -> CrossSection:

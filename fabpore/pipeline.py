@@ -611,11 +611,11 @@ def _plan_chunk(
     offset: int,
     cfg: SliceSettings,
 ) -> tuple[str, Any]:
-    """Plan ``sections`` (layers ``offset`` …), keeping the plans of ``keep``; runs in a worker.
+    """Plan the layers ``keep`` of ``sections`` (layers ``offset`` …); runs in a worker.
 
-    The layers around ``keep`` are there for the solid top/bottom look-up only. When GEOS fails
-    (a TopologyException), the task is planned once more with the sections snapped to
-    :data:`~fabpore.constants.GEOS_RETRY_GRID`. Returns
+    The layers around ``keep`` are there for the solid top/bottom look-up only (not planned).
+    When GEOS fails (a TopologyException), the task is planned once more with the sections
+    snapped to :data:`~fabpore.constants.GEOS_RETRY_GRID`. Returns
     ``("ok", plans)``, or ``("geos", (layer, message))`` / ``("error", (class, where, what))``:
     errors travel as data because fabpore's errors do not pickle.
     """
@@ -643,24 +643,22 @@ def _plan_chunk(
             external_last=not cfg.outer_first,
             seed=offset,
             valid=True,  # sections_at's are (and so are the snapped ones of the retry)
-            stop=keep[1],  # the layers after keep serve the solid look-ups alone
+            start=keep[0],  # the layers around keep serve the solid look-ups alone
+            stop=keep[1],
         )
         out = []
-        for i, p in enumerate(plans):
+        for i, p in enumerate(plans, start=keep[0]):
             done[0] = offset + i + 1  # the layer being planned when GEOS fails
-            if keep[0] <= i < keep[1]:
-                out.append(dataclasses.replace(p, index=offset + i))
-            elif i >= keep[1]:
-                break
+            out.append(dataclasses.replace(p, index=offset + i))
         return out
 
-    done = [offset]
+    done = [offset + keep[0]]
     try:
         try:
             return "ok", plan(sections)
         except shapely.errors.GEOSException:
             # floating-point noding failed: once more on sections snapped to a fine grid
-            done[0] = offset
+            done[0] = offset + keep[0]
             return "ok", plan([shapely.set_precision(g, GEOS_RETRY_GRID) for g in sections])
     except shapely.errors.GEOSException as e:
         return "geos", (done[0], str(e))

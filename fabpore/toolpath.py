@@ -151,7 +151,7 @@ def plan_layer(
         Direction of the infill lines, degrees from +x.
     solid_infill : bool
         Fill the whole interior solid (a top/bottom layer).
-    solid_region : shapely geometry, optional
+    solid_region : shapely geometry or region (:mod:`fabpore.offset`), optional
         Fill only this part of the interior solid (the rest gets sparse infill).
     seam : {"aligned", "nearest", "random", "rear"}
         Where loops start (see the module docstring).
@@ -292,7 +292,7 @@ def _prepare_layer(
     fill: Any = None
     if solid_infill:
         fill = "all"
-    elif solid_region is not None and not solid_region.is_empty:
+    elif solid_region is not None and not _is_empty(solid_region):
         fill = solid_region
     # Offsets, thin walls and infill of all islands at once (islands never merge: every
     # region derived here lies inside its island), then beads are sorted back to islands.
@@ -393,6 +393,7 @@ def plan_layers(
     external_last: bool = True,
     resolution: float = TOOLPATH_RESOLUTION,
     valid: bool = False,
+    start: int = 0,
     stop: int | None = None,
 ) -> Iterator[LayerPlan]:
     """Plan every layer, lazily (a batch of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS`
@@ -420,9 +421,9 @@ def plan_layers(
         Solid layer counts, ≥ 0.
     seed : int
         Seed of the random seams (``numpy.random.default_rng(seed)``, one stream for the part).
-    stop : int, optional
-        Plan layers ``0 … stop − 1`` only (the later sections serve the solid look-ups);
-        default: all.
+    start, stop : int, optional
+        Plan layers ``start … stop − 1`` only (the other sections serve the solid look-ups);
+        default: all. The first planned layer starts from no position.
 
     Yields
     ------
@@ -434,17 +435,24 @@ def plan_layers(
         raise InputError("plan_layers", f"{len(sections)} sections for {len(tops)} layer tops")
     if top_layers < 0 or bottom_layers < 0:
         raise InputError("plan_layers", "top_layers and bottom_layers must be ≥ 0")
+    if start < 0:
+        raise InputError("plan_layers", f"start must be ≥ 0, got {start}")
     heights = np.diff(tops, prepend=float(z0))
     rng = np.random.default_rng(seed)
     pos: tuple[float, float] | None = None
     L = len(tops) if stop is None else max(0, min(int(stop), len(tops)))
 
+    regions = _Regions(sections)
+
     def prepare(i: int) -> _Layer | LayerPlan:
         region = sections[i]
         solid_region = None
+        full = False
         if (top_layers or bottom_layers) and not region.is_empty:
-            solid_region = _solid_region(sections, i, top_layers, bottom_layers)
-        full = solid_region is not None and solid_region.area >= region.area * (1 - 1e-9)
+            solid_region = _solid_region(regions, i, top_layers, bottom_layers)
+            full = solid_region is not None and (
+                solid_region.area() >= regions[i].area() * (1 - 1e-9)
+            )
         return _prepare_layer(
             region,
             index=i,
@@ -472,7 +480,7 @@ def plan_layers(
     # A GEOS failure still comes after the plans of the layers before it (the caller names the
     # layer it failed on): a batch is cut at a layer that fails, and a batched pass that fails
     # is redone layer by layer.
-    for b0 in range(0, L, TOOLPATH_BATCH_LAYERS):
+    for b0 in range(start, L, TOOLPATH_BATCH_LAYERS):
         batch: list[_Layer | LayerPlan] = []
         failed: Exception | None = None
         for i in range(b0, min(b0 + TOOLPATH_BATCH_LAYERS, L)):
@@ -574,19 +582,67 @@ def _owners(polys: list[Any], xy: np.ndarray) -> np.ndarray:
     return owner
 
 
-def _solid_region(sections: Sequence[Any], i: int, top: int, bottom: int) -> Any:
-    region = sections[i]
-    L = len(sections)
-    exposed = []
+class _Regions:
+    """The sections as Clipper regions (:func:`fabpore.offset.region`), each converted once
+    and kept while the layers near it are planned (the solid look-ups of ``top_layers`` above
+    and ``bottom_layers`` below)."""
+
+    def __init__(self, sections: Sequence[Any]) -> None:
+        self._sections = sections
+        self._cache: dict[int, Any] = {}
+
+    def __len__(self) -> int:
+        return len(self._sections)
+
+    def __getitem__(self, j: int) -> Any:
+        if j not in self._cache:
+            while len(self._cache) >= _REGIONS_KEPT:
+                del self._cache[min(self._cache)]
+            self._cache[j] = offset.region(self._sections[j])
+        return self._cache[j]
+
+
+#: Section regions :class:`_Regions` keeps (a layer looks at most this far down: layers are
+#: planned upwards).
+_REGIONS_KEPT = 64
+
+
+def _solid_region(regions: Sequence[Any], i: int, top: int, bottom: int) -> Any:
+    """The part of layer *i* that is solid: not covered by all of the *top* layers above it or
+    by all of the *bottom* layers below (the whole layer where those run past the part).
+
+    Parameters
+    ----------
+    regions : sequence of CrossSection
+        Every layer's section as a region (:class:`_Regions`).
+
+    Returns
+    -------
+    CrossSection or None
+        None when *top* and *bottom* are both 0. Clipper 2's booleans: GEOS's overlay of these
+        sections (a thousand vertices, fifty holes) cost ≈ 16 s of the 50k design's 30 s
+        with 3 solid layers each way.
+    """
+    region = regions[i]
+    L = len(regions)
+    exposed = None
     for count, step in ((top, 1), (bottom, -1)):
         if count <= 0:
             continue
         others = [i + step * k for k in range(1, count + 1)]
         if any(j < 0 or j >= L for j in others):
             return region
-        cover = shapely.intersection_all([sections[j] for j in others])
-        exposed.append(shapely.difference(region, cover))
-    return shapely.union_all(exposed) if exposed else None
+        cover = regions[others[0]]
+        for j in others[1:]:
+            cover = cover ^ regions[j]
+        part = region - cover
+        exposed = part if exposed is None else exposed + part
+    return exposed
+
+
+def _is_empty(g: Any) -> bool:
+    """Whether a shapely geometry or a Clipper region is empty."""
+    return g.is_empty() if callable(g.is_empty) else bool(g.is_empty)
 
 
 def _plan_island(
@@ -688,7 +744,7 @@ def _plan_island(
     if solid == "all":
         solid_part = inner_solid
     elif solid is not None and not inner_solid.is_empty():
-        solid_part = inner_solid ^ offset.offset(offset.region(solid), s, "round")
+        solid_part = inner_solid ^ offset.offset(offset.as_region(solid), s, "round")
         solid_part = offset.opening(solid_part, s / 2, "round")
     if not solid_part.is_empty():
         fill = shapely.multipolygons(list(offset.polygons(solid_part)[0]))

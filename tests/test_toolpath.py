@@ -731,29 +731,20 @@ def same_plans(a: LayerPlan, b: LayerPlan) -> bool:
     return True
 
 
-@pytest.mark.parametrize(
-    ("name", "kw"),
-    [
-        ("fig5", dict(perimeters=3)),  # thin walls everywhere, two gaps per layer
-        ("fig6", dict(seam="random")),
-        ("fig3a", dict(infill=0.3, top_layers=2, bottom_layers=2)),
-    ],
-)
-def test_plan_layers_in_batches_is_plan_layer_one_at_a_time(name, kw):
-    tops, secs, z0 = sliced(name)
-    secs = list(secs[:40])
-    tops = tops[:40]
-    secs[5] = shapely.Polygon()  # an empty layer inside a batch
-    got = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, seed=3, **kw))
-    # layer by layer, as plan_layers did before it batched the narrow features
+def one_layer_at_a_time(secs, tops, z0, kw, first, last=None):
+    """Layers first … last − 1 planned with plan_layer in turn, as plan_layers did before it
+    batched the narrow features (the first from no position; the solid look-ups see all)."""
     heights = np.diff(tops, prepend=z0)
     rng = np.random.default_rng(3)
     pos = None
     tb = (kw.get("top_layers", 0), kw.get("bottom_layers", 0))
-    assert len(secs) > toolpath.TOOLPATH_BATCH_LAYERS  # several batches, one partial
-    for i, g in enumerate(got):
-        solid = toolpath._solid_region(secs, i, *tb) if any(tb) and not secs[i].is_empty else None
-        full = solid is not None and solid.area >= secs[i].area * (1 - 1e-9)
+    regions = toolpath._Regions(secs)
+    out = []
+    for i in range(first, len(secs) if last is None else last):
+        solid = None
+        if any(tb) and not secs[i].is_empty:
+            solid = toolpath._solid_region(regions, i, *tb)
+        full = solid is not None and solid.area() >= regions[i].area() * (1 - 1e-9)
         want = toolpath.plan_layer(
             secs[i],
             index=i,
@@ -769,9 +760,43 @@ def test_plan_layers_in_batches_is_plan_layer_one_at_a_time(name, kw):
             rng=rng,
             start=pos,
         )
-        assert same_plans(g, want), i
+        out.append(want)
         end = toolpath.plan_end(want)
         pos = end if end is not None else pos
+    return out
+
+
+def test_plan_layers_from_start_to_stop_plans_those_and_looks_at_the_others():
+    tops, secs, z0 = sliced("fig3a")
+    secs, tops = list(secs[:40]), tops[:40]
+    kw = dict(infill=0.3, top_layers=2, bottom_layers=2)
+    got = list(
+        toolpath.plan_layers(secs, tops, z0=z0, line_width=W, seed=3, start=9, stop=33, **kw)
+    )
+    assert [p.index for p in got] == list(range(9, 33))
+    want = one_layer_at_a_time(secs, tops, z0, kw, 9, 33)
+    assert all(same_plans(a, b) for a, b in zip(got, want, strict=True))
+    with pytest.raises(InputError, match="start"):
+        list(toolpath.plan_layers(secs, tops, line_width=W, start=-1))
+
+
+@pytest.mark.parametrize(
+    ("name", "kw"),
+    [
+        ("fig5", dict(perimeters=3)),  # thin walls everywhere, two gaps per layer
+        ("fig6", dict(seam="random")),
+        ("fig3a", dict(infill=0.3, top_layers=2, bottom_layers=2)),
+    ],
+)
+def test_plan_layers_in_batches_is_plan_layer_one_at_a_time(name, kw):
+    tops, secs, z0 = sliced(name)
+    secs = list(secs[:40])
+    tops = tops[:40]
+    secs[5] = shapely.Polygon()  # an empty layer inside a batch
+    got = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, seed=3, **kw))
+    assert len(secs) > toolpath.TOOLPATH_BATCH_LAYERS  # several batches, one partial
+    want = one_layer_at_a_time(secs, tops, z0, kw, 0)
+    assert len(got) == len(want) and all(same_plans(a, b) for a, b in zip(got, want, strict=True))
     assert sum(b.kind == "thin" for p in got for b in beads_of(p)) > 0
     # stop: the first layers alone, the same as in the whole run
     part = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, seed=3, stop=7, **kw))
