@@ -142,6 +142,8 @@ def _chain_lines(
     n = len(a)
     used = [False] * n
     free = np.ones(n, dtype=bool)  # = not used, for the nearest-free searches
+    ax, ay, bx, by = (np.ascontiguousarray(v) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+    far = np.full(n, np.inf)
     link = 2.0 * spacing
     # Candidates of every segment end within ``link`` (ends 2i: a_i, 2i + 1: b_i), nearest
     # first: the free one first in the list is the nearest free end.
@@ -158,6 +160,7 @@ def _chain_lines(
     p, q, d = p[o], q[o], d[o]
     cuts = np.searchsorted(p, np.arange(2 * n + 1))
     ql, dl, cl = q.tolist(), d.tolist(), cuts.tolist()
+    wbuf = np.full(2 * n, width)  # bead widths: views of one array
     beads: list[Bead] = []
     cur = 0
     while True:
@@ -181,11 +184,11 @@ def _chain_lines(
             free[j] = False
             e = qe ^ 1  # the far end of segment j
         xy = np.array(path)
-        beads.append(Bead(kind, xy, False, np.full(len(xy) - 1, width)))
-        left = np.nonzero(free)[0]
-        if len(left) == 0:
+        beads.append(Bead(kind, xy, False, wbuf[: len(xy) - 1]))
+        if not free.any():
             break
-        end = path[-1]
-        dist = np.minimum(np.hypot(*(a[left] - end).T), np.hypot(*(b[left] - end).T))
-        cur = int(left[np.argmin(dist)])
+        # the nearest free segment: the first of the least distances, as over the free ones
+        ex, ey = float(path[-1][0]), float(path[-1][1])
+        dist = np.minimum(np.hypot(ax - ex, ay - ey), np.hypot(bx - ex, by - ey))
+        cur = int(np.argmin(np.where(free, dist, far)))
     return beads
