@@ -1,6 +1,7 @@
 """fabpore's direct slicing against the STL + slicer workflow (PrusaSlicer, CuraEngine).
 
-Run: ``python benchmarks/bench_slicing.py [--rounds 5] [--designs fig3a,big50k] [--keep DIR]``.
+Run: ``python benchmarks/bench_slicing.py [--rounds 5] [--designs fig3a,big50k] [--keep DIR]
+[--solid N] [--infill D]``.
 
 Needs ``apt-get install -y prusa-slicer cura-engine cura`` (CuraEngine's ``fdmprinter.def.json``
 comes in Debian's ``cura`` package, under ``/usr/share/cura/resources``; or set
@@ -8,8 +9,9 @@ comes in Debian's ``cura`` package, under ``/usr/share/cura/resources``; or set
 
 Every cell is a whole process, timed wall-clock (median of the rounds; rounds are interleaved,
 so every tool sees the same background load), with the same settings: 0.2 mm layers (first layer
-0.2), 2 perimeters, no infill, no solid top/bottom layers (fabpore's default: pores stay open),
-no skirt, 0.4 mm nozzle, 1.75 mm filament, 210/60 °C:
+0.2), 2 perimeters, no infill, no solid top/bottom layers (fabpore's default: pores stay open;
+``--solid N`` and ``--infill D`` set both for every tool, rectilinear/lines infill), no skirt,
+0.4 mm nozzle, 1.75 mm filament, 210/60 °C:
 
 1. ``fabpore gcode DESIGN`` — the whole pipeline, design to G-code file;
 2. ``fabpore model DESIGN -o part.stl`` followed by a slicer on ``part.stl`` (the user's
@@ -75,9 +77,19 @@ CURA_SETTINGS = {
 CURA_EXTRUDER = {"machine_nozzle_size": "0.4", "material_diameter": "1.75"}
 
 
-def cura_command(stl: Path, out: Path, defs: Path) -> list[str]:
+def cura_command(
+    stl: Path, out: Path, defs: Path, *, solid: int = 0, infill: float = 0.0
+) -> list[str]:
     cmd = ["CuraEngine", "slice", "-j", str(defs / "definitions" / "fdmprinter.def.json")]
-    for k, v in CURA_SETTINGS.items():
+    settings = dict(CURA_SETTINGS)
+    if solid:
+        settings.update(
+            top_layers=str(solid), bottom_layers=str(solid), initial_bottom_layers=str(solid)
+        )
+    if infill > 0:  # Cura derives the line distance from the density (lines, as fabpore's)
+        del settings["infill_line_distance"]
+        settings.update(infill_sparse_density=f"{100 * infill:g}", infill_pattern="lines")
+    for k, v in settings.items():
         cmd += ["-s", f"{k}={v}"]
     cmd += ["-e0"]
     for k, v in CURA_EXTRUDER.items():
@@ -170,6 +182,12 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--designs", default=",".join([*BUILTIN, "big50k", "big50k-s1"]))
     ap.add_argument("--keep", type=Path, help="keep the outputs in this folder")
+    ap.add_argument(
+        "--solid", type=int, default=0, help="solid top and bottom layers, each (default 0)"
+    )
+    ap.add_argument(
+        "--infill", type=float, default=0.0, help="sparse infill density 0..1 (default 0)"
+    )
     args = ap.parse_args()
     designs = args.designs.split(",")
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_slicing."))
@@ -190,8 +208,17 @@ def main() -> None:
     def src(d: str) -> str:
         return str(work / f"{d}.toml") if d.startswith("big") else d
 
-    slice_flags = ["--layer-height", "0.2", "--perimeters", "2", "--infill", "0"]
-    slice_flags += ["--top-layers", "0", "--bottom-layers", "0", "-q"]
+    slice_flags = ["--layer-height", "0.2", "--perimeters", "2", "--infill", f"{args.infill:g}"]
+    slice_flags += ["--top-layers", str(args.solid), "--bottom-layers", str(args.solid), "-q"]
+    prusa = [*PRUSA]
+    for flag, value in (
+        ("--top-solid-layers", str(args.solid)),
+        ("--bottom-solid-layers", str(args.solid)),
+        ("--fill-density", f"{100 * args.infill:g}%"),
+    ):
+        prusa[prusa.index(flag) + 1] = value
+    if args.infill > 0:
+        prusa += ["--fill-pattern", "rectilinear"]
     times: dict[tuple[str, str], list[float]] = {}
     outputs: dict[tuple[str, str], list[Path]] = {}
     failed: dict[tuple[str, str], str] = {}
@@ -223,9 +250,11 @@ def main() -> None:
                 for stl in stls:
                     g = dd / f"{name.split()[0].lower()}-{stl.stem}.gcode"
                     if name.startswith("Prusa"):
-                        t_sl += timed([*PRUSA, "--output", str(g), str(stl)])
+                        t_sl += timed([*prusa, "--output", str(g), str(stl)])
                     else:
-                        t_sl += timed(cura_command(stl, g, defs), env=env)  # type: ignore[arg-type]
+                        assert defs is not None  # have_cura
+                        cmd = cura_command(stl, g, defs, solid=args.solid, infill=args.infill)
+                        t_sl += timed(cmd, env=env)
                     outs.append(g)
                 times.setdefault((d, name), []).append(t_sl)
                 times.setdefault((d, f"model + {name}"), []).append(t_model + t_sl)
@@ -237,7 +266,8 @@ def main() -> None:
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, "
         f"{platform.python_implementation()} {platform.python_version()}, "
-        f"numpy {np.__version__}; {args.rounds} interleaved rounds; outputs in {work}; "
+        f"numpy {np.__version__}; {args.rounds} interleaved rounds; solid layers "
+        f"{args.solid} + {args.solid}, infill {args.infill:g}; outputs in {work}; "
         f"fixed Python loop {speed_before:.2f} s CPU before, {python_speed():.2f} s after"
     )
     print()
