@@ -524,9 +524,16 @@ def body_blocks(
     z_f, travel_f = fmt(z_feed, 0), fmt(travel_feed, 0)
 
     retract_f, deretract_f = fmt(retract_feed, 0), fmt(deretract_feed, 0)
+
+    def retract_line(e_text: str) -> str:
+        return f"G1 E{e_text} F{retract_f}"
+
+    def deretract_line(e_text: str) -> str:
+        return f"G1 E{e_text} F{deretract_f}"
+
     # relative E: every retraction (and priming) is the same line
-    retract_rel = f"G1 E{fmt(-r.length, 5)} F{retract_f}"
-    deretract_rel = f"G1 E{fmt(r.length, 5)} F{deretract_f}"
+    retract_rel = retract_line(fmt(-r.length, 5))
+    deretract_rel = deretract_line(fmt(r.length, 5))
     feed_texts: dict[float, str] = {}  # print feed (mm/min) → its text
 
     def feed_text(v: float) -> str:
@@ -536,11 +543,11 @@ def body_blocks(
 
     def retract_text(e: float) -> str:
         """The retraction from E = *e* (absolute E; relative: always the same line)."""
-        return retract_rel if rel else f"G1 E{fmt(e - r.length, 5)} F{retract_f}"
+        return retract_rel if rel else retract_line(fmt(e - r.length, 5))
 
     def deretract_text(e: float) -> str:
         """The priming back to E = *e*."""
-        return deretract_rel if rel else f"G1 E{fmt(e, 5)} F{deretract_f}"
+        return deretract_rel if rel else deretract_line(fmt(e, 5))
 
     def retract(out: list[str]) -> None:
         if r.length > 0 and not head.retracted:
@@ -603,8 +610,8 @@ def body_blocks(
             # as retract_text / deretract_text, the numbers formatted at once (as the moves' E)
             e_r = numbers(e_before[has_r] - r.length, 5)
             e_dr = numbers(e_before[has_dr], 5)
-            lines[slot[has_r, 0]] = [f"G1 E{t} F{retract_f}" for t in e_r]
-            lines[slot[has_dr, 4]] = [f"G1 E{t} F{deretract_f}" for t in e_dr]
+            lines[slot[has_r, 0]] = [retract_line(t) for t in e_r]
+            lines[slot[has_dr, 4]] = [deretract_line(t) for t in e_dr]
         if hop.any():
             lines[slot[hop, 1]] = f"G1 Z{fmt(head.z + r.lift)} F{z_f}"
             lines[slot[hop, 3]] = f"G1 Z{fmt(head.z)} F{z_f}"
@@ -668,9 +675,10 @@ def body_blocks(
         xy_all = np.concatenate([b.xy for b in beads]).astype(np.float64, copy=False)
         first_v = np.cumsum(k) - k  # each bead's first vertex in xy_all
         m_b = k + loop  # its vertices in vv
+        end_v = np.cumsum(m_b)  # one past each bead's last vertex in vv
         ob = np.repeat(np.arange(len(beads)), m_b)
-        src = np.arange(len(ob)) - np.repeat(np.cumsum(m_b) - m_b - first_v, m_b)
-        src[(np.cumsum(m_b) - 1)[loop]] = first_v[loop]  # a loop closes on its first vertex
+        src = np.arange(len(ob)) - np.repeat(end_v - m_b - first_v, m_b)
+        src[(end_v - 1)[loop]] = first_v[loop]  # a loop closes on its first vertex
         vv = xy_all[src]
         d = np.diff(vv, axis=0)
         lengths = np.hypot(d[:, 0], d[:, 1])

@@ -13,7 +13,8 @@ numpy in and out.
 A *region* is a :class:`manifold3d.CrossSection`: contours counter-clockwise, holes
 clockwise, free of self-intersections, coordinates on Clipper 2's grid of 1e-8 mm
 (manifold's precision). Shapely geometry goes in through :func:`region` and comes back out
-through :func:`polygons` (valid polygons) or :func:`rings` (closed paths, for beads).
+through :func:`polygons` (valid polygons), :func:`loops` (closed paths, for beads) or
+:func:`rings` (those paths with whether each is a hole).
 """
 
 from __future__ import annotations

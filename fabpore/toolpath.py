@@ -292,8 +292,10 @@ def _prepare_layer(
     fill: Any = None
     if solid_infill:
         fill = "all"
-    elif solid_region is not None and not _is_empty(solid_region):
-        fill = solid_region
+    elif solid_region is not None:
+        fill = offset.as_region(solid_region)  # one form below: a region
+        if fill.is_empty():
+            fill = None
     # Offsets, thin walls and infill of all islands at once (islands never merge: every
     # region derived here lies inside its island), then beads are sorted back to islands.
     whole = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
@@ -640,11 +642,6 @@ def _solid_region(regions: Sequence[Any], i: int, top: int, bottom: int) -> Any:
     return exposed
 
 
-def _is_empty(g: Any) -> bool:
-    """Whether a shapely geometry or a Clipper region is empty."""
-    return g.is_empty() if callable(g.is_empty) else bool(g.is_empty)
-
-
 def _plan_island(
     poly: Any, ctx: PlanContext, *, perimeters: int, density: float, angle: float, solid: Any
 ) -> tuple[list[list[Bead]], np.ndarray, bool, list[np.ndarray], float]:
@@ -744,7 +741,7 @@ def _plan_island(
     if solid == "all":
         solid_part = inner_solid
     elif solid is not None and not inner_solid.is_empty():
-        solid_part = inner_solid ^ offset.offset(offset.as_region(solid), s, "round")
+        solid_part = inner_solid ^ offset.offset(solid, s, "round")
         solid_part = offset.opening(solid_part, s / 2, "round")
     if not solid_part.is_empty():
         fill = shapely.multipolygons(list(offset.polygons(solid_part)[0]))
