@@ -135,17 +135,41 @@ def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, flo
     if r.is_empty():
         return np.empty(0, dtype=object), 0.0
     paths: list[np.ndarray] = r.to_polygons()
-    a = _signed_areas(paths)
+    cnt = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
+    xy = np.concatenate(paths)
+    a = signed_areas(xy, cnt)
     if (a > 0).all():  # no holes (thin walls and gaps, nearly always): a polygon per path
-        own = np.arange(len(paths))
-    else:  # which contour each hole belongs to: Clipper's own nesting
-        paths, owner = [], []
-        for k, part in enumerate(r.decompose()):
-            ps = part.to_polygons()
-            paths.extend(ps)
-            owner.extend([k] * len(ps))
-        own = np.asarray(owner)
-        a = _signed_areas(paths)
+        small = a < min_area
+        lost = float(a[small].sum())
+        if small.all():
+            return np.empty(0, dtype=object), lost
+        if small.any():
+            xy, cnt = xy[np.repeat(~small, cnt)], cnt[~small]
+        ring = shapely.linearrings(xy, indices=np.repeat(np.arange(len(cnt)), cnt))
+        geoms = shapely.polygons(ring)
+    else:
+        geoms, lost = _nested_polygons(r, min_area)
+        if len(geoms) == 0:
+            return geoms, lost
+    bad = ~shapely.is_valid(geoms)
+    if bad.any():
+        fixed = shapely.make_valid(geoms[bad], method="structure", keep_collapsed=False)
+        fixed = shapely.get_parts(fixed)
+        fixed = fixed[(shapely.get_type_id(fixed) == 3) & (shapely.area(fixed) >= min_area)]
+        geoms = np.concatenate([geoms[~bad], fixed])
+    return geoms, lost
+
+
+def _nested_polygons(r: CrossSection, min_area: float) -> tuple[np.ndarray, float]:
+    """:func:`polygons` of a region with holes, before the validity fix: each hole goes to
+    its contour by Clipper's own nesting (``decompose``)."""
+    paths, owner = [], []
+    for k, part in enumerate(r.decompose()):
+        ps = part.to_polygons()
+        paths.extend(ps)
+        owner.extend([k] * len(ps))
+    own = np.asarray(owner)
+    a = _signed_areas(paths)
     keep = (a > 0) | (-a >= min_area)  # contours, and the holes that stay
     net = np.bincount(own[keep], weights=a[keep], minlength=int(own.max()) + 1)
     small = net < min_area
@@ -161,14 +185,7 @@ def polygons(r: CrossSection, *, min_area: float = 0.0) -> tuple[np.ndarray, flo
         indices=np.repeat(np.arange(len(idx)), cnt),
     )
     own_s = own[idx]  # sorted: each polygon's rank is a count of changes (np.unique's inverse)
-    geoms = shapely.polygons(ring, indices=np.cumsum(np.r_[False, own_s[1:] != own_s[:-1]]))
-    bad = ~shapely.is_valid(geoms)
-    if bad.any():
-        fixed = shapely.make_valid(geoms[bad], method="structure", keep_collapsed=False)
-        fixed = shapely.get_parts(fixed)
-        fixed = fixed[(shapely.get_type_id(fixed) == 3) & (shapely.area(fixed) >= min_area)]
-        geoms = np.concatenate([geoms[~bad], fixed])
-    return geoms, lost
+    return shapely.polygons(ring, indices=np.cumsum(np.r_[False, own_s[1:] != own_s[:-1]])), lost
 
 
 def loops(r: CrossSection, res: float = 0.0) -> list[np.ndarray]:
@@ -179,9 +196,19 @@ def loops(r: CrossSection, res: float = 0.0) -> list[np.ndarray]:
     """
     if r.is_empty():
         return []
-    if res > 0:
-        r = r.simplify(res)
-    return [p for p in r.to_polygons() if len(p) >= 3]
+    paths = [p for p in r.to_polygons() if len(p) >= 3]
+    if res <= 0 or not paths:
+        return paths
+    # Douglas-Peucker by GEOS, ring by ring: 0.2 ms for a 50k-design loop against 0.5 ms for
+    # Clipper 2's simplify, which rebuilds (unions) the region; the same vertices within 0.1 %.
+    cnt = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
+    ring = shapely.linearrings(np.concatenate(paths), indices=np.repeat(np.arange(len(paths)), cnt))
+    xy, which = shapely.get_coordinates(
+        shapely.simplify(ring, res, preserve_topology=False), return_index=True
+    )
+    n = np.bincount(which, minlength=len(paths))  # closed: the first vertex repeated last
+    ends = np.cumsum(n).tolist()
+    return [xy[e - k : e - 1] for e, k in zip(ends, n.tolist(), strict=True) if k >= 4]
 
 
 def rings(r: CrossSection, res: float = 0.0) -> list[tuple[np.ndarray, bool]]:
