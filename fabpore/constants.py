@@ -41,6 +41,11 @@ SLICE_AREA_RTOL = 1e-14
 #: Where a layer's tet sections do not tile (degenerate clouds), the overlay of them is closed
 #: by this × extent to seal zero-width slits (1e-9: a nanometre on a 1 m part).
 SLICE_CLOSE_RTOL = 1e-9
+#: A layer whose Clipper region (even-odd) differs in area from its rings' signed area by more
+#: than this × their total |area| (a hole outside its contour, rings that cross) is redone; the
+#: planning's check in place of GEOS's validity. Clipper's grid of 1e-8 mm moves a 2000 mm²
+#: section's area by about 1e-9 of it.
+SLICE_REGION_RTOL = 1e-8
 #: Slicing heights that reach fewer than this fraction of a solid's tetrahedra (a planning
 #: task's layers) get the boundary of those tetrahedra alone, not the whole solid's.
 SLICE_SUBCOMPLEX_FRACTION = 0.5

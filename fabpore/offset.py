@@ -33,6 +33,7 @@ __all__ = [
     "COORD_LIMIT",
     "as_region",
     "empty",
+    "from_paths",
     "loops",
     "offset",
     "opening",
@@ -94,6 +95,12 @@ def region(geom: Any) -> CrossSection:
     ends = np.cumsum(n)
     paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
     return _even_odd(paths)
+
+
+def from_paths(paths: list[np.ndarray]) -> CrossSection:
+    """Closed paths ((k, 2) float64 each, not repeating their first vertex) → their region,
+    even-odd (orientation ignored); coordinates within :data:`COORD_LIMIT` (unchecked)."""
+    return _even_odd(paths) if paths else CrossSection()
 
 
 def as_region(geom: Any) -> CrossSection:

@@ -469,7 +469,9 @@ class GcodeJob:
         return stats
 
 
-def sections_at(solids: Sequence[Any], zs: np.ndarray, slicer: str = "solid") -> list[Any]:
+def sections_at(
+    solids: Sequence[Any], zs: np.ndarray, slicer: str = "solid", *, regions: bool = False
+) -> Any:
     """The sections of *solids* (merged per layer when several) at the heights *zs* (L,).
 
     Parameters
@@ -479,13 +481,22 @@ def sections_at(solids: Sequence[Any], zs: np.ndarray, slicer: str = "solid") ->
     slicer : {"solid", "layers"}
         Exact sections of each solid (:func:`fabpore.slicer.slice_solid`), or the nearest
         cloud layer's 2D region of each (:func:`fabpore.layerslice.slice_layers`).
+    regions : bool
+        Also return each layer's Clipper region, for planning: those of
+        :func:`fabpore.slicer.slice_regions` for one solid sliced exactly (its layers then
+        checked by Clipper, not GEOS), None for each layer otherwise.
 
     Returns
     -------
     list of shapely geometry, length L
+        With *regions*: ``(sections, regions)``, two lists of length L.
     """
     import shapely
 
+    if regions and slicer != "layers" and len(solids) == 1:
+        from fabpore.slicer import slice_regions
+
+        return slice_regions(solids[0], zs)
     if slicer == "layers":
         from fabpore.layerslice import slice_layers as cut
     else:
@@ -493,8 +504,10 @@ def sections_at(solids: Sequence[Any], zs: np.ndarray, slicer: str = "solid") ->
 
     per_solid = [cut(s, zs) for s in solids]
     if len(per_solid) == 1:
-        return list(per_solid[0])
-    return [shapely.union_all(list(g)) for g in zip(*per_solid, strict=True)]
+        out = list(per_solid[0])
+    else:
+        out = [shapely.union_all(list(g)) for g in zip(*per_solid, strict=True)]
+    return (out, [None] * len(out)) if regions else out
 
 
 class LazySections(Sequence[Any]):
@@ -518,28 +531,36 @@ class LazySections(Sequence[Any]):
         self._solids = list(solids)
         self._mids = mids
         self._slicer = slicer
-        self._cache: dict[int, list[Any]] = {}
+        self._cache: dict[int, tuple[list[Any], list[Any]]] = {}
 
     def __len__(self) -> int:
         return len(self._mids)
 
-    def _chunk(self, c: int) -> list[Any]:
+    def _chunk(self, c: int) -> tuple[list[Any], list[Any]]:
         if c not in self._cache:
             zs = self._mids[c * CHUNK_LAYERS : (c + 1) * CHUNK_LAYERS]
-            chunk = sections_at(self._solids, zs, self._slicer)
+            chunk = sections_at(self._solids, zs, self._slicer, regions=True)
             while len(self._cache) >= 2:
                 del self._cache[min(self._cache)]
             self._cache[c] = chunk
         return self._cache[c]
 
-    def __getitem__(self, k: Any) -> Any:
-        if isinstance(k, slice):
-            return [self[i] for i in range(*k.indices(len(self)))]
+    def _index(self, k: int) -> int:
         if k < 0:
             k += len(self)
         if not 0 <= k < len(self):
             raise IndexError(k)
-        return self._chunk(k // CHUNK_LAYERS)[k % CHUNK_LAYERS]
+        return k
+
+    def __getitem__(self, k: Any) -> Any:
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        k = self._index(k)
+        return self._chunk(k // CHUNK_LAYERS)[0][k % CHUNK_LAYERS]
+
+    def regions(self, lo: int, hi: int) -> list[Any]:
+        """The Clipper regions of layers ``lo:hi`` (:func:`sections_at` with ``regions``)."""
+        return [self._chunk(k // CHUNK_LAYERS)[1][k % CHUNK_LAYERS] for k in range(lo, hi)]
 
 
 #: Layers planned per task. The toolpath stage chains layers (each starts where the previous
@@ -610,10 +631,12 @@ def _plan_chunk(
     keep: tuple[int, int],
     offset: int,
     cfg: SliceSettings,
+    regions: list[Any] | None = None,
 ) -> tuple[str, Any]:
     """Plan the layers ``keep`` of ``sections`` (layers ``offset`` …); runs in a worker.
 
     The layers around ``keep`` are there for the solid top/bottom look-up only (not planned).
+    *regions*: the sections' Clipper regions where known (:func:`sections_at`).
     When GEOS fails (a TopologyException), the task is planned once more with the sections
     snapped to :data:`~fabpore.constants.GEOS_RETRY_GRID`. Returns
     ``("ok", plans)``, or ``("geos", (layer, message))`` / ``("error", (class, where, what))``:
@@ -628,7 +651,7 @@ def _plan_chunk(
     from fabpore.constants import GEOS_RETRY_GRID
     from fabpore.errors import FabporeError
 
-    def plan(secs: list[Any]) -> list[LayerPlan]:
+    def plan(secs: list[Any], regs: list[Any] | None) -> list[LayerPlan]:
         plans = toolpath.plan_layers(
             secs,
             tops,
@@ -642,9 +665,12 @@ def _plan_chunk(
             seam=cfg.seam,
             external_last=not cfg.outer_first,
             seed=offset,
-            valid=True,  # sections_at's are (and so are the snapped ones of the retry)
+            # sections_at's are: by GEOS, or by Clipper where regions come with them (valid
+            # as regions); the snapped ones of the retry are
+            valid=True,
             start=keep[0],  # the layers around keep serve the solid look-ups alone
             stop=keep[1],
+            regions=regs,
         )
         out = []
         for i, p in enumerate(plans, start=keep[0]):
@@ -655,11 +681,12 @@ def _plan_chunk(
     done = [offset + keep[0]]
     try:
         try:
-            return "ok", plan(sections)
+            return "ok", plan(sections, regions)
         except shapely.errors.GEOSException:
             # floating-point noding failed: once more on sections snapped to a fine grid
             done[0] = offset + keep[0]
-            return "ok", plan([shapely.set_precision(g, GEOS_RETRY_GRID) for g in sections])
+            snapped = [shapely.set_precision(g, GEOS_RETRY_GRID) for g in sections]
+            return "ok", plan(snapped, None)
     except shapely.errors.GEOSException as e:
         return "geos", (done[0], str(e))
     except FabporeError as e:
@@ -690,10 +717,10 @@ def _slice_and_plan(
 
     solids, mids = _FORKED[key]
     try:
-        sections = sections_at(solids, mids[lo:hi], cfg.slicer)
+        sections, regions = sections_at(solids, mids[lo:hi], cfg.slicer, regions=True)
     except shapely.errors.GEOSException as e:
         return "slice", (lo, hi, str(e))
-    kind, value = _plan_chunk(sections, tops, z0, keep, lo, cfg)
+    kind, value = _plan_chunk(sections, tops, z0, keep, lo, cfg, regions)
     return ("packed", pack_plans(value)) if kind == "ok" else (kind, value)
 
 
@@ -856,10 +883,10 @@ def _geometry_planner(
         sections = LazySections(solids, mids, cfg.slicer)
         for lo, hi, z0, keep in spans:
             try:
-                secs = sections[lo:hi]
+                secs, regs = sections[lo:hi], sections.regions(lo, hi)
             except shapely.errors.GEOSException as e:
                 unpack(("slice", (lo, hi, str(e))))
-            yield from unpack(_plan_chunk(secs, tops[lo:hi], z0, keep, lo, cfg))
+            yield from unpack(_plan_chunk(secs, tops[lo:hi], z0, keep, lo, cfg, regs))
         return
     own = pool is None
     if pool is None:

@@ -37,6 +37,7 @@ from fabpore.constants import (
     SLICE_AREA_RTOL,
     SLICE_CLOSE_RTOL,
     SLICE_NUDGE_RTOL,
+    SLICE_REGION_RTOL,
     SLICE_SUBCOMPLEX_FRACTION,
 )
 from fabpore.errors import GeometryError, InputError
@@ -44,7 +45,7 @@ from fabpore.graph import components
 from fabpore.shoelace import signed_areas
 from fabpore.solid import Solid, signed_det, used_vertices
 
-__all__ = ["layer_levels", "nudge_levels", "slice_solid"]
+__all__ = ["layer_levels", "nudge_levels", "slice_regions", "slice_solid"]
 
 # Outward faces of a positively oriented tetrahedron (v0, v1, v2, v3), face i opposite vertex i.
 _TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]], dtype=np.int64)
@@ -182,6 +183,38 @@ def slice_solid(
         Valid, contours counter-clockwise and holes clockwise (faces method); an empty
         Polygon where the plane misses the solid.
     """
+    return _slice(solid, z_mids, method, check, None)
+
+
+def slice_regions(
+    solid: Solid, z_mids: Sequence[float] | np.ndarray
+) -> tuple[list[Any], list[Any]]:
+    """:func:`slice_solid`'s sections for planning, with each layer's Clipper region.
+
+    The faces method's layers are checked by Clipper instead of GEOS (see
+    :func:`_region_check`): a layer passes when its rings, as an even-odd region, have their
+    signed area. That is what the planning needs (it offsets the regions); such a section may
+    still fail :func:`shapely.is_valid` (a ring touching itself at a vertex, say).
+
+    Returns
+    -------
+    sections : list of shapely geometry, length L
+    regions : list of manifold3d.CrossSection or None, length L
+        None where the plane misses the solid or the layer was redone by the tets method (its
+        region is then made from the section when needed).
+    """
+    regions: list[Any] = [None] * len(np.asarray(z_mids).reshape(-1))
+    return _slice(solid, z_mids, "faces", True, regions), regions
+
+
+def _slice(
+    solid: Solid,
+    z_mids: Sequence[float] | np.ndarray,
+    method: str,
+    check: bool,
+    regions: list | None,
+) -> list[Any]:
+    """:func:`slice_solid`; with *regions*, :func:`slice_regions`'s (filling *regions*)."""
     z = np.asarray(z_mids, dtype=np.float64).reshape(-1)
     if method not in ("faces", "tets"):
         raise InputError("slice_solid", f"method must be 'faces' or 'tets', got {method!r}")
@@ -197,7 +230,7 @@ def slice_solid(
     area_eps = SLICE_AREA_RTOL * prep.extent * prep.extent
     if method == "tets":
         return _slice_tets(points, tets, zs, area_eps, SLICE_CLOSE_RTOL * prep.extent)
-    out, bad = _slice_faces(points, zs, area_eps, check, _structure(prep, zs))
+    out, bad = _slice_faces(points, zs, area_eps, check, _structure(prep, zs), regions)
     if bad:
         idx = np.array(sorted(bad))
         redo = _slice_tets(points, tets, zs[idx], area_eps, SLICE_CLOSE_RTOL * prep.extent)
@@ -510,10 +543,13 @@ def _slice_faces(
     area_eps: float,
     check: bool,
     structure: tuple[Any, ...] | None,
+    regions: list | None = None,
 ) -> tuple[list, set[int]]:
     """Boundary-face slicing. Returns (sections, set of layer indices to redo).
 
-    *structure* is :func:`_boundary_structure`'s (None: every layer is to be redone).
+    *structure* is :func:`_boundary_structure`'s (None: every layer is to be redone). With
+    *regions* (a list of L None), each layer's Clipper region is put there, and *check* is
+    :func:`_region_check`'s instead of :func:`shapely.is_valid`.
     """
     L = len(zs)
     out: list = [_empty() for _ in range(L)]
@@ -615,16 +651,73 @@ def _slice_faces(
         ra, rl = ra[keep], rl[keep]
     else:
         coords = xy
-        ring_index = np.repeat(np.arange(len(rids)), np.diff(cut))
+        lens = np.diff(cut)
+        ring_index = np.repeat(np.arange(len(rids)), lens)
         ra, rl = area[rids], rlayer[rids]
     rings = shapely.linearrings(coords, indices=ring_index)
     _assemble(rings, rl, ra, order, out, bad)
-    if check:
+    if regions is not None:
+        if split_set:
+            lens = lens[keep]
+        _region_check(coords, lens, ra, rl, order, bad, regions, check)
+    elif check:
         idx = [k for k in range(L) if k not in bad and not out[k].is_empty]
         if idx:
             valid = shapely.is_valid(np.array([out[k] for k in idx], dtype=object))
             bad.update(k for k, v in zip(idx, valid, strict=True) if not v)
     return out, bad
+
+
+def _region_check(
+    coords: np.ndarray,
+    lens: np.ndarray,
+    ra: np.ndarray,
+    rl: np.ndarray,
+    order: np.ndarray,
+    bad: set[int],
+    regions: list,
+    check: bool,
+) -> None:
+    """Each layer's rings as a Clipper region (:mod:`fabpore.offset`, even-odd), into *regions*.
+
+    The check (with *check*): a layer whose region's area is not its rings' signed area (a
+    hole outside its contour, rings that cross) goes to *bad*. It stands in for
+    :func:`shapely.is_valid` where the sections are planned: the planning offsets the regions,
+    and builds its own shapely polygons from what Clipper returns. At 50k it costs about 0.4 ms
+    a layer (the region is built anyway) against 0.45 ms for GEOS's check and 0.7 ms for the
+    conversion of a checked layer.
+
+    Parameters
+    ----------
+    coords : (n, 2) float64
+        The kept rings' vertices, ring after ring (not closed).
+    lens : (r,) int64
+        Vertices of each ring.
+    ra, rl : (r,) float64, (r,) int64
+        Each ring's signed area and layer (index into the sorted planes).
+    order : (L,) int64
+        The original index of each sorted plane.
+    """
+    from fabpore import offset
+
+    if len(coords) and not np.abs(coords).max() < offset.COORD_LIMIT:
+        bad.update(int(k) for k in order.tolist())
+        return
+    ends = np.cumsum(lens).tolist()
+    starts = (np.cumsum(lens) - lens).tolist()
+    by = np.argsort(rl, kind="stable")
+    cuts = np.searchsorted(rl[by], np.arange(len(order) + 1)).tolist()
+    mag = np.bincount(rl, weights=np.abs(ra), minlength=len(order))
+    net = np.bincount(rl, weights=ra, minlength=len(order))
+    for k, orig in enumerate(order.tolist()):
+        sel = by[cuts[k] : cuts[k + 1]].tolist()
+        if orig in bad or not sel:
+            continue
+        reg = offset.from_paths([coords[starts[i] : ends[i]] for i in sel])
+        if check and abs(reg.area() - net[k]) > SLICE_REGION_RTOL * max(mag[k], 1.0):
+            bad.add(orig)
+        else:
+            regions[orig] = reg
 
 
 def _ring_rank(nxt: np.ndarray, label: np.ndarray, n_rings: int) -> np.ndarray:

@@ -234,6 +234,7 @@ class _Layer:
 def _prepare_layer(
     region: Any,
     *,
+    clip: Any = None,
     index: int,
     z: float,
     height: float,
@@ -254,7 +255,7 @@ def _prepare_layer(
     valid: bool,
 ) -> _Layer | LayerPlan:
     """:func:`plan_layer` up to the narrow features: checks, settings, loops, infill; an
-    empty layer's finished plan."""
+    empty layer's finished plan. *clip*: the section *region* as a Clipper region, if known."""
     w, h = float(line_width), float(height)
     if not (h > 0 and math.isfinite(h)):
         raise InputError(f"layer {index}", f"layer height must be > 0, got {height!r}")
@@ -302,6 +303,7 @@ def _prepare_layer(
     groups, thin, opened, gaps, dropped = _plan_island(
         whole,
         ctx,
+        section=clip,
         perimeters=int(perimeters),
         density=float(infill),
         angle=infill_angle,
@@ -397,6 +399,7 @@ def plan_layers(
     valid: bool = False,
     start: int = 0,
     stop: int | None = None,
+    regions: Sequence[Any] | None = None,
 ) -> Iterator[LayerPlan]:
     """Plan every layer, lazily (a batch of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS`
     at a time, yielded one :class:`LayerPlan` at a time).
@@ -426,6 +429,9 @@ def plan_layers(
     start, stop : int, optional
         Plan layers ``start … stop − 1`` only (the other sections serve the solid look-ups);
         default: all. The first planned layer starts from no position.
+    regions : sequence of CrossSection or None, length L, optional
+        The sections as Clipper regions where known (:func:`fabpore.slicer.slice_regions`);
+        the others are made from the sections.
 
     Yields
     ------
@@ -444,7 +450,9 @@ def plan_layers(
     pos: tuple[float, float] | None = None
     L = len(tops) if stop is None else max(0, min(int(stop), len(tops)))
 
-    regions = _Regions(sections)
+    if regions is not None and len(regions) != len(sections):
+        raise InputError("plan_layers", f"{len(regions)} regions for {len(sections)} sections")
+    regions = _Regions(sections, regions)
 
     def prepare(i: int) -> _Layer | LayerPlan:
         region = sections[i]
@@ -457,6 +465,7 @@ def plan_layers(
             )
         return _prepare_layer(
             region,
+            clip=regions.known(i),
             index=i,
             z=float(tops[i]),
             height=float(heights[i]),
@@ -589,14 +598,22 @@ class _Regions:
     and kept while the layers near it are planned (the solid look-ups of ``top_layers`` above
     and ``bottom_layers`` below)."""
 
-    def __init__(self, sections: Sequence[Any]) -> None:
+    def __init__(self, sections: Sequence[Any], known: Sequence[Any] | None = None) -> None:
         self._sections = sections
+        self._known = known
         self._cache: dict[int, Any] = {}
+
+    def known(self, j: int) -> Any:
+        """Layer *j*'s region if it came with the sections (None otherwise)."""
+        return None if self._known is None else self._known[j]
 
     def __len__(self) -> int:
         return len(self._sections)
 
     def __getitem__(self, j: int) -> Any:
+        got = self.known(j)
+        if got is not None:
+            return got
         if j not in self._cache:
             while len(self._cache) >= _REGIONS_KEPT:
                 del self._cache[min(self._cache)]
@@ -643,9 +660,18 @@ def _solid_region(regions: Sequence[Any], i: int, top: int, bottom: int) -> Any:
 
 
 def _plan_island(
-    poly: Any, ctx: PlanContext, *, perimeters: int, density: float, angle: float, solid: Any
+    poly: Any,
+    ctx: PlanContext,
+    *,
+    perimeters: int,
+    density: float,
+    angle: float,
+    solid: Any,
+    section: Any = None,
 ) -> tuple[list[list[Bead]], np.ndarray, bool, list[np.ndarray], float]:
     """The islands ``poly``: their loops and infill, and the regions of their narrow features.
+
+    *section*: ``poly`` as a Clipper region, if known (else made here).
 
     Offsets and the differences of nearly equal regions (thin walls, gaps) are Clipper 2's
     (:mod:`fabpore.offset`); what becomes beads goes back to shapely.
@@ -664,7 +690,8 @@ def _plan_island(
         The area dropped so far, mm².
     """
     w, s = ctx.w, ctx.s
-    section = offset.region(poly)
+    if section is None:
+        section = offset.region(poly)
     # Loop k is the opening of the section's erosion by w/2 + k·s: its erosion e_k by a half
     # spacing more, dilated back. e_k is eroded from e_(k−1) (by s), a smaller polygon than the
     # section; and e_(k−1) is the region outside loop k (E∘D∘E = E), which gap fill needs.

@@ -401,7 +401,7 @@ def test_a_geos_failure_in_slicing_is_a_geometry_error_naming_the_layers(
 
     import fabpore.pipeline as pipeline
 
-    def failing(solids, zs, slicer="solid"):
+    def failing(solids, zs, slicer="solid", *, regions=False):
         raise shapely.errors.GEOSException("TopologyException: injected")
 
     monkeypatch.setattr(pipeline, "sections_at", failing)

@@ -375,3 +375,55 @@ def test_holes_go_to_the_smallest_shell_that_holds_them():
         assert len(p.interiors) == 1
         c = shapely.Polygon(p.interiors[0]).centroid
         assert p.exterior.centroid.distance(c) < 1e-9
+
+
+# --------------------------------------------------------------------------- regions for planning
+
+
+@pytest.mark.parametrize("name", ["fig3a", "nonmanifold"])
+def test_slice_regions_are_the_sections_as_clipper_regions(name):
+    # the planning's sections: the same polygons as slice_solid's, each with its Clipper region
+    # (the same area, no symmetric difference), or None where the plane misses the solid
+    s = ring_solid(seed=0) if name == "fig3a" else grid_solid(NON_MANIFOLD["checker"])
+    z0, z1 = s.bounds[:, 2]
+    _, mids = slicer.layer_levels(z0 - 1.0, z1 + 1.0, layer_height=0.2)
+    plain = slicer.slice_solid(s, mids)
+    secs, regs = slicer.slice_regions(s, mids)
+    assert len(secs) == len(regs) == len(mids)
+    assert sum(r is not None for r in regs) >= len(mids) - 12  # all but the planes outside
+    for g, p, r in zip(secs, plain, regs, strict=True):
+        assert shapely.equals_exact(g, p, tolerance=0.0)
+        if r is None:
+            assert g.is_empty
+            continue
+        from fabpore import offset
+
+        back = shapely.union_all(offset.polygons(r)[0])
+        assert r.area() == pytest.approx(g.area, rel=1e-9)
+        assert shapely.symmetric_difference(back, g).area <= 1e-8 * g.area  # Clipper's grid
+
+
+def test_region_check_redoes_a_layer_with_a_hole_outside_its_contour_or_crossing_rings():
+    # layer 0: a square with a hole inside (good); layer 1: the hole outside its contour (an
+    # orphan: even-odd makes it a second filled square); layer 2: two squares that cross
+    sq = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
+    hole = np.array([[1, 1], [1, 2], [2, 2], [2, 1]], dtype=float)  # clockwise
+    far = hole + 10.0
+    moved = sq + 2.0
+    rings = [sq, hole, sq, far, sq, moved]
+    lens = np.array([len(r) for r in rings])
+    coords = np.concatenate(rings)
+    ra = np.array([16.0, -1.0, 16.0, -1.0, 16.0, 16.0])
+    rl = np.array([0, 0, 1, 1, 2, 2])
+    order = np.array([2, 0, 1])  # sorted plane k is original layer order[k]
+    bad: set[int] = set()
+    regions = [None, None, None]
+    slicer._region_check(coords, lens, ra, rl, order, bad, regions, True)
+    assert bad == {0, 1}  # sorted planes 1 and 2 are original layers 0 and 1
+    assert regions[2] is not None and regions[2].area() == pytest.approx(15.0)
+    assert regions[0] is None and regions[1] is None
+    # without the check every layer gets its region
+    bad2: set[int] = set()
+    regions2 = [None, None, None]
+    slicer._region_check(coords, lens, ra, rl, order, bad2, regions2, False)
+    assert not bad2 and all(r is not None for r in regions2)
