@@ -30,7 +30,7 @@ import os
 import sys
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -59,6 +59,34 @@ _log = logging.getLogger(__name__)
 
 # gmsh keeps one global model per process and is not thread-safe.
 _GMSH_LOCK = threading.Lock()
+
+#: Callables :func:`hxt_tets` calls (once each, then forgets) just before it tetrahedralises:
+#: gmsh's C call releases the GIL, so a thread they start can run Python meanwhile
+#: (:func:`fabpore.pipeline.gcode_jobs` imports the G-code writer's and the planners' modules
+#: then). See :func:`on_hxt`.
+_ON_HXT: list[Callable[[], None]] = []
+_ON_HXT_LOCK = threading.Lock()
+
+
+def on_hxt(start: Callable[[], None], *, remove: bool = False) -> None:
+    """Have *start* called once when HXT next begins (with *remove*: no longer)."""
+    with _ON_HXT_LOCK:
+        if remove:
+            if start in _ON_HXT:
+                _ON_HXT.remove(start)
+        else:
+            _ON_HXT.append(start)
+
+
+def _hxt_starting() -> None:
+    with _ON_HXT_LOCK:
+        todo = list(_ON_HXT)
+        _ON_HXT.clear()
+    for start in todo:
+        with contextlib.suppress(RuntimeError):  # no thread to be had: the work waits
+            start()
+
+
 _GMSH_PID: int | None = None
 
 
@@ -208,6 +236,7 @@ def hxt_tets(points: np.ndarray) -> np.ndarray | None:
         gmsh = _gmsh_ready()
         try:
             with _captured_stderr():
+                _hxt_starting()
                 tets, steiner = gmsh.algorithm.tetrahedralize(centred.ravel())  # type: ignore[attr-defined]
         except Exception as e:  # gmsh raises a bare Exception with its last error message
             _log.debug("HXT failed, Qhull instead: %s", e)

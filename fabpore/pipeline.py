@@ -1034,8 +1034,68 @@ def gcode_jobs(
     ProfileError, InputError, SafetyError
         Exit code 2.
     """
+    from fabpore.delaunay import on_hxt
     from fabpore.model import build_solids
 
     settings = resolve_settings(design.print, options, design=str(design.source or design.name))
-    solids = build_solids(design, realization=realization, seed=seed, executor=executor)
+    warm = _Warmup()
+    on_hxt(warm.start)
+    try:
+        solids = build_solids(design, realization=realization, seed=seed, executor=executor)
+    finally:
+        on_hxt(warm.start, remove=True)
+        warm.finish()
     return make_jobs(solids, settings, title=design.name)
+
+
+#: Modules a G-code job needs after its solid is built: the writer's, the planning workers'
+#: (they inherit them through the fork) and the pool's. At 50k, ≈ 55 ms of imports in the
+#: parent after the tetrahedralisation and ≈ 20 ms in each worker.
+_WARM_MODULES = (
+    "numpy.ma",  # np.unique's, on its first call (numpy ≥ 2.3)
+    "numpy.strings",
+    "fabpore.gcode",
+    "fabpore.safety",
+    "fabpore.paths",
+    "fabpore.toolpath",
+    "concurrent.futures.process",
+    "multiprocessing.context",
+)
+
+
+class _Warmup:
+    """Imports :data:`_WARM_MODULES` on a thread while HXT tetrahedralises.
+
+    HXT's C call releases the GIL and leaves the other core idle (≈ 0.2 s at 50k): the imports
+    then cost no time. :meth:`start` is what :func:`fabpore.delaunay.on_hxt` calls; without
+    HXT (a convex hull, Qhull) no thread starts and the modules are imported where used, as
+    ever. :meth:`finish` joins the thread before the caller goes on: before any fork (a thread
+    importing at a fork could leave a module lock held in the child), and none is alive
+    while a slab pool forks (slabs use Qhull).
+    """
+
+    def __init__(self) -> None:
+        self._thread: Any = None
+
+    def start(self) -> None:
+        """Start importing on a thread (once)."""
+        import threading
+
+        if self._thread is None:
+            self._thread = threading.Thread(target=_import_all, name="fabpore-warmup")
+            self._thread.start()
+
+    def finish(self) -> None:
+        """Wait for the imports, if they started."""
+        if self._thread is not None:
+            self._thread.join()
+
+
+def _import_all() -> None:
+    import importlib
+
+    for name in _WARM_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # the real import, later, says what is wrong
+            return

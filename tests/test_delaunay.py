@@ -139,3 +139,31 @@ def test_bad_backend_is_a_clean_error(monkeypatch, tmp_path):
 def test_env_pins_qhull(monkeypatch):
     monkeypatch.setenv("FABPORE_DELAUNAY", "qhull")
     assert hull.alpha_complex(layered(200, 25)).meta["delaunay"] == "qhull"
+
+
+def test_on_hxt_calls_each_starter_once_while_hxt_runs_and_never_after_removal():
+    # a starter runs in the thread that calls HXT, just before the C call; it is then forgotten
+    import threading
+
+    calls: list[str] = []
+    gone: list[str] = []
+
+    def first() -> None:
+        calls.append(threading.current_thread().name)
+
+    def removed() -> None:
+        gone.append("called")
+
+    delaunay.on_hxt(first)
+    delaunay.on_hxt(removed)
+    delaunay.on_hxt(removed, remove=True)
+    pts = layered(100, 10)
+    assert delaunay.hxt_tets(pts) is not None
+    assert calls == [threading.current_thread().name] and not gone
+    assert delaunay.hxt_tets(pts) is not None
+    assert len(calls) == 1  # once
+    # Qhull (and duplicate clouds, which HXT refuses before the call) start nothing
+    delaunay.on_hxt(removed)
+    dup = np.vstack([pts, pts[:3]])
+    assert delaunay.hxt_tets(dup) is None and not gone
+    delaunay.on_hxt(removed, remove=True)

@@ -490,3 +490,31 @@ def test_outer_first_from_the_cli_and_the_design(tmp_path: Path, write_design) -
     line = assert_clean_error(run_cli("gcode", str(bad), "-o", "e.gcode", cwd=tmp_path))
     assert "print.outer_first: must be true or false" in line
     assert not (tmp_path / "e.gcode").exists()
+
+
+@pytest.mark.parametrize("backend", ["auto", "qhull"])
+def test_the_writer_and_planner_modules_are_imported_while_hxt_runs(backend: str) -> None:
+    # gcode_jobs imports them on a thread during HXT (which releases the GIL) and joins it
+    # before returning, so that no thread is importing when the planning pool forks; with
+    # Qhull no thread starts and nothing is imported early. A fresh interpreter each time.
+    import os
+    import subprocess
+    import sys
+
+    from fabpore import delaunay
+
+    if backend == "auto" and not delaunay.have_hxt():
+        pytest.skip("gmsh is not installed")
+    code = (
+        "import sys, threading, fabpore\n"
+        "from fabpore import pipeline, delaunay\n"
+        "jobs = pipeline.gcode_jobs(fabpore.load_design('fig3a'), pipeline.SliceOptions())\n"
+        "print(all(m in sys.modules for m in pipeline._WARM_MODULES),\n"
+        "      [t.name for t in threading.enumerate() if t.name == 'fabpore-warmup'],\n"
+        "      delaunay._ON_HXT)\n"
+    )
+    env = {**os.environ, "FABPORE_DELAUNAY": backend}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    ).stdout.split()
+    assert out == (["True", "[]", "[]"] if backend == "auto" else ["False", "[]", "[]"])
