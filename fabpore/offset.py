@@ -94,7 +94,7 @@ def region(geom: Any) -> CrossSection:
     n = shapely.get_num_coordinates(rings_)
     ends = np.cumsum(n)
     paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
-    return _even_odd(paths)
+    return from_paths(paths)
 
 
 def from_paths(paths: list[np.ndarray]) -> CrossSection:

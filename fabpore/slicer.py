@@ -649,8 +649,8 @@ def _slice_faces(
             return out, bad
         if not keep.all():
             coords = coords[np.repeat(keep, lens)]
-        ring_index = np.repeat(np.arange(int(keep.sum())), lens[keep])
-        ra, rl = ra[keep], rl[keep]
+        ra, rl, lens = ra[keep], rl[keep], lens[keep]
+        ring_index = np.repeat(np.arange(len(lens)), lens)
     else:
         coords = xy
         lens = np.diff(cut)
@@ -659,8 +659,6 @@ def _slice_faces(
     rings = shapely.linearrings(coords, indices=ring_index)
     _assemble(rings, rl, ra, order, out, bad)
     if regions is not None:
-        if split_set:
-            lens = lens[keep]
         _region_check(coords, lens, ra, rl, order, bad, regions, check)
     elif check:
         idx = [k for k in range(L) if k not in bad and not out[k].is_empty]
@@ -705,8 +703,8 @@ def _region_check(
     if len(coords) and not np.abs(coords).max() < offset.COORD_LIMIT:
         bad.update(int(k) for k in order.tolist())
         return
-    ends = np.cumsum(lens).tolist()
-    starts = (np.cumsum(lens) - lens).tolist()
+    cum = np.cumsum(lens)
+    ends, starts = cum.tolist(), (cum - lens).tolist()
     by = np.argsort(rl, kind="stable")
     cuts = np.searchsorted(rl[by], np.arange(len(order) + 1)).tolist()
     mag = np.bincount(rl, weights=np.abs(ra), minlength=len(order))
