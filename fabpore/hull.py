@@ -59,7 +59,7 @@ from fabpore.constants import (
 )
 from fabpore.delaunay import NO_VOLUME, check_volume, hxt_tets, need_points, qhull_tets, use_hxt
 from fabpore.errors import GeometryError
-from fabpore.solid import TET_FACES, Solid, signed_det, simplex_keys
+from fabpore.solid import TET_FACES, Solid, signed_det, simplex_keys, sort_rows
 
 __all__ = [
     "AlphaComplexData",
@@ -174,10 +174,10 @@ def _orient(points: np.ndarray, tets: np.ndarray, det: np.ndarray | None = None)
     """(M, 4) the tetrahedra with columns 2, 3 swapped where det < 0 (*det* (M,) if known)."""
     if det is None:
         det = signed_det(points, tets)
-    out = tets.copy()
     neg = det < 0
-    out[neg, 2], out[neg, 3] = tets[neg, 3], tets[neg, 2]
-    return out
+    c2, c3 = tets[:, 2], tets[:, 3]
+    # column by column: boolean row indexing of an (M, 4) array costs ≈ 2.5 × more
+    return np.stack([tets[:, 0], tets[:, 1], np.where(neg, c3, c2), np.where(neg, c2, c3)], axis=1)
 
 
 def _face_sign(faces: np.ndarray) -> np.ndarray:
@@ -386,7 +386,7 @@ def delaunay_complex(
     if use_hxt(len(points), backend):
         simp = hxt_tets(points)
         if simp is not None:
-            simp = np.sort(simp, axis=1)
+            simp = sort_rows(simp)
             geometry = _tet_geometry(points, simp)
             if unique and _cospherical(points, simp, geometry[0], geometry[2]):
                 simp = None
@@ -400,7 +400,7 @@ def delaunay_complex(
     if used == "qhull":
         # Vertices in index order: a tetrahedron's radius is then the same to the last bit
         # whichever backend (or slab) produced it, and so are α auto and the kept set.
-        simp = np.sort(simp, axis=1)
+        simp = sort_rows(simp)
         geometry = _tet_geometry(points, simp)
     radius, _, flat, det = geometry
     ok = radius <= r_max
@@ -473,7 +473,7 @@ def _slab_task(task: tuple[np.ndarray, np.ndarray, float, float, float]) -> tupl
     """
     pts, ids, lo, hi, r_max = task
     simp, _ = _capped_qhull(pts)  # r_max ≤ the margin ≪ the slab's extent
-    simp = np.sort(simp, axis=1)  # as in delaunay_complex
+    simp = sort_rows(simp)  # as in delaunay_complex
     radius, key_z, flat, det = _tet_geometry(pts, simp)
     keep = (radius <= r_max) & (key_z >= lo) & (key_z < hi)
     solid = keep & ~flat

@@ -699,6 +699,20 @@ def _plan_chunk(
 _FORKED: list[tuple[list[Any], np.ndarray]] | None = None
 
 
+#: A planning worker's first GC threshold: a layer's plan allocates tens of thousands of
+#: short-lived containers (beads, lists), few of them in cycles; at Python's default (700) the
+#: young generation is collected every few hundred of them.
+WORKER_GC_THRESHOLD = 20_000
+
+
+def _worker_gc() -> None:
+    """A planning worker's start: fewer young-generation collections (see above)."""
+    import gc
+
+    _, g1, g2 = gc.get_threshold()
+    gc.set_threshold(WORKER_GC_THRESHOLD, g1, g2)
+
+
 def _slice_and_plan(
     key: int,
     lo: int,
@@ -784,8 +798,10 @@ class PlanningPool:
         global _FORKED
         key, args = self._stream[self._next]
         self._next += 1
+        frozen = False
         if self._pool is None:
             import concurrent.futures
+            import gc
             import multiprocessing
 
             # np.unique imports numpy.ma on its first call (numpy ≥ 2.3): once here, where the
@@ -796,12 +812,20 @@ class PlanningPool:
             # never more processes than tasks: a fork pool starts them all at once, each with
             # the solids in memory (``--workers 64`` on fig5 forked 64)
             n = max(1, min(self.workers, len(self._stream)))
-            self._pool = concurrent.futures.ProcessPoolExecutor(n, mp_context=ctx)
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                n, mp_context=ctx, initializer=_worker_gc
+            )
             _FORKED = self._forked
+            # Everything alive now goes to GC's permanent generation for the fork: the
+            # workers' collections never walk the parent's objects (nor copy their pages).
+            gc.freeze()
+            frozen = True
         try:  # a fork pool starts all its workers in the first submit
             self._futures[key].append(self._pool.submit(_slice_and_plan, key, *args))
         finally:
             _FORKED = None
+            if frozen:
+                gc.unfreeze()  # in the parent alone: the workers keep theirs frozen
 
     def results(self, key: int) -> Iterator[tuple[str, Any]]:
         """The results of job *key*'s tasks, in order (the first call forks the workers).

@@ -275,9 +275,9 @@ def _prepared(solid: Solid) -> _Prepared:
         tets = _oriented_tets(points, np.asarray(solid.tets, dtype=np.int64))
         used = points[used_vertices(len(points), tets)]
         extent = float(np.max(used.max(axis=0) - used.min(axis=0))) if len(used) else 1.0
-        tz = points[tets, 2] if len(tets) else np.zeros((0, 4))
+        tzmin, tzmax = _tet_z_range(points[:, 2], tets)
         prep = _Prepared(
-            points, tets, used[:, 2].copy(), extent if extent > 0 else 1.0, tz.min(1), tz.max(1)
+            points, tets, used[:, 2].copy(), extent if extent > 0 else 1.0, tzmin, tzmax
         )
         with contextlib.suppress(TypeError):
             _PREPARED[solid] = prep
@@ -312,10 +312,28 @@ def _oriented_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     if tets.min() < 0 or tets.max() >= len(points):
         raise GeometryError("solid.tets", "tetrahedron index out of range")
     det = signed_det(points, tets)
-    tets = tets[det != 0].copy()
-    neg = det[det != 0] < 0
-    tets[neg, 2], tets[neg, 3] = tets[neg, 3].copy(), tets[neg, 2].copy()
-    return tets
+    live = det != 0
+    if not live.all():
+        tets, det = tets[live], det[live]
+    # column by column: boolean row indexing of an (M, 4) array costs ≈ 3 × more
+    neg = det < 0
+    if not neg.any():  # a hull's tetrahedra come oriented
+        return tets
+    c2, c3 = tets[:, 2], tets[:, 3]
+    return np.stack([tets[:, 0], tets[:, 1], np.where(neg, c3, c2), np.where(neg, c2, c3)], axis=1)
+
+
+def _tet_z_range(z: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) lowest and (M,) highest z of each tetrahedron (M, 4), *z* (N,) the points' heights.
+
+    Column by column: ``min(axis=1)`` over rows of four costs ≈ 4 × more.
+    """
+    if len(tets) == 0:
+        return np.zeros(0), np.zeros(0)
+    c = [z[tets[:, k]] for k in range(4)]
+    lo01, lo23 = np.minimum(c[0], c[1]), np.minimum(c[2], c[3])
+    hi01, hi23 = np.maximum(c[0], c[1]), np.maximum(c[2], c[3])
+    return np.minimum(lo01, lo23), np.maximum(hi01, hi23)
 
 
 def _edge_points(

@@ -169,18 +169,42 @@ def _pack(cols: list[np.ndarray], bits: int) -> np.ndarray:
 
 
 def _sort_network(cols: list[np.ndarray]) -> list[np.ndarray]:
-    """One to three (K,) id columns, sorted element-wise across them (min/max network).
+    """One to four (K,) columns, sorted element-wise across them (min/max network).
 
-    Several times faster than ``np.sort(axis=1)``, which sorts millions of 2- and 3-element
+    Several times faster than ``np.sort(axis=1)``, which sorts millions of 2- to 4-element
     rows one at a time.
     """
     if len(cols) == 1:
         return [cols[0]]
+    if len(cols) == 4:  # comparators (0 1) (2 3) (0 2) (1 3) (1 2)
+        a, b = np.minimum(cols[0], cols[1]), np.maximum(cols[0], cols[1])
+        c, d = np.minimum(cols[2], cols[3]), np.maximum(cols[2], cols[3])
+        a, c = np.minimum(a, c), np.maximum(a, c)
+        b, d = np.minimum(b, d), np.maximum(b, d)
+        return [a, np.minimum(b, c), np.maximum(b, c), d]
     lo, hi = np.minimum(cols[0], cols[1]), np.maximum(cols[0], cols[1])
     if len(cols) == 2:
         return [lo, hi]
     mid, top = np.minimum(hi, cols[2]), np.maximum(hi, cols[2])
     return [np.minimum(lo, mid), np.maximum(lo, mid), top]
+
+
+def sort_rows(rows: np.ndarray) -> np.ndarray:
+    """(K, d) int rows, each sorted ascending: ``np.sort(rows, axis=1)`` for d ≤ 4, faster.
+
+    Parameters
+    ----------
+    rows : (K, d) int
+
+    Returns
+    -------
+    (K, d) int
+        A new array, of the rows' dtype.
+    """
+    r = np.asarray(rows)
+    if r.ndim != 2 or not 1 <= r.shape[1] <= 4:
+        return np.sort(r, axis=1)
+    return np.stack(_sort_network([r[:, j] for j in range(r.shape[1])]), axis=1)
 
 
 def sub_simplex_keys(tets: np.ndarray, subsets: np.ndarray, n_points: int) -> np.ndarray:

@@ -80,3 +80,25 @@ def test_plans_travel_packed_and_come_back_the_same(fig6_jobs: list) -> None:
                 assert (x.kind, x.closed) == (y.kind, y.closed)
                 assert np.array_equal(x.xy, y.xy) and np.array_equal(x.width, y.width)
     assert sum(len(i) for p in plans for i in p.islands) > 10
+
+
+def _worker_gc_state() -> tuple[int, int]:
+    import gc
+
+    return gc.get_freeze_count(), gc.get_threshold()[0]
+
+
+def test_workers_fork_with_the_parents_objects_frozen_and_the_parent_unfreezes(
+    fig6_jobs: list,
+) -> None:
+    import gc
+
+    from fabpore import pipeline
+
+    assert gc.get_freeze_count() == 0
+    with PlanningPool(fig6_jobs, 2) as pool:
+        next(pool.results(0))
+        assert gc.get_freeze_count() == 0  # the parent's objects are collectable again
+        frozen, threshold = pool._pool.submit(_worker_gc_state).result()
+    assert frozen > 0  # the workers' collections never walk what they inherited
+    assert threshold == pipeline.WORKER_GC_THRESHOLD

@@ -427,3 +427,33 @@ def test_region_check_redoes_a_layer_with_a_hole_outside_its_contour_or_crossing
     regions2 = [None, None, None]
     slicer._region_check(coords, lens, ra, rl, order, bad2, regions2, False)
     assert not bad2 and all(r is not None for r in regions2)
+
+
+def test_prepared_orients_drops_flat_and_ranges_every_tetrahedron():
+    """Mixed orientations and a flat tetrahedron: the kept ones positive, in order, with their
+    z range; an already oriented array comes back as it is (no copy)."""
+    from fabpore.solid import signed_det
+
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 10, (40, 3))
+    tets = Delaunay(pts).simplices.astype(np.int64)
+    flip = rng.random(len(tets)) < 0.5
+    mixed = tets.copy()
+    mixed[flip, 2], mixed[flip, 3] = tets[flip, 3], tets[flip, 2]
+    pts = np.vstack([pts, [[0, 0, 5], [1, 0, 5], [0, 1, 5], [1, 1, 5]]])  # a flat one
+    mixed = np.vstack([mixed, [[40, 41, 42, 43]]])
+    out = slicer._oriented_tets(pts, mixed)
+    assert len(out) == len(tets)
+    assert (signed_det(pts, out) > 0).all()
+    assert (np.sort(out, axis=1) == np.sort(tets, axis=1)).all()  # same tetrahedra, same order
+    assert slicer._oriented_tets(pts, out) is out
+    lo, hi = slicer._tet_z_range(pts[:, 2], out)
+    assert (lo == pts[out, 2].min(axis=1)).all() and (hi == pts[out, 2].max(axis=1)).all()
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4])
+def test_sort_rows_is_numpys_row_sort(d):
+    from fabpore.solid import sort_rows
+
+    rows = np.random.default_rng(d).integers(0, 9, (500, d))  # ties included
+    assert (sort_rows(rows) == np.sort(rows, axis=1)).all()
