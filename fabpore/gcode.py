@@ -34,7 +34,7 @@ import shapely
 
 from fabpore._version import __version__
 from fabpore.constants import GCODE_MIN_SEGMENT
-from fabpore.paths import BEAD_KINDS, Bead, LayerPlan
+from fabpore.paths import BEAD_KINDS, FlatBeads, LayerPlan, flat_beads
 from fabpore.profiles import (
     MaterialProfile,
     PrinterProfile,
@@ -565,7 +565,7 @@ def body_blocks(
 
     def _assemble_beads(
         out: list[str],
-        beads: list[Bead],
+        names: list[str],
         printed: np.ndarray,
         counts: np.ndarray,
         starts: np.ndarray,
@@ -593,7 +593,7 @@ def body_blocks(
         has_r = go & ~was & (r.length > 0)
         hop = go & (r.lift > 0) & (not math.isnan(head.z))
         has_dr = was | has_r
-        kinds = [beads[b].kind for b in printed.tolist()]
+        kinds = [names[b] for b in printed.tolist()]
         has_type = np.array([k != q for k, q in zip(kinds, [head.kind, *kinds[:-1]], strict=True)])
         c = counts[printed]
         flags = np.stack([has_r, hop, moved, hop, has_dr, has_type], axis=1)  # (n, 6) lines
@@ -667,16 +667,14 @@ def body_blocks(
             out[idx] = ~shapely.covers(region, lines)
         return out
 
-    def beads_lines(out: list[str], beads: list[Bead], plan: LayerPlan, region: object) -> None:
+    def beads_lines(out: list[str], fb: FlatBeads, plan: LayerPlan, region: object) -> None:
         """Every bead of a layer: numbers, flow and time computed for the layer at once."""
         # every bead's vertices (a loop's first once more at its end), concatenated at once
-        k = np.fromiter((len(b.xy) for b in beads), dtype=np.int64, count=len(beads))
-        loop = np.fromiter((b.closed for b in beads), dtype=bool, count=len(beads))
-        xy_all = np.concatenate([b.xy for b in beads]).astype(np.float64, copy=False)
+        k, loop, xy_all = fb.n_xy, fb.closed, fb.xy
         first_v = np.cumsum(k) - k  # each bead's first vertex in xy_all
         m_b = k + loop  # its vertices in vv
         end_v = np.cumsum(m_b)  # one past each bead's last vertex in vv
-        ob = np.repeat(np.arange(len(beads)), m_b)
+        ob = np.repeat(np.arange(len(fb)), m_b)
         src = np.arange(len(ob)) - np.repeat(end_v - m_b - first_v, m_b)
         src[(end_v - 1)[loop]] = first_v[loop]  # a loop closes on its first vertex
         vv = xy_all[src]
@@ -688,12 +686,13 @@ def body_blocks(
         seg_bead = ob[1:][keep]
         d, lengths, ends = d[keep], lengths[keep], vv[1:][keep]
         # one per raw segment of each bead, in the same order as the kept mask's segments
-        width = np.concatenate([b.width for b in beads]).astype(np.float64, copy=False)
-        width = width[_segment_index(keep, ob)]
-        counts = np.bincount(seg_bead, minlength=len(beads))
-        kind_v = {kd: _kind_speed(p, kd, plan.index) for kd in {b.kind for b in beads}}
-        speeds = np.array([kind_v[b.kind] for b in beads])
-        feeds = [feed_text(v) for v in speeds.tolist()]
+        width = fb.width[_segment_index(keep, ob)]
+        counts = np.bincount(seg_bead, minlength=len(fb))
+        names = fb.kind_names()
+        kind_v = {kd: _kind_speed(p, kd, plan.index) for kd in set(names)}
+        speeds = np.array([kind_v[kd] for kd in names])
+        kind_f = {kd: feed_text(float(v)) for kd, v in kind_v.items()}
+        feeds = [kind_f[kd] for kd in names]
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
         last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
@@ -718,9 +717,9 @@ def body_blocks(
         dist[np.isnan(dist)] = math.inf  # the very first move: from wherever the start G-code left
         leaves = leaving(region, froms, starts, dist)
         evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
-        _assemble_beads(out, beads, printed, counts, starts, dist, leaves, moves, feeds, evals_end)
+        _assemble_beads(out, names, printed, counts, starts, dist, leaves, moves, feeds, evals_end)
         last = int(printed[-1])
-        head.kind = beads[last].kind
+        head.kind = names[last]
         head.f = speeds[last] * 60.0
         head.x, head.y = float(ends[-1, 0]), float(ends[-1, 1])
         if not rel:
@@ -758,9 +757,9 @@ def body_blocks(
             shapely.prepare(region)
         else:
             region = None
-        beads = [bead for island in plan.islands for bead in island]
-        if beads:
-            beads_lines(out, beads, plan, region)
+        fb = flat_beads(plan)
+        if len(fb):
+            beads_lines(out, fb, plan, region)
         return out
 
     for plan in plans:

@@ -19,7 +19,7 @@ import numpy as np
 BEAD_KINDS = ("outer", "inner", "thin", "infill", "solid")
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Bead:
     """One continuous extrusion.
 
@@ -40,6 +40,15 @@ class Bead:
     xy: np.ndarray
     closed: bool
     width: np.ndarray
+
+    def __init__(self, kind: str, xy: np.ndarray, closed: bool, width: np.ndarray) -> None:
+        # frozen: the fields go straight into the instance's dict (the generated __init__'s
+        # object.__setattr__ per field costs twice as much; planning makes ~10⁵ beads at 50k)
+        d = self.__dict__
+        d["kind"] = kind
+        d["xy"] = xy
+        d["closed"] = closed
+        d["width"] = width
 
     @property
     def segment_lengths(self) -> np.ndarray:
@@ -115,6 +124,107 @@ class PlanContext:
     external_last: bool
 
 
+@dataclass(frozen=True)
+class FlatBeads:
+    """A layer's beads, in print order, as flat arrays (what the G-code writer reads).
+
+    Attributes
+    ----------
+    xy : (V, 2) float64
+        Every bead's vertices, one bead after the other.
+    width : (W,) float64
+        Every bead's segment widths, likewise.
+    n_xy, n_width : (B,) int64
+        Vertices and widths of each bead.
+    kind : (B,) int8
+        Index of each bead's kind in :data:`BEAD_KINDS`.
+    closed : (B,) bool
+    """
+
+    xy: np.ndarray
+    width: np.ndarray
+    n_xy: np.ndarray
+    n_width: np.ndarray
+    kind: np.ndarray
+    closed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.n_xy)
+
+    def kind_names(self) -> list[str]:
+        """(B) each bead's kind."""
+        return [BEAD_KINDS[k] for k in self.kind.tolist()]
+
+
+def flat_beads(plan: LayerPlan) -> FlatBeads:
+    """*plan*'s beads as :class:`FlatBeads`: a packed plan's own arrays (no copy), or made."""
+    flat = plan.__dict__.get("_flat")
+    if flat is not None:
+        return flat
+    beads = [b for island in plan.islands for b in island]
+    if not beads:
+        e = np.zeros(0, dtype=np.int64)
+        return FlatBeads(np.zeros((0, 2)), np.zeros(0), e, e, e.astype(np.int8), e.astype(bool))
+    n = len(beads)
+    return FlatBeads(
+        np.concatenate([b.xy for b in beads]).astype(np.float64, copy=False),
+        np.concatenate([b.width for b in beads]).astype(np.float64, copy=False),
+        np.fromiter((len(b.xy) for b in beads), dtype=np.int64, count=n),
+        np.fromiter((len(b.width) for b in beads), dtype=np.int64, count=n),
+        np.fromiter((BEAD_KINDS.index(b.kind) for b in beads), dtype=np.int8, count=n),
+        np.fromiter((b.closed for b in beads), dtype=bool, count=n),
+    )
+
+
+class _PackedPlan(LayerPlan):
+    """A :class:`LayerPlan` unpacked from :func:`pack_plans`: its beads stay flat arrays
+    (:func:`flat_beads`) until :attr:`islands` is first read, which makes the Bead objects
+    (views of those arrays). The G-code writer never reads them: the 28,000 beads of the
+    50k-point design cost ≈ 80 ms to make, in the process that writes.
+
+    Made by :meth:`of`; ``dataclasses.replace`` and the fields' constructor still work (a
+    plan so made has its islands as given).
+    """
+
+    @classmethod
+    def of(
+        cls,
+        layer: tuple[int, float, float, Any, float, float],
+        flat: FlatBeads,
+        island_sizes: list[int],
+    ) -> _PackedPlan:
+        """The plan of ``layer`` = (index, z, height, region, section_area, dropped_area)."""
+        plan = cls.__new__(cls)
+        index, z, height, region, section_area, dropped_area = layer
+        plan.__dict__.update(
+            index=index, z=z, height=height, region=region, section_area=section_area,
+            dropped_area=dropped_area, _flat=flat, _sizes=island_sizes,
+        )  # fmt: skip
+        return plan
+
+    @property  # type: ignore[override]
+    def islands(self) -> tuple[tuple[Bead, ...], ...]:
+        got = self.__dict__.get("_islands")
+        if got is None:
+            f = self.__dict__["_flat"]
+            ends = np.cumsum(np.stack([f.n_xy, f.n_width], axis=1), axis=0).tolist()
+            starts = [[0, 0], *ends[:-1]] if ends else []
+            beads = [
+                Bead(BEAD_KINDS[k], f.xy[s[0] : e[0]], c, f.width[s[1] : e[1]])
+                for s, e, k, c in zip(starts, ends, f.kind.tolist(), f.closed.tolist(), strict=True)
+            ]
+            out, b = [], 0
+            for n in self.__dict__["_sizes"]:
+                out.append(tuple(beads[b : b + n]))
+                b += n
+            got = self.__dict__["_islands"] = tuple(out)
+        return got
+
+    @islands.setter
+    def islands(self, value: tuple[tuple[Bead, ...], ...]) -> None:  # LayerPlan.__init__'s
+        self.__dict__["_islands"] = value
+
+
 def pack_plans(plans: list[LayerPlan]) -> tuple[Any, ...]:
     """Plans as a few flat arrays and a list of per-layer facts, to pickle cheaply.
 
@@ -144,22 +254,23 @@ def pack_plans(plans: list[LayerPlan]) -> tuple[Any, ...]:
 
 
 def unpack_plans(packed: tuple[Any, ...]) -> list[LayerPlan]:
-    """The plans :func:`pack_plans` packed; each bead's arrays are views of the flat ones."""
+    """The plans :func:`pack_plans` packed; each layer's beads are views of the flat arrays,
+    made into Bead objects only when its ``islands`` are read (see :func:`flat_beads`)."""
     layers, xy, width, counts, kind, closed, sizes = packed
-    ends = np.cumsum(counts, axis=0).tolist()
-    starts = [[0, 0], *ends[:-1]] if ends else []
-    beads = [
-        Bead(BEAD_KINDS[k], xy[s[0] : e[0]], c, width[s[1] : e[1]])
-        for s, e, k, c in zip(starts, ends, kind.tolist(), closed.tolist(), strict=True)
-    ]
+    ends = np.cumsum(counts, axis=0)
     out: list[LayerPlan] = []
     b = i = 0
     size = sizes.tolist()
     for index, z, height, region, area, dropped, n_islands in layers:
-        islands = []
-        for n in size[i : i + n_islands]:
-            islands.append(tuple(beads[b : b + n]))
-            b += n
+        isl = size[i : i + n_islands]
         i += n_islands
-        out.append(LayerPlan(index, z, height, region, tuple(islands), area, dropped))
+        nb = sum(isl)
+        v0, w0 = ends[b - 1].tolist() if b else (0, 0)
+        v1, w1 = ends[b + nb - 1].tolist() if nb else (v0, w0)
+        flat = FlatBeads(
+            xy[v0:v1], width[w0:w1], counts[b : b + nb, 0], counts[b : b + nb, 1],
+            kind[b : b + nb], closed[b : b + nb],
+        )  # fmt: skip
+        b += nb
+        out.append(_PackedPlan.of((index, z, height, region, area, dropped), flat, isl))
     return out

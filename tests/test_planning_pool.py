@@ -82,6 +82,33 @@ def test_plans_travel_packed_and_come_back_the_same(fig6_jobs: list) -> None:
     assert sum(len(i) for p in plans for i in p.islands) > 10
 
 
+def test_packed_plans_write_the_same_lines_without_making_their_beads(fig6_jobs: list) -> None:
+    import dataclasses
+
+    import numpy as np
+
+    from fabpore.gcode import GcodeStats, body_blocks
+    from fabpore.paths import flat_beads, pack_plans, unpack_plans
+
+    job = fig6_jobs[0]
+    plans = list(job.plans(workers=1))
+    back = unpack_plans(pack_plans(plans))
+    for a, b in zip(plans, back, strict=True):
+        fa, fb = flat_beads(a), flat_beads(b)
+        for f in ("xy", "width", "n_xy", "n_width", "kind", "closed"):
+            assert np.array_equal(getattr(fa, f), getattr(fb, f)), f
+    sa, sb = GcodeStats(), GcodeStats()
+    lines_a = [x for block in body_blocks(iter(plans), job.gcode_settings, sa) for x in block]
+    lines_b = [x for block in body_blocks(iter(back), job.gcode_settings, sb) for x in block]
+    assert lines_a == lines_b and sa == sb
+    assert all("_islands" not in p.__dict__ for p in back)  # the writer made no Bead
+    # a packed plan is still a LayerPlan: replace() and its islands work as for any other
+    moved = dataclasses.replace(back[1], index=7)
+    assert moved.index == 7 and moved.islands == back[1].islands
+    other = dataclasses.replace(back[1], islands=())
+    assert other.islands == () and len(flat_beads(other)) == 0
+
+
 def _worker_gc_state() -> tuple[int, int]:
     import gc
 
