@@ -405,7 +405,8 @@ def delaunay_complex(
     radius, _, flat, det = geometry
     ok = radius <= r_max
     solid = ~flat & ok
-    tets = _orient(points, simp[solid], det[solid])
+    # np.compress: boolean row indexing of an (M, 4) array costs ≈ 7 × more
+    tets = _orient(points, np.compress(solid, simp, axis=0), det[solid])
     fl = flat & ok
     data = AlphaComplexData(points, tets, radius[~flat & ok], simp[fl], radius[fl], r_max, 1)
     data.backend = used
@@ -655,7 +656,9 @@ def alpha_complex(
         a_auto = data.alpha_cover()
         if resolve_alpha(alpha, a_auto) > data.r_max:  # beyond the caps' reach: all of it
             data = delaunay_complex(points, backend="qhull")
-    a_auto = data.alpha_cover()
+            a_auto = data.alpha_cover()
+    else:
+        a_auto = data.alpha_cover()
     a = resolve_alpha(alpha, a_auto)
     if not (a > 0 and math.isfinite(a)):
         raise GeometryError("hull.alpha", f"α must be a positive number of mm, got {a!r}")
@@ -666,7 +669,7 @@ def alpha_complex(
             f"α = {a:.4g} mm keeps no tetrahedron (the smallest circumradius is "
             f"{data.radius.min():.4g} mm; α auto = {a_auto:.4g} mm)",
         )
-    tets = data.tets[keep]
+    tets = data.tets if keep.all() else np.compress(keep, data.tets, axis=0)
     flat = _prune_flat(points, tets, data.flat[data.flat_radius <= a])
     flat = _orient_flat(tets, flat, n)
     meta = {"alpha_auto": a_auto, "slabs": data.slabs, "delaunay": data.backend}

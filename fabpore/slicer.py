@@ -296,7 +296,7 @@ def _structure(prep: _Prepared, zs: np.ndarray) -> tuple[Any, ...] | None:
     """
     sel = (prep.tet_zmax >= zs.min()) & (prep.tet_zmin <= zs.max())
     if sel.mean() < SLICE_SUBCOMPLEX_FRACTION:
-        return _boundary_structure(prep.points, prep.tets[sel])
+        return _boundary_structure(prep.points, np.compress(sel, prep.tets, axis=0))
     if not prep.has_structure:
         prep.structure = _boundary_structure(prep.points, prep.tets)
         prep.has_structure = True
@@ -532,7 +532,7 @@ def _boundary_structure(points: np.ndarray, tets: np.ndarray) -> tuple[Any, ...]
     if np.any(~first[1:] & ~last[1:]):  # a face shared by three tets: not a complex
         return None
     bidx = forder[single]  # boundary face ids in [0, 4M)
-    F = faces[bidx]  # (nf, 3) outward triangles
+    F = np.take(faces, bidx, axis=0)  # (nf, 3) outward triangles (take: ≈ 5 × a row index)
     ftet = bidx // 4
     nf = len(F)
     if nf == 0:
