@@ -677,14 +677,15 @@ def body_blocks(
         ob = np.repeat(np.arange(len(fb)), m_b)
         src = np.arange(len(ob)) - np.repeat(end_v - m_b - first_v, m_b)
         src[(end_v - 1)[loop]] = first_v[loop]  # a loop closes on its first vertex
-        vv = xy_all[src]
+        vv = np.take(xy_all, src, axis=0)  # take / compress: ≈ 4 × a row index here
         d = np.diff(vv, axis=0)
         lengths = np.hypot(d[:, 0], d[:, 1])
         keep = (ob[1:] == ob[:-1]) & (lengths > GCODE_MIN_SEGMENT)
         if not keep.any():
             return
         seg_bead = ob[1:][keep]
-        d, lengths, ends = d[keep], lengths[keep], vv[1:][keep]
+        d, lengths = np.compress(keep, d, axis=0), lengths[keep]
+        ends = np.compress(keep, vv[1:], axis=0)
         # one per raw segment of each bead, in the same order as the kept mask's segments
         width = fb.width[_segment_index(keep, ob)]
         counts = np.bincount(seg_bead, minlength=len(fb))

@@ -105,17 +105,19 @@ def medial_axes(
     if len(P) == 0:
         return out
     verts = _Vertices(pts, pt_group)
-    a = P[:, 1] - P[:, 0]
-    b = P[:, 2] - P[:, 0]
-    cr = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    # Corner by corner, coordinate by coordinate: numpy's reductions over rows of two or three
+    # and its row indexing of (t, 3, 2) arrays cost several times the same arithmetic on columns.
+    x0, y0, x1, y1, x2, y2 = (P[:, k, j] for k in range(3) for j in range(2))
+    ax, ay, bx, by = x1 - x0, y1 - y0, x2 - x0, y2 - y0
+    cr = ax * by - ay * bx
     d = 2.0 * cr
     ok = np.abs(d) > 1e-300
     d = np.where(ok, d, 1.0)
-    a2 = np.sum(a * a, axis=1)
-    b2 = np.sum(b * b, axis=1)
-    ux = (b[:, 1] * a2 - a[:, 1] * b2) / d
-    uy = (a[:, 0] * b2 - b[:, 0] * a2) / d
-    cc = P[:, 0] + np.stack([ux, uy], axis=1)
+    a2 = ax * ax + ay * ay
+    b2 = bx * bx + by * by
+    ux = (by * a2 - ay * b2) / d
+    uy = (ax * b2 - bx * a2) / d
+    cc = np.stack([x0 + ux, y0 + uy], axis=1)
     rad = np.hypot(ux, uy)
     shapely.prepare(polys)
     owner = polys[tri_group]
@@ -125,14 +127,15 @@ def medial_axes(
     # outside the polygon: their node is the mid-point of the longest edge, the width the
     # smallest altitude.
     c = np.nonzero(ok & ~inside)[0]  # candidates
-    Pc = P[c]
-    e = np.stack([Pc[:, 1] - Pc[:, 0], Pc[:, 2] - Pc[:, 1], Pc[:, 0] - Pc[:, 2]], axis=1)
-    el = np.hypot(e[..., 0], e[..., 1])
-    kmax = np.argmax(el, axis=1)
-    lmax = el[np.arange(len(c)), kmax]
+    cx0, cy0, cx1, cy1, cx2, cy2 = x0[c], y0[c], x1[c], y1[c], x2[c], y2[c]
+    el0 = np.hypot(cx1 - cx0, cy1 - cy0)  # edge k runs from corner k to corner k + 1
+    el1 = np.hypot(cx2 - cx1, cy2 - cy1)
+    el2 = np.hypot(cx0 - cx2, cy0 - cy2)
+    kmax = np.where(el0 >= el1, np.where(el0 >= el2, 0, 2), np.where(el1 >= el2, 1, 2))  # argmax
+    lmax = np.maximum(np.maximum(el0, el1), el2)
     alt = np.abs(cr[c]) / np.maximum(lmax, 1e-300)
-    obtuse = 2.0 * lmax**2 > np.sum(el**2, axis=1)
-    ids = verts.ids(P[c[obtuse]], tri_group[c[obtuse]])
+    obtuse = 2.0 * lmax**2 > el0**2 + el1**2 + el2**2
+    ids = verts.ids(np.take(P, c[obtuse], axis=0), tri_group[c[obtuse]])
     thin = alt[obtuse] < 0.5 * pt_step[ids].max(axis=1)  # than the coarsest sampling there
     obtuse[obtuse] = thin
     srt = np.sort(ids[thin], axis=1)
@@ -147,7 +150,7 @@ def medial_axes(
     inside &= width > min_width
     keep = np.nonzero(inside)[0]
     # neighbouring medial nodes (triangles of different groups share no vertex)
-    e = keep[_neighbours(verts.ids(P[keep], tri_group[keep]), verts.n)]
+    e = keep[_neighbours(verts.ids(np.take(P, keep, axis=0), tri_group[keep]), verts.n)]
     if len(e) == 0:
         return out
     paths = [p for p in _prune_and_chain(cc, e, prune, width) if len(p) >= 2]

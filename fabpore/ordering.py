@@ -126,11 +126,27 @@ def order_group(
     the same order (but for exact ties) without a numpy pass per bead.
     """
     n = len(group)
-    if pos is not None and n > 1 and ctx.seam in ("aligned", "rear"):
+    if n == 1:  # most groups at 50k (a lone loop or thin bead): what the stepwise walk does
+        return _order_one(group[0], pos, ctx)
+    if pos is not None and ctx.seam in ("aligned", "rear"):
         fast = _order_by_table(group, pos, ctx)
         if fast is not None:
             return fast
     return _order_stepwise(group, pos, ctx)
+
+
+def _order_one(b: Bead, pos: np.ndarray | None, ctx: PlanContext) -> tuple[list[Bead], np.ndarray]:
+    """:func:`_order_stepwise` of a group of one bead, without its tables."""
+    if b.closed:
+        if ctx.seam in ("aligned", "rear"):
+            sp = ctx.seam_point if ctx.seam == "aligned" else None
+            k = int(_seams(b.xy, np.zeros(1, dtype=np.int64), [len(b.xy)], sp)[0])
+        else:
+            k = _seam_index(b.xy, pos, ctx)
+        placed = _from_seam(b, k)
+        return [placed], placed.xy[0]
+    placed = _toward(b, pos)
+    return [placed], placed.xy[-1]
 
 
 def _order_by_table(
@@ -180,7 +196,7 @@ def _order_by_table(
         at = np.repeat(starts, cnt)
         local = np.arange(len(verts)) - at
         rot = at + (local + np.repeat(k, cnt)) % np.repeat(cnt, cnt)
-        rv = verts[rot]
+        rv = np.take(verts, rot, axis=0)  # take: ≈ 4 × a row index at ~1000 rows
         rw = np.concatenate([group[i].width for i in loops])[rot]
         # views of the rotated arrays (slices: np.split costs ≈ 3 µs a piece)
         for j, a, e, kj in zip(

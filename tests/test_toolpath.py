@@ -705,6 +705,40 @@ def test_ordering_by_table_is_the_stepwise_walk(seam, seed):
     assert all(np.array_equal(a.xy, b.xy) for a, b in zip(placed, fast, strict=True))
 
 
+@pytest.mark.parametrize("seam", ["aligned", "rear", "nearest", "random"])
+@pytest.mark.parametrize("closed", [True, False])
+@pytest.mark.parametrize("start", [None, (3.0, -40.0)])
+def test_a_group_of_one_bead_is_ordered_as_the_stepwise_walk_orders_it(seam, closed, start):
+    from fabpore import ordering
+    from fabpore.paths import PlanContext
+
+    rng = np.random.default_rng(7)
+    k = 17
+    if closed:
+        t = np.sort(rng.uniform(0, 2 * np.pi, k))
+        xy = rng.uniform(0.5, 3, (k, 1)) * np.c_[np.cos(t), np.sin(t)]
+        bead = Bead("outer", xy, True, rng.uniform(0.3, 0.6, k))
+    else:
+        xy = np.cumsum(rng.normal(0, 1, (k, 2)), axis=0)
+        bead = Bead("thin", xy, False, rng.uniform(0.1, 0.8, k - 1))
+
+    def ctx():  # a fresh generator each: random seams draw from it
+        return PlanContext(
+            w=W, h=H, s=toolpath.flow_spacing(W, H), wmin=0.02, wbead=0.13, wmax=0.85,
+            seam=seam, seam_point=(25.0, 80.0) if seam != "rear" else None,
+            rng=np.random.default_rng(1), res=0.0125, external_last=True,
+        )  # fmt: skip
+
+    pos = None if start is None else np.array(start)
+    got, end = ordering.order_group([bead], pos, ctx())
+    want, end_want = ordering._order_stepwise([bead], pos, ctx())
+    assert len(got) == 1 and got[0].closed == closed
+    assert np.array_equal(got[0].xy, want[0].xy) and np.array_equal(got[0].width, want[0].width)
+    assert np.array_equal(end, end_want)
+    if closed and seam in ("aligned", "rear"):  # the seam moved the loop's start
+        assert not np.array_equal(got[0].xy, bead.xy)
+
+
 # --------------------------------------------------------------------------- batches of layers
 
 
