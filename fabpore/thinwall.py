@@ -394,9 +394,12 @@ def _small_beads_indexed(
         pa, pb = m_a + u * cut, m_b - u * cut
         wout = wc if clip else wv
         idx = np.flatnonzero(small)[ok]
-        for k in np.nonzero(keep)[0].tolist():
-            beads.append(Bead(kind, np.array([pa[k], pb[k]]), False, np.array([wout[k]])))
-            which.append(int(idx[k]))
+        kept = np.flatnonzero(keep)
+        # each bead's two ends and its width: rows of two arrays made at once (views)
+        ends = np.stack([pa[kept], pb[kept]], axis=1)  # (m, 2, 2)
+        widths = wout[kept].reshape(-1, 1)
+        beads = [Bead(kind, ends[t], False, widths[t]) for t in range(len(kept))]
+        which = idx[kept].tolist()
     return beads, np.array(which, dtype=np.int64), ~small
 
 
