@@ -20,7 +20,11 @@ so every tool sees the same background load), with the same settings: 0.2 mm lay
 4. in-process: fabpore's slicing stage alone (solid → layer polygons, ``slice_solid``).
 
 The header gives the CPU time of a fixed pure-Python loop before and after the rounds
-(:func:`python_speed`): compare runs on machines whose loop times agree.
+(:func:`python_speed`): compare runs on machines whose loop times agree. Within a round,
+``fabpore gcode`` runs right before ``fabpore model`` + CuraEngine (+ PrusaSlicer) in even
+rounds and right after ``model`` + CuraEngine in odd ones, so that a machine whose speed
+drifts within minutes gives each round's ratio from runs seconds apart; the summary gives
+those per-round ratios (median, min–max) next to the ratio of the medians.
 
 A cascade (fig6) has one STL and one G-code file per part; the slicers run once per part and
 their times are summed. Filament is the E fed by extruding moves, read back with
@@ -226,28 +230,28 @@ def main() -> None:
         for d in designs:
             dd = work / d
             dd.mkdir(exist_ok=True)
-            # 1. fabpore gcode
-            out = dd / "fabpore.gcode"
-            if (d, "fabpore gcode") not in failed:
+
+            def fabpore_gcode(d: str = d, dd: Path = dd) -> None:
+                out = dd / "fabpore.gcode"
+                if (d, "fabpore gcode") in failed:
+                    return
                 try:
                     t = timed([*py, "gcode", src(d), "-o", str(out), *slice_flags])
                     times.setdefault((d, "fabpore gcode"), []).append(t)
                     outputs[(d, "fabpore gcode")] = sorted(dd.glob("fabpore*.gcode"))
                 except RuntimeError as e:
                     failed[(d, "fabpore gcode")] = str(e).strip().splitlines()[-1][:300]
-            # 2. fabpore model → STL(s)
-            for old in dd.glob("part*.stl"):
-                old.unlink()
-            t_model = timed([*py, "model", src(d), "-o", str(dd / "part.stl"), "-q"])
-            times.setdefault((d, "fabpore model (STL)"), []).append(t_model)
-            stls = sorted(dd.glob("part*.stl"))
-            # 3. the slicers on the STL(s)
-            for name, ok in (("PrusaSlicer 2.5", have_prusa), ("CuraEngine 4.13", have_cura)):
-                if not ok:
-                    continue
+
+            def model(d: str = d, dd: Path = dd) -> None:
+                for old in dd.glob("part*.stl"):
+                    old.unlink()
+                t_model = timed([*py, "model", src(d), "-o", str(dd / "part.stl"), "-q"])
+                times.setdefault((d, "fabpore model (STL)"), []).append(t_model)
+
+            def slicer(name: str, d: str = d, dd: Path = dd) -> None:
                 t_sl = 0.0
                 outs = []
-                for stl in stls:
+                for stl in sorted(dd.glob("part*.stl")):
                     g = dd / f"{name.split()[0].lower()}-{stl.stem}.gcode"
                     if name.startswith("Prusa"):
                         t_sl += timed([*prusa, "--output", str(g), str(stl)])
@@ -257,8 +261,22 @@ def main() -> None:
                         t_sl += timed(cmd, env=env)
                     outs.append(g)
                 times.setdefault((d, name), []).append(t_sl)
+                t_model = times[(d, "fabpore model (STL)")][-1]
                 times.setdefault((d, f"model + {name}"), []).append(t_model + t_sl)
                 outputs[(d, name)] = outs
+
+            # This machine's speed drifts within minutes: fabpore gcode runs right before
+            # `fabpore model` + CuraEngine (the fastest workflow) in even rounds and right after
+            # them in odd ones, PrusaSlicer last, so that drift cancels in the medians and each
+            # round's ratio compares runs seconds apart.
+            steps = [model]
+            if have_cura:
+                steps.append(lambda: slicer("CuraEngine 4.13"))
+            steps.insert(0 if r % 2 == 0 else len(steps), fabpore_gcode)
+            if have_prusa:
+                steps.append(lambda: slicer("PrusaSlicer 2.5"))
+            for step in steps:
+                step()
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
 
     import numpy as np
@@ -304,21 +322,33 @@ def main() -> None:
         cura_t = times.get((d, "CuraEngine 4.13"))
         cura = statistics.median(cura_t) if cura_t else None
         stage, layers = slicing_stage_time(src(d), 3)
-        summary.append((d, fab, min(flows) if flows else None, cura, stage, layers))
+        # each round's fastest workflow over its fabpore gcode run
+        per_round = [
+            min(times[(d, k)][i] for k in ("model + PrusaSlicer 2.5", "model + CuraEngine 4.13")
+                if (d, k) in times) / f
+            for i, f in enumerate(times[(d, "fabpore gcode")])
+        ] if flows else []  # fmt: skip
+        summary.append((d, fab, min(flows) if flows else None, cura, stage, layers, per_round))
     print()
     print(
         "| design | fabpore gcode s | fastest workflow s | workflow / fabpore | "
-        "slicing stage s (layers) | CuraEngine alone s | Cura / stage |"
+        "per round: median (min–max) | slicing stage s (layers) | CuraEngine alone s | "
+        "Cura / stage |"
     )
-    print("|---|---|---|---|---|---|---|")
-    for d, fab, flow, cura, stage, layers in summary:
+    print("|---|---|---|---|---|---|---|---|")
+    for d, fab, flow, cura, stage, layers, per_round in summary:
         ratio = f"{flow / fab:.2f}×" if flow else "–"
+        rounds = (
+            f"{statistics.median(per_round):.2f}× ({min(per_round):.2f}–{max(per_round):.2f})"
+            if per_round
+            else "–"
+        )
         cr = f"{cura / stage:.1f}×" if cura else "–"
         print(
-            f"| {d} | {fab:.2f} | {flow:.2f} | {ratio} | {stage:.3f} ({layers}) | "
+            f"| {d} | {fab:.2f} | {flow:.2f} | {ratio} | {rounds} | {stage:.3f} ({layers}) | "
             f"{cura:.2f} | {cr} |"
             if flow and cura
-            else f"| {d} | {fab:.2f} | – | {ratio} | {stage:.3f} ({layers}) | – | {cr} |"
+            else f"| {d} | {fab:.2f} | – | {ratio} | {rounds} | {stage:.3f} ({layers}) | – | {cr} |"
         )
 
 
