@@ -582,24 +582,33 @@ def _slice_faces(
     # Segments of every (face, layer) pair.
     order = np.argsort(zs, kind="stable")
     zsort = zs[order]
-    fz = points[F, 2]
-    item, lay = _expand(fz.min(axis=1), fz.max(axis=1), zsort)
+    # Corner by corner (columns): numpy's reductions over rows of three and its row indexing
+    # of (S, 3) arrays cost several times the same work on columns.
+    pz = points[:, 2]
+    f0, f1, f2 = F[:, 0], F[:, 1], F[:, 2]
+    z0, z1, z2 = pz[f0], pz[f1], pz[f2]
+    item, lay = _expand(
+        np.minimum(np.minimum(z0, z1), z2), np.maximum(np.maximum(z0, z1), z2), zsort
+    )
     S = len(item)
     if S == 0:
         return out, set()
     zz = zsort[lay]
-    above = fz[item] > zz[:, None]
-    up = above.sum(axis=1) == 1
-    lone = np.where(up, np.argmax(above, axis=1), np.argmin(above, axis=1))
+    a0, a1, a2 = z0[item] > zz, z1[item] > zz, z2[item] > zz  # corners above the plane
+    up = (a0.astype(np.int8) + a1 + a2) == 1
+    # the lone corner: the one above (up) or the one below, the first such (as argmax/argmin)
+    lone = np.where(up, np.where(a0, 0, np.where(a1, 1, 2)), np.where(~a0, 0, np.where(~a1, 1, 2)))
     prev = (lone + 2) % 3
     s_loc = np.where(up, lone, prev)
     e_loc = np.where(up, prev, lone)
-    Fi = F[item]
-    s_a = np.take_along_axis(Fi, s_loc[:, None], axis=1)[:, 0]
-    s_b = np.take_along_axis(Fi, ((s_loc + 1) % 3)[:, None], axis=1)[:, 0]
+    c0, c1, c2 = f0[item], f1[item], f2[item]
+    s_a = np.where(s_loc == 0, c0, np.where(s_loc == 1, c1, c2))
+    s_next = (s_loc + 1) % 3
+    s_b = np.where(s_next == 0, c0, np.where(s_next == 1, c1, c2))
     x, y = _edge_points(points, s_a, s_b, zz)
-    skey = lay * n_nodes + node[item, s_loc]
-    tkey = lay * n_nodes + node[item, e_loc]
+    node_flat = node.reshape(-1)  # (nf·3,): entry (f, j) at 3f + j
+    skey = lay * n_nodes + node_flat[3 * item + s_loc]
+    tkey = lay * n_nodes + node_flat[3 * item + e_loc]
 
     bad_sorted: set[int] = set()
     so = np.argsort(skey, kind="stable")
@@ -637,7 +646,7 @@ def _slice_faces(
     if len(seq) == 0:
         return out, bad
     # Rings that pass twice through one point (both wedges of a non-manifold edge).
-    pkey = lay * n_edges + eid[item, s_loc]
+    pkey = lay * n_edges + eid.reshape(-1)[3 * item + s_loc]
     srt = np.lexsort((pkey, label))
     rep = srt[1:][(label[srt[1:]] == label[srt[:-1]]) & (pkey[srt[1:]] == pkey[srt[:-1]])]
     split_set = set(label[rep].tolist())
