@@ -173,9 +173,14 @@ def _order_by_table(
         starts = np.cumsum([0, *lens])[:-1]
         sp = ctx.seam_point if ctx.seam == "aligned" else None
         k = _seams(verts, starts, lens, sp)
-        where.append(verts[starts + k])
+        where.append(np.take(verts, starts + k, axis=0))
     if paths:
-        ends = np.array([(group[i].xy[0], group[i].xy[-1]) for i in paths])  # (m, 2, 2)
+        pxy = [group[i].xy for i in paths]
+        pc = np.fromiter(map(len, pxy), dtype=np.int64, count=len(pxy))
+        pall = np.concatenate(pxy)
+        plast = np.cumsum(pc) - 1
+        # (m, 2, 2): each path's first and last vertex (np.array of their pairs: 3 × slower)
+        ends = np.stack([pall[plast - pc + 1], pall[plast]], axis=1)
         where.append(ends.reshape(-1, 2))
     P = np.concatenate(where)  # (npos, 2)
     table = np.empty((npos, n))  # squared distances: the same minima, half the time of hypot
@@ -183,10 +188,11 @@ def _order_by_table(
         dx = verts[None, :, 0] - P[:, None, 0]
         dy = verts[None, :, 1] - P[:, None, 1]
         table[:, loops] = np.minimum.reduceat(dx * dx + dy * dy, starts, axis=1)
-    if paths:
-        dx = ends[None, :, :, 0] - P[:, None, None, 0]
-        dy = ends[None, :, :, 1] - P[:, None, None, 1]
-        table[:, paths] = (dx * dx + dy * dy).min(axis=2)
+    if paths:  # the nearer end, the two ends' columns apart (no reduction over pairs)
+        px, py = P[:, None, 0], P[:, None, 1]
+        dx, dy = ends[None, :, 0, 0] - px, ends[None, :, 0, 1] - py
+        ex, ey = ends[None, :, 1, 0] - px, ends[None, :, 1, 1] - py
+        table[:, paths] = np.minimum(dx * dx + dy * dy, ex * ex + ey * ey)
     rows = table.tolist()
     slot = {j: 1 + t for t, j in enumerate(loops)}  # position of each loop's seam
     first_end = {j: 1 + len(loops) + 2 * t for t, j in enumerate(paths)}
@@ -205,7 +211,8 @@ def _order_by_table(
             b = group[j]
             started[j] = Bead(b.kind, rv[a:e], True, rw[a:e]) if kj else b
     # path ends as Python floats, for _toward
-    end_xy = {j: (ends[t, 0].tolist(), ends[t, 1].tolist()) for t, j in enumerate(paths)}
+    end_l = ends.tolist() if paths else []
+    end_xy = {j: (end_l[t][0], end_l[t][1]) for t, j in enumerate(paths)}
     left = list(range(n))
     cur = 0
     out: list[Bead] = []
