@@ -59,7 +59,7 @@ from fabpore.constants import (
 )
 from fabpore.delaunay import NO_VOLUME, check_volume, hxt_tets, need_points, qhull_tets, use_hxt
 from fabpore.errors import GeometryError
-from fabpore.solid import TET_FACES, Solid, signed_det, simplex_keys, sort_rows
+from fabpore.solid import TET_FACES, Solid, orient_by, signed_det, simplex_keys, sort_rows
 
 __all__ = [
     "AlphaComplexData",
@@ -172,12 +172,7 @@ _BLOCK = 1 << 14
 
 def _orient(points: np.ndarray, tets: np.ndarray, det: np.ndarray | None = None) -> np.ndarray:
     """(M, 4) the tetrahedra with columns 2, 3 swapped where det < 0 (*det* (M,) if known)."""
-    if det is None:
-        det = signed_det(points, tets)
-    neg = det < 0
-    c2, c3 = tets[:, 2], tets[:, 3]
-    # column by column: boolean row indexing of an (M, 4) array costs ≈ 2.5 × more
-    return np.stack([tets[:, 0], tets[:, 1], np.where(neg, c3, c2), np.where(neg, c2, c3)], axis=1)
+    return orient_by(tets, signed_det(points, tets) if det is None else det)
 
 
 def _face_sign(faces: np.ndarray) -> np.ndarray:

@@ -161,7 +161,11 @@ def flat_beads(plan: LayerPlan) -> FlatBeads:
     flat = plan.__dict__.get("_flat")
     if flat is not None:
         return flat
-    beads = [b for island in plan.islands for b in island]
+    return _flatten([b for island in plan.islands for b in island])
+
+
+def _flatten(beads: list[Bead]) -> FlatBeads:
+    """*beads*, in order, as :class:`FlatBeads` (float64 coordinates and widths)."""
     if not beads:
         e = np.zeros(0, dtype=np.int64)
         return FlatBeads(np.zeros((0, 2)), np.zeros(0), e, e, e.astype(np.int8), e.astype(bool))
@@ -239,18 +243,14 @@ def pack_plans(plans: list[LayerPlan]) -> tuple[Any, ...]:
         closed (B,) bool, island_sizes (I,) int64)``; *layers* holds one
         ``(index, z, height, region, section_area, dropped_area, n_islands)`` per plan.
     """
-    beads = [b for p in plans for island in p.islands for b in island]
+    f = _flatten([b for p in plans for island in p.islands for b in island])
     layers = [
         (p.index, p.z, p.height, p.region, p.section_area, p.dropped_area, len(p.islands))
         for p in plans
     ]
     sizes = np.array([len(i) for p in plans for i in p.islands], dtype=np.int64)
-    xy = np.concatenate([b.xy for b in beads] or [np.zeros((0, 2))]).astype(np.float64)
-    width = np.concatenate([b.width for b in beads] or [np.zeros(0)]).astype(np.float64)
-    counts = np.array([(len(b.xy), len(b.width)) for b in beads], dtype=np.int64).reshape(-1, 2)
-    kind = np.array([BEAD_KINDS.index(b.kind) for b in beads], dtype=np.int8)
-    closed = np.array([b.closed for b in beads], dtype=bool)
-    return layers, xy, width, counts, kind, closed, sizes
+    counts = np.stack([f.n_xy, f.n_width], axis=1)
+    return layers, f.xy, f.width, counts, f.kind, f.closed, sizes
 
 
 def unpack_plans(packed: tuple[Any, ...]) -> list[LayerPlan]:

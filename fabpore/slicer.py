@@ -43,7 +43,7 @@ from fabpore.constants import (
 from fabpore.errors import GeometryError, InputError
 from fabpore.graph import components
 from fabpore.shoelace import signed_areas
-from fabpore.solid import Solid, signed_det, used_vertices
+from fabpore.solid import Solid, orient_by, signed_det, used_vertices
 
 __all__ = ["layer_levels", "nudge_levels", "slice_regions", "slice_solid"]
 
@@ -315,12 +315,9 @@ def _oriented_tets(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     live = det != 0
     if not live.all():
         tets, det = tets[live], det[live]
-    # column by column: boolean row indexing of an (M, 4) array costs ≈ 3 × more
-    neg = det < 0
-    if not neg.any():  # a hull's tetrahedra come oriented
+    if not (det < 0).any():  # a hull's tetrahedra come oriented
         return tets
-    c2, c3 = tets[:, 2], tets[:, 3]
-    return np.stack([tets[:, 0], tets[:, 1], np.where(neg, c3, c2), np.where(neg, c2, c3)], axis=1)
+    return orient_by(tets, det)
 
 
 def _tet_z_range(z: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -123,6 +123,16 @@ def signed_det(points: np.ndarray, tets: np.ndarray, block: int = 1 << 14) -> np
     return out
 
 
+def orient_by(tets: np.ndarray, det: np.ndarray) -> np.ndarray:
+    """(M, 4) a new array of *tets* (M, 4) with vertices 2 and 3 swapped where *det* (M,) < 0.
+
+    Column by column: boolean row indexing of an (M, 4) array costs ≈ 2.5 × more.
+    """
+    neg = det < 0
+    c2, c3 = tets[:, 2], tets[:, 3]
+    return np.stack([tets[:, 0], tets[:, 1], np.where(neg, c3, c2), np.where(neg, c2, c3)], axis=1)
+
+
 def used_vertices(n_points: int, tets: np.ndarray) -> np.ndarray:
     """(n_points,) bool: the vertices some tetrahedron of *tets* (M, 4) uses.
 
