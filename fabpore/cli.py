@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -31,6 +32,10 @@ COMMANDS: tuple[str, ...] = (
     "emulate",
     "ports",
 )
+
+
+#: The environment variable :func:`main` sets to 1 (unless set) before numpy is imported.
+BLAS_THREADS_VAR = "OPENBLAS_NUM_THREADS"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -62,6 +67,12 @@ def _sigterm(signum: int, frame: object) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the tool; returns the exit code (0 ok, 1 work failed, 2 bad input, 130 cancelled)."""
+    # Before numpy loads OpenBLAS (the command modules import it): fabpore's linear algebra is
+    # small (3 × 3 systems, one SVD of a 20,000 × 3 sample before HXT), and OpenBLAS's worker
+    # threads then spin for ≈ 0.1 s after each call, on the core that HXT's warm-up imports
+    # and the planning workers need (0.13 s of CPU and ≈ 40 ms before the workers fork at
+    # 50k). A user's own setting stays.
+    os.environ.setdefault(BLAS_THREADS_VAR, "1")
     parser = build_parser()
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     debug = args.debug

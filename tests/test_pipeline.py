@@ -518,3 +518,35 @@ def test_the_writer_and_planner_modules_are_imported_while_hxt_runs(backend: str
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
     ).stdout.split()
     assert out == (["True", "[]", "[]"] if backend == "auto" else ["False", "[]", "[]"])
+
+
+@pytest.mark.parametrize("preset", [None, "2"])
+def test_the_cli_loads_openblas_on_one_thread_unless_told(preset: str | None) -> None:
+    # OpenBLAS's worker threads spin after each call on the core the planning needs: the
+    # command line starts numpy with none (a user's own OPENBLAS_NUM_THREADS stays). Counted
+    # in /proc: the threads a fresh interpreter has after numpy's first SVD.
+    import os
+    import subprocess
+    import sys
+
+    if not os.path.isdir("/proc/self/task") or (os.cpu_count() or 1) < 2:
+        pytest.skip("needs Linux's /proc and two cores (OpenBLAS starts no thread on one)")
+    code = (
+        "import os\n"
+        "before = len(os.listdir('/proc/self/task'))\n"
+        "from fabpore import cli\n"
+        "cli.main(['list'])\n"
+        "import numpy\n"
+        "numpy.linalg.svd(numpy.ones((20000, 3)), compute_uv=False)\n"
+        "print(os.environ.get('OPENBLAS_NUM_THREADS'), len(os.listdir('/proc/self/task')) - before)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    ).stdout.split()
+    if preset is None:
+        assert out[-2:] == ["1", "0"]  # no OpenBLAS thread beside the main one
+    else:
+        assert out[-2] == preset and int(out[-1]) >= 1  # the user's threads
