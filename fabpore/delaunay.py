@@ -202,20 +202,15 @@ def _captured_stderr() -> Iterator[None]:
                 _log.debug("HXT said: %s", text)
 
 
-def _has_duplicates(points: np.ndarray) -> bool:
-    """Whether two rows of *points* (N, 3) are equal."""
-    order = np.lexsort(points.T[::-1])
-    p = points[order]
-    return bool((p[1:] == p[:-1]).all(axis=1).any())
-
-
 def hxt_tets(points: np.ndarray) -> np.ndarray | None:
     """Delaunay tetrahedra of *points* by HXT, or None when HXT is missing or its output fails.
 
     Parameters
     ----------
     points : (N, 3) float64
-        Clouds with duplicate points get None (HXT would drop them).
+        Clouds with duplicate points get None: HXT drops all but one of equal points (with a
+        warning), which the check that every point is a vertex catches. Sorting the points
+        to find them first cost 13 ms at 50k, before HXT, where nothing runs beside it.
 
     Returns
     -------
@@ -228,7 +223,7 @@ def hxt_tets(points: np.ndarray) -> np.ndarray | None:
         Fewer than 4 points, or a cloud spanning no volume (HXT would never return).
     """
     check_volume(points)
-    if not have_hxt() or _has_duplicates(points):
+    if not have_hxt():
         return None
     n = len(points)
     centred = np.ascontiguousarray(points - points.mean(axis=0), dtype=np.float64)

@@ -162,8 +162,7 @@ def test_on_hxt_calls_each_starter_once_while_hxt_runs_and_never_after_removal()
     assert calls == [threading.current_thread().name] and not gone
     assert delaunay.hxt_tets(pts) is not None
     assert len(calls) == 1  # once
-    # Qhull (and duplicate clouds, which HXT refuses before the call) start nothing
+    # a duplicate cloud runs HXT (which drops the copies: the result is refused after it)
     delaunay.on_hxt(removed)
     dup = np.vstack([pts, pts[:3]])
-    assert delaunay.hxt_tets(dup) is None and not gone
-    delaunay.on_hxt(removed, remove=True)
+    assert delaunay.hxt_tets(dup) is None and gone == ["called"]
