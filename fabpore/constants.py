@@ -127,6 +127,10 @@ TOOLPATH_REACH_EPS = 1e-6
 #: least a planning task's layers (``fabpore.pipeline.PLAN_CHUNK``, 20): one pass a task.
 TOOLPATH_BATCH_LAYERS = 24
 
+#: Layer thicknesses are rounded to this many decimals of a millimetre (a picometre) when a
+#: layer's toolpaths are planned: the differences of layer tops carry an ulp or two of noise.
+LAYER_HEIGHT_DECIMALS = 9
+
 #: G-code pipeline: when GEOS fails on a layer's toolpath (a TopologyException from floating
 #: point noding), the layers are planned again with their sections snapped to this grid, mm.
 GEOS_RETRY_GRID = 1e-6

@@ -63,6 +63,7 @@ import shapely.errors
 
 from fabpore import offset
 from fabpore.constants import (
+    LAYER_HEIGHT_DECIMALS,
     TOOLPATH_BATCH_LAYERS,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
@@ -445,7 +446,11 @@ def plan_layers(
         raise InputError("plan_layers", "top_layers and bottom_layers must be ≥ 0")
     if start < 0:
         raise InputError("plan_layers", f"start must be ≥ 0, got {start}")
-    heights = np.diff(tops, prepend=float(z0))
+    # Thicknesses to the picometre (LAYER_HEIGHT_DECIMALS): tops a layer height apart differ
+    # by it to an ulp or two, and layers of one nominal height then share their settings (the
+    # spacing), as the batched narrow features need to treat them in one pass (at 50k: two or
+    # three passes a task otherwise).
+    heights = np.round(np.diff(tops, prepend=float(z0)), LAYER_HEIGHT_DECIMALS)
     rng = np.random.default_rng(seed)
     pos: tuple[float, float] | None = None
     L = len(tops) if stop is None else max(0, min(int(stop), len(tops)))

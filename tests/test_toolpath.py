@@ -768,7 +768,8 @@ def same_plans(a: LayerPlan, b: LayerPlan) -> bool:
 def one_layer_at_a_time(secs, tops, z0, kw, first, last=None):
     """Layers first … last − 1 planned with plan_layer in turn, as plan_layers did before it
     batched the narrow features (the first from no position; the solid look-ups see all)."""
-    heights = np.diff(tops, prepend=z0)
+    # the thicknesses plan_layers gives its layers (rounded: see LAYER_HEIGHT_DECIMALS)
+    heights = np.round(np.diff(tops, prepend=z0), toolpath.LAYER_HEIGHT_DECIMALS)
     rng = np.random.default_rng(3)
     pos = None
     tb = (kw.get("top_layers", 0), kw.get("bottom_layers", 0))
@@ -904,3 +905,24 @@ def test_a_geos_failure_in_a_batch_comes_after_the_layers_before_it(monkeypatch,
     monkeypatch.undo()
     want = list(toolpath.plan_layers(secs, tops, z0=z0, line_width=W, stop=bad))
     assert all(same_plans(a, b) for a, b in zip(got, want, strict=True))
+
+
+def test_layers_of_one_nominal_height_share_one_narrow_feature_pass(monkeypatch):
+    # tops a layer height apart differ by that height to an ulp or two; rounded to the
+    # picometre, the thicknesses (and so the layers' settings) are equal, and a batch's thin
+    # walls and gaps are one pass, not one per ulp
+    tops = 0.2 + 0.2 * np.arange(20)
+    raw = np.diff(tops, prepend=0.0)
+    assert len(np.unique(raw[1:])) > 1  # the noise this is about
+    calls = []
+    real = toolpath.thin_walls_groups
+
+    def counting(groups, ctx, **kw):
+        calls.append(len(groups))
+        return real(groups, ctx, **kw)
+
+    monkeypatch.setattr(toolpath, "thin_walls_groups", counting)
+    ring = shapely.Point(0, 0).buffer(5.0, 64).difference(shapely.Point(0, 0).buffer(4.3, 64))
+    plans = list(toolpath.plan_layers([ring] * len(tops), tops, line_width=W))
+    assert calls == [len(tops)]  # one pass for the batch (the first layer is 0.2 thick too)
+    assert {p.height for p in plans} == {0.2}
