@@ -216,8 +216,9 @@ def _order_by_table(
     left = list(range(n))
     cur = 0
     out: list[Bead] = []
-    here = P[0]
-    here_l = here.tolist()
+    # the nozzle is always at a position of the table: a loop's seam (where the loop, started
+    # there, ends) or a path's end (its first vertex when reversed), as Python floats
+    where_l = P.tolist()
     for _ in range(n):
         row = rows[cur]
         j = min(left, key=row.__getitem__)  # the first of equal distances, as argmin
@@ -226,15 +227,12 @@ def _order_by_table(
         if b.closed:
             placed = started[j]
             cur = slot[j]
-            here = placed.xy[0]
         else:
-            placed = _toward(b, here_l, end_xy[j])
+            placed = _toward(b, where_l[cur], end_xy[j])
             # reversed, it leaves at its (original) first vertex
             cur = first_end[j] + (placed is b)
-            here = placed.xy[-1]
-        here_l = here.tolist()
         out.append(placed)
-    return out, here
+    return out, P[cur]
 
 
 def _order_stepwise(
