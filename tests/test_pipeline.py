@@ -531,6 +531,9 @@ def test_the_cli_loads_openblas_on_one_thread_unless_told(preset: str | None) ->
 
     if not os.path.isdir("/proc/self/task") or (os.cpu_count() or 1) < 2:
         pytest.skip("needs Linux's /proc and two cores (OpenBLAS starts no thread on one)")
+    blas = np.__config__.CONFIG.get("Build Dependencies", {}).get("blas", {}).get("name", "")
+    if "openblas" not in str(blas).lower():
+        pytest.skip(f"numpy is built on {blas or 'an unknown BLAS'}, not OpenBLAS")
     code = (
         "import os\n"
         "before = len(os.listdir('/proc/self/task'))\n"
