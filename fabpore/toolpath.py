@@ -417,7 +417,8 @@ def plan_layers(
     sections : sequence of shapely geometry, length L
         Section of each layer (from :func:`fabpore.slicer.slice_solid`), bed coordinates.
     tops : (L,) float
-        Top of each layer (nozzle z), ascending, mm; layer thickness is ``diff(tops, prepend=z0)``.
+        Top of each layer (nozzle z), ascending, mm; layer thickness is ``diff(tops, prepend=z0)``
+        to the picometre (:data:`~fabpore.constants.LAYER_HEIGHT_DECIMALS`).
     z0 : float
         Bed height under layer 0 (mm).
     line_width, perimeters, infill, infill_angle, seam, seam_point, min_width, min_bead, max_width,
