@@ -210,15 +210,14 @@ def _order_by_table(
         ):
             b = group[j]
             started[j] = Bead(b.kind, rv[a:e], True, rw[a:e]) if kj else b
-    # path ends as Python floats, for _toward
-    end_l = ends.tolist() if paths else []
-    end_xy = {j: (end_l[t][0], end_l[t][1]) for t, j in enumerate(paths)}
+    # The positions as Python floats: the nozzle is always at one of them (a loop's seam,
+    # where the loop started there ends; a path's end, its first vertex when reversed), and a
+    # path's two ends are what _toward compares.
+    where_l = P.tolist()
+    end_xy = {j: (where_l[f], where_l[f + 1]) for j, f in first_end.items()}
     left = list(range(n))
     cur = 0
     out: list[Bead] = []
-    # the nozzle is always at a position of the table: a loop's seam (where the loop, started
-    # there, ends) or a path's end (its first vertex when reversed), as Python floats
-    where_l = P.tolist()
     for _ in range(n):
         row = rows[cur]
         j = min(left, key=row.__getitem__)  # the first of equal distances, as argmin
