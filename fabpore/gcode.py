@@ -372,6 +372,18 @@ def _padded_thousandths() -> np.ndarray:
     return np.strings.zfill(np.arange(1000).astype("U3"), 3)
 
 
+def warm_number_tables() -> None:
+    """Build the tables :func:`numbers` formats with (≈ 25–50 ms, 5 decimals the most).
+
+    :func:`fabpore.pipeline.gcode_jobs` has them built on its warm-up thread while HXT
+    tetrahedralises and the other core is idle, not by the writer beside the planning
+    workers.
+    """
+    _tables(3)
+    _tables(5)
+    _padded_thousandths()
+
+
 def numbers(values: np.ndarray, decimals: int, *, text: bool = True) -> list[str] | np.ndarray:
     """Compact decimal strings of many values at once (the vectorised :func:`fmt`).
 

@@ -1088,14 +1088,15 @@ _WARM_MODULES = (
 
 
 class _Warmup:
-    """Imports :data:`_WARM_MODULES` on a thread while HXT tetrahedralises.
+    """Imports :data:`_WARM_MODULES` on a thread while HXT tetrahedralises, then builds the
+    G-code writer's number tables (:func:`fabpore.gcode.warm_number_tables`).
 
     HXT's C call releases the GIL and leaves the other core idle (≈ 0.2 s at 50k): the imports
-    then cost no time. :meth:`start` is what :func:`fabpore.delaunay.on_hxt` calls; without
-    HXT (a convex hull, Qhull) no thread starts and the modules are imported where used, as
-    ever. :meth:`finish` joins the thread before the caller goes on: before any fork (a thread
-    importing at a fork could leave a module lock held in the child), and none is alive
-    while a slab pool forks (slabs use Qhull).
+    and tables then cost no time. :meth:`start` is what :func:`fabpore.delaunay.on_hxt`
+    calls; without HXT (a convex hull, Qhull) no thread starts and the modules are imported
+    where used, as ever. :meth:`finish` joins the thread before the caller goes on: before
+    any fork (a thread importing at a fork could leave a module lock held in the child), and
+    none is alive while a slab pool forks (slabs use Qhull).
     """
 
     def __init__(self) -> None:
@@ -1123,3 +1124,6 @@ def _import_all() -> None:
             importlib.import_module(name)
         except ImportError:  # the real import, later, says what is wrong
             return
+    from fabpore.gcode import warm_number_tables
+
+    warm_number_tables()

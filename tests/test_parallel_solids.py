@@ -72,4 +72,27 @@ def test_slabs_elsewhere_give_the_same_solid(tmp_path, small_slabs, scheduler, h
 
     with slab_executor(A) as ex:
         (other,) = build_solids(design, executor=ex)
+        if how == "workers":
+            assert ex.started  # the local pool is made at the first slab
     assert np.array_equal(_tets(other), _tets(serial))
+
+
+def test_the_local_slab_pool_is_made_only_for_slabs(tmp_path):
+    # A cloud without slabs (below the slab size, or HXT's whole) never makes the pool: its
+    # import and set-up cost ≈ 30 ms before the solid, where nothing runs beside them.
+    from fabpore.commands.common import slab_executor
+
+    class A:
+        workers = 2
+        scheduler = None
+
+    path = tmp_path / "d.toml"
+    path.write_text(DESIGN)
+    with slab_executor(A) as ex:
+        (solid,) = build_solids(load_design(path), executor=ex)
+        assert solid.meta.get("slabs", 1) == 1
+        assert not ex.started
+    with slab_executor(A) as ex:  # and made at the first map, then shut down
+        assert list(ex.map(abs, [-1, 2, -3])) == [1, 2, 3]
+        assert ex.started
+    assert not ex.started

@@ -511,13 +511,17 @@ def test_the_writer_and_planner_modules_are_imported_while_hxt_runs(backend: str
         "jobs = pipeline.gcode_jobs(fabpore.load_design('fig3a'), pipeline.SliceOptions())\n"
         "print(all(m in sys.modules for m in pipeline._WARM_MODULES),\n"
         "      [t.name for t in threading.enumerate() if t.name == 'fabpore-warmup'],\n"
-        "      delaunay._ON_HXT)\n"
+        "      delaunay._ON_HXT,\n"
+        "      'fabpore.gcode' in sys.modules\n"
+        "      and sys.modules['fabpore.gcode']._tables.cache_info().currsize or 0)\n"
     )
     env = {**os.environ, "FABPORE_DELAUNAY": backend}
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
     ).stdout.split()
-    assert out == (["True", "[]", "[]"] if backend == "auto" else ["False", "[]", "[]"])
+    # and the writer's number tables (3 and 5 decimals) are built then too
+    expected = ["True", "[]", "[]", "2"] if backend == "auto" else ["False", "[]", "[]", "0"]
+    assert out == expected
 
 
 @pytest.mark.parametrize("preset", [None, "2"])

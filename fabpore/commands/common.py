@@ -50,8 +50,8 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
 def slab_executor(args: argparse.Namespace) -> Iterator[Any]:
     """The executor the options ask for (``None``: in this process), closed afterwards.
 
-    A process pool starts its workers only when a slab is submitted, so small designs pay
-    nothing for it.
+    The local process pool is made at the first slab (:class:`LazyProcessPool`): a cloud the
+    HXT backend tetrahedralises at once, or a small one, never pays for it.
     """
     if getattr(args, "scheduler", None):
         from fabpore.sweep import connect, executor
@@ -67,16 +67,46 @@ def slab_executor(args: argparse.Namespace) -> Iterator[Any]:
     if workers <= 1:
         yield None
         return
-    import concurrent.futures
-    import multiprocessing
-
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context("fork")
-    )
+    pool = LazyProcessPool(workers)
     try:
         yield pool
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.shutdown()
+
+
+class LazyProcessPool:
+    """A forked process pool of *workers* processes, made at the first :meth:`map`.
+
+    Importing :mod:`concurrent.futures.process` and making the pool cost ≈ 30 ms before the
+    design's solid is built, where nothing runs beside them; with HXT no slab runs at all
+    (and :func:`fabpore.pipeline.gcode_jobs` imports the module on its warm-up thread).
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool: Any = None
+
+    def map(self, fn: Any, *iterables: Any, **kwargs: Any) -> Iterator[Any]:
+        """``ProcessPoolExecutor.map``, the pool made first if need be."""
+        if self._pool is None:
+            import concurrent.futures
+            import multiprocessing
+
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context("fork")
+            )
+        return self._pool.map(fn, *iterables, **kwargs)
+
+    @property
+    def started(self) -> bool:
+        """Whether the pool has been made (a slab was mapped)."""
+        return self._pool is not None
+
+    def shutdown(self) -> None:
+        """Shut the pool down, if made: wait for its workers, cancel what is queued."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
 
 def progress_bar(**kwargs: Any) -> Any:
