@@ -24,7 +24,6 @@ that they follow, and ends with them as comments (``; filament used [mm] = …``
 from __future__ import annotations
 
 import argparse
-import collections
 import itertools
 import math
 from collections.abc import Callable, Iterator, Sequence
@@ -592,6 +591,15 @@ PLAN_TAIL = (2, 4, 8, 8)
 PLAN_TAIL_MIN = 2
 
 
+def task_tail(n: int) -> list[int]:
+    """The layer counts of the tail tasks of a job of *n* layers (see :data:`PLAN_TAIL`)."""
+    chunk = plan_chunk(n)
+    tail = [chunk // d for d in PLAN_TAIL if chunk // d >= PLAN_TAIL_MIN]
+    while tail and n - sum(tail) < chunk:  # a short job: at least one whole chunk first
+        tail.pop(0)
+    return tail
+
+
 def task_bounds(n: int) -> list[tuple[int, int]]:
     """The layers ``(a, b)`` of each planning task of a job of *n* layers, in order.
 
@@ -600,9 +608,7 @@ def task_bounds(n: int) -> list[tuple[int, int]]:
     the same however many processes plan it.
     """
     chunk = plan_chunk(n)
-    tail = [chunk // d for d in PLAN_TAIL if chunk // d >= PLAN_TAIL_MIN]
-    while tail and n - sum(tail) < chunk:  # a short job: at least one whole chunk first
-        tail.pop(0)
+    tail = task_tail(n)
     head = n - sum(tail)
     k = -(-head // chunk)  # tasks before the tail, as even as can be
     sizes = [head // k + (i < head % k) for i in range(k)] + tail if k else tail
@@ -612,6 +618,24 @@ def task_bounds(n: int) -> list[tuple[int, int]]:
 
 #: Tasks per worker a :class:`PlanningPool` keeps submitted ahead of the one being read.
 PLAN_AHEAD = 2
+
+
+def submission_order(n: int) -> list[int]:
+    """The order a :class:`PlanningPool` submits the tasks of a job of *n* layers in (they
+    are read in order): indices into :func:`task_bounds`.
+
+    The last task (the part's top cap: its dearest layers, see :data:`PLAN_TAIL`) goes right
+    after the whole chunks, before the rest of the tail: the longest of the small tasks
+    first, so that the two workers end closer together (in FIFO order the top cap started
+    last and the other worker waited for it). Tasks are independent, so the G-code is the
+    same in any order.
+    """
+    n_tasks, n_tail = len(task_bounds(n)), len(task_tail(n))
+    if n_tail < 2:
+        return list(range(n_tasks))
+    first = n_tasks - n_tail
+    return [*range(first), n_tasks - 1, *range(first, n_tasks - 1)]
+
 
 #: Processes that plan toolpaths for :meth:`GcodeJob.write` (at most; default: the cores).
 PLAN_MAX_WORKERS = 4
@@ -766,8 +790,9 @@ class PlanningPool:
 
     The workers fork once, at the first task, with every job's solids in memory, and serve all
     the jobs: a cascade pays the workers' start once, not once per part. The tasks of all the
-    jobs form one stream, in job order, with :data:`PLAN_AHEAD` tasks per worker submitted
-    ahead of the one being read: while a part's last layers are planned, the next part's
+    jobs form one stream, in job order (each job's in :func:`submission_order`; read back in
+    layer order), with :data:`PLAN_AHEAD` tasks per worker submitted ahead of the one being
+    read: while a part's last layers are planned, the next part's
     first ones are too, and no core waits at a part's end. Use as a context manager.
 
     Parameters
@@ -782,11 +807,13 @@ class PlanningPool:
         self._forked = [(list(j.solids), j.mids) for j in jobs]
         self._index = {id(j): k for k, j in enumerate(jobs)}
         self._tasks = [_forked_tasks(j.tops, j.settings) for j in jobs]
-        # the stream: (job, task arguments), job by job; futures of the submitted ones by job
-        self._stream = [(k, args) for k, tasks in enumerate(self._tasks) for args in tasks]
+        self._layers = [len(j.tops) for j in jobs]
+        # the stream: (job, task, its arguments), job by job in submission_order; the futures
+        # of the submitted tasks by job, by task
+        self._stream = [item for k in range(len(jobs)) for item in self._job_stream(k)]
         self._next = 0
         self._read: set[int] = set()
-        self._futures: list[collections.deque[Any]] = [collections.deque() for _ in jobs]
+        self._futures: list[dict[int, Any]] = [{} for _ in jobs]
         self.workers = int(workers)
         self._pool: Any = None
 
@@ -794,9 +821,13 @@ class PlanningPool:
         """The index of *job* among the pool's jobs."""
         return self._index[id(job)]
 
+    def _job_stream(self, key: int) -> list[tuple[int, int, tuple[Any, ...]]]:
+        tasks = self._tasks[key]
+        return [(key, i, tasks[i]) for i in submission_order(self._layers[key])]
+
     def _submit_next(self) -> None:
         global _FORKED
-        key, args = self._stream[self._next]
+        key, index, args = self._stream[self._next]
         self._next += 1
         frozen = False
         if self._pool is None:
@@ -821,7 +852,7 @@ class PlanningPool:
             gc.freeze()
             frozen = True
         try:  # a fork pool starts all its workers in the first submit
-            self._futures[key].append(self._pool.submit(_slice_and_plan, key, *args))
+            self._futures[key][index] = self._pool.submit(_slice_and_plan, key, *args)
         finally:
             _FORKED = None
             if frozen:
@@ -833,14 +864,15 @@ class PlanningPool:
         A job read again has its tasks queued again, at the end of the stream.
         """
         if key in self._read:
-            self._stream += [(key, args) for args in self._tasks[key]]
+            self._stream += self._job_stream(key)
         self._read.add(key)
-        for _ in self._tasks[key]:
-            while not self._futures[key] or self._in_flight() <= PLAN_AHEAD * self.workers:
+        futures = self._futures[key]
+        for index in range(len(self._tasks[key])):
+            while index not in futures or self._in_flight() <= PLAN_AHEAD * self.workers:
                 if self._next >= len(self._stream):
                     break
                 self._submit_next()
-            yield self._futures[key].popleft().result()
+            yield futures.pop(index).result()
 
     def _in_flight(self) -> int:
         return sum(len(f) for f in self._futures)

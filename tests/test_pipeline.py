@@ -343,6 +343,38 @@ def test_task_bounds_cover_every_layer_once_and_shrink_towards_the_end() -> None
     assert sizes[0] >= 19 and sizes[-2:] == [2, 2] and len(sizes) == 16
 
 
+def test_the_pool_submits_a_parts_top_cap_before_the_rest_of_its_tail() -> None:
+    # The last task (the top cap, a part's dearest layers) starts right after the whole
+    # chunks: in FIFO order it started last and the other worker waited for it (0.16-0.24 s
+    # at 50k against 0.00-0.09 s). Every task once, whole chunks in order first.
+    from fabpore.pipeline import submission_order, task_tail
+
+    for n in range(300):
+        order, k = submission_order(n), len(task_bounds(n))
+        assert sorted(order) == list(range(k))
+        head = k - len(task_tail(n))
+        assert order[:head] == list(range(head))
+    assert submission_order(247) == [*range(12), 15, 12, 13, 14]  # the 50k design
+    assert submission_order(20) == list(range(len(task_bounds(20))))  # one tail task
+
+
+@needs_stages
+def test_a_pool_reads_reordered_tasks_back_in_layer_order(tmp_path: Path) -> None:
+    from fabpore.gcode import GcodeStats
+    from fabpore.pipeline import PlanningPool, submission_order
+
+    solid = ring_solid()
+    (job,) = make_jobs([solid], resolve_settings(None, SliceOptions()))
+    assert submission_order(job.layers) != sorted(submission_order(job.layers))
+    with PlanningPool([job], 2) as pool:
+        assert [i for _, i, _ in pool._stream] == submission_order(job.layers)
+        job.write(tmp_path / "p.gcode", pool=pool)
+    body = list(job.body(GcodeStats()))  # serial, in this process
+    text = (tmp_path / "p.gcode").read_text().split("\n")
+    i = text.index(";LAYER:0")
+    assert text[i : i + len(body)] == body
+
+
 @needs_stages
 def test_one_planning_pool_serves_every_part_of_a_cascade(tmp_path: Path) -> None:
     import fabpore
