@@ -1,7 +1,5 @@
 """``python -m fabpore`` runs the command-line tool."""
 
-import sys
+from fabpore.cli import run
 
-from fabpore.cli import main
-
-sys.exit(main())
+run()

@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from fabpore._version import __version__
 from fabpore.errors import FabporeError
@@ -63,6 +64,49 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _sigterm(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
+
+
+def run() -> NoReturn:
+    """The ``fabpore`` console script (and ``python -m fabpore``): :func:`main`, then exit.
+
+    When a command has done its work (files closed, worker pools joined), CPython's own exit
+    would still free every object and tear down every imported module one by one: 0.1 s after
+    ``fabpore gcode`` of the 50k design, 0.27 s after ``fabpore model`` (scipy, trimesh),
+    for nothing. :func:`exit_now` ends the process without it. Usage errors, ``--help`` and
+    ``--version`` (argparse's ``SystemExit``) and ``--debug`` tracebacks exit as ever.
+    """
+    exit_now(main())
+
+
+def exit_now(code: int) -> NoReturn:
+    """End the process with *code*, past the interpreter's teardown, nothing left unwritten.
+
+    Python's standard streams are flushed, the :mod:`atexit` handlers run (logging,
+    multiprocessing's finalizers, temporary directories), C's stdio buffers are flushed
+    (``fflush(NULL)``: a library's ``printf`` into a pipe), then ``os._exit``. Where a
+    non-daemon thread is still alive, or C's library cannot be loaded (not POSIX), the exit is
+    the ordinary ``sys.exit``, which waits for such threads.
+    """
+    import threading
+
+    others = [t for t in threading.enumerate() if t is not threading.main_thread()]
+    run_exitfuncs = getattr(__import__("atexit"), "_run_exitfuncs", None)
+    try:
+        import ctypes
+
+        fflush = ctypes.CDLL(None).fflush
+    except (OSError, AttributeError, ImportError):
+        fflush = None
+    if fflush is None or run_exitfuncs is None or any(not t.daemon for t in others):
+        sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (``| head``) or stream: the work is done
+            code = code or 1
+    run_exitfuncs()
+    fflush(None)
+    os._exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -17,4 +17,4 @@ def test_wheel_contains_profiles(tmp_path):
         assert f"fabpore/profiles/designs/{design}.toml" in names
     assert "fabpore/cli.py" in names
     meta = next(n for n in names if n.endswith("entry_points.txt"))
-    assert "fabpore = fabpore.cli:main" in zipfile.ZipFile(wheel).read(meta).decode()
+    assert "fabpore = fabpore.cli:run" in zipfile.ZipFile(wheel).read(meta).decode()
