@@ -139,6 +139,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except OSError as e:  # the system failed the work (a full disk under stdout, say)
+        if debug:
+            raise
+        where = e.filename if e.filename is not None else "output"
+        sys.stderr.write(f"fabpore: error: {where}: {e.strerror or e}\n")
+        return 1
     except MemoryError:  # the work failed; a traceback would say no more
         if debug:
             raise

@@ -80,3 +80,26 @@ def test_the_console_script_writes_whole_files_and_its_summary(tmp_path: Path) -
     )
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert bad.stderr.startswith("fabpore: error: ")
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs Linux's /dev/full")
+def test_a_failing_stdout_is_one_line_not_a_traceback(tmp_path: Path) -> None:
+    # A full disk under stdout: the work failed (exit 1), said in one line; --debug traces.
+    with open("/dev/full", "w") as full:
+        p = subprocess.run(
+            [sys.executable, "-m", "fabpore", "list"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+        d = subprocess.run(
+            [sys.executable, "-m", "fabpore", "--debug", "list"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    assert p.returncode == 1
+    assert p.stderr == "fabpore: error: output: No space left on device\n"
+    assert "Traceback" in d.stderr
