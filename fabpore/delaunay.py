@@ -239,8 +239,10 @@ def hxt_tets(points: np.ndarray) -> np.ndarray | None:
     tets = np.asarray(tets)
     if len(steiner) or len(tets) == 0 or len(tets) % 4 or tets.dtype.itemsize != 8:
         return None
-    # 1-based size_t indices in gmsh's memory: one copy, 0-based int64 (n < 2**63)
-    tets = np.subtract(tets.view(np.int64).reshape(-1, 4), 1)
+    # 1-based size_t indices in gmsh's memory (a writeable view, freed with it): made 0-based
+    # int64 in place (n < 2**63), not copied (10 MB at 50k)
+    tets = tets.view(np.int64).reshape(-1, 4)
+    tets = np.subtract(tets, 1, out=tets) if tets.flags.writeable else tets - 1
     if tets.min() < 0 or tets.max() >= n:
         return None
     if np.bincount(tets.ravel(), minlength=n).min() == 0:  # a point left out: not trusted
