@@ -816,6 +816,7 @@ class PlanningPool:
         self._futures: list[dict[int, Any]] = [{} for _ in jobs]
         self.workers = int(workers)
         self._pool: Any = None
+        self._retired: list[Any] = []  # pools told to stop, their workers exiting meanwhile
 
     def key(self, job: Any) -> int:
         """The index of *job* among the pool's jobs."""
@@ -872,16 +873,29 @@ class PlanningPool:
                 if self._next >= len(self._stream):
                     break
                 self._submit_next()
-            yield futures.pop(index).result()
+            result = futures.pop(index).result()
+            if self._next >= len(self._stream) and not self._in_flight():
+                self._retire()
+            yield result
 
     def _in_flight(self) -> int:
         return sum(len(f) for f in self._futures)
 
+    def _retire(self) -> None:
+        """No task is left anywhere: the workers exit while the caller writes the last layers
+        (≈ 15 ms at the end otherwise). A job read again forks a new pool."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._retired.append(self._pool)
+            self._pool = None
+
     def close(self) -> None:
-        """Stop the workers (pending tasks are cancelled)."""
+        """Stop the workers (pending tasks are cancelled) and wait for them to exit."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        while self._retired:
+            self._retired.pop().shutdown(wait=True)
 
     def __enter__(self) -> PlanningPool:
         return self

@@ -52,7 +52,10 @@ def test_never_more_processes_than_tasks(fig6_jobs: list, tmp_path: Path) -> Non
         tasks = len(pool._tasks[0])
         assert 1 < tasks < 64
         job.write(tmp_path / "a.gcode", pool=pool)
-        assert len(pool._pool._processes) == tasks
+        # the pool is retired once no task is left (its workers exit while the last layers
+        # are written): it was made for as many processes as tasks
+        assert pool._pool is None and len(pool._retired) == 1
+        assert pool._retired[0]._max_workers == tasks
 
 
 def test_plans_travel_packed_and_come_back_the_same(fig6_jobs: list) -> None:
