@@ -95,7 +95,7 @@ def exit_now(code: int) -> NoReturn:
         import ctypes
 
         fflush = ctypes.CDLL(None).fflush
-    except (OSError, AttributeError, ImportError):
+    except (OSError, AttributeError, ImportError, TypeError):  # TypeError: CDLL(None), Windows
         fflush = None
     if fflush is None or run_exitfuncs is None or any(not t.daemon for t in others):
         sys.exit(code)
