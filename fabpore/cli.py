@@ -87,17 +87,19 @@ def exit_now(code: int) -> NoReturn:
     non-daemon thread is still alive, or C's library cannot be loaded (not POSIX), the exit is
     the ordinary ``sys.exit``, which waits for such threads.
     """
+    import atexit
     import threading
 
-    others = [t for t in threading.enumerate() if t is not threading.main_thread()]
-    run_exitfuncs = getattr(__import__("atexit"), "_run_exitfuncs", None)
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)  # CPython's; not on every Python
     try:
         import ctypes
 
         fflush = ctypes.CDLL(None).fflush
     except (OSError, AttributeError, ImportError, TypeError):  # TypeError: CDLL(None), Windows
         fflush = None
-    if fflush is None or run_exitfuncs is None or any(not t.daemon for t in others):
+    main_thread = threading.main_thread()
+    working = any(t is not main_thread and not t.daemon for t in threading.enumerate())
+    if fflush is None or run_exitfuncs is None or working:
         sys.exit(code)
     for stream in (sys.stdout, sys.stderr):
         try:
