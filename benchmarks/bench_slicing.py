@@ -24,7 +24,9 @@ The header gives the CPU time of a fixed pure-Python loop before and after the r
 ``fabpore gcode`` runs right before ``fabpore model`` + CuraEngine (+ PrusaSlicer) in even
 rounds and right after ``model`` + CuraEngine in odd ones, so that a machine whose speed
 drifts within minutes gives each round's ratio from runs seconds apart; the summary gives
-those per-round ratios (median, min–max) next to the ratio of the medians.
+those per-round ratios (median, min–max) next to the ratio of the medians. On Linux each
+row also gives the CPU time the hypervisor took from the machine during the runs
+(:func:`host_steal`): a shared VM's slow spells are mostly that.
 
 A cascade (fig6) has one STL and one G-code file per part; the slicers run once per part and
 their times are summed. Filament is the E fed by extruding moves, read back with
@@ -34,6 +36,7 @@ their times are summed. Filament is the E fed by extruding moves, read back with
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import shutil
@@ -108,10 +111,33 @@ def find_cura_defs() -> Path | None:
     return None
 
 
+def host_steal() -> float:
+    """CPU seconds the hypervisor has taken from this machine's CPUs so far (NaN if unknown).
+
+    Linux's ``/proc/stat`` (the ``cpu`` line's eighth number, in clock ticks, all CPUs
+    summed). On a shared VM the host's other guests take time from ours: a run with two busy
+    processes (fabpore's planning) loses more of it than one with a single busy thread (most
+    of CuraEngine's export), so the ratios move with it.
+    """
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError, AttributeError):
+        return math.nan
+
+
+#: Seconds stolen by the host during each timed process, in the order :func:`timed` ran them.
+STEAL: list[float] = []
+
+
 def timed(cmd: list[str], env: dict[str, str] | None = None) -> float:
+    """Wall seconds of one process (and its host steal, appended to :data:`STEAL`)."""
+    s0 = host_steal()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     dt = time.perf_counter() - t0
+    STEAL.append(host_steal() - s0)
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}): {proc.stderr[-2000:]}")
     return dt
@@ -226,6 +252,7 @@ def main() -> None:
     times: dict[tuple[str, str], list[float]] = {}
     outputs: dict[tuple[str, str], list[Path]] = {}
     failed: dict[tuple[str, str], str] = {}
+    steals: dict[tuple[str, str], list[float]] = {}  # host steal during each timed run
     for r in range(args.rounds):
         for d in designs:
             dd = work / d
@@ -238,6 +265,7 @@ def main() -> None:
                 try:
                     t = timed([*py, "gcode", src(d), "-o", str(out), *slice_flags])
                     times.setdefault((d, "fabpore gcode"), []).append(t)
+                    steals.setdefault((d, "fabpore gcode"), []).append(STEAL[-1])
                     outputs[(d, "fabpore gcode")] = sorted(dd.glob("fabpore*.gcode"))
                 except RuntimeError as e:
                     failed[(d, "fabpore gcode")] = str(e).strip().splitlines()[-1][:300]
@@ -247,10 +275,12 @@ def main() -> None:
                     old.unlink()
                 t_model = timed([*py, "model", src(d), "-o", str(dd / "part.stl"), "-q"])
                 times.setdefault((d, "fabpore model (STL)"), []).append(t_model)
+                steals.setdefault((d, "fabpore model (STL)"), []).append(STEAL[-1])
 
             def slicer(name: str, d: str = d, dd: Path = dd) -> None:
                 t_sl = 0.0
                 outs = []
+                ran = len(STEAL)
                 for stl in sorted(dd.glob("part*.stl")):
                     g = dd / f"{name.split()[0].lower()}-{stl.stem}.gcode"
                     if name.startswith("Prusa"):
@@ -261,8 +291,12 @@ def main() -> None:
                         t_sl += timed(cmd, env=env)
                     outs.append(g)
                 times.setdefault((d, name), []).append(t_sl)
+                st_sl = sum(STEAL[ran:])
+                steals.setdefault((d, name), []).append(st_sl)
                 t_model = times[(d, "fabpore model (STL)")][-1]
                 times.setdefault((d, f"model + {name}"), []).append(t_model + t_sl)
+                st_model = steals[(d, "fabpore model (STL)")][-1]
+                steals.setdefault((d, f"model + {name}"), []).append(st_model + st_sl)
                 outputs[(d, name)] = outs
 
             # This machine's speed drifts within minutes: fabpore gcode runs right before
@@ -289,8 +323,11 @@ def main() -> None:
         f"fixed Python loop {speed_before:.2f} s CPU before, {python_speed():.2f} s after"
     )
     print()
-    print("| design | tool | median s | min s | G-code MB | filament mm | layers |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| design | tool | median s | min s | host steal s (median) | G-code MB | filament mm "
+        "| layers |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     summary = []
     for d in designs:
         for tool in (
@@ -309,9 +346,13 @@ def main() -> None:
                 facts = f"{mb:.2f} | {fil:,.0f} | {layers}"
             else:
                 facts = "– | – | –"
-            print(f"| {d} | {tool} | {statistics.median(ts):.2f} | {min(ts):.2f} | {facts} |")
+            st = statistics.median(steals.get((d, tool)) or [math.nan])
+            print(
+                f"| {d} | {tool} | {statistics.median(ts):.2f} | {min(ts):.2f} | {st:.2f} "
+                f"| {facts} |"
+            )
         if (d, "fabpore gcode") in failed:
-            print(f"| {d} | fabpore gcode | failed: {failed[(d, 'fabpore gcode')]} | | | | |")
+            print(f"| {d} | fabpore gcode | failed: {failed[(d, 'fabpore gcode')]} | | | | | |")
             continue
         fab = statistics.median(times[(d, "fabpore gcode")])
         flows = [
