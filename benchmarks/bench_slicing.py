@@ -1,7 +1,7 @@
 """fabpore's direct slicing against the STL + slicer workflow (PrusaSlicer, CuraEngine).
 
 Run: ``python benchmarks/bench_slicing.py [--rounds 5] [--designs fig3a,big50k] [--keep DIR]
-[--solid N] [--infill D]``.
+[--solid N] [--infill D] [--cura-set KEY=VALUE ...]``.
 
 Needs ``apt-get install -y prusa-slicer cura-engine cura`` (CuraEngine's ``fdmprinter.def.json``
 comes in Debian's ``cura`` package, under ``/usr/share/cura/resources``; or set
@@ -85,8 +85,15 @@ CURA_EXTRUDER = {"machine_nozzle_size": "0.4", "material_diameter": "1.75"}
 
 
 def cura_command(
-    stl: Path, out: Path, defs: Path, *, solid: int = 0, infill: float = 0.0
+    stl: Path,
+    out: Path,
+    defs: Path,
+    *,
+    solid: int = 0,
+    infill: float = 0.0,
+    extra: dict[str, str] | None = None,
 ) -> list[str]:
+    """CuraEngine slicing *stl* into *out*: :data:`CURA_SETTINGS`, then *extra* (``-s``)."""
     cmd = ["CuraEngine", "slice", "-j", str(defs / "definitions" / "fdmprinter.def.json")]
     settings = dict(CURA_SETTINGS)
     if solid:
@@ -96,6 +103,7 @@ def cura_command(
     if infill > 0:  # Cura derives the line distance from the density (lines, as fabpore's)
         del settings["infill_line_distance"]
         settings.update(infill_sparse_density=f"{100 * infill:g}", infill_pattern="lines")
+    settings.update(extra or {})
     for k, v in settings.items():
         cmd += ["-s", f"{k}={v}"]
     cmd += ["-e0"]
@@ -218,7 +226,15 @@ def main() -> None:
     ap.add_argument(
         "--infill", type=float, default=0.0, help="sparse infill density 0..1 (default 0)"
     )
+    ap.add_argument(
+        "--cura-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="one more CuraEngine setting (repeatable), e.g. retraction_combing=off",
+    )
     args = ap.parse_args()
+    cura_extra = dict(kv.split("=", 1) for kv in args.cura_set)
     designs = args.designs.split(",")
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_slicing."))
     work.mkdir(parents=True, exist_ok=True)
@@ -287,7 +303,9 @@ def main() -> None:
                         t_sl += timed([*prusa, "--output", str(g), str(stl)])
                     else:
                         assert defs is not None  # have_cura
-                        cmd = cura_command(stl, g, defs, solid=args.solid, infill=args.infill)
+                        cmd = cura_command(
+                            stl, g, defs, solid=args.solid, infill=args.infill, extra=cura_extra
+                        )
                         t_sl += timed(cmd, env=env)
                     outs.append(g)
                 times.setdefault((d, name), []).append(t_sl)
@@ -321,6 +339,7 @@ def main() -> None:
         f"numpy {np.__version__}; {args.rounds} interleaved rounds; solid layers "
         f"{args.solid} + {args.solid}, infill {args.infill:g}; outputs in {work}; "
         f"fixed Python loop {speed_before:.2f} s CPU before, {python_speed():.2f} s after"
+        + (f"; CuraEngine also -s {' -s '.join(args.cura_set)}" if args.cura_set else "")
     )
     print()
     print(
