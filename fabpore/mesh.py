@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -37,10 +37,13 @@ from fabpore.topology import face_partners, umbrellas
 
 __all__ = [
     "FORMATS",
+    "BoundaryArrays",
+    "boundary_arrays",
     "boundary_mesh",
     "check_mesh",
     "export_mesh",
     "manifold_surface",
+    "stl_bytes",
     "threemf_bytes",
 ]
 
@@ -175,20 +178,43 @@ def _triangulate_ring(ring: list[tuple[int, bool]]) -> list[list[int]]:
     return tris
 
 
+class BoundaryArrays(NamedTuple):
+    """A solid's manifold boundary mesh as arrays (:func:`boundary_arrays`)."""
+
+    #: (V, 3) float64: the vertices the faces use, split copies included.
+    vertices: np.ndarray
+    #: (F, 3) int64: outward-oriented triangles.
+    faces: np.ndarray
+    #: How many vertices had to be split.
+    split_vertices: int
+
+
+def boundary_arrays(solid: Solid) -> BoundaryArrays:
+    """The solid's boundary made watertight and 2-manifold (:func:`manifold_surface`), with
+    only the vertices its faces use."""
+    verts, faces, split = manifold_surface(solid.points, solid.boundary_faces)
+    used = np.unique(faces)
+    remap = np.full(len(verts), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return BoundaryArrays(verts[used], remap[faces], split)
+
+
 def boundary_mesh(solid: Solid) -> Any:
     """The solid's boundary as a watertight, 2-manifold, outward-oriented ``trimesh.Trimesh``.
 
     ``mesh.metadata`` holds ``split_vertices``: how many vertices had to be split.
     """
+    return _trimesh(boundary_arrays(solid), solid.name)
+
+
+def _trimesh(arrays: BoundaryArrays, name: str) -> Any:
+    """*arrays* as a ``trimesh.Trimesh`` (not processed), its metadata ``split_vertices`` and
+    ``name`` (which trimesh's OBJ exporter writes)."""
     import trimesh
 
-    verts, faces, split = manifold_surface(solid.points, solid.boundary_faces)
-    used = np.unique(faces)
-    remap = np.full(len(verts), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    mesh = trimesh.Trimesh(verts[used], remap[faces], process=False, validate=False)
-    mesh.metadata["split_vertices"] = split
-    mesh.metadata["name"] = solid.name
+    mesh = trimesh.Trimesh(arrays.vertices, arrays.faces, process=False, validate=False)
+    mesh.metadata["split_vertices"] = arrays.split_vertices
+    mesh.metadata["name"] = name
     return mesh
 
 
@@ -221,12 +247,15 @@ def check_mesh(mesh: Any) -> dict[str, Any]:
     }
 
 
-def export_mesh(solid: Solid, path: str | os.PathLike[str]) -> Any:
+def export_mesh(solid: Solid, path: str | os.PathLike[str]) -> BoundaryArrays:
     """Write the solid's manifold boundary mesh to *path* (.stl binary, .3mf, .ply, .obj).
+
+    STL and 3MF are written here (:func:`stl_bytes`, :func:`threemf_bytes`); PLY and OBJ by
+    trimesh, imported only for them (≈ 0.6 s, a quarter of ``fabpore model`` at 50k).
 
     Returns
     -------
-    trimesh.Trimesh
+    BoundaryArrays
         The mesh written.
     """
     p = Path(path)
@@ -235,16 +264,64 @@ def export_mesh(solid: Solid, path: str | os.PathLike[str]) -> Any:
         raise InputError(str(p), f"unknown mesh format {p.suffix!r}; use one of {sorted(FORMATS)}")
     if len(solid.tets) == 0:
         raise GeometryError(solid.name or "model", "the solid is empty: there is no mesh to write")
-    mesh = boundary_mesh(solid)
-    if kind == "3mf":
-        data = threemf_bytes(mesh.vertices, mesh.faces, name=solid.name or "part")
+    arrays = boundary_arrays(solid)
+    name = solid.name or "part"
+    if kind == "stl":
+        data = stl_bytes(arrays.vertices, arrays.faces, name=name)
+    elif kind == "3mf":
+        data = threemf_bytes(arrays.vertices, arrays.faces, name=name)
     else:
-        data = mesh.export(file_type=kind)
+        data = _trimesh(arrays, solid.name).export(file_type=kind)
         if isinstance(data, str):
             data = data.encode("utf-8")
     with atomic_write(p, "wb") as f:
         f.write(data)
-    return mesh
+    return arrays
+
+
+#: One binary STL facet: normal, three corners (float32 each), attribute byte count.
+_STL_FACET = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+
+
+def stl_bytes(vertices: np.ndarray, faces: np.ndarray, *, name: str = "part") -> bytes:
+    """A binary STL of the triangles *faces* of *vertices* (millimetres, float32).
+
+    The 80-byte header names the part and does not begin with ``solid`` (which some readers
+    take for an ASCII file). Each facet's normal is its unit normal (zero for a degenerate
+    triangle), computed in float64.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+        Outward-oriented (counter-clockwise seen from outside).
+    name
+        Put in the header (ASCII, truncated).
+
+    Returns
+    -------
+    bytes
+        84 + 50 F bytes.
+
+    Examples
+    --------
+    >>> v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    >>> data = stl_bytes(v, np.array([[0, 1, 2]]))
+    >>> len(data), np.frombuffer(data[84:96], "<f4").tolist()
+    (134, [0.0, 0.0, 1.0])
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    tri = v[f]  # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(n, axis=1)
+    n = np.divide(n, length[:, None], out=np.zeros_like(n), where=length[:, None] > 0)
+    rec = np.zeros(len(f), dtype=_STL_FACET)
+    rec["n"] = n
+    rec["v"] = tri
+    label = f"fabpore binary STL: {name}".encode("ascii", "replace")[:80]
+    header = label.ljust(80, b" ")
+    return header + np.uint32(len(f)).tobytes() + rec.tobytes()
 
 
 _3MF_TYPES = (
@@ -268,7 +345,8 @@ _3MF_RELS = (
 def threemf_bytes(vertices: np.ndarray, faces: np.ndarray, *, name: str = "part") -> bytes:
     """A 3MF package (core specification, millimetres) holding one mesh object.
 
-    Written directly (zip + XML), so no XML library is needed. Coordinates keep 9
+    Written directly (zip + XML), so no XML library is needed; the same mesh gives the same
+    bytes (the zip members carry a fixed date). Coordinates keep 9
     significant digits, far below the 0.2 µm split offset.
 
     Parameters
@@ -296,7 +374,12 @@ def threemf_bytes(vertices: np.ndarray, faces: np.ndarray, *, name: str = "part"
     )
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        z.writestr("[Content_Types].xml", _3MF_TYPES)
-        z.writestr("_rels/.rels", _3MF_RELS)
-        z.writestr("3D/3dmodel.model", model)
+        for member, text in (
+            ("[Content_Types].xml", _3MF_TYPES),
+            ("_rels/.rels", _3MF_RELS),
+            ("3D/3dmodel.model", model),
+        ):
+            # a fixed date (zip's earliest): the same mesh gives the same bytes at any time
+            info = zipfile.ZipInfo(member, date_time=(1980, 1, 1, 0, 0, 0))
+            z.writestr(info, text, compress_type=zipfile.ZIP_DEFLATED)
     return buf.getvalue()

@@ -25,11 +25,10 @@ geometry to tell which of its circles face the same void.
 
 from __future__ import annotations
 
+import sys
 from typing import Literal
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from fabpore.solid import TET_EDGES, Solid, boundary_faces, simplex_keys, sub_simplex_keys
 
@@ -38,10 +37,33 @@ __all__ = ["betti", "betti_of", "face_partners", "umbrellas"]
 Side = Literal["solid", "void"]
 
 
+#: Graphs with at most this many edges go to :func:`fabpore.graph.components` unless
+#: ``scipy.sparse.csgraph`` is imported already: the same labels, without that import
+#: (0.27–0.36 s, a sixth of ``fabpore model`` at 50k), for 2–4 × scipy's time on the graph
+#: (36 against 10 ms on 70,000 random edges, 197 against 101 ms on 300,000; the 184,000
+#: edges of a 50k mesh's fans take fewer rounds). Beyond, scipy's import pays for itself.
+NUMPY_GRAPH_MAX_EDGES = 300_000
+
+
+def _numpy_graph(edges: int) -> bool:
+    """Whether a graph of *edges* edges goes to :mod:`fabpore.graph` (see
+    :data:`NUMPY_GRAPH_MAX_EDGES`)."""
+    return edges <= NUMPY_GRAPH_MAX_EDGES and "scipy.sparse.csgraph" not in sys.modules
+
+
 def _components(n: int, a: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
-    """Connected components of a graph on n nodes with edges (a[i], b[i])."""
+    """Connected components of a graph on n nodes with edges (a[i], b[i]), numbered by
+    their smallest node (scipy's ``connected_components`` or :mod:`fabpore.graph`: the
+    same labels)."""
     if n == 0:
         return 0, np.zeros(0, dtype=np.int64)
+    if _numpy_graph(len(a)):
+        from fabpore.graph import components
+
+        return components(n, a, b)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     g = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
     k, lab = connected_components(g, directed=False)
     return int(k), lab.astype(np.int64)

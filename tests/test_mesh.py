@@ -111,3 +111,49 @@ def test_pinched_vertex_and_edge_are_split(kind):
     assert split >= 1
     mesh = trimesh.Trimesh(verts, faces, process=True)
     assert_good(mesh, solid.volume)
+
+
+def test_stl_is_written_without_trimesh_and_matches_its_exporter(tmp_path):
+    """STL (and 3MF) are written by fabpore itself: no trimesh import (≈ 0.6 s) for
+    ``fabpore model``; the facets are trimesh's, the header is not mistaken for ASCII."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, fabpore\n"
+        "from fabpore.model import build_solids\n"
+        "from fabpore.mesh import export_mesh\n"
+        "s = build_solids(fabpore.load_design('fig3a'))[0]\n"
+        "before = set(sys.modules)\n"
+        f"export_mesh(s, {str(tmp_path / 'a.stl')!r})\n"
+        f"export_mesh(s, {str(tmp_path / 'a.3mf')!r})\n"
+        "new = set(sys.modules) - before\n"
+        "print(sorted(m for m in new if m.split('.')[0] in ('trimesh', 'scipy')))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+    solid = build_solids(fabpore.load_design("fig3a"))[0]
+    data = (tmp_path / "a.stl").read_bytes()
+    assert not data.startswith(b"solid")
+    mesh = boundary_mesh(solid)
+    theirs = mesh.export(file_type="stl")
+    assert len(data) == len(theirs) == 84 + 50 * len(mesh.faces)
+    assert data[80:84] == theirs[80:84]  # the facet count
+    facet = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    ours, ref = np.frombuffer(data[84:], facet), np.frombuffer(theirs[84:], facet)
+    assert np.array_equal(ours["v"], ref["v"]) and np.array_equal(ours["attr"], ref["attr"])
+    np.testing.assert_allclose(ours["n"], ref["n"], atol=1e-6)
+    assert np.allclose(np.linalg.norm(ours["n"], axis=1), 1.0, atol=1e-6)
+
+
+def test_the_same_mesh_gives_the_same_3mf_bytes_at_any_time(tmp_path, monkeypatch):
+    import time
+
+    solid = build_solids(fabpore.load_design("fig1a"))[0]
+    export_mesh(solid, tmp_path / "a.3mf")
+    later = time.struct_time((2031, 7, 4, 12, 30, 0, 4, 185, 0))
+    monkeypatch.setattr(time, "localtime", lambda *a: later)
+    monkeypatch.setattr(time, "time", lambda: 1941014400.0)
+    export_mesh(solid, tmp_path / "b.3mf")
+    assert (tmp_path / "a.3mf").read_bytes() == (tmp_path / "b.3mf").read_bytes()

@@ -155,3 +155,36 @@ def test_tet_faces_are_outward():
     normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     centroid = pts.mean(axis=0)
     assert (np.einsum("ij,ij->i", normals, p[:, 0] - centroid) > 0).all()
+
+
+def test_betti_and_umbrellas_are_the_same_on_either_graph_code(monkeypatch):
+    """Small graphs go to fabpore.graph (no scipy.sparse import), large ones to scipy: the
+    labels, and so the Betti numbers and the fans of the mesh repair, must not depend on it."""
+    from fabpore import topology
+    from fabpore.mesh import manifold_surface
+    from fabpore.model import build_solids
+
+    solids = [s for name in ("fig3a", "fig6") for s in build_solids(fabpore.load_design(name))]
+
+    def run() -> list:
+        out = []
+        for s in solids:
+            verts, faces, split = manifold_surface(s.points, s.boundary_faces)
+            out.append((betti(s), split, verts.tobytes(), faces.tobytes()))
+        return out
+
+    used: list[bool] = []
+
+    def choose(numpy: bool):
+        def decide(edges: int) -> bool:
+            used.append(numpy)
+            return numpy
+
+        return decide
+
+    monkeypatch.setattr(topology, "_numpy_graph", choose(True))
+    with_numpy = run()
+    monkeypatch.setattr(topology, "_numpy_graph", choose(False))
+    with_scipy = run()
+    assert with_numpy == with_scipy
+    assert True in used and False in used  # both ran
