@@ -4,7 +4,9 @@
 (components numbered in the order of their smallest node), so it can stand in for it where
 importing ``scipy.sparse`` (≈ 0.12 s, most of what ``fabpore gcode`` would import from scipy)
 costs more than the graph: the slicer's rings and edge groups, a few hundred thousand edges at
-most. The metrics keep scipy's C implementation for their millions of edges.
+most, and the mesh repair's fans (:mod:`fabpore.topology` below
+``NUMPY_GRAPH_MAX_EDGES``). The metrics keep scipy's C implementation for their millions of
+edges.
 
 The method is hooking and pointer jumping (Shiloach–Vishkin style): every edge whose ends have
 different roots hangs the larger root under the smaller one, then every node jumps to its
