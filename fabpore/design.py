@@ -30,6 +30,7 @@ from fabpore import resources
 from fabpore.cloud import LayeredCloud, chord_factor, generate_set
 from fabpore.constants import DESIGN_MAX_LAYERS, DESIGN_MAX_POINTS
 from fabpore.errors import DesignError
+from fabpore.printspec import SLICERS, PrintSpec
 from fabpore.process import Constant, Process, Value
 
 HullKind = Literal["convex", "concave"]
@@ -76,31 +77,6 @@ class CascadeSpec:
 
     intervals: tuple[tuple[float, float], ...]
     clearance: float = 0.0
-
-
-@dataclass(frozen=True)
-class PrintSpec:
-    """``[print]``: overrides of the printer/material profiles (``None`` = from the profile)."""
-
-    printer: str | None = None
-    material: str | None = None
-    layer_height: float | None = None
-    first_layer_height: float | None = None
-    line_width: float | None = None
-    perimeters: int | None = None
-    infill: float | None = None
-    infill_angle: float | None = None
-    top_layers: int | None = None
-    bottom_layers: int | None = None
-    seam: str | None = None
-    placement: str | tuple[float, float] | None = None
-    slicer: str | None = None
-    outer_first: bool | None = None
-
-
-#: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
-#: (each cloud layer's own 2D hull, :mod:`fabpore.layerslice`; does not reproduce the 3D pores).
-SLICERS = ("solid", "layers")
 
 
 @dataclass(frozen=True)

@@ -32,8 +32,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fabpore.argtypes import finite_float, fraction, nonneg_int, positive_float
-from fabpore.design import SLICERS, PrintSpec
 from fabpore.errors import InputError
+from fabpore.printspec import SLICERS, PrintSpec
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
 # numpy, shapely and the stages are imported inside the functions that need them.
@@ -63,7 +63,7 @@ _DEFAULT_MATERIAL = "pla"
 class SliceOptions(PrintSpec):
     """Slicing options from the command line; ``None`` means "not given".
 
-    The fields of the design's ``[print]`` table (:class:`fabpore.design.PrintSpec`: printer,
+    The fields of the design's ``[print]`` table (:class:`fabpore.printspec.PrintSpec`: printer,
     material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
     top_layers, bottom_layers, seam, placement, slicer, outer_first), which they override, plus:
 
@@ -200,7 +200,7 @@ def resolve_settings(
 
     Parameters
     ----------
-    print_spec : fabpore.design.PrintSpec or None
+    print_spec : fabpore.printspec.PrintSpec or None
         The design's ``[print]`` (attributes None when unset).
     options : SliceOptions
     design : str

@@ -589,3 +589,21 @@ def test_the_cli_loads_openblas_on_one_thread_unless_told(preset: str | None) ->
         assert out[-2:] == ["1", "0"]  # no OpenBLAS thread beside the main one
     else:
         assert out[-2] == preset and int(out[-1]) >= 1  # the user's threads
+
+
+def test_the_parser_and_light_commands_need_no_numpy():
+    """Building the parser (every command's options, the slicing ones included) and running
+    ``list`` or ``--help`` import no numpy: they start in about half the time."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from fabpore import cli\n"
+        "cli.build_parser()\n"
+        "heavy = sorted(m for m in ('numpy', 'shapely', 'scipy', 'trimesh') if m in sys.modules)\n"
+        "print(heavy)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"

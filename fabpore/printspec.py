@@ -1,0 +1,37 @@
+"""A design's ``[print]`` table as a value, and the slicers it may name.
+
+Apart from :mod:`fabpore.design` (which imports numpy) so that the command line can build
+its parser, whose slicing options mirror these fields (:func:`fabpore.pipeline.
+add_slicing_arguments`), without importing numpy: ``fabpore list``, ``ports`` or ``--help``
+start 0.14 s sooner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["SLICERS", "PrintSpec"]
+
+#: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
+#: (each cloud layer's own 2D hull, :mod:`fabpore.layerslice`; does not reproduce the 3D pores).
+SLICERS = ("solid", "layers")
+
+
+@dataclass(frozen=True)
+class PrintSpec:
+    """``[print]``: overrides of the printer/material profiles (``None`` = from the profile)."""
+
+    printer: str | None = None
+    material: str | None = None
+    layer_height: float | None = None
+    first_layer_height: float | None = None
+    line_width: float | None = None
+    perimeters: int | None = None
+    infill: float | None = None
+    infill_angle: float | None = None
+    top_layers: int | None = None
+    bottom_layers: int | None = None
+    seam: str | None = None
+    placement: str | tuple[float, float] | None = None
+    slicer: str | None = None
+    outer_first: bool | None = None
