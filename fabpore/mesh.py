@@ -40,6 +40,7 @@ __all__ = [
     "BoundaryArrays",
     "boundary_arrays",
     "boundary_mesh",
+    "check_arrays",
     "check_mesh",
     "export_mesh",
     "manifold_surface",
@@ -216,6 +217,56 @@ def _trimesh(arrays: BoundaryArrays, name: str) -> Any:
     mesh.metadata["split_vertices"] = arrays.split_vertices
     mesh.metadata["name"] = name
     return mesh
+
+
+def check_arrays(vertices: np.ndarray, faces: np.ndarray) -> dict[str, Any]:
+    """:func:`check_mesh`'s checks from the arrays alone, without trimesh (≈ 1 s to import,
+    a third of ``fabpore info`` at 50k), with trimesh's meanings; the tests hold the two to
+    the same answers.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+
+    Returns
+    -------
+    dict
+        As :func:`check_mesh`: ``watertight`` (every edge used by exactly two faces, which is
+        also ``edge_use_2``), ``winding_consistent`` (the two faces of every edge used twice
+        run it in opposite directions), ``is_volume`` (both, finite, and a positive volume),
+        ``manifold_vertices``, ``volume`` (mm³, by the divergence theorem: positive for an
+        outward closed mesh; trimesh integrates otherwise, so the two differ on open ones).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    directed = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)  # half-edge 3 k + i of face k
+    lo, hi = directed.min(axis=1), directed.max(axis=1)
+    key = lo * max(len(v), 1) + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    counts = np.diff(np.r_[starts, len(ks)])
+    edge2 = bool(len(counts) and (counts == 2).all())
+    pairs = starts[counts == 2]
+    first, second = directed[order[pairs]], directed[order[pairs + 1]]
+    winding = bool(len(pairs) and (first[:, 1] == second[:, 0]).all())
+    manifold_v = False
+    if edge2:
+        partner = face_partners(v, f, side="solid")
+        count, _ = umbrellas(f, partner)
+        manifold_v = count == len(np.unique(f))
+    tri = v[f]
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+    finite = bool(np.isfinite(v).all())
+    return {
+        "watertight": edge2,
+        "winding_consistent": winding,
+        "is_volume": bool(edge2 and winding and finite and volume > 0),
+        "edge_use_2": edge2,
+        "manifold_vertices": bool(manifold_v),
+        "volume": volume,
+    }
 
 
 def check_mesh(mesh: Any) -> dict[str, Any]:

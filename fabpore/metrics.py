@@ -116,7 +116,7 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
         envelope = solid.meta.get("envelope")
     if layers is None:
         layers = solid.meta.get("layers")
-    from fabpore.mesh import boundary_mesh, check_mesh
+    from fabpore.mesh import boundary_arrays, check_arrays
     from fabpore.topology import betti
 
     b = betti(solid)
@@ -131,8 +131,8 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
     bore = 0
     if env_kind == "annulus" and not axis_meets_solid(solid, envelope.center):
         bore = 1
-    mesh = boundary_mesh(solid)
-    chk = check_mesh(mesh)
+    mesh = boundary_arrays(solid)
+    chk = check_arrays(mesh.vertices, mesh.faces)
     watertight = bool(
         chk["watertight"]
         and chk["winding_consistent"]

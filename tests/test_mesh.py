@@ -157,3 +157,50 @@ def test_the_same_mesh_gives_the_same_3mf_bytes_at_any_time(tmp_path, monkeypatc
     monkeypatch.setattr(time, "time", lambda: 1941014400.0)
     export_mesh(solid, tmp_path / "b.3mf")
     assert (tmp_path / "a.3mf").read_bytes() == (tmp_path / "b.3mf").read_bytes()
+
+
+def _same_checks(vertices: np.ndarray, faces: np.ndarray, *, volume: bool = True) -> None:
+    from fabpore.mesh import check_arrays
+
+    ours = check_arrays(vertices, faces)
+    theirs = check_mesh(trimesh.Trimesh(vertices, faces, process=False, validate=False))
+    assert {k: v for k, v in ours.items() if k != "volume"} == {
+        k: v for k, v in theirs.items() if k != "volume"
+    }
+    if volume:
+        assert ours["volume"] == pytest.approx(theirs["volume"], rel=1e-9)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_the_numpy_mesh_checks_agree_with_trimesh(name):
+    """``fabpore info`` checks meshes without trimesh (``check_arrays``): the same answers as
+    trimesh's on every built-in, repaired realizations, and broken copies of a mesh."""
+    from fabpore.mesh import boundary_arrays
+
+    design = fabpore.load_design(name)
+    for t in (0, 1, 2):
+        for solid in build_solids(design, realization=t):
+            a = boundary_arrays(solid)
+            _same_checks(a.vertices, a.faces)
+    f = a.faces
+    _same_checks(a.vertices, f[:, ::-1])  # inward: closed, consistent, negative volume
+    # open or inconsistent: trimesh integrates the volume otherwise; the flags still agree
+    _same_checks(a.vertices, np.r_[f[:1, ::-1], f[1:]], volume=False)  # one face flipped
+    _same_checks(a.vertices, f[1:], volume=False)  # a hole
+    _same_checks(a.vertices, np.r_[f, f[:1]], volume=False)  # an edge used three times
+
+
+def test_info_metrics_need_no_trimesh():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, fabpore\n"
+        "from fabpore.model import build_solids\n"
+        "from fabpore.metrics import part_metrics\n"
+        "m = part_metrics(build_solids(fabpore.load_design('fig3a'))[0])\n"
+        "print(m['watertight'], 'trimesh' in sys.modules)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "False"]
