@@ -275,25 +275,17 @@ def check_mesh(mesh: Any) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``watertight``, ``winding_consistent``, ``is_volume`` (trimesh), ``edge_use_2``
-        (every edge used by exactly two faces), ``manifold_vertices`` (one fan per vertex),
-        ``volume`` (mm³).
+        ``watertight``, ``winding_consistent``, ``is_volume``, ``volume`` (mm³): trimesh's;
+        ``edge_use_2`` (every edge used by exactly two faces) and ``manifold_vertices`` (one
+        fan per vertex): fabpore's own, as in :func:`check_arrays`.
     """
-    faces = np.asarray(mesh.faces, dtype=np.int64)
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    edge2 = bool(len(counts) and (counts == 2).all())
-    manifold_v = False
-    if edge2:
-        partner = face_partners(np.asarray(mesh.vertices), faces, side="solid")
-        count, _ = umbrellas(faces, partner)
-        manifold_v = count == len(np.unique(faces))
+    own = check_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces))
     return {
         "watertight": bool(mesh.is_watertight),
         "winding_consistent": bool(mesh.is_winding_consistent),
         "is_volume": bool(mesh.is_volume),
-        "edge_use_2": edge2,
-        "manifold_vertices": bool(manifold_v),
+        "edge_use_2": own["edge_use_2"],
+        "manifold_vertices": own["manifold_vertices"],
         "volume": float(mesh.volume),
     }
 
