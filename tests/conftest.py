@@ -24,6 +24,16 @@ def run_cli(
     )
 
 
+def python_output(code: str, *, timeout: float = 120) -> str:
+    """Run ``python -c CODE`` in a fresh interpreter (what it imports is its own); its stdout,
+    after checking that it succeeded."""
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
 def assert_clean_error(proc: subprocess.CompletedProcess, code: int = 2) -> str:
     """Exit *code*, exactly one stderr line starting ``fabpore: error:``, no traceback."""
     assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)

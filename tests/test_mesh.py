@@ -17,7 +17,7 @@ from fabpore.hull import _orient
 from fabpore.mesh import boundary_mesh, check_mesh, export_mesh, manifold_surface
 from fabpore.model import build_solids
 from fabpore.solid import Solid
-from tests.conftest import assert_clean_error, run_cli
+from tests.conftest import assert_clean_error, python_output, run_cli
 
 BUILTIN = resources.builtin_names("designs")
 FORMATS = (".stl", ".3mf", ".ply", ".obj")
@@ -116,9 +116,6 @@ def test_pinched_vertex_and_edge_are_split(kind):
 def test_stl_is_written_without_trimesh_and_matches_its_exporter(tmp_path):
     """STL (and 3MF) are written by fabpore itself: no trimesh import (≈ 0.6 s) for
     ``fabpore model``; the facets are trimesh's, the header is not mistaken for ASCII."""
-    import subprocess
-    import sys
-
     code = (
         "import sys, fabpore\n"
         "from fabpore.model import build_solids\n"
@@ -130,9 +127,7 @@ def test_stl_is_written_without_trimesh_and_matches_its_exporter(tmp_path):
         "new = set(sys.modules) - before\n"
         "print(sorted(m for m in new if m.split('.')[0] in ('trimesh', 'scipy')))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]"
+    assert python_output(code).strip() == "[]"
     solid = build_solids(fabpore.load_design("fig3a"))[0]
     data = (tmp_path / "a.stl").read_bytes()
     assert not data.startswith(b"solid")
@@ -191,9 +186,6 @@ def test_the_numpy_mesh_checks_agree_with_trimesh(name):
 
 
 def test_info_metrics_need_no_trimesh():
-    import subprocess
-    import sys
-
     code = (
         "import sys, fabpore\n"
         "from fabpore.model import build_solids\n"
@@ -201,6 +193,4 @@ def test_info_metrics_need_no_trimesh():
         "m = part_metrics(build_solids(fabpore.load_design('fig3a'))[0])\n"
         "print(m['watertight'], 'trimesh' in sys.modules)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["True", "False"]
+    assert python_output(code).split() == ["True", "False"]

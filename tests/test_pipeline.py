@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
-from conftest import assert_clean_error, run_cli
+from conftest import assert_clean_error, python_output, run_cli
 from test_gcode_support import ring_solid
 
 from fabpore.errors import GeometryError, InputError, ProfileError, SafetyError
@@ -594,9 +594,6 @@ def test_the_cli_loads_openblas_on_one_thread_unless_told(preset: str | None) ->
 def test_the_parser_and_light_commands_need_no_numpy():
     """Building the parser (every command's options, the slicing ones included) and running
     ``list`` or ``--help`` import no numpy: they start in about half the time."""
-    import subprocess
-    import sys
-
     code = (
         "import sys\n"
         "from fabpore import cli\n"
@@ -604,6 +601,4 @@ def test_the_parser_and_light_commands_need_no_numpy():
         "heavy = sorted(m for m in ('numpy', 'shapely', 'scipy', 'trimesh') if m in sys.modules)\n"
         "print(heavy)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]"
+    assert python_output(code).strip() == "[]"
