@@ -78,6 +78,13 @@ TOOLPATH_RESOLUTION = 0.0125
 #: samples than at w/4 (the beads' widths come from distances to the boundary, not from the
 #: samples).
 TOOLPATH_MEDIAL_STEP = (0.0625, 0.5)
+#: Combed travels (``travel = "comb"``) run at least this × the line width inside the section:
+#: over the outer perimeter's inner half, clear of the pore's edge. A route is simplified
+#: within half of it, so that it stays inside.
+TOOLPATH_COMB_MARGIN = 0.25
+#: A bead's end this × the line width or less outside the comb region (a thin wall's, a gap
+#: fill's) joins it by the shortest line, when the section covers that line.
+TOOLPATH_COMB_REACH = 1.0
 
 # --- Solids (hull, topology, mesh, metrics) -------------------------------------------
 

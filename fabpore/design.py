@@ -30,7 +30,7 @@ from fabpore import resources
 from fabpore.cloud import LayeredCloud, chord_factor, generate_set
 from fabpore.constants import DESIGN_MAX_LAYERS, DESIGN_MAX_POINTS
 from fabpore.errors import DesignError
-from fabpore.printspec import SLICERS, PrintSpec
+from fabpore.printspec import SLICERS, TRAVELS, PrintSpec
 from fabpore.process import Constant, Process, Value
 
 HullKind = Literal["convex", "concave"]
@@ -563,6 +563,8 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
         out["slicer"] = r.string(v["slicer"], "print.slicer", SLICERS)
     if "outer_first" in v:
         out["outer_first"] = r.boolean(v["outer_first"], "print.outer_first")
+    if "travel" in v:
+        out["travel"] = r.string(v["travel"], "print.travel", TRAVELS)
     return PrintSpec(**out)
 
 

@@ -121,6 +121,8 @@ class GcodeSettings:
     slicer : {"solid", "layers"}
         Where the sections came from; the header names ``layers`` (the default, solid,
         leaves the header as it always was).
+    travel : {"straight", "comb"}
+        The plans' travels; the header names ``comb`` (the default leaves it as it was).
     """
 
     printer: PrinterProfile
@@ -132,6 +134,7 @@ class GcodeSettings:
     print_max_z: float
     title: str = ""
     slicer: str = "solid"
+    travel: str = "straight"
 
     @property
     def retraction(self) -> Retraction:
@@ -176,6 +179,8 @@ class GcodeStats:
     travel_mm : float
         Length of all travels, mm.
     retractions : int
+    combed : int
+        Travels routed inside the part (that would have retracted).
     lines : int
         Body lines written.
     section_area, dropped_area : float
@@ -190,6 +195,7 @@ class GcodeStats:
     extrusion_length_mm: float = 0.0
     travel_mm: float = 0.0
     retractions: int = 0
+    combed: int = 0
     lines: int = 0
     section_area: float = 0.0
     dropped_area: float = 0.0
@@ -260,6 +266,19 @@ def segments_time(
     """
     if len(lengths) == 0:
         return 0.0
+    return float(segment_times(d, lengths, v, first, last, a, jd).sum())
+
+
+def segment_times(
+    d: np.ndarray,
+    lengths: np.ndarray,
+    v: np.ndarray,
+    first: np.ndarray,
+    last: np.ndarray,
+    a: float,
+    jd: float,
+) -> np.ndarray:
+    """(s,) float64: the time of each segment of :func:`segments_time`'s polylines, s."""
     u = d / lengths[:, None]
     cos_theta = -np.einsum("ij,ij->i", u[:-1], u[1:])
     sin_half = np.sqrt(np.clip(0.5 * (1.0 - cos_theta), 0.0, 1.0))
@@ -270,7 +289,7 @@ def segments_time(
     v_in[first] = 0.0
     v_out = np.concatenate([vj, [0.0]])
     v_out[last] = 0.0
-    return float(_move_times(lengths, v, a, v_in, v_out).sum())
+    return _move_times(lengths, v, a, v_in, v_out)
 
 
 def stop_to_stop_time(length: np.ndarray, v: float, a: float) -> np.ndarray:
@@ -464,6 +483,8 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
     ]
     if settings.slicer != "solid":
         out.append(f"; slicer = {settings.slicer}")
+    if settings.travel != "straight":
+        out.append(f"; travel = {settings.travel}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
     else:
@@ -586,6 +607,7 @@ def body_blocks(
         moves: list[str],
         feeds: list[str],
         evals_end: np.ndarray,
+        routes: tuple[np.ndarray, list[str], np.ndarray] | None = None,
     ) -> None:
         """A layer's beads in print order, each after its travel, all at once.
 
@@ -596,6 +618,10 @@ def body_blocks(
         Only the first bead can find the head retracted (the layer change's retraction):
         every bead primes. Times are added to *stats* in that order, one by one, as the
         writer always did (the same sums to the last bit).
+
+        *routes* = ``(n_v (n,), lines, times (n,))``: a combed travel's ``G0`` lines to the
+        vertices of its route before its own ``G0`` (*dist* is then the route's length, and
+        its time is given).
         """
         n = len(printed)
         moved = dist >= 1e-6
@@ -608,29 +634,35 @@ def body_blocks(
         kinds = [names[b] for b in printed.tolist()]
         has_type = np.array([k != q for k, q in zip(kinds, [head.kind, *kinds[:-1]], strict=True)])
         c = counts[printed]
-        flags = np.stack([has_r, hop, moved, hop, has_dr, has_type], axis=1)  # (n, 6) lines
+        n_v = routes[0] if routes is not None else np.zeros(n, dtype=np.int64)
+        # (n, 7) lines: retraction, hop, the route's vertices, G0, hop down, priming, ;TYPE:
+        flags = np.stack([has_r, hop, n_v, moved, hop, has_dr, has_type], axis=1)
         pre = flags.sum(axis=1)
         size = pre + c
         off = np.cumsum(size) - size
         lines = np.empty(int(size.sum()), dtype=object)
-        slot = off[:, None] + np.cumsum(flags, axis=1) - 1  # each prefix line's position
+        cum = np.cumsum(flags, axis=1)
+        slot = off[:, None] + cum - 1  # each prefix line's (a route's last) position
+        if routes is not None:
+            first_v = np.cumsum(n_v) - n_v
+            lines[np.repeat(off + cum[:, 1] - first_v, n_v) + np.arange(int(n_v.sum()))] = routes[1]
         if rel:
             lines[slot[has_r, 0]] = retract_rel
-            lines[slot[has_dr, 4]] = deretract_rel
+            lines[slot[has_dr, 5]] = deretract_rel
         else:  # the head's E before each bead: a retraction pulls back from it
             e_before = np.r_[head.e, evals_end[:-1]]
             # as retract_text / deretract_text, the numbers formatted at once (as the moves' E)
             e_r = numbers(e_before[has_r] - r.length, 5)
             e_dr = numbers(e_before[has_dr], 5)
             lines[slot[has_r, 0]] = [retract_line(t) for t in e_r]
-            lines[slot[has_dr, 4]] = [deretract_line(t) for t in e_dr]
+            lines[slot[has_dr, 5]] = [deretract_line(t) for t in e_dr]
         if hop.any():
             lines[slot[hop, 1]] = f"G1 Z{fmt(head.z + r.lift)} F{z_f}"
-            lines[slot[hop, 3]] = f"G1 Z{fmt(head.z)} F{z_f}"
+            lines[slot[hop, 4]] = f"G1 Z{fmt(head.z)} F{z_f}"
         xs, ys = numbers(starts[moved, 0], 3, text=False), numbers(starts[moved, 1], 3, text=False)
         g0 = np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys)
-        lines[slot[moved, 2]] = np.strings.add(g0, f" F{travel_f}").tolist()
-        lines[slot[has_type, 5]] = [f";TYPE:{k}" for k, t in zip(kinds, has_type, strict=True) if t]
+        lines[slot[moved, 3]] = np.strings.add(g0, f" F{travel_f}").tolist()
+        lines[slot[has_type, 6]] = [f";TYPE:{k}" for k, t in zip(kinds, has_type, strict=True) if t]
         # the moves: bead t's at off + pre … off + size − 1, its first with " F…"
         mv = np.empty(len(moves), dtype=object)
         mv[:] = moves
@@ -647,6 +679,9 @@ def body_blocks(
         fin = moved & np.isfinite(dist)
         tt = np.zeros(n)
         tt[fin] = stop_to_stop_time(dist[fin], travel_v, p.travel_accel)
+        if routes is not None:
+            tt[n_v > 0] = routes[2][n_v > 0]
+            stats.combed += int((n_v > 0).sum())
         some = np.flatnonzero(has_r | hop | fin | has_dr)
         rows = zip(
             has_r[some].tolist(),
@@ -678,6 +713,62 @@ def body_blocks(
             lines = shapely.linestrings(np.stack([a[idx], b[idx]], axis=1))
             out[idx] = ~shapely.covers(region, lines)
         return out
+
+    def combed(
+        fb: FlatBeads,
+        printed: np.ndarray,
+        froms: np.ndarray,
+        starts: np.ndarray,
+        dist: np.ndarray,
+        leaves: np.ndarray,
+    ) -> tuple[np.ndarray, list[str], np.ndarray] | None:
+        """The travels that would retract and have a route inside the part (the plan's
+        ``via``): no longer *leaves*, *dist* their route's length; ``(n_v (n,), the routes'
+        G0 lines, their times (n,))`` for :func:`_assemble_beads`, or None if there is none.
+
+        A route was planned from the previous bead's end: it is taken only when that bead
+        printed (a bead with no segment longer than the minimum is left out).
+        """
+        nv_all = fb.n_via
+        assert nv_all is not None and fb.via is not None
+        nv = nv_all[printed]
+        after_prev = np.r_[False, printed[1:] == printed[:-1] + 1]
+        use = leaves & (nv > 0) & after_prev
+        if not use.any():
+            return None
+        u = np.flatnonzero(use)
+        first = (np.cumsum(nv_all) - nv_all)[printed[u]]
+        k = nv[u]
+        # each route: from, its vertices, the bead's start
+        pts = np.empty((int(k.sum()) + 2 * len(u), 2))
+        at = np.cumsum(k + 2) - (k + 2)
+        pts[at] = froms[u]
+        pts[at + k + 1] = starts[u]
+        inner = np.repeat(at + 1 - (np.cumsum(k) - k), k) + np.arange(int(k.sum()))
+        pts[inner] = fb.via[np.repeat(first - (np.cumsum(k) - k), k) + np.arange(int(k.sum()))]
+        route = np.repeat(np.arange(len(u)), k + 2)
+        d = np.diff(pts, axis=0)
+        length = np.hypot(d[:, 0], d[:, 1])
+        keep = (route[1:] == route[:-1]) & (length > GCODE_MIN_SEGMENT)
+        seg_route, d, length = route[1:][keep], d[keep], length[keep]
+        first_seg = np.r_[True, seg_route[1:] != seg_route[:-1]]
+        last_seg = np.r_[seg_route[1:] != seg_route[:-1], True]
+        v = np.full(len(length), travel_v)
+        t = segment_times(d, length, v, first_seg, last_seg, p.travel_accel, jd)
+        leaves[u] = False
+        dist[u] = np.bincount(seg_route, weights=length, minlength=len(u))
+        times = np.zeros(len(printed))
+        times[u] = np.bincount(seg_route, weights=t, minlength=len(u))
+        # the G0 lines to the route's vertices (not its start or end), the first with the
+        # travel feed rate (the bead's own G0 keeps it too)
+        vx = pts[inner]
+        xs, ys = numbers(vx[:, 0], 3, text=False), numbers(vx[:, 1], 3, text=False)
+        g0 = np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys).tolist()
+        for j in (np.cumsum(k) - k).tolist():
+            g0[j] += f" F{travel_f}"
+        n_v = np.zeros(len(printed), dtype=np.int64)
+        n_v[u] = k
+        return n_v, g0, times
 
     def beads_lines(out: list[str], fb: FlatBeads, plan: LayerPlan, region: object) -> None:
         """Every bead of a layer: numbers, flow and time computed for the layer at once."""
@@ -729,8 +820,13 @@ def body_blocks(
             dist = np.hypot(*(starts - froms).T)
         dist[np.isnan(dist)] = math.inf  # the very first move: from wherever the start G-code left
         leaves = leaving(region, froms, starts, dist)
+        routes = None
+        if fb.n_via is not None and leaves.any():
+            routes = combed(fb, printed, froms, starts, dist, leaves)
         evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
-        _assemble_beads(out, names, printed, counts, starts, dist, leaves, moves, feeds, evals_end)
+        _assemble_beads(
+            out, names, printed, counts, starts, dist, leaves, moves, feeds, evals_end, routes
+        )
         last = int(printed[-1])
         head.kind = names[last]
         head.f = speeds[last] * 60.0

@@ -10,6 +10,7 @@ modules (:mod:`fabpore.toolpath`, :mod:`fabpore.thinwall`, :mod:`fabpore.infill`
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,6 +79,11 @@ class LayerPlan:
     dropped_area : float
         Area of the section that no bead covers because it is narrower than the minimum
         printable width, mm².
+    via : (T, 2) float64 or None
+        Combed travels (``travel = "comb"``): the vertices of the routes inside the part, the
+        travel before each bead in print order after the other (None: every travel straight).
+    n_via : (B,) int64 or None
+        How many of them precede each of the layer's B beads (in print order); 0: straight.
     """
 
     index: int
@@ -87,6 +93,8 @@ class LayerPlan:
     islands: tuple[tuple[Bead, ...], ...]
     section_area: float
     dropped_area: float
+    via: np.ndarray | None = None
+    n_via: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -139,6 +147,10 @@ class FlatBeads:
     kind : (B,) int8
         Index of each bead's kind in :data:`BEAD_KINDS`.
     closed : (B,) bool
+    via : (T, 2) float64 or None
+        The combed travels' routes (:attr:`LayerPlan.via`), None when every travel is straight.
+    n_via : (B,) int64 or None
+        Route vertices before each bead.
     """
 
     xy: np.ndarray
@@ -147,6 +159,8 @@ class FlatBeads:
     n_width: np.ndarray
     kind: np.ndarray
     closed: np.ndarray
+    via: np.ndarray | None = None
+    n_via: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.n_xy)
@@ -161,7 +175,10 @@ def flat_beads(plan: LayerPlan) -> FlatBeads:
     flat = plan.__dict__.get("_flat")
     if flat is not None:
         return flat
-    return _flatten([b for island in plan.islands for b in island])
+    flat = _flatten([b for island in plan.islands for b in island])
+    if plan.n_via is not None:
+        flat = dataclasses.replace(flat, via=plan.via, n_via=plan.n_via)
+    return flat
 
 
 def _flatten(beads: list[Bead]) -> FlatBeads:
@@ -202,7 +219,8 @@ class _PackedPlan(LayerPlan):
         index, z, height, region, section_area, dropped_area = layer
         plan.__dict__.update(
             index=index, z=z, height=height, region=region, section_area=section_area,
-            dropped_area=dropped_area, _flat=flat, _sizes=island_sizes,
+            dropped_area=dropped_area, via=flat.via, n_via=flat.n_via, _flat=flat,
+            _sizes=island_sizes,
         )  # fmt: skip
         return plan
 
@@ -240,8 +258,10 @@ def pack_plans(plans: list[LayerPlan]) -> tuple[Any, ...]:
     -------
     tuple
         ``(layers, xy (V, 2), width (W,), counts (B, 2) int64, kind (B,) int8,
-        closed (B,) bool, island_sizes (I,) int64)``; *layers* holds one
-        ``(index, z, height, region, section_area, dropped_area, n_islands)`` per plan.
+        closed (B,) bool, island_sizes (I,) int64, via)``; *layers* holds one
+        ``(index, z, height, region, section_area, dropped_area, n_islands)`` per plan;
+        *via* is None when no plan combs, else ``(via (T, 2), n_via (B,) int64)`` of all the
+        plans' beads (a plan without combing: zeros).
     """
     f = _flatten([b for p in plans for island in p.islands for b in island])
     layers = [
@@ -250,14 +270,28 @@ def pack_plans(plans: list[LayerPlan]) -> tuple[Any, ...]:
     ]
     sizes = np.array([len(i) for p in plans for i in p.islands], dtype=np.int64)
     counts = np.stack([f.n_xy, f.n_width], axis=1)
-    return layers, f.xy, f.width, counts, f.kind, f.closed, sizes
+    via = None
+    if any(p.n_via is not None for p in plans):
+        n_via = [
+            p.n_via if p.n_via is not None else np.zeros(sum(map(len, p.islands)), np.int64)
+            for p in plans
+        ]
+        xy_via = [p.via for p in plans if p.via is not None]
+        via = (
+            np.concatenate(xy_via) if xy_via else np.zeros((0, 2)),
+            np.concatenate(n_via).astype(np.int64, copy=False),
+        )
+    return layers, f.xy, f.width, counts, f.kind, f.closed, sizes, via
 
 
 def unpack_plans(packed: tuple[Any, ...]) -> list[LayerPlan]:
     """The plans :func:`pack_plans` packed; each layer's beads are views of the flat arrays,
     made into Bead objects only when its ``islands`` are read (see :func:`flat_beads`)."""
-    layers, xy, width, counts, kind, closed, sizes = packed
+    layers, xy, width, counts, kind, closed, sizes, via = packed
     ends = np.cumsum(counts, axis=0)
+    if via is not None:
+        via_xy, n_via = via
+        via_ends = np.cumsum(n_via)
     out: list[LayerPlan] = []
     b = i = 0
     size = sizes.tolist()
@@ -267,9 +301,14 @@ def unpack_plans(packed: tuple[Any, ...]) -> list[LayerPlan]:
         nb = sum(isl)
         v0, w0 = ends[b - 1].tolist() if b else (0, 0)
         v1, w1 = ends[b + nb - 1].tolist() if nb else (v0, w0)
+        lay_via = lay_n = None
+        if via is not None:
+            t0 = int(via_ends[b - 1]) if b else 0
+            t1 = int(via_ends[b + nb - 1]) if nb else t0
+            lay_via, lay_n = via_xy[t0:t1], n_via[b : b + nb]
         flat = FlatBeads(
             xy[v0:v1], width[w0:w1], counts[b : b + nb, 0], counts[b : b + nb, 1],
-            kind[b : b + nb], closed[b : b + nb],
+            kind[b : b + nb], closed[b : b + nb], lay_via, lay_n,
         )  # fmt: skip
         b += nb
         out.append(_PackedPlan.of((index, z, height, region, area, dropped), flat, isl))

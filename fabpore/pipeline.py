@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 from fabpore.argtypes import finite_float, fraction, nonneg_int, positive_float
 from fabpore.errors import InputError
-from fabpore.printspec import SLICERS, PrintSpec
+from fabpore.printspec import SLICERS, TRAVELS, PrintSpec
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
 # numpy, shapely and the stages are imported inside the functions that need them.
@@ -65,7 +65,8 @@ class SliceOptions(PrintSpec):
 
     The fields of the design's ``[print]`` table (:class:`fabpore.printspec.PrintSpec`: printer,
     material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
-    top_layers, bottom_layers, seam, placement, slicer, outer_first), which they override, plus:
+    top_layers, bottom_layers, seam, placement, slicer, outer_first, travel), which they
+    override, plus:
 
     Attributes
     ----------
@@ -123,6 +124,14 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "that the visible surface is laid against the inner loops)",
     )
     g.add_argument(
+        "--travel",
+        choices=TRAVELS,
+        help="straight (default): travels go straight, retracting where they leave the part; "
+        "comb: a travel between two beads of one island that would cross a pore goes round "
+        "it inside the part instead, without retracting (Cura's combing, PrusaSlicer's "
+        "avoid crossing perimeters)",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -158,6 +167,9 @@ class SliceSettings:
         cloud layer's 2D region (:func:`fabpore.layerslice.slice_layers`).
     outer_first : bool
         Outer perimeters before the inner ones (default: after).
+    travel : {"straight", "comb"}
+        Travels between beads of one island: straight (retracting where they leave the
+        section) or combed inside the part where they would leave it (:mod:`fabpore.comb`).
     """
 
     printer: PrinterProfile
@@ -175,6 +187,7 @@ class SliceSettings:
     nested: bool
     slicer: str = "solid"
     outer_first: bool = False
+    travel: str = "straight"
 
 
 _FLAG = {
@@ -190,6 +203,7 @@ _FLAG = {
     "placement": "--placement",
     "slicer": "--slicer",
     "outer_first": "--outer-first",
+    "travel": "--travel",
 }
 
 
@@ -255,6 +269,11 @@ def resolve_settings(
         raise InputError(
             slicer_src or "slicer", f"must be one of {', '.join(SLICERS)}; got {slicer!r}"
         )
+    travel, travel_src = pick("travel")
+    if travel is not None and travel not in TRAVELS:
+        raise InputError(
+            travel_src or "travel", f"must be one of {', '.join(TRAVELS)}; got {travel!r}"
+        )
     d = printer.nozzle_diameter
     w = values["line_width"]
     if not 0.6 * d <= w <= 3.0 * d:
@@ -281,6 +300,7 @@ def resolve_settings(
         nested=options.nested,
         slicer=slicer or "solid",
         outer_first=bool(pick("outer_first")[0]),
+        travel=travel or "straight",
         **values,
     )
 
@@ -695,6 +715,7 @@ def _plan_chunk(
             start=keep[0],  # the layers around keep serve the solid look-ups alone
             stop=keep[1],
             regions=regs,
+            comb=cfg.travel == "comb",
         )
         out = []
         for i, p in enumerate(plans, start=keep[0]):
@@ -1050,6 +1071,7 @@ def make_jobs(
             print_max_z=float(tops[-1]) if len(tops) else 0.0,
             title=f"{title} / {name}" if title and title != name else name,
             slicer=settings.slicer,
+            travel=settings.travel,
         )
         fixed = [*start_lines(gs), *end_lines(gs)]
         pts = np.concatenate(

@@ -10,11 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["SLICERS", "PrintSpec"]
+__all__ = ["SLICERS", "TRAVELS", "PrintSpec"]
 
 #: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
 #: (each cloud layer's own 2D hull, :mod:`fabpore.layerslice`; does not reproduce the 3D pores).
 SLICERS = ("solid", "layers")
+
+#: ``[print] travel``: ``"straight"`` (the default: travels go straight, and retract where they
+#: leave the section) or ``"comb"`` (routed inside the part where they would leave it,
+#: :mod:`fabpore.comb`).
+TRAVELS = ("straight", "comb")
 
 
 @dataclass(frozen=True)
@@ -35,3 +40,4 @@ class PrintSpec:
     placement: str | tuple[float, float] | None = None
     slicer: str | None = None
     outer_first: bool | None = None
+    travel: str | None = None

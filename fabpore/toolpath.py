@@ -62,9 +62,12 @@ import shapely
 import shapely.errors
 
 from fabpore import offset
+from fabpore.comb import CombRegion, comb_travels
 from fabpore.constants import (
     LAYER_HEIGHT_DECIMALS,
     TOOLPATH_BATCH_LAYERS,
+    TOOLPATH_COMB_MARGIN,
+    TOOLPATH_COMB_REACH,
     TOOLPATH_MIN_BEAD_FRACTION,
     TOOLPATH_MIN_FEATURE_FRACTION,
     TOOLPATH_MIN_PART_AREA,
@@ -129,6 +132,7 @@ def plan_layer(
     resolution: float = TOOLPATH_RESOLUTION,
     solid: bool | None = None,
     valid: bool = False,
+    comb: bool = False,
 ) -> LayerPlan:
     """Plan one layer: perimeters, thin walls, gap fill, infill, ordered, seams placed.
 
@@ -182,6 +186,9 @@ def plan_layer(
         *region* is known valid (a section from :func:`fabpore.slicer.slice_solid`): its
         validity check (0.7 ms on a 50k-point solid's sections) is skipped. Otherwise an
         invalid region is made valid first.
+    comb : bool
+        Route the travels between beads of one island inside it where the straight line
+        leaves the section (:mod:`fabpore.comb`): :attr:`LayerPlan.via`.
 
     Returns
     -------
@@ -207,6 +214,7 @@ def plan_layer(
         external_last=external_last,
         resolution=resolution,
         valid=valid,
+        comb=comb,
     )
     if isinstance(layer, LayerPlan):
         return layer
@@ -230,6 +238,7 @@ class _Layer:
     opened: bool  # thin comes from an opening (see thin_walls)
     gaps: list[np.ndarray]  # the gap parts between each pair of loops
     dropped: float
+    comb: np.ndarray | None = None  # (c,) shapely.Polygon: where travels are combed
 
 
 def _prepare_layer(
@@ -254,6 +263,7 @@ def _prepare_layer(
     external_last: bool,
     resolution: float,
     valid: bool,
+    comb: bool = False,
 ) -> _Layer | LayerPlan:
     """:func:`plan_layer` up to the narrow features: checks, settings, loops, infill; an
     empty layer's finished plan. *clip*: the section *region* as a Clipper region, if known."""
@@ -301,6 +311,8 @@ def _prepare_layer(
     # Offsets, thin walls and infill of all islands at once (islands never merge: every
     # region derived here lies inside its island), then beads are sorted back to islands.
     whole = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
+    if comb and clip is None:
+        clip = offset.region(whole)
     groups, thin, opened, gaps, dropped = _plan_island(
         whole,
         ctx,
@@ -310,7 +322,13 @@ def _prepare_layer(
         angle=infill_angle,
         solid=fill,
     )
-    return _Layer(index, float(z), h, region, polys, area, ctx, groups, thin, opened, gaps, dropped)
+    comb_parts = None
+    if comb:
+        comb_parts, _ = offset.polygons(offset.offset(clip, -TOOLPATH_COMB_MARGIN * w))
+    return _Layer(
+        index, float(z), h, region, polys, area, ctx, groups, thin, opened, gaps, dropped,
+        comb_parts,
+    )  # fmt: skip
 
 
 def _narrow_beads(layers: Sequence[_Layer]) -> list[tuple[list[Bead], list[Bead], float]]:
@@ -373,9 +391,50 @@ def _finish_layer(
                 beads.extend(placed)
         if beads:
             islands.append(tuple(beads))
+    via = n_via = None
+    if layer.comb is not None:
+        via, n_via = _comb(layer, islands)
     return LayerPlan(
-        layer.index, layer.z, layer.h, layer.region, tuple(islands), layer.area, float(dropped)
+        layer.index, layer.z, layer.h, layer.region, tuple(islands), layer.area, float(dropped),
+        via, n_via,
+    )  # fmt: skip
+
+
+def _comb(layer: _Layer, islands: list[tuple[Bead, ...]]) -> tuple[np.ndarray, np.ndarray]:
+    """The combed travels of a layer whose beads are *islands* (in print order): the routes
+    inside the part of the travels between two beads of one island that the section does not
+    cover, as :attr:`LayerPlan.via` and :attr:`LayerPlan.n_via` (routes the section does not
+    cover either, or between parts of the comb region, stay straight)."""
+    sizes = [len(isl) for isl in islands]
+    n_via = np.zeros(sum(sizes), dtype=np.int64)
+    beads = [b for isl in islands for b in isl]
+    # the travels before every bead but each island's first: from the previous bead's end
+    nxt = np.ones(len(beads), dtype=bool)
+    nxt[np.cumsum([0, *sizes[:-1]])] = False
+    idx = np.flatnonzero(nxt)
+    if len(idx) == 0 or len(layer.comb) == 0:
+        return np.zeros((0, 2)), n_via
+    ends = np.array([b.xy[0] if b.closed else b.xy[-1] for b in (beads[i - 1] for i in idx)])
+    starts = np.array([beads[i].xy[0] for i in idx])
+    lines = shapely.linestrings(np.stack([ends, starts], axis=1))
+    shapely.prepare(layer.region)
+    out = ~shapely.covers(layer.region, lines)
+    idx, ends, starts = idx[out], ends[out], starts[out]
+    w = layer.ctx.w
+    routes = comb_travels(
+        layer.region,
+        CombRegion(layer.comb),
+        ends,
+        starts,
+        reach=TOOLPATH_COMB_REACH * w,
+        tol=0.5 * TOOLPATH_COMB_MARGIN * w,
     )
+    got = [(i, r) for i, r in zip(idx.tolist(), routes, strict=True) if r is not None and len(r)]
+    if not got:
+        return np.zeros((0, 2)), n_via
+    for i, r in got:
+        n_via[i] = len(r)
+    return np.concatenate([r for _, r in got]), n_via
 
 
 def plan_layers(
@@ -401,6 +460,7 @@ def plan_layers(
     start: int = 0,
     stop: int | None = None,
     regions: Sequence[Any] | None = None,
+    comb: bool = False,
 ) -> Iterator[LayerPlan]:
     """Plan every layer, lazily (a batch of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS`
     at a time, yielded one :class:`LayerPlan` at a time).
@@ -434,6 +494,8 @@ def plan_layers(
     regions : sequence of CrossSection or None, length L, optional
         The sections as Clipper regions where known (:func:`fabpore.slicer.slice_regions`);
         the others are made from the sections.
+    comb : bool
+        As :func:`plan_layer`.
 
     Yields
     ------
@@ -490,6 +552,7 @@ def plan_layers(
             external_last=external_last,
             resolution=resolution,
             valid=valid,
+            comb=comb,
         )
 
     # Layers a batch at a time: their narrow features in one pass (the same beads as layer

@@ -1,0 +1,277 @@
+"""Combing: travels routed inside the part instead of across its holes.
+
+A straight travel between two beads of one island often crosses a pore. The G-code writer
+retracts (and hops) for such a travel, which costs time and, repeated thousands of times a
+part, leaves strings across the pores. Cura combs every travel by default and PrusaSlicer does
+on request ("avoid crossing perimeters"): the nozzle goes around the hole, over material, and
+needs no retraction.
+
+:func:`comb_travels` routes a travel inside a *comb region*, the section shrunk by a margin
+(:data:`~fabpore.constants.TOOLPATH_COMB_MARGIN` × the line width), as Cura does: along the
+straight segment, and around each ring of the region the segment crosses, from the first
+point where it meets that ring to the last, the shorter way along the ring. The rings of one
+polygon are disjoint closed curves, so a walk along one never crosses another, and a ring met
+again after a walk around another is already behind. The route is then simplified
+(Douglas–Peucker within half the margin, which keeps it inside the section) and checked: a
+route the section does not cover is refused, and the travel stays straight (and retracts).
+
+Pure geometry: numpy and shapely, no print settings.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import shapely
+
+__all__ = ["CombRegion", "comb_travels"]
+
+#: How far inside the comb region an end outside it is put, mm.
+_NUDGE = 1e-3
+
+
+class CombRegion:
+    """The polygons a layer's travels are routed in, with their rings' edges in one tree.
+
+    Parameters
+    ----------
+    parts : (c,) shapely.Polygon
+        The comb region's polygons (valid, disjoint).
+
+    Attributes
+    ----------
+    parts : (c,) shapely.Polygon
+    a, b : (E, 2) float64
+        Edge *e* runs from ``a[e]`` to ``b[e]``, ...
+    ring, at : (E,) int64, (E,) float64
+        ... on ring ``ring[e]`` (of all the parts' rings, each polygon's exterior first),
+        starting ``at[e]`` mm along it.
+    ring_part : (R,) int64
+        The part of each ring.
+    """
+
+    def __init__(self, parts: np.ndarray) -> None:
+        self.parts = np.asarray(parts, dtype=object)
+        self.tree = shapely.STRtree(self.parts)
+        rings, self.ring_part = shapely.get_rings(self.parts, return_index=True)
+        xy, which = shapely.get_coordinates(rings, return_index=True)
+        same = which[1:] == which[:-1]  # consecutive vertices of one (closed) ring
+        a, b = xy[:-1][same], xy[1:][same]
+        d = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+        self.a, self.b, self.ring = a, b, which[:-1][same]
+        cum = np.cumsum(d)
+        first = np.r_[0, np.flatnonzero(self.ring[1:] != self.ring[:-1]) + 1]
+        base = np.repeat(cum[first] - d[first], np.diff(np.r_[first, len(d)]))
+        self.at = cum - d - base  # distance along the ring at each edge's start
+        self._xy, self._which = xy, which
+        self._edge_tree = (
+            shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1))) if len(a) else None
+        )
+
+    def walk(self, r: int, s0: float, s1: float) -> np.ndarray:
+        """The vertices of ring *r* strictly between positions *s0* and *s1* (mm along it),
+        the shorter way round, in walking order: (k, 2), k ≥ 0."""
+        e = self._ring_edges(r)
+        at = self.at[e]
+        length = float(at[-1] + np.hypot(*(self.b[e[-1]] - self.a[e[-1]])))
+        xy = self.a[e]  # each vertex once: the edges' starts
+        fwd = (s1 - s0) % length
+        if fwd <= length - fwd:  # forwards, past the ring's start if need be
+            if s0 <= s1:
+                sel = np.flatnonzero((at > s0) & (at < s1))
+            else:
+                sel = np.r_[np.flatnonzero(at > s0), np.flatnonzero(at < s1)]
+        elif s1 <= s0:  # backwards
+            sel = np.flatnonzero((at > s1) & (at < s0))[::-1]
+        else:
+            sel = np.r_[np.flatnonzero(at < s0)[::-1], np.flatnonzero(at > s1)[::-1]]
+        return xy[sel]
+
+    def _ring_edges(self, r: int) -> np.ndarray:
+        lo, hi = np.searchsorted(self.ring, [r, r + 1])
+        return np.arange(lo, hi)
+
+    def crossings(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Where segments p → q meet the rings' edges.
+
+        Parameters
+        ----------
+        p, q : (m, 2) float64
+
+        Returns
+        -------
+        travel, ring : (h,) int64
+            The segment and the ring of each meeting, sorted by segment then t.
+        t : (h,) float64
+            Where along the segment (0 at p, 1 at q).
+        s : (h,) float64
+            Where along the ring, mm.
+        """
+        if self._edge_tree is None or len(p) == 0:
+            z = np.zeros(0, dtype=np.int64)
+            return z, z, z.astype(np.float64), z.astype(np.float64)
+        i, e = self._edge_tree.query(shapely.linestrings(np.stack([p, q], axis=1)))
+        a, ed = self.a[e], self.b[e] - self.a[e]
+        pq = q[i] - p[i]
+        ap = p[i] - a
+        den = ed[:, 0] * pq[:, 1] - ed[:, 1] * pq[:, 0]  # cross(edge, pq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ap[:, 0] * ed[:, 1] - ap[:, 1] * ed[:, 0]) / den
+            u = (ap[:, 0] * pq[:, 1] - ap[:, 1] * pq[:, 0]) / den
+        hit = (den != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        i, e, t, u = i[hit], e[hit], t[hit], u[hit]
+        o = np.lexsort((t, i))
+        i, e, t, u = i[o], e[o], t[o], u[o]
+        s = self.at[e] + u * np.hypot(*(self.b[e] - self.a[e]).T)
+        return i, self.ring[e], t, s
+
+    def locate(self, xy: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """The part each point is in or within *reach* of, and the point moved onto it.
+
+        Parameters
+        ----------
+        xy : (m, 2) float64
+        reach : float
+            mm.
+
+        Returns
+        -------
+        (m,) int64
+            Part index, −1 where no part is within *reach*.
+        (m, 2) float64
+            The point itself inside its part, else the nearest point of the part, moved on by
+            :data:`_NUDGE` to lie inside.
+        """
+        pts = shapely.points(xy)
+        idx, dist = self.tree.query_nearest(
+            pts, max_distance=reach, return_distance=True, all_matches=False
+        )
+        part = np.full(len(xy), -1, dtype=np.int64)
+        part[idx[0]] = idx[1]
+        moved = np.array(xy, dtype=np.float64, copy=True)
+        out = idx[0][dist > 0]
+        if len(out):
+            near = shapely.shortest_line(self.parts[part[out]], pts[out])
+            on = shapely.get_coordinates(near).reshape(-1, 2, 2)[:, 0]
+            # a little past the boundary, inside, along the shortest line: a point on a ring
+            # would meet it at the route's very end, where rounding may lose the meeting
+            step = on - xy[out]
+            step /= np.maximum(np.hypot(step[:, 0], step[:, 1]), 1e-300)[:, None]
+            moved[out] = on + _NUDGE * step
+        return part, moved
+
+
+def _route(
+    region: CombRegion,
+    p: np.ndarray,
+    q: np.ndarray,
+    ring: np.ndarray,
+    t: np.ndarray,
+    s: np.ndarray,
+    mine: np.ndarray,
+) -> np.ndarray:
+    """The route p → q: (n, 2), p first, q last, from the segment's meetings with the rings
+    (*ring*, *t*, *s*, sorted by t) of which *mine* are those of p's part."""
+    ring, t, s = ring[mine], t[mine], s[mine]
+    if len(ring) == 0:
+        return np.stack([p, q])
+    pq = q - p
+    out = [p]
+    done = -1.0  # how far along pq the route has come
+    _, first = np.unique(ring, return_index=True)
+    for j in np.sort(first).tolist():  # the rings in the order the segment meets them
+        if t[j] < done:  # met while walking round another ring: behind already
+            continue
+        r = ring[j]
+        k = j + int(np.flatnonzero(ring[j:] == r)[-1])  # its last meeting
+        out.append(p + t[j] * pq)
+        out.append(region.walk(int(r), float(s[j]), float(s[k])))
+        out.append(p + t[k] * pq)
+        done = float(t[k])
+    out.append(q)
+    return np.vstack(out)
+
+
+def _pull(part: Any, route: np.ndarray) -> np.ndarray:
+    """*route* (n, 2), inside *part* (prepared), pulled taut: from each vertex kept, straight
+    on to the farthest later vertex that *part* covers the segment to (a subsequence of the
+    vertices, the first and the last kept)."""
+    n = len(route)
+    keep = [0]
+    i = 0
+    while i < n - 2:
+        later = np.arange(n - 1, i + 1, -1)  # farthest first; i + 1 always reachable
+        segs = shapely.linestrings(
+            np.stack([np.broadcast_to(route[i], (len(later), 2)), route[later]], axis=1)
+        )
+        seen = shapely.covers(part, segs)
+        i = int(later[np.argmax(seen)]) if seen.any() else i + 1
+        keep.append(i)
+    if keep[-1] != n - 1:
+        keep.append(n - 1)
+    return route[keep]
+
+
+def comb_travels(
+    section: Any,
+    region: CombRegion,
+    froms: np.ndarray,
+    tos: np.ndarray,
+    *,
+    reach: float,
+    tol: float,
+) -> list[np.ndarray | None]:
+    """Routes of travels inside the part, or None where there is none.
+
+    Parameters
+    ----------
+    section : shapely geometry
+        The layer's section (prepared or not): every route returned lies in it.
+    region : CombRegion
+        The section shrunk by a margin (more than *tol*).
+    froms, tos : (m, 2) float64
+        The travels' starts and ends.
+    reach : float
+        How far outside the comb region an end may be (it joins it by the shortest line), mm.
+    tol : float
+        Simplification tolerance of the routes, mm (less than the margin).
+
+    Returns
+    -------
+    list (m) of (k, 2) float64 or None
+        Each route's vertices between its start and its end (k ≥ 0), or None: the ends are in
+        different parts of the comb region (or too far from it), or the section does not
+        cover the route.
+    """
+    m = len(froms)
+    out: list[np.ndarray | None] = [None] * m
+    if m == 0 or len(region.parts) == 0:
+        return out
+    part, moved = region.locate(np.concatenate([froms, tos]), reach)
+    pf, pt = part[:m], part[m:]
+    ok = np.flatnonzero((pf >= 0) & (pf == pt))
+    if len(ok) == 0:
+        return out
+    p, q = moved[ok], moved[m + ok]
+    hit, ring, t, s = region.crossings(p, q)
+    bounds = np.searchsorted(hit, np.arange(len(ok) + 1))
+    same = region.ring_part[ring] == pf[ok][hit]  # the rings of the travel's own part
+    shapely.prepare(region.parts)
+    routes = []
+    for j, i in enumerate(ok.tolist()):
+        lo, hi = bounds[j], bounds[j + 1]
+        r = _route(region, p[j], q[j], ring[lo:hi], t[lo:hi], s[lo:hi], same[lo:hi])
+        r = _pull(region.parts[pf[i]], r)
+        routes.append(np.vstack([froms[i], r, tos[i]]))
+    n = np.fromiter(map(len, routes), dtype=np.int64, count=len(routes))
+    lines = shapely.linestrings(np.concatenate(routes), indices=np.repeat(np.arange(len(n)), n))
+    lines = shapely.simplify(lines, tol, preserve_topology=False)
+    good = shapely.covers(section, lines)
+    xy, which = shapely.get_coordinates(lines, return_index=True)
+    cnt = np.bincount(which, minlength=len(n))
+    ends = np.cumsum(cnt)
+    for j, i in enumerate(ok.tolist()):
+        if good[j]:
+            out[i] = xy[ends[j] - cnt[j] + 1 : ends[j] - 1]
+    return out
