@@ -233,6 +233,12 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="one more CuraEngine setting (repeatable), e.g. retraction_combing=off",
     )
+    ap.add_argument(
+        "--travel",
+        choices=("straight", "comb"),
+        default="straight",
+        help="fabpore gcode's --travel (comb: as CuraEngine's default combing)",
+    )
     args = ap.parse_args()
     cura_extra = dict(kv.split("=", 1) for kv in args.cura_set)
     designs = args.designs.split(",")
@@ -256,6 +262,7 @@ def main() -> None:
 
     slice_flags = ["--layer-height", "0.2", "--perimeters", "2", "--infill", f"{args.infill:g}"]
     slice_flags += ["--top-layers", str(args.solid), "--bottom-layers", str(args.solid), "-q"]
+    slice_flags += ["--travel", args.travel]
     prusa = [*PRUSA]
     for flag, value in (
         ("--top-solid-layers", str(args.solid)),
@@ -340,6 +347,7 @@ def main() -> None:
         f"{args.solid} + {args.solid}, infill {args.infill:g}; outputs in {work}; "
         f"fixed Python loop {speed_before:.2f} s CPU before, {python_speed():.2f} s after"
         + (f"; CuraEngine also -s {' -s '.join(args.cura_set)}" if args.cura_set else "")
+        + f"; fabpore gcode --travel {args.travel}"
     )
     print()
     print(

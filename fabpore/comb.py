@@ -37,11 +37,18 @@ class CombRegion:
     Parameters
     ----------
     parts : (c,) shapely.Polygon
-        The comb region's polygons (valid, disjoint).
+        The comb region's polygons (valid, disjoint): routes walk along their rings.
+    clear : shapely geometry
+        A region around them, clear of their rings (the section): a route's shortcuts must
+        stay in it. Its boundary keeps away from the route's vertices, which GEOS's prepared
+        ``covers`` needs to stay fast (a segment touching the boundary takes the full
+        relate, ≈ 100 × slower on a 50k section).
 
     Attributes
     ----------
     parts : (c,) shapely.Polygon
+    clear : shapely geometry
+        Prepared.
     a, b : (E, 2) float64
         Edge *e* runs from ``a[e]`` to ``b[e]``, ...
     ring, at : (E,) int64, (E,) float64
@@ -51,8 +58,10 @@ class CombRegion:
         The part of each ring.
     """
 
-    def __init__(self, parts: np.ndarray) -> None:
+    def __init__(self, parts: np.ndarray, clear: Any) -> None:
         self.parts = np.asarray(parts, dtype=object)
+        self.clear = clear
+        shapely.prepare(clear)
         self.tree = shapely.STRtree(self.parts)
         rings, self.ring_part = shapely.get_rings(self.parts, return_index=True)
         xy, which = shapely.get_coordinates(rings, return_index=True)
@@ -193,24 +202,43 @@ def _route(
     return np.vstack(out)
 
 
-def _pull(part: Any, route: np.ndarray) -> np.ndarray:
-    """*route* (n, 2), inside *part* (prepared), pulled taut: from each vertex kept, straight
-    on to the farthest later vertex that *part* covers the segment to (a subsequence of the
-    vertices, the first and the last kept)."""
-    n = len(route)
-    keep = [0]
-    i = 0
-    while i < n - 2:
-        later = np.arange(n - 1, i + 1, -1)  # farthest first; i + 1 always reachable
-        segs = shapely.linestrings(
-            np.stack([np.broadcast_to(route[i], (len(later), 2)), route[later]], axis=1)
-        )
-        seen = shapely.covers(part, segs)
-        i = int(later[np.argmax(seen)]) if seen.any() else i + 1
-        keep.append(i)
-    if keep[-1] != n - 1:
-        keep.append(n - 1)
-    return route[keep]
+def _pull(clear: Any, routes: list[np.ndarray], *, every: bool = True) -> list[np.ndarray]:
+    """*routes* ((n, 2) each, inside *clear*, prepared) pulled taut: from each vertex kept,
+    straight on to the farthest later vertex that *clear* covers the segment to (a
+    subsequence of the vertices, the first and the last kept).
+
+    All the routes advance together, a vertex a round: one ``covers`` call a round for every
+    route's candidates (a call per route and vertex cost ≈ 0.2 ms a route at 50k). With
+    *every* False the candidates are the vertices 2, 3, 5, 9 … (2^k + 1) on and the last
+    only: a cheaper first pass, after which one with every vertex has few left to try.
+    """
+    n = np.fromiter(map(len, routes), dtype=np.int64, count=len(routes))
+    start = np.cumsum(n) - n
+    xy = np.concatenate(routes)
+    cur = start.copy()  # each route's vertex reached (global index)
+    last = start + n - 1
+    kept = [start, last]  # the vertices kept (global indices; each route's in order)
+    live = np.flatnonzero(cur < last - 1)  # a route with a vertex to skip
+    while len(live):
+        at = cur[live]
+        room = last[live] - at
+        if every:  # candidates: at + 2 … last
+            c = room - 1
+            first = np.cumsum(c) - c
+            cand = np.arange(int(c.sum())) + np.repeat(at + 2 - first, c)
+        else:  # at + 2, at + 3, at + 5, at + 9 … (2^k + 1 on), and the last
+            c = np.floor(np.log2(np.maximum(room - 1, 1))).astype(np.int64) + 2
+            first = np.cumsum(c) - c
+            k = np.arange(int(c.sum())) - np.repeat(first, c)
+            cand = np.minimum(np.repeat(at, c) + 1 + (1 << k), np.repeat(last[live], c))
+        segs = shapely.linestrings(np.stack([xy[np.repeat(at, c)], xy[cand]], axis=1))
+        far = np.maximum.reduceat(np.where(shapely.covers(clear, segs), cand, -1), first)
+        at = np.where(far >= 0, far, at + 1)
+        cur[live] = at
+        kept.append(at)
+        live = live[at < last[live] - 1]
+    idx = np.unique(np.concatenate(kept))  # sorted: route by route, each in order
+    return np.split(xy[idx], np.searchsorted(idx, start[1:]))
 
 
 def comb_travels(
@@ -229,13 +257,14 @@ def comb_travels(
     section : shapely geometry
         The layer's section (prepared or not): every route returned lies in it.
     region : CombRegion
-        The section shrunk by a margin (more than *tol*).
+        The section shrunk by a margin, and the section.
     froms, tos : (m, 2) float64
         The travels' starts and ends.
     reach : float
         How far outside the comb region an end may be (it joins it by the shortest line), mm.
     tol : float
-        Simplification tolerance of the routes, mm (less than the margin).
+        The routes are simplified within this (Douglas–Peucker; less than the comb region's
+        margin, so that they stay inside the section), mm.
 
     Returns
     -------
@@ -257,17 +286,27 @@ def comb_travels(
     hit, ring, t, s = region.crossings(p, q)
     bounds = np.searchsorted(hit, np.arange(len(ok) + 1))
     same = region.ring_part[ring] == pf[ok][hit]  # the rings of the travel's own part
-    shapely.prepare(region.parts)
     routes = []
-    for j, i in enumerate(ok.tolist()):
+    for j in range(len(ok)):
         lo, hi = bounds[j], bounds[j + 1]
         r = _route(region, p[j], q[j], ring[lo:hi], t[lo:hi], s[lo:hi], same[lo:hi])
-        r = _pull(region.parts[pf[i]], r)
-        routes.append(np.vstack([froms[i], r, tos[i]]))
+        routes.append(r)
+    # the walks follow every vertex of the rings: pulled taut
+    routes = [
+        np.vstack([froms[i], r, tos[i]])
+        for i, r in zip(
+            ok.tolist(),
+            _pull(region.clear, _pull(region.clear, routes, every=False)),
+            strict=True,
+        )
+    ]
     n = np.fromiter(map(len, routes), dtype=np.int64, count=len(routes))
     lines = shapely.linestrings(np.concatenate(routes), indices=np.repeat(np.arange(len(n)), n))
-    lines = shapely.simplify(lines, tol, preserve_topology=False)
-    good = shapely.covers(section, lines)
+    simple = shapely.simplify(lines, tol, preserve_topology=False)
+    good = shapely.covers(section, simple)
+    lines = np.where(good, simple, lines)
+    if not good.all():  # those the simplification took out, as they were
+        good[~good] = shapely.covers(section, lines[~good])
     xy, which = shapely.get_coordinates(lines, return_index=True)
     cnt = np.bincount(which, minlength=len(n))
     ends = np.cumsum(cnt)

@@ -7,7 +7,12 @@ dropped features narrower than the printable width), ``;TYPE:kind`` before each 
 of one kind (kinds of :data:`fabpore.paths.BEAD_KINDS`). Between beads it travels; a travel
 that leaves the layer's region (the straight segment is not covered by the region, a shapely
 test) and is at least ``retraction.min_travel`` long retracts, and hops by ``retraction.lift``
-when that is set; a travel inside the part never retracts.
+when that is set; a travel inside the part never retracts. A plan made with
+``travel = "comb"`` carries routes inside the part for the travels between beads of one island
+(:attr:`~fabpore.paths.LayerPlan.via`): such a travel that would retract follows its route
+instead (a ``G0`` to each of its vertices, the first with the travel feed rate), without
+retraction or hop; its time is that of the route's segments (junction deviation at its
+turns).
 
 Extrusion follows PrusaSlicer's flow model: a bead of width *w* and height *h* has the
 cross-section ``h · (w − h(1 − π/4))`` mm², so a segment of length *L* feeds

@@ -65,6 +65,28 @@ class ReadPath:
 
 
 @dataclass
+class ReadTravel:
+    """The moves between two extruding runs that move the nozzle without extruding.
+
+    Attributes
+    ----------
+    xy : (k, 2) float64
+        Where the nozzle went: from the end of the last extrusion (when known), k ≥ 2.
+    retracted : bool
+        A retraction came between the last extrusion and these moves' end (the filament was
+        pulled back for them).
+    """
+
+    xy: np.ndarray
+    retracted: bool
+
+    @property
+    def length(self) -> float:
+        """Total length, mm."""
+        return float(np.hypot(*np.diff(self.xy, axis=0).T).sum())
+
+
+@dataclass
 class ReadLayer:
     """A layer: the moves after a ``;LAYER:k`` comment.
 
@@ -79,6 +101,8 @@ class ReadLayer:
         Filament fed in this layer, mm.
     paths : list of ReadPath
         Only when read with ``paths=True``.
+    travels : list of ReadTravel
+        Likewise: the travels that start in this layer, in order.
     """
 
     index: int
@@ -86,6 +110,7 @@ class ReadLayer:
     height: float = math.nan
     extruded: float = 0.0
     paths: list[ReadPath] = field(default_factory=list)
+    travels: list[ReadTravel] = field(default_factory=list)
 
 
 @dataclass
@@ -219,6 +244,15 @@ def parse_gcode(
     run_z = math.nan
     run_kind = ""
     area_f = 0.0
+    trip: list[tuple[float, float]] = []  # the travel under way
+    trip_layer: ReadLayer | None = None
+    pulled = False  # a retraction since the last extrusion
+
+    def arrive() -> None:
+        nonlocal trip
+        if trip_layer is not None and len(trip) >= 2:
+            trip_layer.travels.append(ReadTravel(np.array(trip), pulled))
+        trip = []
 
     def flush() -> None:
         nonlocal run_xy, run_e
@@ -292,6 +326,9 @@ def parse_gcode(
                     if not v <= hi[i]:
                         hi[i] = v
             if de > 0 and moved_xy and known:
+                if paths:
+                    arrive()
+                pulled = False
                 out.extruded += de
                 if layer is not None:
                     for i, (a, b) in enumerate(((x0, x1), (y0, y1), (z0, z1))):
@@ -312,6 +349,12 @@ def parse_gcode(
             elif moved_xy or de < 0 or z1 != z0:
                 if de < 0 and not moved_xy:
                     out.retractions += 1
+                    pulled = True
+                if paths and moved_xy and layer is not None:
+                    if not trip:
+                        trip = [(x0, y0)] if known else []
+                        trip_layer = layer
+                    trip.append((x1, y1))
                 flush()
             pos = [x1, y1, z1]
         elif cmd == "G90":
@@ -335,6 +378,8 @@ def parse_gcode(
         elif cmd in ("M104", "M109", "M140", "M190") and ("S" in p or "R" in p):
             out.temperatures.append((cmd, p.get("S", p.get("R", 0.0))))
     flush()
+    if paths:
+        arrive()
     nan = math.nan
     out.bounds = np.array([lo, hi]) if lo[0] != math.inf else np.full((2, 3), nan)
     out.bounds[np.isinf(out.bounds)] = nan

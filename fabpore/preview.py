@@ -508,14 +508,42 @@ class LayerPicture:
         return np.array([a.min(axis=0), a.max(axis=0)])
 
 
-def _travels_between(strokes: Sequence[Stroke]) -> np.ndarray:
-    """(t, 2, 2): from the end of each stroke to the start of the next one."""
+def _travels_between(
+    strokes: Sequence[Stroke], routes: Sequence[np.ndarray | None] | None = None
+) -> np.ndarray:
+    """(t, 2, 2): from the end of each stroke to the start of the next one, segment by
+    segment through ``routes[i]`` ((k, 2), the vertices of a combed travel to stroke *i*)
+    where one is given."""
     out = []
-    for a, b in itertools.pairwise(strokes):
-        p, q = a.xy[-1], b.xy[0]
-        if np.hypot(*(q - p)) > 1e-9:
-            out.append((p, q))
+    for i, (a, b) in enumerate(itertools.pairwise(strokes), start=1):
+        via = routes[i] if routes is not None else None
+        pts = [a.xy[-1], *(via if via is not None else ()), b.xy[0]]
+        for p, q in itertools.pairwise(pts):
+            if np.hypot(*(q - p)) > 1e-9:
+                out.append((p, q))
     return np.array(out, dtype=float).reshape(-1, 2, 2)
+
+
+def _plan_routes(plan: Any) -> list[np.ndarray | None] | None:
+    """A plan's combed travels, by bead in print order (None: straight)."""
+    n_via = getattr(plan, "n_via", None)
+    if n_via is None or plan.via is None:
+        return None
+    ends = np.cumsum(n_via)
+    return [plan.via[e - k : e] if k else None for e, k in zip(ends, n_via.tolist(), strict=True)]
+
+
+def _read_travels(layer: Any) -> np.ndarray:
+    """(t, 2, 2): the segments of a read layer's travels (:class:`~fabpore.gcodeio.ReadTravel`)
+    from the end of one of its paths (not the way into the layer)."""
+    ends = {tuple(p.xy[-1].tolist()) for p in layer.paths}
+    segs = [
+        np.stack([t.xy[:-1], t.xy[1:]], axis=1)
+        for t in layer.travels
+        if tuple(t.xy[0].tolist()) in ends
+    ]
+    segs = [s[np.hypot(*(s[:, 1] - s[:, 0]).T) > 1e-9] for s in segs]
+    return np.concatenate(segs).astype(float) if segs else np.zeros((0, 2, 2))
 
 
 def dropped_geometry(region: Any, *, min_width: float, min_size: float) -> Any:
@@ -603,7 +631,7 @@ def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None)
         title=title,
         z=float(plan.z),
         strokes=strokes,
-        travels=_travels_between(strokes),
+        travels=_travels_between(strokes, _plan_routes(plan)),
         region=plan.region,
         dropped=dropped,
         dropped_area=dropped_area,
@@ -863,9 +891,9 @@ def gcode_picture(g: GcodeLayers, k: int) -> LayerPicture:
         w = np.where(np.isfinite(w) & (w > 0.05) & (w < 5.0), w, g.width)
         strokes.append(Stroke(gcode_kind(pth.kind), np.asarray(pth.xy, dtype=float), w))
     title = f"{Path(g.source).name}: layer {k} / {len(g.layers) - 1}, z = {layer.z:.3g} mm"
-    return LayerPicture(
-        title=title, z=float(layer.z), strokes=strokes, travels=_travels_between(strokes)
-    )
+    # the travels as written (a combed one goes round the pores), else between the paths
+    travels = _read_travels(layer) if layer.travels else _travels_between(strokes)
+    return LayerPicture(title=title, z=float(layer.z), strokes=strokes, travels=travels)
 
 
 # --------------------------------------------------------------------------- layer choice

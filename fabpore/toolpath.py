@@ -238,7 +238,7 @@ class _Layer:
     opened: bool  # thin comes from an opening (see thin_walls)
     gaps: list[np.ndarray]  # the gap parts between each pair of loops
     dropped: float
-    comb: np.ndarray | None = None  # (c,) shapely.Polygon: where travels are combed
+    comb: np.ndarray | None = None  # (c,) shapely.Polygon: the rings combed travels go along
 
 
 def _prepare_layer(
@@ -323,7 +323,7 @@ def _prepare_layer(
         solid=fill,
     )
     comb_parts = None
-    if comb:
+    if comb:  # the rings routes walk along
         comb_parts, _ = offset.polygons(offset.offset(clip, -TOOLPATH_COMB_MARGIN * w))
     return _Layer(
         index, float(z), h, region, polys, area, ctx, groups, thin, opened, gaps, dropped,
@@ -420,14 +420,13 @@ def _comb(layer: _Layer, islands: list[tuple[Bead, ...]]) -> tuple[np.ndarray, n
     shapely.prepare(layer.region)
     out = ~shapely.covers(layer.region, lines)
     idx, ends, starts = idx[out], ends[out], starts[out]
-    w = layer.ctx.w
     routes = comb_travels(
         layer.region,
-        CombRegion(layer.comb),
+        CombRegion(layer.comb, layer.region),
         ends,
         starts,
-        reach=TOOLPATH_COMB_REACH * w,
-        tol=0.5 * TOOLPATH_COMB_MARGIN * w,
+        reach=TOOLPATH_COMB_REACH * layer.ctx.w,
+        tol=0.5 * TOOLPATH_COMB_MARGIN * layer.ctx.w,
     )
     got = [(i, r) for i, r in zip(idx.tolist(), routes, strict=True) if r is not None and len(r)]
     if not got:

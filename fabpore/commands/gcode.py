@@ -81,10 +81,15 @@ def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) 
             sliced = stats.section_area
             dropped = stats.dropped_area
             share = f" ({100 * dropped / sliced:.2f} %)" if sliced > 0 else ""
+            combed = (
+                f", {stats.combed} travels combed, {stats.retractions} retractions"
+                if job.gcode_settings.travel == "comb"
+                else ""
+            )
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "
                 f"({stats.filament_cm3(job.printer.filament_diameter):.1f} cm³), "
-                f"dropped {dropped:.2f} mm²{share} ({job.name})",
+                f"dropped {dropped:.2f} mm²{share}{combed} ({job.name})",
                 file=sys.stderr,
             )
