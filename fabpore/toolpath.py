@@ -417,12 +417,15 @@ def _comb(layer: _Layer, islands: list[tuple[Bead, ...]]) -> tuple[np.ndarray, n
     ends = np.array([b.xy[0] if b.closed else b.xy[-1] for b in (beads[i - 1] for i in idx)])
     starts = np.array([beads[i].xy[0] for i in idx])
     lines = shapely.linestrings(np.stack([ends, starts], axis=1))
-    shapely.prepare(layer.region)
-    out = ~shapely.covers(layer.region, lines)
+    # the section's valid polygons (the region itself, unless it came in invalid)
+    polys = layer.polys
+    section = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
+    shapely.prepare(section)
+    out = ~shapely.covers(section, lines)
     idx, ends, starts = idx[out], ends[out], starts[out]
     routes = comb_travels(
-        layer.region,
-        CombRegion(layer.comb, layer.region),
+        section,
+        CombRegion(layer.comb, section),
         ends,
         starts,
         reach=TOOLPATH_COMB_REACH * layer.ctx.w,

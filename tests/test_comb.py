@@ -232,3 +232,40 @@ def test_travel_from_the_cli_and_the_design(tmp_path: Path, write_design) -> Non
     proc = run_cli("gcode", "fig1a", "--travel", "zigzag", "-o", "e.gcode", cwd=tmp_path)
     assert proc.returncode == 2 and "--travel" in proc.stderr
     assert not (tmp_path / "e.gcode").exists()
+
+
+def test_plan_layer_combs_between_beads_of_one_island() -> None:
+    from fabpore.toolpath import plan_layer
+
+    holes = [shapely.Point(x, y).buffer(3, 16) for x in (8, 16, 24) for y in (8, 16, 24)]
+    region = shapely.box(0, 0, 32, 32).difference(shapely.union_all(holes))
+    # an invalid copy (a bow-tie spike on the outline): planned from its repaired polygons
+    outline = [(0, 0), (16, 0), (17, -3), (17, 0.5), (16.5, -3), (32, 0), (32, 32), (0, 32)]
+    bad = shapely.Polygon(outline, [h.exterior.coords[::-1] for h in holes])
+    assert not bad.is_valid
+    for reg in (region, bad):
+        # random seams: many travels from loop to loop cross holes
+        kw = dict(index=3, z=0.8, height=0.2, line_width=W, perimeters=2, seam="random")
+        straight = plan_layer(reg, **kw)
+        plan = plan_layer(reg, **kw, comb=True)
+        assert straight.via is None and straight.n_via is None
+        beads = [b for isl in plan.islands for b in isl]
+        assert [b.xy.tolist() for b in beads] == [
+            b.xy.tolist() for isl in straight.islands for b in isl
+        ]
+        assert plan.n_via.shape == (len(beads),) and plan.n_via.sum() == len(plan.via)
+        combed = np.flatnonzero(plan.n_via)
+        assert len(combed) >= 8
+        at = np.cumsum(plan.n_via) - plan.n_via
+        valid = shapely.make_valid(reg)
+        for i in combed.tolist():
+            prev = beads[i - 1]
+            r = np.vstack(
+                [
+                    prev.xy[0] if prev.closed else prev.xy[-1],
+                    plan.via[at[i] : at[i] + plan.n_via[i]],
+                    beads[i].xy[0],
+                ]
+            )
+            assert valid.covers(shapely.LineString(r))
+            assert not valid.covers(shapely.LineString([r[0], r[-1]]))

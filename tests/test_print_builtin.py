@@ -20,6 +20,7 @@ CASES = [
     ("fig5", []),
     ("fig6", ["--part", "2"]),
     ("fig6", ["--nested"]),
+    ("fig3a", ["--travel", "comb"]),
 ]
 
 
@@ -32,7 +33,7 @@ def test_builtin_design_prints_exactly(tmp_path, capsys, name, extra):
     assert code == 0, captured.err
     summary = json.loads(captured.out)
 
-    options = SliceOptions(nested="--nested" in extra)
+    options = SliceOptions(nested="--nested" in extra, travel="comb" if "comb" in extra else None)
     jobs = gcode_jobs(load_design(name), options)
     job = jobs[1] if "--part" in extra else jobs[0]
     expected = [c for c in map(strip_command, job.lines) if c]
