@@ -3,17 +3,25 @@
 A straight travel between two beads of one island often crosses a pore. The G-code writer
 retracts (and hops) for such a travel, which costs time and, repeated thousands of times a
 part, leaves strings across the pores. Cura combs every travel by default and PrusaSlicer does
-on request ("avoid crossing perimeters"): the nozzle goes around the hole, over material, and
+on request ("avoid crossing perimeters"): the nozzle goes round the hole, over material, and
 needs no retraction.
 
-:func:`comb_travels` routes a travel inside a *comb region*, the section shrunk by a margin
-(:data:`~fabpore.constants.TOOLPATH_COMB_MARGIN` × the line width), as Cura does: along the
-straight segment, and around each ring of the region the segment crosses, from the first
-point where it meets that ring to the last, the shorter way along the ring. The rings of one
-polygon are disjoint closed curves, so a walk along one never crosses another, and a ring met
-again after a walk around another is already behind. The route is then simplified
-(Douglas–Peucker within half the margin, which keeps it inside the section) and checked: a
-route the section does not cover is refused, and the travel stays straight (and retracts).
+:func:`comb_travels` routes a travel inside the *comb region*, the section shrunk by a margin
+(:data:`~fabpore.constants.TOOLPATH_COMB_MARGIN` × the line width; a bead's end just outside
+it, in a thin wall, joins it by the shortest line):
+
+1. **Walk**: along the straight segment, and round each ring of the comb region's polygon
+   that the segment crosses, from the first point where it meets that ring to the last, the
+   shorter way along the ring. The rings of one polygon are disjoint closed curves, so a walk
+   along one never crosses another, and a ring met again after a walk round another is
+   already behind.
+2. **Pull taut**: from each vertex kept, straight on to the farthest later vertex that the
+   section covers the segment to. The walk's vertices lie on the comb region's rings, a
+   margin inside the section, so GEOS's prepared ``covers`` stays on its fast path.
+3. **Simplify** by Douglas–Peucker within half the margin (the route stays inside the section)
+   and **check**: a route the section does not cover is refused, and the travel stays
+   straight (and retracts). So is a travel whose ends lie in different parts of the comb
+   region (a neck narrower than twice the margin between them).
 
 Pure geometry: numpy and shapely, no print settings.
 """
@@ -73,7 +81,6 @@ class CombRegion:
         first = np.r_[0, np.flatnonzero(self.ring[1:] != self.ring[:-1]) + 1]
         base = np.repeat(cum[first] - d[first], np.diff(np.r_[first, len(d)]))
         self.at = cum - d - base  # distance along the ring at each edge's start
-        self._xy, self._which = xy, which
         self._edge_tree = (
             shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1))) if len(a) else None
         )
