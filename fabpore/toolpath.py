@@ -408,6 +408,8 @@ def _comb(layer: _Layer, islands: list[tuple[Bead, ...]]) -> tuple[np.ndarray, n
     sizes = [len(isl) for isl in islands]
     n_via = np.zeros(sum(sizes), dtype=np.int64)
     beads = [b for isl in islands for b in isl]
+    if not beads:  # all of it too narrow to print
+        return np.zeros((0, 2)), n_via
     # the travels before every bead but each island's first: from the previous bead's end
     nxt = np.ones(len(beads), dtype=bool)
     nxt[np.cumsum([0, *sizes[:-1]])] = False

@@ -269,3 +269,12 @@ def test_plan_layer_combs_between_beads_of_one_island() -> None:
             )
             assert valid.covers(shapely.LineString(r))
             assert not valid.covers(shapely.LineString([r[0], r[-1]]))
+
+
+def test_a_layer_with_nothing_to_print_combs_nothing() -> None:
+    from fabpore.toolpath import plan_layer
+
+    for region in (shapely.box(0, 0, 0.01, 0.01), shapely.Polygon()):
+        plan = plan_layer(region, index=0, z=0.2, height=0.2, line_width=W, comb=True)
+        assert plan.islands == ()
+        assert plan.n_via is None or len(plan.n_via) == 0
