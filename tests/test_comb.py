@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 import shapely
 from conftest import assert_clean_error, run_cli
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fabpore.comb import CombRegion, comb_travels
 from fabpore.gcodeio import parse_gcode, read_gcode
@@ -278,3 +280,34 @@ def test_a_layer_with_nothing_to_print_combs_nothing() -> None:
         plan = plan_layer(region, index=0, z=0.2, height=0.2, line_width=W, comb=True)
         assert plan.islands == ()
         assert plan.n_via is None or len(plan.n_via) == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    holes=st.integers(1, 12),
+    hole_r=st.floats(0.3, 4.0),
+    sides=st.integers(3, 24),
+)
+def test_every_route_stays_inside_the_section(seed: int, holes: int, hole_r: float, sides: int):
+    # random pores (polygons of 3-24 sides, merging where they overlap) in a ring-like part
+    rng = np.random.default_rng(seed)
+    outer = shapely.Point(0, 0).buffer(20.0, 16).difference(shapely.Point(0, 0).buffer(6.0, 8))
+    pores = []
+    radii = rng.uniform(0.3, 1.0, holes) * hole_r
+    for c, r in zip(rng.uniform(-16, 16, (holes, 2)), radii, strict=True):
+        t = np.sort(rng.uniform(0, 2 * np.pi, sides))
+        pores.append(shapely.Polygon(c + r * np.c_[np.cos(t), np.sin(t)]).buffer(0))
+    section = outer.difference(shapely.union_all(pores))
+    pts = rng.uniform(-20, 20, (400, 2))
+    pts = pts[shapely.contains_xy(section, pts[:, 0], pts[:, 1])][:60]
+    a, b = pts[: len(pts) // 2], pts[len(pts) // 2 : 2 * (len(pts) // 2)]
+    region = comb_region(section)
+    routes = comb_travels(section, region, a, b, reach=W, tol=0.05)
+    assert len(routes) == len(a)
+    one = region.parts[0] if len(region.parts) == 1 else None
+    for p, q, r in zip(a, b, routes, strict=True):
+        if r is not None:
+            assert section.covers(shapely.LineString(np.vstack([p, r, q])))
+        elif one is not None:  # both ends in the one comb polygon: a route always exists
+            assert not (one.covers(shapely.Point(p)) and one.covers(shapely.Point(q)))
