@@ -35,8 +35,6 @@ import shapely
 
 __all__ = ["CombRegion", "comb_travels"]
 
-#: How far inside the comb region an end outside it is put, mm.
-_NUDGE = 1e-3
 
 
 class CombRegion:
@@ -142,7 +140,7 @@ class CombRegion:
         s = self.at[e] + u * np.hypot(*(self.b[e] - self.a[e]).T)
         return i, self.ring[e], t, s
 
-    def locate(self, xy: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    def locate(self, xy: np.ndarray, reach: float) -> tuple[np.ndarray, ...]:
         """The part each point is in or within *reach* of, and the point moved onto it.
 
         Parameters
@@ -153,11 +151,14 @@ class CombRegion:
 
         Returns
         -------
-        (m,) int64
+        part : (m,) int64
             Part index, −1 where no part is within *reach*.
-        (m, 2) float64
-            The point itself inside its part, else the nearest point of the part, moved on by
-            :data:`_NUDGE` to lie inside.
+        moved : (m, 2) float64
+            The point itself inside its part, else the nearest point of the part's boundary.
+        ring : (m,) int64
+            The ring a moved point lies on (−1 for the others).
+        s : (m,) float64
+            Where along it, mm.
         """
         pts = shapely.points(xy)
         idx, dist = self.tree.query_nearest(
@@ -166,16 +167,18 @@ class CombRegion:
         part = np.full(len(xy), -1, dtype=np.int64)
         part[idx[0]] = idx[1]
         moved = np.array(xy, dtype=np.float64, copy=True)
+        ring = np.full(len(xy), -1, dtype=np.int64)
+        s = np.zeros(len(xy))
         out = idx[0][dist > 0]
-        if len(out):
+        if len(out) and self._edge_tree is not None:
             near = shapely.shortest_line(self.parts[part[out]], pts[out])
             on = shapely.get_coordinates(near).reshape(-1, 2, 2)[:, 0]
-            # a little past the boundary, inside, along the shortest line: a point on a ring
-            # would meet it at the route's very end, where rounding may lose the meeting
-            step = on - xy[out]
-            step /= np.maximum(np.hypot(step[:, 0], step[:, 1]), 1e-300)[:, None]
-            moved[out] = on + _NUDGE * step
-        return part, moved
+            moved[out] = on
+            # the edge it lies on (its own part's: parts are disjoint)
+            _, e = self._edge_tree.query_nearest(shapely.points(on), all_matches=False)
+            ring[out] = self.ring[e]
+            s[out] = self.at[e] + np.hypot(*(on - self.a[e]).T)
+        return part, moved, ring, s
 
 
 def _route(
@@ -284,13 +287,21 @@ def comb_travels(
     out: list[np.ndarray | None] = [None] * m
     if m == 0 or len(region.parts) == 0:
         return out
-    part, moved = region.locate(np.concatenate([froms, tos]), reach)
+    part, moved, on_ring, on_s = region.locate(np.concatenate([froms, tos]), reach)
     pf, pt = part[:m], part[m:]
     ok = np.flatnonzero((pf >= 0) & (pf == pt))
     if len(ok) == 0:
         return out
     p, q = moved[ok], moved[m + ok]
     hit, ring, t, s = region.crossings(p, q)
+    # an end moved onto a ring meets it there (at t = 0 or 1), whatever rounding found
+    ends = [(hit, ring, t, s)]
+    for k, at_t in ((ok, 0.0), (m + ok, 1.0)):
+        j = np.flatnonzero(on_ring[k] >= 0)
+        ends.append((j, on_ring[k][j], np.full(len(j), at_t), on_s[k][j]))
+    hit, ring, t, s = (np.concatenate(x) for x in zip(*ends, strict=True))
+    o = np.lexsort((t, hit))
+    hit, ring, t, s = hit[o], ring[o], t[o], s[o]
     bounds = np.searchsorted(hit, np.arange(len(ok) + 1))
     same = region.ring_part[ring] == pf[ok][hit]  # the rings of the travel's own part
     routes = []
