@@ -36,7 +36,6 @@ import shapely
 __all__ = ["CombRegion", "comb_travels"]
 
 
-
 class CombRegion:
     """The polygons a layer's travels are routed in, with their rings' edges in one tree.
 
