@@ -75,8 +75,8 @@ class CombRegion:
         d = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
         self.a, self.b, self.ring = a, b, which[:-1][same]
         cum = np.cumsum(d)
-        first = np.r_[0, np.flatnonzero(self.ring[1:] != self.ring[:-1]) + 1]
-        base = np.repeat(cum[first] - d[first], np.diff(np.r_[first, len(d)]))
+        first = np.flatnonzero(np.r_[True, self.ring[1:] != self.ring[:-1]]) if len(d) else []
+        base = np.repeat(cum[first] - d[first], np.diff(np.r_[first, len(d)]).astype(np.int64))
         self.at = cum - d - base  # distance along the ring at each edge's start
         self._edge_tree = (
             shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1))) if len(a) else None

@@ -280,6 +280,14 @@ def test_a_layer_with_nothing_to_print_combs_nothing() -> None:
         plan = plan_layer(region, index=0, z=0.2, height=0.2, line_width=W, comb=True)
         assert plan.islands == ()
         assert plan.n_via is None or len(plan.n_via) == 0
+    # thin walls only (0.2 mm): beads, but no comb region at w/4; the narrow one combs
+    walls = shapely.union_all(
+        [shapely.box(0, 0, 20, 0.2), shapely.box(0, 0, 0.2, 20), shapely.box(19.8, 0, 20, 20)]
+    )
+    plan = plan_layer(walls, index=0, z=0.2, height=0.2, line_width=W, comb=True)
+    assert len(plan.islands) == 1 and len(plan.n_via) == len(plan.islands[0])
+    assert comb_travels(walls, CombRegion(np.array([], dtype=object), walls),
+                        np.zeros((2, 2)), np.ones((2, 2)), reach=W, tol=0.05) == [None, None]  # fmt: skip
 
 
 @settings(max_examples=60, deadline=None)
