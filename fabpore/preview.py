@@ -75,6 +75,7 @@ COLOURS: dict[str, str] = {
     "solid": "#17becf",  # cyan
     "other": "#8c564b",  # brown: skirts, supports … from other slicers
     "travel": "#1f77b4",  # blue, thin dashed
+    "open_travel": "#000000",  # black, dotted: a travel across open space (a string may form)
     "section": "#dcdcdc",  # light grey fill
     "section_edge": "#9a9a9a",
     "dropped": "#e377c2",  # pink, hatched
@@ -483,6 +484,9 @@ class LayerPicture:
         The part of the section no bead covers because it is too narrow.
     dropped_area : float
         mm².
+    open_travel : (t,) bool or None
+        The travels across open space: for a plan, those the section does not cover; for a
+        G-code file, those that retracted. None: not known.
     """
 
     title: str
@@ -492,6 +496,7 @@ class LayerPicture:
     region: Any = None
     dropped: Any = None
     dropped_area: float = 0.0
+    open_travel: np.ndarray | None = None
 
     @property
     def bounds(self) -> np.ndarray | None:
@@ -533,17 +538,28 @@ def _plan_routes(plan: Any) -> list[np.ndarray | None] | None:
     return [plan.via[e - k : e] if k else None for e, k in zip(ends, n_via.tolist(), strict=True)]
 
 
-def _read_travels(layer: Any) -> np.ndarray:
-    """(t, 2, 2): the segments of a read layer's travels (:class:`~fabpore.gcodeio.ReadTravel`)
-    from the end of one of its paths (not the way into the layer)."""
+def _read_travels(layer: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The segments (t, 2, 2) of a read layer's travels (:class:`~fabpore.gcodeio.ReadTravel`)
+    from the end of one of its paths (not the way into the layer), and (t,) whether each is
+    part of a travel that retracted."""
     ends = {tuple(p.xy[-1].tolist()) for p in layer.paths}
-    segs = [
-        np.stack([t.xy[:-1], t.xy[1:]], axis=1)
-        for t in layer.travels
-        if tuple(t.xy[0].tolist()) in ends
-    ]
-    segs = [s[np.hypot(*(s[:, 1] - s[:, 0]).T) > 1e-9] for s in segs]
-    return np.concatenate(segs).astype(float) if segs else np.zeros((0, 2, 2))
+    trips = [t for t in layer.travels if tuple(t.xy[0].tolist()) in ends]
+    segs = [np.stack([t.xy[:-1], t.xy[1:]], axis=1) for t in trips]
+    moved = [np.hypot(*(s[:, 1] - s[:, 0]).T) > 1e-9 for s in segs]
+    if not segs:
+        return np.zeros((0, 2, 2)), np.zeros(0, dtype=bool)
+    flags = [np.full(int(m.sum()), t.retracted) for t, m in zip(trips, moved, strict=True)]
+    segs = [s[m] for s, m in zip(segs, moved, strict=True)]
+    return np.concatenate(segs).astype(float), np.concatenate(flags)
+
+
+def _open_space(region: Any, travels: np.ndarray) -> np.ndarray | None:
+    """(t,) bool: the travel segments *region* does not cover (None without a region)."""
+    import shapely
+
+    if region is None or region.is_empty or len(travels) == 0:
+        return None
+    return ~shapely.covers(region, shapely.linestrings(travels))
 
 
 def dropped_geometry(region: Any, *, min_width: float, min_size: float) -> Any:
@@ -627,14 +643,16 @@ def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None)
             min_width=line_width * TOOLPATH_MIN_FEATURE_FRACTION,
             min_size=line_width,
         )
+    travels = _travels_between(strokes, _plan_routes(plan))
     return LayerPicture(
         title=title,
         z=float(plan.z),
         strokes=strokes,
-        travels=_travels_between(strokes, _plan_routes(plan)),
+        travels=travels,
         region=plan.region,
         dropped=dropped,
         dropped_area=dropped_area,
+        open_travel=_open_space(plan.region, travels),
     )
 
 
@@ -728,16 +746,38 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
         )
         handles.append(Line2D([], [], color=COLOURS[kind], lw=3, label=_KIND_LABELS[kind]))
     if len(pic.travels):
-        ax.add_collection(
-            LineCollection(
-                list(pic.travels),
-                colors=COLOURS["travel"],
-                linewidths=TRAVEL_LW,
-                linestyles=(0, (3, 2)),
-                zorder=4,
+        jump = pic.open_travel if pic.open_travel is not None else np.zeros(len(pic.travels), bool)
+        if (~jump).any():
+            ax.add_collection(
+                LineCollection(
+                    list(pic.travels[~jump]),
+                    colors=COLOURS["travel"],
+                    linewidths=TRAVEL_LW,
+                    linestyles=(0, (3, 2)),
+                    zorder=4,
+                )
             )
-        )
-        handles.append(Line2D([], [], color=COLOURS["travel"], lw=1, ls="--", label="travel"))
+            handles.append(Line2D([], [], color=COLOURS["travel"], lw=1, ls="--", label="travel"))
+        if jump.any():
+            ax.add_collection(
+                LineCollection(
+                    list(pic.travels[jump]),
+                    colors=COLOURS["open_travel"],
+                    linewidths=TRAVEL_LW,
+                    linestyles=(0, (1, 1.5)),
+                    zorder=4,
+                )
+            )
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color=COLOURS["open_travel"],
+                    lw=1,
+                    ls=":",
+                    label="travel across open space",
+                )
+            )
     if legend and handles:
         ax.legend(
             handles=handles,
@@ -892,8 +932,14 @@ def gcode_picture(g: GcodeLayers, k: int) -> LayerPicture:
         strokes.append(Stroke(gcode_kind(pth.kind), np.asarray(pth.xy, dtype=float), w))
     title = f"{Path(g.source).name}: layer {k} / {len(g.layers) - 1}, z = {layer.z:.3g} mm"
     # the travels as written (a combed one goes round the pores), else between the paths
-    travels = _read_travels(layer) if layer.travels else _travels_between(strokes)
-    return LayerPicture(title=title, z=float(layer.z), strokes=strokes, travels=travels)
+    open_travel = None
+    if layer.travels:
+        travels, open_travel = _read_travels(layer)
+    else:
+        travels = _travels_between(strokes)
+    return LayerPicture(
+        title=title, z=float(layer.z), strokes=strokes, travels=travels, open_travel=open_travel
+    )
 
 
 # --------------------------------------------------------------------------- layer choice

@@ -209,6 +209,13 @@ def test_the_preview_draws_the_routes(fig3a_pair: dict) -> None:
     assert inside.sum() >= int(plans[k].n_via.astype(bool).sum())
     read = gcode_picture(read_gcode_layers(path), k)
     assert len(read.travels) >= len(pic.travels) - 1
+    # travels across open space are told apart: fewer with combing, in the plan and as read
+    straight = list(fig3a_pair["straight"][0].plans(workers=1))[k]
+    s_pic = plan_picture(straight)
+    s_read = gcode_picture(read_gcode_layers(fig3a_pair["straight"][1]), k)
+    assert pic.open_travel.sum() < s_pic.open_travel.sum()
+    assert read.open_travel.sum() < s_read.open_travel.sum()
+    assert not pic.open_travel[shapely.covers(region, shapely.linestrings(pic.travels))].any()
 
 
 def test_travel_from_the_cli_and_the_design(tmp_path: Path, write_design) -> None:

@@ -212,6 +212,7 @@ def test_read_prusaslicer_style(tmp_path):
     assert [s.kind for s in pic.strokes] == ["outer", "inner"]
     assert len(pic.travels) == 1
     assert np.allclose(pic.travels[0], [[20, 10], [10, 12]])
+    assert pic.open_travel.tolist() == [True]  # it retracted: drawn as across open space
     assert [s.kind for s in pv.gcode_picture(g, 1).strokes] == ["solid"]
 
 
