@@ -78,6 +78,14 @@ class CombRegion:
         first = np.flatnonzero(np.r_[True, self.ring[1:] != self.ring[:-1]]) if len(d) else []
         base = np.repeat(cum[first] - d[first], np.diff(np.r_[first, len(d)]).astype(np.int64))
         self.at = cum - d - base  # distance along the ring at each edge's start
+        # each ring's edges (a slice) and length
+        rings = np.arange(len(self.ring_part))
+        self._lo = np.searchsorted(self.ring, rings).tolist()
+        self._hi = np.searchsorted(self.ring, rings, side="right").tolist()
+        self._len = [
+            float(self.at[h - 1] + d[h - 1]) if h > lo else 0.0
+            for lo, h in zip(self._lo, self._hi, strict=True)
+        ]
         self._edge_tree = (
             shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1))) if len(a) else None
         )
@@ -85,10 +93,10 @@ class CombRegion:
     def walk(self, r: int, s0: float, s1: float) -> np.ndarray:
         """The vertices of ring *r* strictly between positions *s0* and *s1* (mm along it),
         the shorter way round, in walking order: (k, 2), k ≥ 0."""
-        e = self._ring_edges(r)
-        at = self.at[e]
-        length = float(at[-1] + np.hypot(*(self.b[e[-1]] - self.a[e[-1]])))
-        xy = self.a[e]  # each vertex once: the edges' starts
+        lo, hi = self._lo[r], self._hi[r]
+        at = self.at[lo:hi]
+        length = self._len[r]
+        xy = self.a[lo:hi]  # each vertex once: the edges' starts
         fwd = (s1 - s0) % length
         if fwd <= length - fwd:  # forwards, past the ring's start if need be
             if s0 <= s1:
@@ -100,10 +108,6 @@ class CombRegion:
         else:
             sel = np.r_[np.flatnonzero(at < s0)[::-1], np.flatnonzero(at > s1)[::-1]]
         return xy[sel]
-
-    def _ring_edges(self, r: int) -> np.ndarray:
-        lo, hi = np.searchsorted(self.ring, [r, r + 1])
-        return np.arange(lo, hi)
 
     def crossings(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, ...]:
         """Where segments p → q meet the rings' edges.
@@ -197,16 +201,20 @@ def _route(
     pq = q - p
     out = [p]
     done = -1.0  # how far along pq the route has come
-    _, first = np.unique(ring, return_index=True)
-    for j in np.sort(first).tolist():  # the rings in the order the segment meets them
-        if t[j] < done:  # met while walking round another ring: behind already
+    rings, ts, ss = ring.tolist(), t.tolist(), s.tolist()
+    last = {r: j for j, r in enumerate(rings)}  # each ring's last meeting
+    seen = set()
+    for j, r in enumerate(rings):  # the rings in the order the segment meets them
+        if r in seen:
             continue
-        r = ring[j]
-        k = j + int(np.flatnonzero(ring[j:] == r)[-1])  # its last meeting
-        out.append(p + t[j] * pq)
-        out.append(region.walk(int(r), float(s[j]), float(s[k])))
-        out.append(p + t[k] * pq)
-        done = float(t[k])
+        seen.add(r)
+        if ts[j] < done:  # met while walking round another ring: behind already
+            continue
+        k = last[r]
+        out.append(p + ts[j] * pq)
+        out.append(region.walk(r, ss[j], ss[k]))
+        out.append(p + ts[k] * pq)
+        done = ts[k]
     out.append(q)
     return np.vstack(out)
 
