@@ -241,7 +241,7 @@ def _move_times(
     return (2.0 * vp - vin - vout) / a + cruise / vp
 
 
-def segments_time(
+def segment_times(
     d: np.ndarray,
     lengths: np.ndarray,
     v: np.ndarray,
@@ -249,8 +249,8 @@ def segments_time(
     last: np.ndarray,
     a: float,
     jd: float,
-) -> float:
-    """Estimated time of many polylines, each run from a stop to a stop, s.
+) -> np.ndarray:
+    """Estimated time of each segment of many polylines, each run from a stop to a stop, s.
 
     Junction speeds follow Marlin's junction deviation, ``v² = a·jd·sin(θ/2) / (1 − sin(θ/2))``
     at a turn θ, capped by both segments' speeds; each segment is a trapezoid (or triangle)
@@ -268,22 +268,14 @@ def segments_time(
         Segments that start / end a polyline (the tool stops there).
     a, jd : float
         Acceleration (mm/s²) and junction deviation (mm).
+
+    Returns
+    -------
+    (s,) float64
+        The polylines' time is their sum.
     """
     if len(lengths) == 0:
-        return 0.0
-    return float(segment_times(d, lengths, v, first, last, a, jd).sum())
-
-
-def segment_times(
-    d: np.ndarray,
-    lengths: np.ndarray,
-    v: np.ndarray,
-    first: np.ndarray,
-    last: np.ndarray,
-    a: float,
-    jd: float,
-) -> np.ndarray:
-    """(s,) float64: the time of each segment of :func:`segments_time`'s polylines, s."""
+        return np.zeros(0)
     u = d / lengths[:, None]
     cos_theta = -np.einsum("ij,ij->i", u[:-1], u[1:])
     sin_half = np.sqrt(np.clip(0.5 * (1.0 - cos_theta), 0.0, 1.0))
@@ -333,7 +325,7 @@ def path_time(xy: np.ndarray, v: float, a: float, jd: float) -> float:
     last = np.zeros(s, bool)
     if s:
         first[0] = last[-1] = True
-    return segments_time(d, lengths, np.full(s, float(v)), first, last, a, jd)
+    return float(segment_times(d, lengths, np.full(s, float(v)), first, last, a, jd).sum())
 
 
 # --------------------------------------------------------------------------- the writer
@@ -441,6 +433,12 @@ def numbers(values: np.ndarray, decimals: int, *, text: bool = True) -> list[str
     if neg.any():
         out = np.where(neg, np.char.add("-", out), out)
     return out.tolist() if text else out
+
+
+def _g0_words(xy: np.ndarray) -> np.ndarray:
+    """(n,) strings ``"G0 X… Y…"`` to the points *xy* (n, 2), formatted at once."""
+    xs, ys = numbers(xy[:, 0], 3, text=False), numbers(xy[:, 1], 3, text=False)
+    return np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys)
 
 
 def start_lines(settings: GcodeSettings) -> list[str]:
@@ -664,9 +662,7 @@ def body_blocks(
         if hop.any():
             lines[slot[hop, 1]] = f"G1 Z{fmt(head.z + r.lift)} F{z_f}"
             lines[slot[hop, 4]] = f"G1 Z{fmt(head.z)} F{z_f}"
-        xs, ys = numbers(starts[moved, 0], 3, text=False), numbers(starts[moved, 1], 3, text=False)
-        g0 = np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys)
-        lines[slot[moved, 3]] = np.strings.add(g0, f" F{travel_f}").tolist()
+        lines[slot[moved, 3]] = np.strings.add(_g0_words(starts[moved]), f" F{travel_f}").tolist()
         lines[slot[has_type, 6]] = [f";TYPE:{k}" for k, t in zip(kinds, has_type, strict=True) if t]
         # the moves: bead t's at off + pre … off + size − 1, its first with " F…"
         mv = np.empty(len(moves), dtype=object)
@@ -766,9 +762,7 @@ def body_blocks(
         times[u] = np.bincount(seg_route, weights=t, minlength=len(u))
         # the G0 lines to the route's vertices (not its start or end), the first with the
         # travel feed rate (the bead's own G0 keeps it too)
-        vx = pts[inner]
-        xs, ys = numbers(vx[:, 0], 3, text=False), numbers(vx[:, 1], 3, text=False)
-        g0 = np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys).tolist()
+        g0 = _g0_words(pts[inner]).tolist()
         for j in (np.cumsum(k) - k).tolist():
             g0[j] += f" F{travel_f}"
         n_v = np.zeros(len(printed), dtype=np.int64)
@@ -805,7 +799,7 @@ def body_blocks(
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
         last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
-        stats.time_s += segments_time(d, lengths, v, first, last, p.accel, jd)
+        stats.time_s += float(segment_times(d, lengths, v, first, last, p.accel, jd).sum())
         de = lengths * cross_section(plan.height, width) * e_per_area
         evals = de if rel else head.e + np.cumsum(de)
         # every extruding move of the layer, "G1 X… Y… E…", built at once
