@@ -264,16 +264,15 @@ def resolve_settings(
         values["first_layer_height"] = values["layer_height"]
         where["first_layer_height"] = where["layer_height"]
     placement, _ = pick("placement")
-    slicer, slicer_src = pick("slicer")
-    if slicer is not None and slicer not in SLICERS:
-        raise InputError(
-            slicer_src or "slicer", f"must be one of {', '.join(SLICERS)}; got {slicer!r}"
-        )
-    travel, travel_src = pick("travel")
-    if travel is not None and travel not in TRAVELS:
-        raise InputError(
-            travel_src or "travel", f"must be one of {', '.join(TRAVELS)}; got {travel!r}"
-        )
+
+    def pick_choice(name: str, choices: tuple[str, ...]) -> Any:
+        v, src = pick(name)
+        if v is not None and v not in choices:
+            raise InputError(src or name, f"must be one of {', '.join(choices)}; got {v!r}")
+        return v
+
+    slicer = pick_choice("slicer", SLICERS)
+    travel = pick_choice("travel", TRAVELS)
     d = printer.nozzle_diameter
     w = values["line_width"]
     if not 0.6 * d <= w <= 3.0 * d:

@@ -747,37 +747,22 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
         handles.append(Line2D([], [], color=COLOURS[kind], lw=3, label=_KIND_LABELS[kind]))
     if len(pic.travels):
         jump = pic.open_travel if pic.open_travel is not None else np.zeros(len(pic.travels), bool)
-        if (~jump).any():
+        for which, key, dashes, ls, label in (
+            (~jump, "travel", (3, 2), "--", "travel"),
+            (jump, "open_travel", (1, 1.5), ":", "travel across open space"),
+        ):
+            if not which.any():
+                continue
             ax.add_collection(
                 LineCollection(
-                    list(pic.travels[~jump]),
-                    colors=COLOURS["travel"],
+                    list(pic.travels[which]),
+                    colors=COLOURS[key],
                     linewidths=TRAVEL_LW,
-                    linestyles=(0, (3, 2)),
+                    linestyles=(0, dashes),
                     zorder=4,
                 )
             )
-            handles.append(Line2D([], [], color=COLOURS["travel"], lw=1, ls="--", label="travel"))
-        if jump.any():
-            ax.add_collection(
-                LineCollection(
-                    list(pic.travels[jump]),
-                    colors=COLOURS["open_travel"],
-                    linewidths=TRAVEL_LW,
-                    linestyles=(0, (1, 1.5)),
-                    zorder=4,
-                )
-            )
-            handles.append(
-                Line2D(
-                    [],
-                    [],
-                    color=COLOURS["open_travel"],
-                    lw=1,
-                    ls=":",
-                    label="travel across open space",
-                )
-            )
+            handles.append(Line2D([], [], color=COLOURS[key], lw=1, ls=ls, label=label))
     if legend and handles:
         ax.legend(
             handles=handles,
