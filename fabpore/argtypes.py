@@ -49,3 +49,21 @@ def height_mm(text: str) -> float:
 def dpi(text: str) -> float:
     """A text scale in 10..1000 (preview's ``--dpi``)."""
     return _checked(text, float, lambda v: 10 <= v <= 1000, "a number 10..1000")
+
+
+def adhesion_mm(text: str) -> float:
+    """A skirt distance or brim width, mm: 0..:data:`~fabpore.printspec.ADHESION_MAX_MM`."""
+    from fabpore.printspec import ADHESION_MAX_MM
+
+    return _checked(
+        text, float, lambda v: 0.0 <= v <= ADHESION_MAX_MM, f"a number 0..{ADHESION_MAX_MM:g} (mm)"
+    )
+
+
+def skirt_loops(text: str) -> int:
+    """A skirt loop count: 0..:data:`~fabpore.printspec.SKIRT_MAX_LOOPS`."""
+    from fabpore.printspec import SKIRT_MAX_LOOPS
+
+    return _checked(
+        text, int, lambda v: 0 <= v <= SKIRT_MAX_LOOPS, f"an integer 0..{SKIRT_MAX_LOOPS}"
+    )

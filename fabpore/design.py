@@ -30,7 +30,7 @@ from fabpore import resources
 from fabpore.cloud import LayeredCloud, chord_factor, generate_set
 from fabpore.constants import DESIGN_MAX_LAYERS, DESIGN_MAX_POINTS
 from fabpore.errors import DesignError
-from fabpore.printspec import SLICERS, TRAVELS, PrintSpec
+from fabpore.printspec import ADHESION_MAX_MM, SKIRT_MAX_LOOPS, SLICERS, TRAVELS, PrintSpec
 from fabpore.process import Constant, Process, Value
 
 HullKind = Literal["convex", "concave"]
@@ -565,6 +565,13 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
         out["outer_first"] = r.boolean(v["outer_first"], "print.outer_first")
     if "travel" in v:
         out["travel"] = r.string(v["travel"], "print.travel", TRAVELS)
+    if "skirt" in v:
+        out["skirt"] = r.integer(v["skirt"], "print.skirt", ge=0)
+        if out["skirt"] > SKIRT_MAX_LOOPS:
+            raise r.fail("print.skirt", f"must be ≤ {SKIRT_MAX_LOOPS}, got {out['skirt']!r}")
+    for k in ("skirt_distance", "brim"):
+        if k in v:
+            out[k] = r.number(v[k], f"print.{k}", ge=0.0, le=ADHESION_MAX_MM)
     return PrintSpec(**out)
 
 

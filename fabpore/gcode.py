@@ -365,8 +365,13 @@ class _Head:
     fan: float = 0.0
 
 
+#: Bead kinds printed at another kind's speed: a skirt and a brim at the outer perimeter's
+#: (on the first layer, where they are, the first-layer speed caps it anyway).
+_SPEED_OF = {"skirt": "outer", "brim": "outer"}
+
+
 def _kind_speed(printer: PrinterProfile, kind: str, layer_index: int) -> float:
-    v = printer.speeds[kind]
+    v = printer.speeds[_SPEED_OF.get(kind, kind)]
     if layer_index == 0:
         v = min(v, printer.speeds["first_layer"])
     return v

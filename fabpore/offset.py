@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from manifold3d import CrossSection, JoinType
+from manifold3d import CrossSection, FillRule, JoinType
 
 from fabpore.constants import TOOLPATH_ARC_SEGMENTS, TOOLPATH_MITRE_LIMIT
 from fabpore.errors import GeometryError
@@ -40,6 +40,7 @@ __all__ = [
     "polygons",
     "region",
     "rings",
+    "union_paths",
 ]
 
 #: Largest coordinate a region takes (mm): Clipper 2 keeps coordinates as 64-bit integers in
@@ -101,6 +102,12 @@ def from_paths(paths: list[np.ndarray]) -> CrossSection:
     """Closed paths ((k, 2) float64 each, not repeating their first vertex) → their region,
     even-odd (orientation ignored); coordinates within :data:`COORD_LIMIT` (unchecked)."""
     return _even_odd(paths) if paths else CrossSection()
+
+
+def union_paths(paths: list[np.ndarray]) -> CrossSection:
+    """Closed paths ((k, 2) float64 each, counter-clockwise) → the union of what they enclose
+    (Clipper's positive fill rule: overlapping paths merge, one inside another is absorbed)."""
+    return CrossSection(paths, FillRule.Positive) if paths else CrossSection()
 
 
 def as_region(geom: Any) -> CrossSection:

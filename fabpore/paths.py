@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 #: Bead kinds, in the vocabulary of the ``;TYPE:`` comments.
-BEAD_KINDS = ("outer", "inner", "thin", "infill", "solid")
+BEAD_KINDS = ("outer", "inner", "thin", "infill", "solid", "skirt", "brim")
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -28,7 +28,7 @@ class Bead:
     ----------
     kind : str
         One of :data:`BEAD_KINDS`: outer/inner perimeter, thin-wall bead (medial axis),
-        sparse infill, solid (top/bottom) infill.
+        sparse infill, solid (top/bottom) infill, a skirt or brim loop (the first layer).
     xy : (k, 2) float64
         Vertices in mm, in print order, k ≥ 2.
     closed : bool

@@ -31,9 +31,16 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from fabpore.argtypes import finite_float, fraction, nonneg_int, positive_float
+from fabpore.argtypes import (
+    adhesion_mm,
+    finite_float,
+    fraction,
+    nonneg_int,
+    positive_float,
+    skirt_loops,
+)
 from fabpore.errors import InputError
-from fabpore.printspec import SLICERS, TRAVELS, PrintSpec
+from fabpore.printspec import SKIRT_DISTANCE, SLICERS, TRAVELS, PrintSpec
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
 # numpy, shapely and the stages are imported inside the functions that need them.
@@ -65,7 +72,8 @@ class SliceOptions(PrintSpec):
 
     The fields of the design's ``[print]`` table (:class:`fabpore.printspec.PrintSpec`: printer,
     material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
-    top_layers, bottom_layers, seam, placement, slicer, outer_first, travel), which they
+    top_layers, bottom_layers, seam, placement, slicer, outer_first, travel, skirt,
+    skirt_distance, brim), which they
     override, plus:
 
     Attributes
@@ -132,6 +140,25 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "avoid crossing perimeters)",
     )
     g.add_argument(
+        "--skirt",
+        type=skirt_loops,
+        metavar="N",
+        help="skirt loops round the first layer, to prime the nozzle (default 0)",
+    )
+    g.add_argument(
+        "--skirt-distance",
+        type=adhesion_mm,
+        metavar="MM",
+        help=f"gap between the part (or its brim) and the skirt (default {SKIRT_DISTANCE:g})",
+    )
+    g.add_argument(
+        "--brim",
+        type=adhesion_mm,
+        metavar="MM",
+        help="brim width: loops outward from the first layer's outline, for bed adhesion "
+        "(default 0; the pores and a nested cascade's clearances stay free)",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -170,6 +197,10 @@ class SliceSettings:
     travel : {"straight", "comb"}
         Travels between beads of one island: straight (retracting where they leave the
         section) or combed inside the part where they would leave it (:mod:`fabpore.comb`).
+    skirt : int
+        Skirt loops round the first layer (:mod:`fabpore.adhesion`).
+    skirt_distance, brim : float
+        The skirt's gap and the brim's width, mm.
     """
 
     printer: PrinterProfile
@@ -188,6 +219,17 @@ class SliceSettings:
     slicer: str = "solid"
     outer_first: bool = False
     travel: str = "straight"
+    skirt: int = 0
+    skirt_distance: float = SKIRT_DISTANCE
+    brim: float = 0.0
+
+    def adhesion(self) -> Any:
+        """The skirt and brim as a :class:`fabpore.toolpath.Adhesion` (None: neither)."""
+        if self.skirt <= 0 and self.brim <= 0:
+            return None
+        from fabpore.toolpath import Adhesion
+
+        return Adhesion(self.skirt, self.skirt_distance, self.brim)
 
 
 _FLAG = {
@@ -204,6 +246,9 @@ _FLAG = {
     "slicer": "--slicer",
     "outer_first": "--outer-first",
     "travel": "--travel",
+    "skirt": "--skirt",
+    "skirt_distance": "--skirt-distance",
+    "brim": "--brim",
 }
 
 
@@ -264,6 +309,13 @@ def resolve_settings(
         values["first_layer_height"] = values["layer_height"]
         where["first_layer_height"] = where["layer_height"]
     placement, _ = pick("placement")
+    adhesion: dict[str, Any] = {}
+    for name, fallback in (("skirt", 0), ("skirt_distance", SKIRT_DISTANCE), ("brim", 0.0)):
+        v, src = pick(name)
+        if v is None:
+            v, src = printer.defaults.get(name, fallback), f"{printer.path}: [defaults] {name}"
+        adhesion[name] = v
+        where[name] = src or name
 
     def pick_choice(name: str, choices: tuple[str, ...]) -> Any:
         v, src = pick(name)
@@ -300,6 +352,7 @@ def resolve_settings(
         slicer=slicer or "solid",
         outer_first=bool(pick("outer_first")[0]),
         travel=travel or "straight",
+        **adhesion,
         **values,
     )
 
@@ -715,6 +768,8 @@ def _plan_chunk(
             stop=keep[1],
             regions=regs,
             comb=cfg.travel == "comb",
+            # the skirt and brim go round the part's first layer: in the task that plans it
+            adhesion=cfg.adhesion() if offset == 0 else None,
         )
         out = []
         for i, p in enumerate(plans, start=keep[0]):
@@ -1079,6 +1134,8 @@ def make_jobs(
         check_job(
             pts, tops, settings.printer, settings.material, lift=lift, fixed_lines=fixed, where=name
         )
+        if settings.adhesion() is not None:
+            _check_adhesion(placed, mids, settings, where=name)
         jobs.append(
             GcodeJob(
                 name=name,
@@ -1094,6 +1151,36 @@ def make_jobs(
             )
         )
     return jobs
+
+
+def _check_adhesion(
+    placed: list[Any], mids: np.ndarray, settings: SliceSettings, *, where: str
+) -> None:
+    """Refuse a skirt or brim that would leave the bed: the first layer's section, its
+    bounding box grown by what they reach (:func:`fabpore.adhesion.footprint_margin`)."""
+    import numpy as np
+    import shapely
+
+    from fabpore.adhesion import footprint_margin
+    from fabpore.safety import check_placement
+    from fabpore.toolpath import flow_spacing
+
+    if not len(mids):
+        return
+    first = sections_at(placed, mids[:1], settings.slicer)[0]
+    if first.is_empty:
+        return
+    w = settings.line_width
+    m = footprint_margin(
+        w=w,
+        s=flow_spacing(w, settings.first_layer_height),
+        skirt=settings.skirt,
+        skirt_distance=settings.skirt_distance,
+        brim=settings.brim,
+    )
+    x0, y0, x1, y1 = shapely.bounds(first).tolist()
+    corners = np.array([[x0 - m, y0 - m, 0.0], [x1 + m, y1 + m, 0.0]])
+    check_placement(corners, mids[:1], settings.printer, where=f"{where} (skirt and brim)")
 
 
 def gcode_jobs(

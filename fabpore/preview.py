@@ -73,7 +73,9 @@ COLOURS: dict[str, str] = {
     "thin": "#9467bd",  # purple
     "infill": "#2ca02c",  # green
     "solid": "#17becf",  # cyan
-    "other": "#8c564b",  # brown: skirts, supports … from other slicers
+    "skirt": "#e377c2",  # pink (and other slicers' skirts and brims: Cura's SKIRT …)
+    "brim": "#bcbd22",  # olive
+    "other": "#8c564b",  # brown: supports … from other slicers
     "travel": "#1f77b4",  # blue, thin dashed
     "open_travel": "#000000",  # black, dotted: a travel across open space (a string may form)
     "section": "#dcdcdc",  # light grey fill
@@ -782,13 +784,15 @@ def _axes_px(ax: Any) -> tuple[float, float]:
     return float(b.width), float(b.height)
 
 
-_KIND_ORDER = ("solid", "infill", "inner", "thin", "outer")
+_KIND_ORDER = ("skirt", "brim", "solid", "infill", "inner", "thin", "outer")
 _KIND_LABELS = {
     "outer": "outer perimeter",
     "inner": "inner perimeter",
     "thin": "thin wall",
     "infill": "infill",
     "solid": "solid infill",
+    "skirt": "skirt",
+    "brim": "brim",
     "other": "other",
 }
 _FALLBACK_WIDTH = 0.45
@@ -803,8 +807,8 @@ def gcode_kind(type_comment: str) -> str:
     Examples
     --------
     >>> [gcode_kind(t) for t in ("outer", "WALL-OUTER", "External perimeter", "Perimeter",
-    ...                          "Gap fill", "FILL", "Solid infill", "SKIRT", "")]
-    ['outer', 'outer', 'outer', 'inner', 'thin', 'infill', 'solid', 'other', 'other']
+    ...                          "Gap fill", "FILL", "Solid infill", "SKIRT", "SUPPORT", "")]
+    ['outer', 'outer', 'outer', 'inner', 'thin', 'infill', 'solid', 'skirt', 'other', 'other']
     """
     t = type_comment.strip().lower()
     if t in COLOURS and t not in ("travel", "section", "section_edge", "dropped"):
@@ -815,6 +819,8 @@ def gcode_kind(type_comment: str) -> str:
         return "inner"
     if "gap" in t or "thin" in t:
         return "thin"
+    if "skirt" in t or "brim" in t:
+        return "skirt"
     if "solid" in t or "skin" in t or "top" in t or "bottom" in t or "bridge" in t:
         return "solid"
     if "fill" in t:

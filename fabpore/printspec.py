@@ -10,7 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["SLICERS", "TRAVELS", "PrintSpec"]
+__all__ = [
+    "ADHESION_MAX_MM",
+    "SKIRT_DISTANCE",
+    "SKIRT_MAX_LOOPS",
+    "SLICERS",
+    "TRAVELS",
+    "PrintSpec",
+]
 
 #: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
 #: (each cloud layer's own 2D hull, :mod:`fabpore.layerslice`; does not reproduce the 3D pores).
@@ -20,6 +27,17 @@ SLICERS = ("solid", "layers")
 #: leave the section) or ``"comb"`` (routed inside the part where they would leave it,
 #: :mod:`fabpore.comb`).
 TRAVELS = ("straight", "comb")
+
+
+#: ``[print] skirt``: at most this many skirt loops.
+SKIRT_MAX_LOOPS = 50
+
+#: ``[print] skirt_distance`` and ``brim``: at most this many mm.
+ADHESION_MAX_MM = 100.0
+
+#: ``skirt_distance`` when neither the command line, the design nor the printer's
+#: ``[defaults]`` say (mm; Cura's ``skirt_gap``).
+SKIRT_DISTANCE = 3.0
 
 
 @dataclass(frozen=True)
@@ -41,3 +59,6 @@ class PrintSpec:
     slicer: str | None = None
     outer_first: bool | None = None
     travel: str | None = None
+    skirt: int | None = None
+    skirt_distance: float | None = None
+    brim: float | None = None

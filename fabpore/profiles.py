@@ -41,6 +41,7 @@ from typing import Any
 
 from fabpore import resources
 from fabpore.errors import InputError, ProfileError
+from fabpore.printspec import ADHESION_MAX_MM, SKIRT_MAX_LOOPS
 
 #: Seam placements understood by the toolpath stage.
 SEAMS = ("aligned", "nearest", "random", "rear")
@@ -108,6 +109,9 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "top_layers": _i(0, 1000),
         "bottom_layers": _i(0, 1000),
         "seam": _Key("choice", choices=SEAMS),
+        "skirt": _i(0, SKIRT_MAX_LOOPS, required=False),
+        "skirt_distance": _f(0.0, ADHESION_MAX_MM, required=False),
+        "brim": _f(0.0, ADHESION_MAX_MM, required=False),
     },
     "speed": {
         "outer": _f(1.0, 1000.0),
@@ -295,7 +299,9 @@ class PrinterProfile:
         Serial link speed.
     defaults : dict
         Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
-        infill_angle, top_layers, bottom_layers, seam.
+        infill_angle, top_layers, bottom_layers, seam; and, where the profile sets them, skirt,
+        skirt_distance and brim (none, :data:`~fabpore.printspec.SKIRT_DISTANCE` and none
+        otherwise).
     speeds : dict
         mm/s per move kind: outer, inner, thin, infill, solid, first_layer, travel, z.
     accel, travel_accel : float

@@ -239,6 +239,7 @@ class _Layer:
     gaps: list[np.ndarray]  # the gap parts between each pair of loops
     dropped: float
     comb: np.ndarray | None = None  # (c,) shapely.Polygon: the rings combed travels go along
+    adhesion: Adhesion | None = None  # a skirt and brim round this layer (the first)
 
 
 def _prepare_layer(
@@ -264,9 +265,11 @@ def _prepare_layer(
     resolution: float,
     valid: bool,
     comb: bool = False,
+    adhesion: Adhesion | None = None,
 ) -> _Layer | LayerPlan:
     """:func:`plan_layer` up to the narrow features: checks, settings, loops, infill; an
-    empty layer's finished plan. *clip*: the section *region* as a Clipper region, if known."""
+    empty layer's finished plan. *clip*: the section *region* as a Clipper region, if known;
+    *adhesion*: a skirt and brim round this layer."""
     w, h = float(line_width), float(height)
     if not (h > 0 and math.isfinite(h)):
         raise InputError(f"layer {index}", f"layer height must be > 0, got {height!r}")
@@ -327,8 +330,49 @@ def _prepare_layer(
         comb_parts, _ = offset.polygons(offset.offset(clip, -TOOLPATH_COMB_MARGIN * w))
     return _Layer(
         index, float(z), h, region, polys, area, ctx, groups, thin, opened, gaps, dropped,
-        comb_parts,
+        comb_parts, adhesion or None,
     )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Adhesion:
+    """A skirt and a brim round the first layer (:mod:`fabpore.adhesion`).
+
+    Attributes
+    ----------
+    skirt : int
+        Skirt loops, ≥ 0.
+    skirt_distance : float
+        Gap between the part (or its brim) and the skirt, mm, ≥ 0.
+    brim : float
+        Brim width, mm, ≥ 0.
+    """
+
+    skirt: int = 0
+    skirt_distance: float = 3.0
+    brim: float = 0.0
+
+    def __bool__(self) -> bool:
+        return self.skirt > 0 or self.brim > 0
+
+
+def _adhesion_beads(polys: list[Any], ctx: PlanContext, adhesion: Adhesion) -> list[list[Bead]]:
+    """The skirt's beads and the brim's round the islands *polys*, each outermost first."""
+    from fabpore.adhesion import adhesion_loops
+
+    skirt, brim = adhesion_loops(
+        polys,
+        w=ctx.w,
+        s=ctx.s,
+        skirt=adhesion.skirt,
+        skirt_distance=adhesion.skirt_distance,
+        brim=adhesion.brim,
+        res=ctx.res,
+    )
+    return [
+        [Bead(kind, xy, True, np.full(len(xy), ctx.w)) for xy in loops]
+        for kind, loops in (("skirt", skirt), ("brim", brim))
+    ]
 
 
 def _narrow_beads(layers: Sequence[_Layer]) -> list[tuple[list[Bead], list[Bead], float]]:
@@ -379,8 +423,16 @@ def _finish_layer(
             owner = _owners(polys, np.array([b.xy[len(b.xy) // 2] for _, b in flat]))
             for (gi, b), o in zip(flat, owner.tolist(), strict=True):
                 per_island[o][gi].append(b)
-    # Order islands by nearest neighbour, then the beads inside each.
+    # Order islands by nearest neighbour, then the beads inside each; a skirt and a brim first
+    # (outermost loop first: the brim ends next to the part), as an island of their own.
     pos = np.array(start, dtype=np.float64) if start is not None else None
+    first: list[Bead] = []
+    if layer.adhesion is not None:  # round the islands that print (not what was dropped)
+        printed = [p for p, isl in zip(polys, per_island, strict=True) if any(isl)]
+        for group in _adhesion_beads(printed, ctx, layer.adhesion):
+            if group:
+                placed, pos = order_group(group, pos, ctx)
+                first.extend(placed)
     order = island_order(polys, pos)
     islands: list[tuple[Bead, ...]] = []
     for i in order:
@@ -392,8 +444,11 @@ def _finish_layer(
         if beads:
             islands.append(tuple(beads))
     via = n_via = None
-    if layer.comb is not None:
+    if layer.comb is not None:  # the skirt and brim lie outside the part: not combed
         via, n_via = _comb(layer, islands)
+        n_via = np.r_[np.zeros(len(first), dtype=np.int64), n_via]
+    if first:
+        islands.insert(0, tuple(first))
     return LayerPlan(
         layer.index, layer.z, layer.h, layer.region, tuple(islands), layer.area, float(dropped),
         via, n_via,
@@ -465,6 +520,7 @@ def plan_layers(
     stop: int | None = None,
     regions: Sequence[Any] | None = None,
     comb: bool = False,
+    adhesion: Adhesion | None = None,
 ) -> Iterator[LayerPlan]:
     """Plan every layer, lazily (a batch of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS`
     at a time, yielded one :class:`LayerPlan` at a time).
@@ -500,6 +556,9 @@ def plan_layers(
         the others are made from the sections.
     comb : bool
         As :func:`plan_layer`.
+    adhesion : Adhesion, optional
+        A skirt and a brim round the first section's layer (the part's first layer, when
+        planned), printed before it.
 
     Yields
     ------
@@ -557,6 +616,7 @@ def plan_layers(
             resolution=resolution,
             valid=valid,
             comb=comb,
+            adhesion=adhesion if i == 0 else None,
         )
 
     # Layers a batch at a time: their narrow features in one pass (the same beads as layer
