@@ -18,8 +18,8 @@ Every slicer offers the two remedies; fabpore plans them as beads of the first l
   Cura's ``skirt_gap``). Printed first, it primes the nozzle and shows the bed's level before
   the part begins.
 
-Outward offsets are round (Clipper 2, :mod:`fabpore.offset`). Pure geometry: no print order,
-no G-code.
+Outward offsets are round (Clipper 2, :mod:`fabpore.offset`), their arcs' chords within
+:data:`ADHESION_ARC_TOL` of the arcs. Pure geometry: no print order, no G-code.
 """
 
 from __future__ import annotations
@@ -32,7 +32,16 @@ import shapely
 from fabpore import offset
 from fabpore.shoelace import signed_areas
 
-__all__ = ["adhesion_loops", "brim_loop_count", "envelope", "footprint_margin"]
+__all__ = ["ADHESION_ARC_TOL", "adhesion_loops", "brim_loop_count", "envelope", "footprint_margin"]
+
+#: Largest distance (mm) a round offset's chords stray inside its arcs: a skirt 3 mm out
+#: with the toolpaths' 12 segments a turn would come 0.1–0.2 mm closer at the corners.
+ADHESION_ARC_TOL = 0.005
+
+
+def _grow(r: Any, d: float) -> Any:
+    """*r* grown by *d* (mm) with round joins within ADHESION_ARC_TOL."""
+    return offset.offset(r, d, "round", segments=offset.arc_segments(d, ADHESION_ARC_TOL))
 
 
 def brim_loop_count(brim: float, s: float) -> int:
@@ -73,7 +82,7 @@ def envelope(polys: list[Any], reach: float) -> Any:
     outline = _outline(polys)
     if outline.is_empty() or reach <= 0:
         return outline
-    closed = offset.offset(offset.offset(outline, reach, "round"), -reach, "round")
+    closed = offset.offset(_grow(outline, reach), -reach, "round")
     return offset.union_paths(_contours(closed))
 
 
@@ -141,12 +150,12 @@ def adhesion_loops(
         return [], []
     brim_loops: list[np.ndarray] = []
     for k in reversed(range(n_brim)):  # outermost first: the brim ends next to the part
-        brim_loops += offset.loops(offset.offset(outline, (k + 1) * s - w / 2, "round"), res)
+        brim_loops += offset.loops(_grow(outline, (k + 1) * s - w / 2), res)
     skirt_loops: list[np.ndarray] = []
     if skirt > 0:
-        base = offset.offset(outline, n_brim * s, "round") if n_brim else outline
+        base = _grow(outline, n_brim * s) if n_brim else outline
         hull = base.hull()
         for k in reversed(range(skirt)):
             d = skirt_distance + w / 2 + k * s
-            skirt_loops += offset.loops(offset.offset(hull, d, "round"), res)
+            skirt_loops += offset.loops(_grow(hull, d), res)
     return skirt_loops, brim_loops

@@ -19,6 +19,7 @@ through :func:`polygons` (valid polygons), :func:`loops` (closed paths, for bead
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ from fabpore.shoelace import signed_areas
 
 __all__ = [
     "COORD_LIMIT",
+    "arc_segments",
     "as_region",
     "empty",
     "from_paths",
@@ -115,14 +117,26 @@ def as_region(geom: Any) -> CrossSection:
     return geom if isinstance(geom, CrossSection) else region(geom)
 
 
-def offset(r: CrossSection, delta: float, join: str = "mitre") -> CrossSection:
+def offset(
+    r: CrossSection, delta: float, join: str = "mitre", *, segments: int | None = None
+) -> CrossSection:
     """*r* grown by *delta* (mm; negative: shrunk), mitre joins limited at
-    :data:`~fabpore.constants.TOOLPATH_MITRE_LIMIT` × delta, or round ones of
-    4 × :data:`~fabpore.constants.TOOLPATH_ARC_SEGMENTS` segments a turn (GEOS's
-    ``quad_segs``)."""
+    :data:`~fabpore.constants.TOOLPATH_MITRE_LIMIT` × delta, or round ones of *segments* a
+    turn (default 4 × :data:`~fabpore.constants.TOOLPATH_ARC_SEGMENTS`, GEOS's
+    ``quad_segs``; see :func:`arc_segments`)."""
     if r.is_empty():
         return r
-    return r.offset(float(delta), _JOINS[join], TOOLPATH_MITRE_LIMIT, 4 * TOOLPATH_ARC_SEGMENTS)
+    n = 4 * TOOLPATH_ARC_SEGMENTS if segments is None else int(segments)
+    return r.offset(float(delta), _JOINS[join], TOOLPATH_MITRE_LIMIT, n)
+
+
+def arc_segments(radius: float, tol: float) -> int:
+    """Segments a full turn for round joins of *radius* whose chords stray at most *tol*
+    inside the arc (mm): ⌈π / acos(1 − tol / radius)⌉, 4 × TOOLPATH_ARC_SEGMENTS at least."""
+    r = abs(float(radius))
+    if r <= tol:
+        return 4 * TOOLPATH_ARC_SEGMENTS
+    return max(4 * TOOLPATH_ARC_SEGMENTS, math.ceil(math.pi / math.acos(1.0 - tol / r)))
 
 
 def _signed_areas(paths: list[np.ndarray]) -> np.ndarray:
