@@ -7,7 +7,8 @@ This is the library side of ``fabpore gcode`` and ``fabpore print-now``::
     for line in jobs[0].lines: ...                     # slicing proceeds as lines are consumed
 
 Settings come, lowest priority first, from the printer profile's ``[defaults]``, the material,
-the design's ``[print]`` table, and the command-line options.
+the design's ``[print]`` table, and the command-line options (the material's are its
+temperatures, fan, flow, retraction and its ``travel``).
 
 Placement: each part sits on the bed (its lowest point at z = 0) with its bounding-box centre at
 the bed centre, unless ``[print] placement`` is ``"design"`` (the design's x, y kept) or a pair
@@ -324,7 +325,10 @@ def resolve_settings(
         return v
 
     slicer = pick_choice("slicer", SLICERS)
-    travel = pick_choice("travel", TRAVELS)
+    # travel: the command line, the design, then the material (PETG combs), then the printer
+    travel = (
+        pick_choice("travel", TRAVELS) or material.travel or printer.defaults.get("travel")
+    )
     d = printer.nozzle_diameter
     w = values["line_width"]
     if not 0.6 * d <= w <= 3.0 * d:

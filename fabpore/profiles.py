@@ -41,7 +41,7 @@ from typing import Any
 
 from fabpore import resources
 from fabpore.errors import InputError, ProfileError
-from fabpore.printspec import ADHESION_MAX_MM, SKIRT_MAX_LOOPS
+from fabpore.printspec import ADHESION_MAX_MM, SKIRT_MAX_LOOPS, TRAVELS
 
 #: Seam placements understood by the toolpath stage.
 SEAMS = ("aligned", "nearest", "random", "rear")
@@ -112,6 +112,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "skirt": _i(0, SKIRT_MAX_LOOPS, required=False),
         "skirt_distance": _f(0.0, ADHESION_MAX_MM, required=False),
         "brim": _f(0.0, ADHESION_MAX_MM, required=False),
+        "travel": _Key("choice", choices=TRAVELS, required=False),
     },
     "speed": {
         "outer": _f(1.0, 1000.0),
@@ -151,6 +152,7 @@ _MATERIAL_SCHEMA: dict[str, dict[str, _Key]] = {
         "fan": _f(0.0, 1.0),
         "fan_from_layer": _i(0, 1000),
         "flow": _f(0.5, 1.5),
+        "travel": _Key("choice", choices=TRAVELS, required=False),
     },
     "retraction": {
         "length": _f(0.0, 20.0, required=False),
@@ -300,8 +302,8 @@ class PrinterProfile:
     defaults : dict
         Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
         infill_angle, top_layers, bottom_layers, seam; and, where the profile sets them, skirt,
-        skirt_distance and brim (none, :data:`~fabpore.printspec.SKIRT_DISTANCE` and none
-        otherwise).
+        skirt_distance, brim (none, :data:`~fabpore.printspec.SKIRT_DISTANCE` and none
+        otherwise) and travel (a material's wins; else ``"straight"``).
     speeds : dict
         mm/s per move kind: outer, inner, thin, infill, solid, first_layer, travel, z.
     accel, travel_accel : float
@@ -351,6 +353,9 @@ class MaterialProfile:
         Extrusion multiplier.
     retraction_length, retraction_speed : float or None
         Overrides of the printer's retraction, or None.
+    travel : {"straight", "comb"} or None
+        The travel mode this material prints best with (PETG strings across pores: it
+        combs), over the printer's ``[defaults]``; None: the printer's.
     """
 
     name: str
@@ -364,6 +369,7 @@ class MaterialProfile:
     flow: float
     retraction_length: float | None = None
     retraction_speed: float | None = None
+    travel: str | None = None
 
 
 def _locate(kind: str, name_or_path: str | Path) -> Path:

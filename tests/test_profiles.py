@@ -121,3 +121,32 @@ def test_templates(text: str, lines: list[str]) -> None:
     env = dict.fromkeys(TEMPLATE_VARIABLES, 1.0)
     env.update(hotend_temp=210.0, print_max_z=10.2, max_z=250.0, bed_y=220.0, layer_height=0.2)
     assert render_template(text, env) == lines
+
+
+def test_a_material_chooses_its_travel_mode(tmp_path: Path) -> None:
+    """PETG combs (it strings across pores); PLA goes straight; the design and the command
+    line win over the material, and the material over the printer's [defaults]."""
+    from fabpore import load_design
+    from fabpore.pipeline import SliceOptions, resolve_settings
+    from fabpore.printspec import PrintSpec
+
+    assert load_material("petg").travel == "comb" and load_material("pla").travel is None
+
+    def travel(spec: PrintSpec | None = None, **opts: str) -> str:
+        return resolve_settings(spec, SliceOptions(**opts)).travel
+
+    assert travel(material="petg") == "comb"
+    assert travel(material="pla") == "straight"
+    assert travel(material="petg", travel="straight") == "straight"
+    assert travel(PrintSpec(material="petg", travel="straight")) == "straight"
+    path, text = _copy(tmp_path, "generic-marlin")
+    path.write_text(text.replace("\nseam = ", '\ntravel = "comb"\nseam = ', 1))
+    assert travel(printer=str(path)) == "comb"
+    assert travel(printer=str(path), material="pla") == "comb"  # PLA says nothing: the printer's
+    mpath, mtext = _copy(tmp_path, "pla", "materials")
+    mpath.write_text(mtext.replace("\nflow = ", '\ntravel = "straight"\nflow = ', 1))
+    assert travel(printer=str(path), material=str(mpath)) == "straight"
+    mpath.write_text(mtext.replace("\nflow = ", '\ntravel = "zigzag"\nflow = ', 1))
+    with pytest.raises(ProfileError, match=r"\[material\] travel.*not one of straight, comb"):
+        load_material(str(mpath))
+    assert load_design("fig3a").print.travel is None  # the built-ins leave it to the profiles
