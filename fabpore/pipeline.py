@@ -326,9 +326,7 @@ def resolve_settings(
 
     slicer = pick_choice("slicer", SLICERS)
     # travel: the command line, the design, then the material (PETG combs), then the printer
-    travel = (
-        pick_choice("travel", TRAVELS) or material.travel or printer.defaults.get("travel")
-    )
+    travel = pick_choice("travel", TRAVELS) or material.travel or printer.defaults.get("travel")
     d = printer.nozzle_diameter
     w = values["line_width"]
     if not 0.6 * d <= w <= 3.0 * d:
