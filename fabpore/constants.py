@@ -108,6 +108,10 @@ MESH_SPLIT_OFFSET = 2e-4
 #: Largest relative difference allowed between the exported mesh volume and the solid's.
 MESH_VOLUME_RTOL = 5e-3
 
+#: ``info``'s overhangs: boundary facing down more steeply than this from the vertical
+#: (degrees; the 45° rule of thumb for what prints without support).
+INFO_OVERHANG_ANGLE = 45.0
+
 #: Most voxels used by ``info --detailed`` (the voxel size grows to respect it).
 DETAILED_MAX_VOXELS = 3_000_000
 #: Mitre limit of perimeter offsets (sharp corners kept up to this × the offset; PrusaSlicer: 3).

@@ -8,6 +8,13 @@ declared envelope, and the watertightness of the exported mesh (:mod:`fabpore.me
 counts as one tunnel when the axis of the annulus does not meet the solid (checked exactly:
 no tetrahedron's footprint contains the centre). ``closed_cells`` is b2.
 
+``overhang_area`` is the area of the boundary facing down more steeply than
+:data:`~fabpore.constants.INFO_OVERHANG_ANGLE` (45°) from the vertical, the faces on the part's
+lowest plane (its foot on the bed) left out: what a printer would have to bridge or support,
+exact from the exported mesh's faces. A stochastic cloud's alpha complex leans far over between
+its layers (a radius that changes by 10 mm over 5 mm of height is 63° from the vertical), so
+this is the first figure to read for printability; ``overhang_share`` is its share of ``area``.
+
 The ``--detailed`` figures (ASTM F2450 vocabulary) come from voxels: the solid is rasterised
 by exact point-in-tetrahedron tests at voxel centres, the pore space is the envelope minus
 the solid.
@@ -29,13 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from fabpore.constants import DETAILED_MAX_VOXELS, MESH_VOLUME_RTOL
+from fabpore.constants import DETAILED_MAX_VOXELS, INFO_OVERHANG_ANGLE, MESH_VOLUME_RTOL
 from fabpore.solid import Solid, used_vertices
 
 __all__ = [
     "axis_meets_solid",
     "detailed_metrics",
     "local_thickness",
+    "overhang_area",
     "part_metrics",
     "radial_extent",
     "voxelize",
@@ -95,6 +103,36 @@ def axis_meets_solid(solid: Solid, center: tuple[float, float]) -> bool:
     return bool((d == 0.0).any())
 
 
+def overhang_area(
+    vertices: np.ndarray, faces: np.ndarray, *, angle: float = INFO_OVERHANG_ANGLE
+) -> float:
+    """Area of a closed mesh's faces that face down more steeply than *angle* from the vertical.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+        Outward-oriented triangles (counter-clockwise seen from outside).
+    angle : float
+        Degrees from the vertical: 0 counts every downward face, 90 none.
+
+    Returns
+    -------
+    float
+        mm²; the faces lying on the mesh's lowest plane (the bed) are left out.
+    """
+    if len(faces) == 0:
+        return 0.0
+    v = vertices[faces]  # (F, 3, 3)
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])  # outward, twice the face's area long
+    size = np.linalg.norm(n, axis=1)
+    z = vertices[:, 2]
+    tol = 1e-9 * max(float(np.ptp(vertices, axis=0).max()), 1.0)
+    on_bed = (v[:, :, 2] <= z.min() + tol).all(axis=1)
+    down = (n[:, 2] < -math.sin(math.radians(angle)) * size) & ~on_bed
+    return float(0.5 * size[down].sum())
+
+
 def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = None) -> dict:
     """The ``info --json`` entry of one part (keys as DESIGN.md lists them).
 
@@ -141,6 +179,7 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
         and abs(chk["volume"] - volume) <= MESH_VOLUME_RTOL * volume
     )
     bounds = solid.bounds
+    over = overhang_area(mesh.vertices, mesh.faces)
     return {
         "name": solid.name,
         "points": len(solid.points),
@@ -157,6 +196,8 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
         "porosity": round(1.0 - volume / env_volume, 12) + 0.0 if env_volume > 0 else None,
         "envelope": env_kind,
         "watertight": watertight,
+        "overhang_area": round(over, 6) + 0.0,
+        "overhang_share": round(over / solid.area, 6) + 0.0 if solid.area > 0 else None,
     }
 
 

@@ -123,3 +123,32 @@ def test_a_solid_that_fills_its_envelope_has_porosity_exactly_zero(tmp_path):
     (part,) = json.loads(proc.stdout)["parts"]
     assert part["volume"] == pytest.approx(880.0) and part["envelope"] == "convex"
     assert part["porosity"] == 0.0 and "e-" not in proc.stdout.split('"porosity":')[1][:12]
+
+
+def _ring(r: float, z: float, n: int = 48) -> np.ndarray:
+    a = 2 * np.pi * np.arange(n) / n
+    return np.column_stack([r * np.cos(a), r * np.sin(a), np.full(n, z)])
+
+
+@pytest.mark.parametrize(("r0", "r1", "leans"), [(10.0, 30.0, True), (10.0, 18.0, False)])
+def test_overhangs_of_an_inverted_frustum(r0: float, r1: float, leans: bool) -> None:
+    """A frustum widening upwards: its flanks lean atan((r1 − r0) / h) from the vertical,
+    63° (overhangs, all of them) or 39° (none); the bottom on the bed never counts, the top
+    faces up."""
+    solid = convex_hull(np.vstack([_ring(r0, 0.0), _ring(r1, 10.0)]))
+    m = part_metrics(solid)
+    caps = 0.5 * 48 * (r0**2 + r1**2) * math.sin(2 * math.pi / 48)
+    flanks = m["area"] - caps
+    assert flanks > 0
+    assert m["overhang_area"] == pytest.approx(flanks if leans else 0.0, rel=1e-9, abs=1e-9)
+    assert m["overhang_share"] == pytest.approx(m["overhang_area"] / m["area"])
+    # upside down it stands on its wide end: no overhang at all
+    flipped = convex_hull(np.vstack([_ring(r1, 0.0), _ring(r0, 10.0)]))
+    assert part_metrics(flipped)["overhang_area"] == 0.0
+
+
+def test_porous_designs_report_their_overhangs() -> None:
+    # fig3a's alpha complex leans over between its cloud layers; fig1a's prism never does
+    assert part_metrics(build_solids(fabpore.load_design("fig1a"))[0])["overhang_area"] == 0.0
+    m = part_metrics(build_solids(fabpore.load_design("fig3a"))[0])
+    assert 0.02 < m["overhang_share"] < 0.3

@@ -15,7 +15,8 @@ from tests.conftest import run_cli
 
 INFO_KEYS = {
     "name", "points", "layers", "hull", "alpha", "volume", "area", "bounds", "betti",
-    "through_pores", "closed_cells", "porosity", "envelope", "watertight",
+    "through_pores", "closed_cells", "porosity", "envelope", "watertight", "overhang_area",
+    "overhang_share",
 }  # fmt: skip
 
 
