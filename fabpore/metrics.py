@@ -11,9 +11,12 @@ no tetrahedron's footprint contains the centre). ``closed_cells`` is b2.
 ``overhang_area`` is the area of the boundary facing down more steeply than
 :data:`~fabpore.constants.INFO_OVERHANG_ANGLE` (45°) from the vertical, the faces on the part's
 lowest plane (its foot on the bed) left out: what a printer would have to bridge or support,
-exact from the exported mesh's faces. A stochastic cloud's alpha complex leans far over between
+exact from the boundary faces. A stochastic cloud's alpha complex leans far over between
 its layers (a radius that changes by 10 mm over 5 mm of height is 63° from the vertical), so
 this is the first figure to read for printability; ``overhang_share`` is its share of ``area``.
+Both come from the complex's own boundary faces (``Solid.boundary_faces``, outward), not the
+repaired mesh, whose split vertices move by :data:`~fabpore.constants.MESH_SPLIT_OFFSET` and
+could lift the foot off its plane.
 
 The ``--detailed`` figures (ASTM F2450 vocabulary) come from voxels: the solid is rasterised
 by exact point-in-tetrahedron tests at voxel centres, the pore space is the envelope minus
@@ -127,7 +130,7 @@ def overhang_area(
     n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])  # outward, twice the face's area long
     size = np.linalg.norm(n, axis=1)
     z = vertices[:, 2]
-    tol = 1e-9 * max(float(np.ptp(vertices, axis=0).max()), 1.0)
+    tol = 1e-6 * max(float(np.ptp(vertices, axis=0).max()), 1.0)
     on_bed = (v[:, :, 2] <= z.min() + tol).all(axis=1)
     down = (n[:, 2] < -math.sin(math.radians(angle)) * size) & ~on_bed
     return float(0.5 * size[down].sum())
@@ -179,7 +182,7 @@ def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = Non
         and abs(chk["volume"] - volume) <= MESH_VOLUME_RTOL * volume
     )
     bounds = solid.bounds
-    over = overhang_area(mesh.vertices, mesh.faces)
+    over = overhang_area(solid.points, solid.boundary_faces)
     return {
         "name": solid.name,
         "points": len(solid.points),

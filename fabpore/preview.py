@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from fabpore.constants import PREVIEW_DROPPED_RTOL, PREVIEW_Z_TOL
+from fabpore.constants import INFO_OVERHANG_ANGLE, PREVIEW_DROPPED_RTOL, PREVIEW_Z_TOL
 from fabpore.errors import InputError
 
 #: The views of a design, in the order ``--help`` lists them.
@@ -85,6 +85,9 @@ COLOURS: dict[str, str] = {
 
 #: Base colour of shaded solids (a pale steel blue, like the paper's CAD renderings).
 SOLID_COLOUR = (0.62, 0.72, 0.85)
+
+#: Colour of overhanging faces (``--overhangs``): an orange, as slicers mark overhangs.
+OVERHANG_COLOUR = (0.95, 0.55, 0.2)
 
 #: Background of every picture.
 BACKGROUND = "#ffffff"
@@ -197,21 +200,43 @@ def _direction(elev: float, azim: float) -> np.ndarray:
     return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
 
 
-def _shade(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def overhanging(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) bool: outward faces facing down more than INFO_OVERHANG_ANGLE from the vertical,
+    those on the lowest plane (the bed) excepted (as :func:`fabpore.metrics.overhang_area`)."""
+    v = points[faces]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    size = np.linalg.norm(n, axis=1)
+    lo = float(points[np.unique(faces), 2].min()) if len(faces) else 0.0
+    tol = 1e-6 * max(float(np.ptp(points, axis=0).max()) if len(points) else 1.0, 1.0)
+    on_bed = (v[:, :, 2] <= lo + tol).all(axis=1)
+    return (n[:, 2] < -math.sin(math.radians(INFO_OVERHANG_ANGLE)) * size) & ~on_bed
+
+
+def _shade(
+    points: np.ndarray,
+    faces: np.ndarray,
+    tint: np.ndarray | None = None,
+    elev: float = VIEW_ELEV,
+) -> np.ndarray:
     """(F, 4) RGBA: Lambert shading of outward faces, light above-left of the camera.
 
     Faces turned away from the light (the inside walls of pores seen through them) keep a
-    soft ambient level, so pores read as darker openings rather than black holes.
+    soft ambient level, so pores read as darker openings rather than black holes. Faces of
+    *tint* (F,) bool are shaded in :data:`OVERHANG_COLOUR`. *elev*: the camera's elevation
+    (degrees; negative: from below), the light keeping its place relative to it.
     """
     a, b, c = (points[faces[:, i]] for i in range(3))
     n = np.cross(b - a, c - a)
     norm = np.linalg.norm(n, axis=1)
     norm[norm == 0] = 1.0
     n /= norm[:, None]
-    light = _direction(VIEW_ELEV + LIGHT_OFFSET[0], VIEW_AZIM + LIGHT_OFFSET[1])
+    light = _direction(elev + math.copysign(LIGHT_OFFSET[0], elev), VIEW_AZIM + LIGHT_OFFSET[1])
     d = n @ light
     k = 0.5 + 0.5 * np.clip(d, 0.0, 1.0) + 0.08 * np.clip(-d, 0.0, 1.0)
-    rgb = np.clip(np.outer(k, SOLID_COLOUR) + 0.08 * np.clip(d, 0, 1)[:, None] ** 8, 0.0, 1.0)
+    base = np.tile(np.asarray(SOLID_COLOUR), (len(k), 1))
+    if tint is not None:
+        base[tint] = OVERHANG_COLOUR
+    rgb = np.clip(k[:, None] * base + 0.08 * np.clip(d, 0, 1)[:, None] ** 8, 0.0, 1.0)
     return np.column_stack([rgb, np.ones(len(rgb))])
 
 
@@ -356,6 +381,8 @@ class SolidInfo:
     through_pores : int or None
     porosity : float or None
         0..1.
+    overhang_share : float or None
+        0..1: ``info``'s share of the boundary that overhangs (None: not shown).
     """
 
     name: str
@@ -364,6 +391,7 @@ class SolidInfo:
     alpha: float | None
     through_pores: int | None
     porosity: float | None
+    overhang_share: float | None = None
 
     @property
     def caption(self) -> str:
@@ -374,10 +402,19 @@ class SolidInfo:
             bits.append(f"{self.through_pores} through pore{'s' * (self.through_pores != 1)}")
         if self.porosity is not None:
             bits.append(f"porosity {self.porosity:.2f}")
+        if self.overhang_share is not None:
+            bits.append(f"{100 * self.overhang_share:.1f} % overhangs > {INFO_OVERHANG_ANGLE:g}°")
         return " · ".join(bits)
 
 
-def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = "") -> list[Any]:
+def draw_model(
+    fig: Any,
+    spec: Any,
+    infos: Sequence[SolidInfo],
+    *,
+    title: str = "",
+    overhangs: bool = False,
+) -> list[Any]:
     """Draw each part's solid shaded into *spec*, one 3D panel per part, metrics below.
 
     Parameters
@@ -386,6 +423,9 @@ def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = 
     spec : SubplotSpec
     infos : sequence of SolidInfo
     title : str
+    overhangs : bool
+        Shade the faces that overhang (:func:`overhanging`) in :data:`OVERHANG_COLOUR`, seen
+        from below (where they face).
 
     Returns
     -------
@@ -398,13 +438,14 @@ def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = 
     cols = n if n <= 3 else math.ceil(math.sqrt(n))
     rows = math.ceil(n / cols)
     sub = spec.subgridspec(rows, cols, wspace=0.05, hspace=0.25)
+    elev = -VIEW_ELEV if overhangs else VIEW_ELEV
     axes = []
     for i, info in enumerate(infos):
         ax = fig.add_subplot(sub[i // cols, i % cols], projection="3d", proj_type="ortho")
         pts = np.asarray(info.solid.points, dtype=float)
         faces = boundary_faces(pts, info.solid.tets)
         if len(faces):
-            colours = _shade(pts, faces)
+            colours = _shade(pts, faces, overhanging(pts, faces) if overhangs else None, elev)
             coll = Poly3DCollection(
                 pts[faces], facecolors=colours, edgecolors=colours, linewidths=0.15
             )
@@ -412,7 +453,7 @@ def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = 
             used = pts[np.unique(faces)]
             lo, hi = used.min(axis=0), used.max(axis=0)
             _equal_box_3d(ax, lo, hi, zoom=_zoom(hi - lo) * (1.1 if n == 1 else 0.9))
-        ax.view_init(elev=VIEW_ELEV, azim=VIEW_AZIM)
+        ax.view_init(elev=elev, azim=VIEW_AZIM)
         ax.set_title(info.name if len(infos) > 1 or not title else title)
         ax.text2D(
             0.5, -0.04, info.caption, transform=ax.transAxes, ha="center", va="top", fontsize=9
@@ -425,8 +466,11 @@ def draw_model(fig: Any, spec: Any, infos: Sequence[SolidInfo], *, title: str = 
     return axes
 
 
-def solid_infos(parts: Sequence[Any], solids: Sequence[Any]) -> list[SolidInfo]:
-    """The model view's data of each part: its solid and :mod:`fabpore.metrics`' numbers."""
+def solid_infos(
+    parts: Sequence[Any], solids: Sequence[Any], *, overhangs: bool = False
+) -> list[SolidInfo]:
+    """The model view's data of each part: its solid and :mod:`fabpore.metrics`' numbers
+    (the overhang share too with *overhangs*)."""
     from fabpore import metrics
 
     out = []
@@ -440,6 +484,7 @@ def solid_infos(parts: Sequence[Any], solids: Sequence[Any]) -> list[SolidInfo]:
                 alpha=None if m.get("alpha") is None else float(m["alpha"]),
                 through_pores=m.get("through_pores"),
                 porosity=m.get("porosity"),
+                overhang_share=m.get("overhang_share") if overhangs else None,
             )
         )
     return out
@@ -1027,8 +1072,10 @@ def design_figure(
     width_px: int | None = None,
     height_px: int | None = None,
     dpi: float = PREVIEW_DPI,
+    overhangs: bool = False,
 ) -> Any:
-    """The preview Figure of a design (see :func:`render_design`)."""
+    """The preview Figure of a design (see :func:`render_design`); *overhangs*: the model
+    view marks them (:func:`draw_model`)."""
     if view not in VIEWS:
         raise InputError("--view", f"must be one of {', '.join(VIEWS)}, got {view!r}")
     w, h = default_size(view)
@@ -1062,7 +1109,11 @@ def design_figure(
     if "model" in spots:
         assert solids is not None
         draw_model(
-            fig, spots["model"], solid_infos(parts, solids), title=head if view == "model" else ""
+            fig,
+            spots["model"],
+            solid_infos(parts, solids, overhangs=overhangs),
+            title=head if view == "model" else "",
+            overhangs=overhangs,
         )
     if "layers" in spots:
         _layers_panels(fig, spots["layers"], pics)
@@ -1232,6 +1283,7 @@ __all__ = [
     "figure_png",
     "gcode_figure",
     "gcode_kind",
+    "overhanging",
     "pick_layer",
     "plan_picture",
     "read_gcode_layers",

@@ -332,6 +332,35 @@ def test_model_panel_per_part():
     assert "α = 6 mm" in infos[0].caption and "2 through pores" in infos[0].caption
 
 
+def test_overhanging_faces_are_those_info_counts() -> None:
+    from fabpore.metrics import part_metrics
+    from fabpore.model import build_solids
+
+    solid = build_solids(fabpore.load_design("fig3a"))[0]
+    faces = pv.boundary_faces(solid.points, solid.tets)
+    over = pv.overhanging(solid.points, faces)
+    v = solid.points[faces[over]]
+    area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum()
+    assert over.any() and not over.all()
+    assert area == pytest.approx(part_metrics(solid)["overhang_area"], rel=1e-4)
+
+
+def test_model_view_marks_overhangs_on_request(tmp_path: Path) -> None:
+    orange = np.array(pv.OVERHANG_COLOUR)
+
+    def orange_share(png: Path) -> float:
+        with Image.open(png) as im:
+            px = np.asarray(im.convert("RGB"), dtype=float) / 255
+        hue = px / np.maximum(px.max(axis=2, keepdims=True), 1e-9)  # shading scales the colour
+        return float((np.abs(hue - orange / orange.max()).max(axis=2) < 0.08).mean())
+
+    plain, marked = tmp_path / "p.png", tmp_path / "m.png"
+    for out, extra in ((plain, []), (marked, ["--overhangs"])):
+        args = ["preview", "fig3a", "-o", str(out), "--view", "model", "-q", *extra]
+        assert main(args) == 0
+    assert orange_share(plain) < 1e-4 < 0.005 < orange_share(marked)
+
+
 # --------------------------------------------------------------------------- views
 
 

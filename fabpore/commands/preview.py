@@ -65,6 +65,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="256-colour PNG: about a third of the size (for documents); default 24-bit RGB",
     )
+    p.add_argument(
+        "--overhangs",
+        action="store_true",
+        help="model view: shade in orange the boundary that faces down more than 45° from the "
+        "vertical (what would need bridging or support) and give its share",
+    )
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
@@ -103,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
             realization=args.realization,
             seed=args.seed,
             options=slice_options_from_args(args),
+            overhangs=args.overhangs,
             **common,
         )
         what = f"{args.view or 'all'} view of {design.name}"
