@@ -156,8 +156,8 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "--brim",
         type=adhesion_mm,
         metavar="MM",
-        help="brim width: loops outward from the first layer's outline, for bed adhesion "
-        "(default 0; the pores and a nested cascade's clearances stay free)",
+        help="brim width: loops round the outside of the first layer, for bed adhesion "
+        "(default 0; its pores, a ring's bore and a nested cascade's clearances stay free)",
     )
     g.add_argument(
         "--nested",
@@ -310,13 +310,11 @@ def resolve_settings(
         values["first_layer_height"] = values["layer_height"]
         where["first_layer_height"] = where["layer_height"]
     placement, _ = pick("placement")
+    # ranges checked where they were read (the command line, the design, the profile)
     adhesion: dict[str, Any] = {}
     for name, fallback in (("skirt", 0), ("skirt_distance", SKIRT_DISTANCE), ("brim", 0.0)):
-        v, src = pick(name)
-        if v is None:
-            v, src = printer.defaults.get(name, fallback), f"{printer.path}: [defaults] {name}"
-        adhesion[name] = v
-        where[name] = src or name
+        v, _ = pick(name)
+        adhesion[name] = printer.defaults.get(name, fallback) if v is None else v
 
     def pick_choice(name: str, choices: tuple[str, ...]) -> Any:
         v, src = pick(name)

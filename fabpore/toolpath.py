@@ -78,6 +78,7 @@ from fabpore.errors import InputError
 from fabpore.infill import rectilinear
 from fabpore.ordering import island_order, order_group, plan_end
 from fabpore.paths import Bead, LayerPlan, PlanContext
+from fabpore.printspec import SKIRT_DISTANCE
 from fabpore.thinwall import single_beads_groups, thin_walls_groups
 
 __all__ = ["bead_coverage", "flow_area", "flow_spacing", "plan_layer", "plan_layers"]
@@ -349,7 +350,7 @@ class Adhesion:
     """
 
     skirt: int = 0
-    skirt_distance: float = 3.0
+    skirt_distance: float = SKIRT_DISTANCE
     brim: float = 0.0
 
     def __bool__(self) -> bool:
