@@ -36,7 +36,7 @@ SKIRT_MAX_LOOPS = 50
 ADHESION_MAX_MM = 100.0
 
 #: ``skirt_distance`` when neither the command line, the design nor the printer's
-#: ``[defaults]`` say (mm; Cura's ``skirt_gap``).
+#: ``[defaults]`` say (mm; CuraEngine's classic skirt distance).
 SKIRT_DISTANCE = 3.0
 
 
