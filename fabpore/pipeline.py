@@ -891,7 +891,7 @@ class PlanningPool:
         self._futures: list[dict[int, Any]] = [{} for _ in jobs]
         self.workers = int(workers)
         self._pool: Any = None
-        self._retired: list[Any] = []  # pools told to stop, their workers exiting meanwhile
+        self._retired: list[Any] = []  # threads shutting down retired pools (see _retire)
 
     def key(self, job: Any) -> int:
         """The index of *job* among the pool's jobs."""
@@ -958,10 +958,23 @@ class PlanningPool:
 
     def _retire(self) -> None:
         """No task is left anywhere: the workers exit while the caller writes the last layers
-        (≈ 15 ms at the end otherwise). A job read again forks a new pool."""
+        (≈ 15 ms at the end otherwise). A job read again forks a new pool.
+
+        The pool is shut down on a thread of its own, which waits for it: a
+        ``shutdown(wait=False)`` forgets its manager thread, and a later
+        ``shutdown(wait=True)`` then returns at once, so :meth:`close` did not wait for it.
+        Still alive at exit, that thread made :func:`fabpore.cli.exit_now` take Python's
+        slow exit, whose ``concurrent.futures`` hook could write to the pipe the thread was
+        closing: a traceback ("Bad file descriptor") after 2 of 55 fig5 runs.
+        """
         if self._pool is not None:
-            self._pool.shutdown(wait=False)
-            self._retired.append(self._pool)
+            import threading
+
+            t = threading.Thread(
+                target=self._pool.shutdown, name="fabpore-pool-retire", daemon=True
+            )
+            t.start()
+            self._retired.append(t)
             self._pool = None
 
     def close(self) -> None:
@@ -970,7 +983,7 @@ class PlanningPool:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
         while self._retired:
-            self._retired.pop().shutdown(wait=True)
+            self._retired.pop().join()
 
     def __enter__(self) -> PlanningPool:
         return self

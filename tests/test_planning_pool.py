@@ -132,3 +132,19 @@ def test_workers_fork_with_the_parents_objects_frozen_and_the_parent_unfreezes(
         frozen, threshold = pool._pool.submit(_worker_gc_state).result()
     assert frozen > 0  # the workers' collections never walk what they inherited
     assert threshold == pipeline.WORKER_GC_THRESHOLD
+
+
+def test_close_waits_for_the_retired_pools_threads(fig6_jobs: list) -> None:
+    """Once closed, no pool thread is left: :func:`fabpore.cli.exit_now` can skip Python's
+    teardown (a manager thread still alive sent the exit through concurrent.futures' hook,
+    which could write to the pipe the thread was closing: "Bad file descriptor")."""
+    import threading
+
+    before = set(threading.enumerate())
+    for _ in range(3):
+        with PlanningPool(fig6_jobs[1:2], 2) as pool:
+            for kind, _plans in pool.results(0):
+                assert kind == "packed"
+            assert pool._pool is None  # retired after its last task
+        left = [t for t in threading.enumerate() if t not in before and t.is_alive()]
+        assert left == []
