@@ -891,7 +891,8 @@ class PlanningPool:
         self._futures: list[dict[int, Any]] = [{} for _ in jobs]
         self.workers = int(workers)
         self._pool: Any = None
-        self._retired: list[Any] = []  # threads shutting down retired pools (see _retire)
+        # retired pools, each with the thread shutting it down (see _retire)
+        self._retired: list[tuple[Any, Any]] = []
 
     def key(self, job: Any) -> int:
         """The index of *job* among the pool's jobs."""
@@ -974,7 +975,7 @@ class PlanningPool:
                 target=self._pool.shutdown, name="fabpore-pool-retire", daemon=True
             )
             t.start()
-            self._retired.append(t)
+            self._retired.append((self._pool, t))
             self._pool = None
 
     def close(self) -> None:
@@ -983,7 +984,7 @@ class PlanningPool:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
         while self._retired:
-            self._retired.pop().join()
+            self._retired.pop()[1].join()
 
     def __enter__(self) -> PlanningPool:
         return self

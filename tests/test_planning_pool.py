@@ -55,7 +55,7 @@ def test_never_more_processes_than_tasks(fig6_jobs: list, tmp_path: Path) -> Non
         # the pool is retired once no task is left (its workers exit while the last layers
         # are written): it was made for as many processes as tasks
         assert pool._pool is None and len(pool._retired) == 1
-        assert pool._retired[0]._max_workers == tasks
+        assert pool._retired[0][0]._max_workers == tasks
 
 
 def test_plans_travel_packed_and_come_back_the_same(fig6_jobs: list) -> None:
