@@ -51,8 +51,9 @@ from fabpore.errors import DesignError, FabporeError, InputError, WorkError
 if TYPE_CHECKING:
     from fabpore.design import Design
 
-#: Version of the CSV layout (the comment line and the column order).
-SWEEP_FORMAT = 1
+#: Version of the CSV layout (the comment line and the column order). 2: the rows hold
+#: ``overhang_share`` too; a sweep written in format 1 is not resumed (its fingerprint differs).
+SWEEP_FORMAT = 2
 
 #: Columns after the parameters that every sweep CSV has.
 KEY_TAIL = ("realization", "part")
@@ -68,6 +69,7 @@ ROW_METRICS = (
     "porosity",
     "alpha",
     "watertight",
+    "overhang_share",
 )
 
 #: Metrics drawn by ``--plot``, when the rows hold them.

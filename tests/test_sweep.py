@@ -11,6 +11,7 @@ from sweep_rows import CountingRow, fake_metrics
 from fabpore.design import load_design
 from fabpore.errors import DesignError, InputError
 from fabpore.sweep import (
+    SWEEP_FORMAT,
     Axis,
     RowStore,
     auto_batch_size,
@@ -184,7 +185,7 @@ def test_serial_sweep_writes_rows_and_summary(tmp_path, fig3a, fig3b):
     outcome = run_sweep(plan, out, row=fake_metrics)
     assert (outcome.total, outcome.computed, outcome.reused) == (10, 10, 0)
     first = out.read_text().splitlines()[0]
-    assert first.startswith(f"# fabpore sweep format=1 fingerprint={plan.fingerprint}")
+    assert first.startswith(f"# fabpore sweep format={SWEEP_FORMAT} fingerprint={plan.fingerprint}")
     rows = _rows(out)
     assert [(r["design"], r["realization"]) for r in rows] == [
         (d, str(t)) for d in ("fig3a", "fig3b") for t in range(5)

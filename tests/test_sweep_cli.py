@@ -42,12 +42,27 @@ def test_sweep_writes_rows_summary_plot_and_resumes(tmp_path):
     lines = out.read_text().splitlines()
     assert len(lines) == 2 + 6 and lines[1].startswith("design,hull.alpha.scale,realization,part")
     assert [line.split(",")[1] for line in lines[2:]] == ["1.0"] * 3 + ["1.2"] * 3
+    header = lines[1].split(",")
+    share = [float(line.split(",")[header.index("overhang_share")]) for line in lines[2:]]
+    assert all(0.0 < v < 0.5 for v in share)  # fig3a's alpha complex leans over somewhere
     summary = (tmp_path / "r.summary.csv").read_text().splitlines()
     assert summary[0] == "design,hull.alpha.scale,part,metric,n,mean,std,ci_low,ci_high,p2.5,p97.5"
     assert png.read_bytes()[:4] == b"\x89PNG"
     again = run_cli(*args, "--workers", "0", "-q")
     assert again.returncode == 0 and again.stderr == "" and again.stdout == ""
     assert out.read_text().splitlines() == lines  # nothing recomputed, same file
+
+
+def test_a_sweep_of_the_older_format_is_not_resumed(tmp_path):
+    out = tmp_path / "r.csv"
+    run = ["sweep", "fig3a", "-r", "0:1", "-o", str(out), "--workers", "0", "-q"]
+    assert run_cli(*run).returncode == 0
+    text = out.read_text()
+    old = text.replace("# fabpore sweep format=2 ", "# fabpore sweep format=1 ", 1)
+    assert old != text
+    out.write_text(old)
+    assert "another design, grid or row set" in assert_clean_error(run_cli(*run), 2)
+    assert out.read_text() == old
 
 
 def test_progress_bar_shows_rows_rate_and_eta(capsys):
