@@ -395,16 +395,18 @@ class SolidInfo:
 
     @property
     def caption(self) -> str:
-        """'V = 45 000 mm³ · α = 7.4 mm · 4 through pores · porosity 0.50'."""
+        """'V = 45 000 mm³ · α = 7.4 mm · 4 through pores · porosity 0.50' (and a second line,
+        '7.4 % overhangs > 45°', when the overhang share is known)."""
         bits = [f"V = {self.volume:,.0f} mm³".replace(",", " ")]
         bits.append("convex hull" if self.alpha is None else f"α = {self.alpha:.3g} mm")
         if self.through_pores is not None:
             bits.append(f"{self.through_pores} through pore{'s' * (self.through_pores != 1)}")
         if self.porosity is not None:
             bits.append(f"porosity {self.porosity:.2f}")
-        if self.overhang_share is not None:
-            bits.append(f"{100 * self.overhang_share:.1f} % overhangs > {INFO_OVERHANG_ANGLE:g}°")
-        return " · ".join(bits)
+        text = " · ".join(bits)
+        if self.overhang_share is not None:  # a line of its own: side by side panels are narrow
+            text += f"\n{100 * self.overhang_share:.1f} % overhangs > {INFO_OVERHANG_ANGLE:g}°"
+        return text
 
 
 def draw_model(
