@@ -35,12 +35,15 @@ from fabpore.shoelace import signed_areas
 __all__ = ["ADHESION_ARC_TOL", "adhesion_loops", "brim_loop_count", "envelope", "footprint_margin"]
 
 #: Largest distance (mm) a round offset's chords stray inside its arcs: a skirt 3 mm out
-#: with the toolpaths' 12 segments a turn would come 0.1–0.2 mm closer at the corners.
-ADHESION_ARC_TOL = 0.005
+#: with the toolpaths' 12 segments a turn would come 0.1–0.2 mm closer at the corners. The
+#: envelope's closing cuts a convex corner by about as much again (its erosion's lines
+#: follow the dilation's chords), so a brim comes about twice this closer than its nominal
+#: distance there (4.4 µm at a square's corner).
+ADHESION_ARC_TOL = 0.002
 
 
 def _grow(r: Any, d: float) -> Any:
-    """*r* grown by *d* (mm) with round joins within ADHESION_ARC_TOL."""
+    """*r* grown by *d* (mm; negative: shrunk) with round joins within ADHESION_ARC_TOL."""
     return offset.offset(r, d, "round", segments=offset.arc_segments(d, ADHESION_ARC_TOL))
 
 
@@ -82,7 +85,7 @@ def envelope(polys: list[Any], reach: float) -> Any:
     outline = _outline(polys)
     if outline.is_empty() or reach <= 0:
         return outline
-    closed = offset.offset(_grow(outline, reach), -reach, "round")
+    closed = _grow(_grow(outline, reach), -reach)
     return offset.union_paths(_contours(closed))
 
 

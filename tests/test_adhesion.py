@@ -9,9 +9,17 @@ import numpy as np
 import pytest
 import shapely
 from conftest import assert_clean_error, run_cli
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fabpore import load_design
-from fabpore.adhesion import adhesion_loops, brim_loop_count, envelope, footprint_margin
+from fabpore.adhesion import (
+    ADHESION_ARC_TOL,
+    adhesion_loops,
+    brim_loop_count,
+    envelope,
+    footprint_margin,
+)
 from fabpore.errors import ProfileError
 from fabpore.gcodeio import read_gcode
 from fabpore.pipeline import SliceOptions, gcode_jobs, sections_at
@@ -221,3 +229,31 @@ def test_brim_with_combing_the_layers_slicer_and_cascades(tmp_path: Path, opts: 
         # every move inside the printer's bed
         b = g.bounds
         assert (b[0, :2] >= 0).all() and (b[1, :2] <= job.printer.build_volume[:2]).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(0, 60), st.floats(0, 60), st.floats(0.3, 8), st.floats(0.3, 8)),
+        min_size=1,
+        max_size=8,
+    ),
+    st.floats(0.0, 6.0),
+    st.integers(0, 3),
+)
+def test_adhesion_never_touches_the_part(boxes, brim: float, skirt: int) -> None:
+    """Random islands (boxes, some overlapping, some nested in others' holes): every brim and
+    skirt centreline keeps at least s − w/2 from the part, and the skirt encloses it all."""
+    geoms = [shapely.box(x, y, x + a, y + b) for x, y, a, b in boxes]
+    part = shapely.union_all(geoms)
+    polys = list(shapely.get_parts(part))
+    sk, br = adhesion_loops(polys, w=W, s=S, skirt=skirt, skirt_distance=2.0, brim=brim)
+    assert len(br) >= (brim_loop_count(brim, S) if brim > 0 else 0)
+    for xy in sk + br:
+        assert len(xy) >= 3
+        # the nominal s − w/2, less the round joins' chords at convex corners (ADHESION_ARC_TOL
+        # about twice: the envelope's closing, then the loop's own arc; 4.4 µm measured)
+        assert shapely.distance(shapely.LinearRing(xy), part) >= S - W / 2 - 3 * ADHESION_ARC_TOL
+    if skirt:
+        assert len(sk) == skirt
+        assert shapely.Polygon(sk[-1]).contains(part)  # the innermost skirt loop: last
