@@ -572,6 +572,10 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
     for k in ("skirt_distance", "brim"):
         if k in v:
             out[k] = r.number(v[k], f"print.{k}", ge=0.0, le=ADHESION_MAX_MM)
+    if "overhang_speed" in v:
+        out["overhang_speed"] = r.number(
+            v["overhang_speed"], "print.overhang_speed", gt=0.0, le=1000.0
+        )
     return PrintSpec(**out)
 
 

@@ -33,6 +33,7 @@ import functools
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
@@ -128,6 +129,10 @@ class GcodeSettings:
         leaves the header as it always was).
     travel : {"straight", "comb"}
         The plans' travels; the header names ``comb`` (the default leaves it as it was).
+    overhang_speed : float or None
+        Perimeter and thin-wall segments that overhang the layer below (their mid-point
+        outside its section: more than half the bead over air) print at most this fast,
+        mm/s; None: as any other.
     """
 
     printer: PrinterProfile
@@ -140,6 +145,7 @@ class GcodeSettings:
     title: str = ""
     slicer: str = "solid"
     travel: str = "straight"
+    overhang_speed: float | None = None
 
     @property
     def retraction(self) -> Retraction:
@@ -186,6 +192,8 @@ class GcodeStats:
     retractions : int
     combed : int
         Travels routed inside the part (that would have retracted).
+    overhang_mm : float
+        Extrusion slowed down as overhanging (``overhang_speed``), mm.
     lines : int
         Body lines written.
     section_area, dropped_area : float
@@ -201,6 +209,7 @@ class GcodeStats:
     travel_mm: float = 0.0
     retractions: int = 0
     combed: int = 0
+    overhang_mm: float = 0.0
     lines: int = 0
     section_area: float = 0.0
     dropped_area: float = 0.0
@@ -493,6 +502,8 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         out.append(f"; slicer = {settings.slicer}")
     if settings.travel != "straight":
         out.append(f"; travel = {settings.travel}")
+    if settings.overhang_speed is not None:
+        out.append(f"; overhang_speed = {fmt(settings.overhang_speed)}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
     else:
@@ -576,6 +587,10 @@ def body_blocks(
     retract_rel = retract_line(fmt(-r.length, 5))
     deretract_rel = deretract_line(fmt(r.length, 5))
     feed_texts: dict[float, str] = {}  # print feed (mm/min) → its text
+    v_over = settings.overhang_speed
+    # the layer below's section for the overhang test: "bed" before the first layer
+    below: list[Any] = ["bed"]
+    slow_kinds = np.array([BEAD_KINDS.index(k) for k in ("outer", "inner", "thin")])
 
     def feed_text(v: float) -> str:
         if v not in feed_texts:
@@ -711,6 +726,15 @@ def body_blocks(
         stats.retractions += int(has_r.sum())
         head.retracted = False
 
+    def overhanging(region: Any, mid: np.ndarray, kind: np.ndarray) -> np.ndarray:
+        """(s,) bool: perimeter and thin-wall segments (of *kind* (s,) codes) whose mid-points
+        *mid* (s, 2) lie outside the layer below's section *region* (None: there is none)."""
+        out = np.isin(kind, slow_kinds)
+        if region is not None and out.any():
+            idx = np.flatnonzero(out)
+            out[idx] = ~shapely.contains_xy(region, mid[idx, 0], mid[idx, 1])
+        return out
+
     def leaving(region: object, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(m,) bool: travels a → b that retract (long enough, and not inside the region)."""
         out = np.isfinite(d) & (d >= r.min_travel) & (r.length > 0)
@@ -804,6 +828,13 @@ def body_blocks(
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
         last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
+        over = None
+        if v_over is not None and not isinstance(below[0], str):
+            over = overhanging(below[0], ends - 0.5 * d, fb.kind[seg_bead])
+            if over.any():
+                v = np.where(over, np.minimum(v, v_over), v)
+            else:
+                over = None
         stats.time_s += float(segment_times(d, lengths, v, first, last, p.accel, jd).sum())
         de = lengths * cross_section(plan.height, width) * e_per_area
         evals = de if rel else head.e + np.cumsum(de)
@@ -817,6 +848,14 @@ def body_blocks(
         ).tolist()
         # travels: from where the head is (then each bead's end) to each bead's start
         printed = np.flatnonzero(counts)
+        if over is not None:  # each bead's first move at its first segment's speed, and a
+            # feed rate wherever the speed changes inside a bead
+            for b, i in zip(printed.tolist(), np.flatnonzero(first).tolist(), strict=True):
+                feeds[b] = feed_text(float(v[i]))
+            change = np.flatnonzero(~first & (v != np.r_[v[:1], v[:-1]]))
+            for i in change.tolist():
+                moves[i] += " F" + feed_text(float(v[i]))
+            stats.overhang_mm += float(lengths[over].sum())
         starts = xy_all[first_v[printed]]
         last_end = ends[np.cumsum(counts[printed]) - 1]
         froms = np.vstack([[head.x, head.y], last_end[:-1]])
@@ -873,6 +912,8 @@ def body_blocks(
         fb = flat_beads(plan)
         if len(fb):
             beads_lines(out, fb, plan, region)
+        if v_over is not None:
+            below[0] = region  # prepared (or None: an empty section, nothing holds the next)
         return out
 
     for plan in plans:

@@ -74,7 +74,7 @@ class SliceOptions(PrintSpec):
     The fields of the design's ``[print]`` table (:class:`fabpore.printspec.PrintSpec`: printer,
     material, layer_height, first_layer_height, line_width, perimeters, infill, infill_angle,
     top_layers, bottom_layers, seam, placement, slicer, outer_first, travel, skirt,
-    skirt_distance, brim), which they
+    skirt_distance, brim, overhang_speed), which they
     override, plus:
 
     Attributes
@@ -160,6 +160,14 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "(default 0; its pores, a ring's bore and a nested cascade's clearances stay free)",
     )
     g.add_argument(
+        "--overhang-speed",
+        type=positive_float,
+        metavar="MM/S",
+        help="print perimeter and thin-wall segments that overhang the layer below (more than "
+        "half the bead over air) at most this fast (default: the printer's [speed] overhang, "
+        "else no slowdown)",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -202,6 +210,8 @@ class SliceSettings:
         Skirt loops round the first layer (:mod:`fabpore.adhesion`).
     skirt_distance, brim : float
         The skirt's gap and the brim's width, mm.
+    overhang_speed : float or None
+        Overhanging perimeters print at most this fast, mm/s (None: no slowdown).
     """
 
     printer: PrinterProfile
@@ -223,6 +233,7 @@ class SliceSettings:
     skirt: int = 0
     skirt_distance: float = SKIRT_DISTANCE
     brim: float = 0.0
+    overhang_speed: float | None = None
 
     def adhesion(self) -> Any:
         """The skirt and brim as a :class:`fabpore.toolpath.Adhesion` (None: neither)."""
@@ -250,6 +261,7 @@ _FLAG = {
     "skirt": "--skirt",
     "skirt_distance": "--skirt-distance",
     "brim": "--brim",
+    "overhang_speed": "--overhang-speed",
 }
 
 
@@ -352,6 +364,7 @@ def resolve_settings(
         slicer=slicer or "solid",
         outer_first=bool(pick("outer_first")[0]),
         travel=travel or "straight",
+        overhang_speed=pick("overhang_speed")[0] or printer.speeds.get("overhang"),
         **adhesion,
         **values,
     )
@@ -1140,6 +1153,7 @@ def make_jobs(
             title=f"{title} / {name}" if title and title != name else name,
             slicer=settings.slicer,
             travel=settings.travel,
+            overhang_speed=settings.overhang_speed,
         )
         fixed = [*start_lines(gs), *end_lines(gs)]
         pts = np.concatenate(

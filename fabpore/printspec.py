@@ -62,3 +62,4 @@ class PrintSpec:
     skirt: int | None = None
     skirt_distance: float | None = None
     brim: float | None = None
+    overhang_speed: float | None = None

@@ -123,6 +123,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "first_layer": _f(1.0, 1000.0),
         "travel": _f(1.0, 1000.0),
         "z": _f(0.1, 200.0),
+        "overhang": _f(1.0, 1000.0, required=False),
     },
     "motion": {
         "accel": _f(10.0, 100000.0),
@@ -305,7 +306,8 @@ class PrinterProfile:
         skirt_distance, brim (none, :data:`~fabpore.printspec.SKIRT_DISTANCE` and none
         otherwise) and travel (a material's wins; else ``"straight"``).
     speeds : dict
-        mm/s per move kind: outer, inner, thin, infill, solid, first_layer, travel, z.
+        mm/s per move kind: outer, inner, thin, infill, solid, first_layer, travel, z; and
+        overhang where the profile sets it (perimeters over air at most this fast).
     accel, travel_accel : float
         mm/s².
     junction_deviation : float

@@ -86,10 +86,16 @@ def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) 
                 if job.gcode_settings.travel == "comb"
                 else ""
             )
+            over = job.gcode_settings.overhang_speed
+            slowed = (
+                f", {stats.overhang_mm / 1000:.2f} m overhanging at {over:g} mm/s"
+                if over is not None
+                else ""
+            )
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "
                 f"({stats.filament_cm3(job.printer.filament_diameter):.1f} cm³), "
-                f"dropped {dropped:.2f} mm²{share}{combed} ({job.name})",
+                f"dropped {dropped:.2f} mm²{share}{combed}{slowed} ({job.name})",
                 file=sys.stderr,
             )

@@ -1,0 +1,112 @@
+"""Overhang speed: perimeters over air slow down, exactly where the layer below ends."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from conftest import assert_clean_error, run_cli
+
+from fabpore import load_design
+from fabpore.gcodeio import parse_words
+from fabpore.pipeline import SliceOptions, gcode_jobs, sections_at
+from fabpore.profiles import load_printer
+
+
+def _segments(path: Path) -> list[tuple[int, str, np.ndarray, np.ndarray, float]]:
+    """Every extruding XY move: (layer, ;TYPE:, start, end, feed mm/min)."""
+    out = []
+    layer, kind, f = -1, "", float("nan")
+    x = y = float("nan")
+    e_last = 0.0
+    for line in path.read_text().splitlines():
+        if line.startswith(";LAYER:"):
+            layer = int(line[7:])
+        elif line.startswith(";TYPE:"):
+            kind = line[6:]
+        cmd, w = parse_words(line)
+        if cmd not in ("G0", "G1"):
+            continue
+        f = w.get("F", f)
+        nx, ny = w.get("X", x), w.get("Y", y)
+        if cmd == "G1" and "E" in w and ("X" in w or "Y" in w) and w["E"] > e_last:
+            out.append((layer, kind, np.array([x, y]), np.array([nx, ny]), f))
+        if "E" in w:
+            e_last = w["E"]
+        x, y = nx, ny
+    return out
+
+
+def test_overhanging_perimeters_and_only_they_slow_down(tmp_path: Path) -> None:
+    out, plain = tmp_path / "o.gcode", tmp_path / "p.gcode"
+    design = load_design("fig3a")
+    job = gcode_jobs(design, SliceOptions(overhang_speed=15.0))[0]
+    stats = job.write(out, workers=2)
+    base = gcode_jobs(design, SliceOptions())[0]
+    base_stats = base.write(plain, workers=2)
+    sections = sections_at(job.solids, job.mids)
+    speeds = job.printer.speeds
+    checked = slow = 0
+    for layer, kind, a, b, f in _segments(out):
+        mid = 0.5 * (a + b)
+        if layer < 1 or kind not in ("outer", "inner", "thin"):
+            assert f == 60 * min(speeds[kind], speeds["first_layer"] if layer == 0 else 1e9)
+            continue
+        below = sections[layer - 1]
+        over = not shapely.contains_xy(below, mid[0], mid[1])
+        if abs(shapely.distance(below.boundary, shapely.Point(mid))) < 1e-3:
+            continue  # at the edge to rounding of the printed coordinates
+        checked += 1
+        slow += over
+        assert f == (15.0 * 60 if over else speeds[kind] * 60), (layer, kind, mid, f)
+    assert checked > 1000 and 0.01 * checked < slow < 0.2 * checked
+
+    # the same moves, E and all: only feeds differ, and the estimate grows
+    def moves(p: Path) -> list[str]:
+        return [ln.split(" F")[0] for ln in p.read_text().splitlines() if not ln.startswith(";")]
+
+    assert moves(out) == moves(plain)
+    assert stats.filament_mm == pytest.approx(base_stats.filament_mm)
+    assert stats.time_s > base_stats.time_s and stats.overhang_mm > 1000
+    assert "; overhang_speed = 15" in out.read_text()[:2000]
+    assert "overhang_speed" not in plain.read_text()[:2000]
+
+
+def test_a_prism_has_no_overhang(tmp_path: Path) -> None:
+    job = gcode_jobs(load_design("fig1a"), SliceOptions(overhang_speed=10.0))[0]
+    assert job.write(tmp_path / "a.gcode", workers=1).overhang_mm == 0.0
+
+
+def test_the_printer_profile_may_set_it_and_the_command_line_wins(tmp_path: Path) -> None:
+    src = Path(__file__).parents[1] / "profiles" / "printers" / "generic-marlin.toml"
+    text = src.read_text().replace("\nz = ", "\noverhang = 12.0\nz = ", 1)
+    assert "overhang = 12.0" in text
+    prof = tmp_path / "slow.toml"
+    prof.write_text(text)
+    assert load_printer(str(prof)).speeds["overhang"] == 12.0
+    d = load_design("fig1a")
+    assert gcode_jobs(d, SliceOptions(printer=str(prof)))[0].settings.overhang_speed == 12.0
+    got = gcode_jobs(d, SliceOptions(printer=str(prof), overhang_speed=20.0))[0]
+    assert got.settings.overhang_speed == 20.0
+    assert gcode_jobs(d, SliceOptions())[0].settings.overhang_speed is None
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--overhang-speed", "0"], "--overhang-speed: must be a number > 0"),
+        (["--overhang-speed", "x"], "--overhang-speed"),
+    ],
+)
+def test_bad_overhang_speeds_are_refused(tmp_path: Path, args: list[str], says: str) -> None:
+    proc = run_cli("gcode", "fig1a", "-o", str(tmp_path / "x.gcode"), *args)
+    assert says in assert_clean_error(proc)
+
+
+def test_bad_overhang_speed_in_a_design_is_refused(write_design) -> None:
+    text = (Path(__file__).parents[1] / "profiles" / "designs" / "fig1a.toml").read_text()
+    path = write_design(f"{text}\n[print]\noverhang_speed = 5000\n")
+    proc = run_cli("gcode", str(path), "-o", str(path.with_suffix(".gcode")))
+    assert "print.overhang_speed: must be ≤ 1000" in assert_clean_error(proc)
