@@ -47,6 +47,7 @@ __all__ = [
     "detailed_metrics",
     "local_thickness",
     "overhang_area",
+    "overhang_faces",
     "part_metrics",
     "radial_extent",
     "voxelize",
@@ -106,10 +107,10 @@ def axis_meets_solid(solid: Solid, center: tuple[float, float]) -> bool:
     return bool((d == 0.0).any())
 
 
-def overhang_area(
+def overhang_faces(
     vertices: np.ndarray, faces: np.ndarray, *, angle: float = INFO_OVERHANG_ANGLE
-) -> float:
-    """Area of a closed mesh's faces that face down more steeply than *angle* from the vertical.
+) -> np.ndarray:
+    """Which faces of a closed mesh face down more steeply than *angle* from the vertical.
 
     Parameters
     ----------
@@ -121,19 +122,29 @@ def overhang_area(
 
     Returns
     -------
-    float
-        mm²; the faces lying on the mesh's lowest plane (the bed) are left out.
+    (F,) bool
+        The faces lying on the faces' lowest plane (the part's foot on the bed) are left out.
     """
     if len(faces) == 0:
-        return 0.0
+        return np.zeros(0, dtype=bool)
     v = vertices[faces]  # (F, 3, 3)
     n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])  # outward, twice the face's area long
     size = np.linalg.norm(n, axis=1)
-    z = vertices[:, 2]
-    tol = 1e-6 * max(float(np.ptp(vertices, axis=0).max()), 1.0)
-    on_bed = (v[:, :, 2] <= z.min() + tol).all(axis=1)
-    down = (n[:, 2] < -math.sin(math.radians(angle)) * size) & ~on_bed
-    return float(0.5 * size[down].sum())
+    z = v[:, :, 2]
+    tol = 1e-6 * max(float(np.ptp(v.reshape(-1, 3), axis=0).max()), 1.0)
+    on_bed = (z <= z.min() + tol).all(axis=1)
+    return (n[:, 2] < -math.sin(math.radians(angle)) * size) & ~on_bed
+
+
+def overhang_area(
+    vertices: np.ndarray, faces: np.ndarray, *, angle: float = INFO_OVERHANG_ANGLE
+) -> float:
+    """Area (mm²) of the faces :func:`overhang_faces` picks."""
+    down = overhang_faces(vertices, faces, angle=angle)
+    if not down.any():
+        return 0.0
+    v = vertices[faces[down]]
+    return float(0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum())
 
 
 def part_metrics(solid: Solid, envelope: Any = None, *, layers: int | None = None) -> dict:

@@ -200,18 +200,6 @@ def _direction(elev: float, azim: float) -> np.ndarray:
     return np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
 
 
-def overhanging(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F,) bool: outward faces facing down more than INFO_OVERHANG_ANGLE from the vertical,
-    those on the lowest plane (the bed) excepted (as :func:`fabpore.metrics.overhang_area`)."""
-    v = points[faces]
-    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-    size = np.linalg.norm(n, axis=1)
-    lo = float(points[np.unique(faces), 2].min()) if len(faces) else 0.0
-    tol = 1e-6 * max(float(np.ptp(points, axis=0).max()) if len(points) else 1.0, 1.0)
-    on_bed = (v[:, :, 2] <= lo + tol).all(axis=1)
-    return (n[:, 2] < -math.sin(math.radians(INFO_OVERHANG_ANGLE)) * size) & ~on_bed
-
-
 def _shade(
     points: np.ndarray,
     faces: np.ndarray,
@@ -426,8 +414,8 @@ def draw_model(
     infos : sequence of SolidInfo
     title : str
     overhangs : bool
-        Shade the faces that overhang (:func:`overhanging`) in :data:`OVERHANG_COLOUR`, seen
-        from below (where they face).
+        Shade the faces that overhang (:func:`fabpore.metrics.overhang_faces`, as ``info``
+        counts them) in :data:`OVERHANG_COLOUR`, seen from below (where they face).
 
     Returns
     -------
@@ -435,6 +423,8 @@ def draw_model(
         One 3D axes per part.
     """
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from fabpore.metrics import overhang_faces
 
     n = max(len(infos), 1)
     cols = n if n <= 3 else math.ceil(math.sqrt(n))
@@ -447,7 +437,8 @@ def draw_model(
         pts = np.asarray(info.solid.points, dtype=float)
         faces = boundary_faces(pts, info.solid.tets)
         if len(faces):
-            colours = _shade(pts, faces, overhanging(pts, faces) if overhangs else None, elev)
+            tint = overhang_faces(pts, faces) if overhangs else None
+            colours = _shade(pts, faces, tint, elev)
             coll = Poly3DCollection(
                 pts[faces], facecolors=colours, edgecolors=colours, linewidths=0.15
             )
@@ -1285,7 +1276,6 @@ __all__ = [
     "figure_png",
     "gcode_figure",
     "gcode_kind",
-    "overhanging",
     "pick_layer",
     "plan_picture",
     "read_gcode_layers",

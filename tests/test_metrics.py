@@ -152,3 +152,14 @@ def test_porous_designs_report_their_overhangs() -> None:
     assert part_metrics(build_solids(fabpore.load_design("fig1a"))[0])["overhang_area"] == 0.0
     m = part_metrics(build_solids(fabpore.load_design("fig3a"))[0])
     assert 0.02 < m["overhang_share"] < 0.3
+
+
+def test_the_foot_is_the_lowest_face_not_the_lowest_cloud_point() -> None:
+    """A cloud point the complex leaves out (below the part) must not lift the foot off the
+    bed: the bottom would count as an overhang."""
+    import dataclasses
+
+    solid = convex_hull(np.vstack([_ring(20.0, 0.0), _ring(20.0, 10.0)]))
+    assert part_metrics(solid)["overhang_area"] == 0.0
+    lonely = dataclasses.replace(solid, points=np.vstack([solid.points, [[0.0, 0.0, -5.0]]]))
+    assert part_metrics(lonely)["overhang_area"] == 0.0

@@ -338,7 +338,9 @@ def test_overhanging_faces_are_those_info_counts() -> None:
 
     solid = build_solids(fabpore.load_design("fig3a"))[0]
     faces = pv.boundary_faces(solid.points, solid.tets)
-    over = pv.overhanging(solid.points, faces)
+    from fabpore.metrics import overhang_faces
+
+    over = overhang_faces(solid.points, faces)
     v = solid.points[faces[over]]
     area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum()
     assert over.any() and not over.all()
