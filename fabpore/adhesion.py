@@ -30,7 +30,6 @@ import numpy as np
 import shapely
 
 from fabpore import offset
-from fabpore.shoelace import signed_areas
 
 __all__ = ["ADHESION_ARC_TOL", "adhesion_loops", "brim_loop_count", "envelope", "footprint_margin"]
 
@@ -69,16 +68,6 @@ def footprint_margin(
     return reach
 
 
-def _contours(r: Any) -> list[np.ndarray]:
-    """The counter-clockwise paths of region *r* (its outer contours, holes left out)."""
-    paths = [p for p in r.to_polygons() if len(p) >= 3]
-    if not paths:
-        return []
-    cnt = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
-    area = signed_areas(np.concatenate(paths), cnt)
-    return [p for p, a in zip(paths, area.tolist(), strict=True) if a > 0]
-
-
 def envelope(polys: list[Any], reach: float) -> Any:
     """The region a brim goes round: the islands' exteriors, closed by *reach* (mm, round
     joins), holes filled (see the module docstring); a Clipper region."""
@@ -86,28 +75,17 @@ def envelope(polys: list[Any], reach: float) -> Any:
     if outline.is_empty() or reach <= 0:
         return outline
     closed = _grow(_grow(outline, reach), -reach)
-    return offset.union_paths(_contours(closed))
+    return offset.union_paths([p for p, hole in offset.rings(closed) if not hole])
 
 
 def _outline(polys: list[Any]) -> Any:
-    """The union of the polygons' exteriors (holes filled), as a Clipper region."""
+    """The union of the polygons' exteriors (holes filled), as a Clipper region (a nested
+    cascade's outer ring, filled, holds the inner parts whole)."""
     parts = shapely.get_parts(np.asarray(polys, dtype=object))
     parts = parts[(shapely.get_type_id(parts) == 3) & ~shapely.is_empty(parts)]
     if len(parts) == 0:
         return offset.empty()
-    rings = shapely.get_exterior_ring(parts)
-    n = shapely.get_num_coordinates(rings)
-    xy = shapely.get_coordinates(rings)
-    ends = np.cumsum(n)
-    paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
-    if not paths:
-        return offset.empty()
-    cnt = np.fromiter(map(len, paths), dtype=np.int64, count=len(paths))
-    area = signed_areas(np.concatenate(paths), cnt)
-    # all counter-clockwise: the non-zero rule is then their union (a nested cascade's outer
-    # ring's exterior holds the inner parts' whole)
-    paths = [p if a > 0 else p[::-1].copy() for p, a in zip(paths, area.tolist(), strict=True)]
-    return offset.union_paths(paths)
+    return offset.region(shapely.union_all(shapely.polygons(shapely.get_exterior_ring(parts))))
 
 
 def adhesion_loops(
