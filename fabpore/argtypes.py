@@ -67,3 +67,20 @@ def skirt_loops(text: str) -> int:
     return _checked(
         text, int, lambda v: 0 <= v <= SKIRT_MAX_LOOPS, f"an integer 0..{SKIRT_MAX_LOOPS}"
     )
+
+
+def layer_time(text: str) -> float:
+    """A minimum layer time, s: 0..:data:`~fabpore.printspec.MIN_LAYER_TIME_MAX` (0: off)."""
+    from fabpore.printspec import MIN_LAYER_TIME_MAX
+
+    return _checked(
+        text,
+        float,
+        lambda v: 0.0 <= v <= MIN_LAYER_TIME_MAX,
+        f"a number 0..{MIN_LAYER_TIME_MAX:g} (seconds)",
+    )
+
+
+def print_speed(text: str) -> float:
+    """A print speed, mm/s: above 0, at most 1000."""
+    return _checked(text, float, lambda v: 0.0 < v <= 1000.0, "a number in (0, 1000] (mm/s)")

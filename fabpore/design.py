@@ -30,7 +30,14 @@ from fabpore import resources
 from fabpore.cloud import LayeredCloud, chord_factor, generate_set
 from fabpore.constants import DESIGN_MAX_LAYERS, DESIGN_MAX_POINTS
 from fabpore.errors import DesignError
-from fabpore.printspec import ADHESION_MAX_MM, SKIRT_MAX_LOOPS, SLICERS, TRAVELS, PrintSpec
+from fabpore.printspec import (
+    ADHESION_MAX_MM,
+    MIN_LAYER_TIME_MAX,
+    SKIRT_MAX_LOOPS,
+    SLICERS,
+    TRAVELS,
+    PrintSpec,
+)
 from fabpore.process import Constant, Process, Value
 
 HullKind = Literal["convex", "concave"]
@@ -575,6 +582,14 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
     if "overhang_speed" in v:
         out["overhang_speed"] = r.number(
             v["overhang_speed"], "print.overhang_speed", gt=0.0, le=1000.0
+        )
+    if "min_layer_time" in v:
+        out["min_layer_time"] = r.number(
+            v["min_layer_time"], "print.min_layer_time", ge=0.0, le=MIN_LAYER_TIME_MAX
+        )
+    if "min_print_speed" in v:
+        out["min_print_speed"] = r.number(
+            v["min_print_speed"], "print.min_print_speed", gt=0.0, le=1000.0
         )
     return PrintSpec(**out)
 

@@ -41,6 +41,7 @@ import shapely
 from fabpore._version import __version__
 from fabpore.constants import GCODE_MIN_SEGMENT
 from fabpore.paths import BEAD_KINDS, FlatBeads, LayerPlan, flat_beads
+from fabpore.printspec import MIN_PRINT_SPEED
 from fabpore.profiles import (
     MaterialProfile,
     PrinterProfile,
@@ -133,6 +134,11 @@ class GcodeSettings:
         Perimeter and thin-wall segments that overhang the layer below (their mid-point
         outside its section: more than half the bead over air) print at most this fast,
         mm/s; None: as any other.
+    min_layer_time : float
+        Cooling: a layer whose estimated time is shorter than this (s) has its extruding moves
+        slowed by one factor until it takes that long (0: never; see :func:`body_blocks`).
+    min_print_speed : float
+        The slowdown takes no move below this speed, mm/s (slower ones stay as they are).
     """
 
     printer: PrinterProfile
@@ -146,6 +152,8 @@ class GcodeSettings:
     slicer: str = "solid"
     travel: str = "straight"
     overhang_speed: float | None = None
+    min_layer_time: float = 0.0
+    min_print_speed: float = MIN_PRINT_SPEED
 
     @property
     def retraction(self) -> Retraction:
@@ -194,6 +202,10 @@ class GcodeStats:
         Travels routed inside the part (that would have retracted).
     overhang_mm : float
         Extrusion slowed down as overhanging (``overhang_speed``), mm.
+    slowed_layers : int
+        Layers slowed down for cooling (``min_layer_time``).
+    slowed_s : float
+        The time that slowdown added, s.
     lines : int
         Body lines written.
     section_area, dropped_area : float
@@ -210,6 +222,8 @@ class GcodeStats:
     retractions: int = 0
     combed: int = 0
     overhang_mm: float = 0.0
+    slowed_layers: int = 0
+    slowed_s: float = 0.0
     lines: int = 0
     section_area: float = 0.0
     dropped_area: float = 0.0
@@ -504,6 +518,9 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         out.append(f"; travel = {settings.travel}")
     if settings.overhang_speed is not None:
         out.append(f"; overhang_speed = {fmt(settings.overhang_speed)}")
+    if settings.min_layer_time > 0:
+        out.append(f"; min_layer_time = {fmt(settings.min_layer_time)}")
+        out.append(f"; min_print_speed = {fmt(settings.min_print_speed)}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
     else:
@@ -517,6 +534,11 @@ def _totals(settings: GcodeSettings, stats: GcodeStats) -> list[str]:
         f"; estimated printing time [s] = {fmt(stats.time_s, 0)}",
         f"; filament used [mm] = {fmt(stats.filament_mm, 2)}",
         f"; filament used [cm3] = {fmt(stats.filament_cm3(settings.printer.filament_diameter), 3)}",
+        *(
+            [f"; layers slowed for cooling = {stats.slowed_layers}"]
+            if settings.min_layer_time > 0
+            else []
+        ),
         f"; sliced area [mm2] = {fmt(stats.section_area, 2)}",
         f"; dropped area [mm2] = {fmt(stats.dropped_area, 3)}",
     ]
@@ -591,6 +613,8 @@ def body_blocks(
     # the layer below's section for the overhang test: "bed" before the first layer
     below: list[Any] = ["bed"]
     slow_kinds = np.array([BEAD_KINDS.index(k) for k in ("outer", "inner", "thin")])
+    t_min, v_min = settings.min_layer_time, settings.min_print_speed
+    layer_t0 = [0.0]  # stats.time_s when the current layer began
 
     def feed_text(v: float) -> str:
         if v not in feed_texts:
@@ -630,6 +654,7 @@ def body_blocks(
         moves: list[str],
         feeds: list[str],
         evals_end: np.ndarray,
+        pre: tuple[np.ndarray, ...],
         routes: tuple[np.ndarray, list[str], np.ndarray] | None = None,
     ) -> None:
         """A layer's beads in print order, each after its travel, all at once.
@@ -644,16 +669,10 @@ def body_blocks(
 
         *routes* = ``(n_v (n,), lines, times (n,))``: a combed travel's ``G0`` lines to the
         vertices of its route before its own ``G0`` (*dist* is then the route's length, and
-        its time is given).
+        its time is given). *pre*: :func:`prefix` of the travels.
         """
+        moved, has_r, hop, has_dr, fin, tt = pre
         n = len(printed)
-        moved = dist >= 1e-6
-        go = moved & leaves
-        was = np.zeros(n, dtype=bool)
-        was[0] = head.retracted
-        has_r = go & ~was & (r.length > 0)
-        hop = go & (r.lift > 0) & (not math.isnan(head.z))
-        has_dr = was | has_r
         kinds = [names[b] for b in printed.tolist()]
         has_type = np.array([k != q for k, q in zip(kinds, [head.kind, *kinds[:-1]], strict=True)])
         c = counts[printed]
@@ -695,13 +714,7 @@ def body_blocks(
         lines[where] = mv
         out += lines.tolist()
         # the time and length of each bead's prefix, added in the order of its lines
-        rt, dt = r.length / r.speed, r.length / (r.deretract_speed or r.speed)
-        ht = 2 * r.lift / p.speeds["z"]
-        fin = moved & np.isfinite(dist)
-        tt = np.zeros(n)
-        tt[fin] = stop_to_stop_time(dist[fin], travel_v, p.travel_accel)
         if routes is not None:
-            tt[n_v > 0] = routes[2][n_v > 0]
             stats.combed += int((n_v > 0).sum())
         some = np.flatnonzero(has_r | hop | fin | has_dr)
         rows = zip(
@@ -725,6 +738,71 @@ def body_blocks(
                 stats.time_s += dt
         stats.retractions += int(has_r.sum())
         head.retracted = False
+
+    rt, dt = r.length / r.speed, r.length / (r.deretract_speed or r.speed)
+    ht = 2 * r.lift / p.speeds["z"]
+
+    def prefix(
+        dist: np.ndarray,
+        leaves: np.ndarray,
+        routes: tuple[np.ndarray, list[str], np.ndarray] | None,
+    ) -> tuple[np.ndarray, ...]:
+        """What comes before each bead: ``(moved, retracts, hops, primes, timed, travel
+        times)``, (n,) each, from the travels' lengths *dist* and whether they *leave*."""
+        n = len(dist)
+        moved = dist >= 1e-6
+        go = moved & leaves
+        was = np.zeros(n, dtype=bool)
+        was[0] = head.retracted
+        has_r = go & ~was & (r.length > 0)
+        hop = go & (r.lift > 0) & (not math.isnan(head.z))
+        has_dr = was | has_r
+        fin = moved & np.isfinite(dist)
+        tt = np.zeros(n)
+        tt[fin] = stop_to_stop_time(dist[fin], travel_v, p.travel_accel)
+        if routes is not None:
+            tt[routes[0] > 0] = routes[2][routes[0] > 0]
+        return moved, has_r, hop, has_dr, fin, tt
+
+    def prefix_time(pre: tuple[np.ndarray, ...]) -> float:
+        """The time of :func:`prefix`'s retractions, hops, travels and primings, s."""
+        _, has_r, hop, has_dr, fin, tt = pre
+        return float(rt * has_r.sum() + ht * hop.sum() + tt[fin].sum() + dt * has_dr.sum())
+
+    def cooled(
+        d: np.ndarray,
+        lengths: np.ndarray,
+        v: np.ndarray,
+        first: np.ndarray,
+        last: np.ndarray,
+        target: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The speeds *v* (s,) slowed by one factor k so that the moves take *target* s.
+
+        A speed above the minimum becomes ``max(k·v, v_min)``, rounded down to a whole mm/min
+        (the feed rate written, so that the estimate is the printer's); slower ones stay. k
+        is the largest (by bisection, to 1e-4) whose time reaches *target*; 0 when none does.
+        Returns the speeds and the segments' times (s,).
+        """
+        fast = v > v_min
+
+        def at(k: float) -> tuple[np.ndarray, np.ndarray]:
+            vk = v.copy()
+            vk[fast] = np.maximum(np.floor(v[fast] * (60.0 * k)) / 60.0, v_min)
+            return vk, segment_times(d, lengths, vk, first, last, p.accel, jd)
+
+        best = at(0.0)
+        if float(best[1].sum()) <= target:
+            return best
+        lo, hi = 0.0, 1.0  # T(lo) > target > T(hi)
+        while hi - lo > 1e-4:
+            mid = 0.5 * (lo + hi)
+            trial = at(mid)
+            if float(trial[1].sum()) >= target:
+                lo, best = mid, trial
+            else:
+                hi = mid
+        return best
 
     def overhanging(region: Any, mid: np.ndarray, kind: np.ndarray) -> np.ndarray:
         """(s,) bool: perimeter and thin-wall segments (of *kind* (s,) codes) whose mid-points
@@ -835,7 +913,7 @@ def body_blocks(
                 v = np.where(over, np.minimum(v, v_over), v)
             else:
                 over = None
-        stats.time_s += float(segment_times(d, lengths, v, first, last, p.accel, jd).sum())
+        seg_t = segment_times(d, lengths, v, first, last, p.accel, jd)
         de = lengths * cross_section(plan.height, width) * e_per_area
         evals = de if rel else head.e + np.cumsum(de)
         # every extruding move of the layer, "G1 X… Y… E…", built at once
@@ -848,14 +926,6 @@ def body_blocks(
         ).tolist()
         # travels: from where the head is (then each bead's end) to each bead's start
         printed = np.flatnonzero(counts)
-        if over is not None:  # each bead's first move at its first segment's speed, and a
-            # feed rate wherever the speed changes inside a bead
-            for b, i in zip(printed.tolist(), np.flatnonzero(first).tolist(), strict=True):
-                feeds[b] = feed_text(float(v[i]))
-            change = np.flatnonzero(~first & (v != np.r_[v[:1], v[:-1]]))
-            for i in change.tolist():
-                moves[i] += " F" + feed_text(float(v[i]))
-            stats.overhang_mm += float(lengths[over].sum())
         starts = xy_all[first_v[printed]]
         last_end = ends[np.cumsum(counts[printed]) - 1]
         froms = np.vstack([[head.x, head.y], last_end[:-1]])
@@ -866,9 +936,33 @@ def body_blocks(
         routes = None
         if fb.n_via is not None and leaves.any():
             routes = combed(fb, printed, froms, starts, dist, leaves)
+        pre = prefix(dist, leaves, routes)
+        # cooling: a layer shorter than t_min has its extruding moves slowed (travels,
+        # retractions and the layer change keep their speeds, and count)
+        slowed = False
+        if t_min > 0:
+            other = stats.time_s - layer_t0[0]  # the layer change so far
+            t_ext = float(seg_t.sum())
+            if other + t_ext < t_min:
+                other += prefix_time(pre)
+                if other + t_ext < t_min:
+                    v, seg_t = cooled(d, lengths, v, first, last, t_min - other)
+                    slowed = True
+                    stats.slowed_layers += 1
+                    stats.slowed_s += float(seg_t.sum()) - t_ext
+        stats.time_s += float(seg_t.sum())
+        if over is not None or slowed:  # each bead's first move at its first segment's
+            # speed, and a feed rate wherever the speed changes inside a bead
+            for b, i in zip(printed.tolist(), np.flatnonzero(first).tolist(), strict=True):
+                feeds[b] = feed_text(float(v[i]))
+            change = np.flatnonzero(~first & (v != np.r_[v[:1], v[:-1]]))
+            for i in change.tolist():
+                moves[i] += " F" + feed_text(float(v[i]))
+        if over is not None:
+            stats.overhang_mm += float(lengths[over].sum())
         evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
         _assemble_beads(
-            out, names, printed, counts, starts, dist, leaves, moves, feeds, evals_end, routes
+            out, names, printed, counts, starts, dist, leaves, moves, feeds, evals_end, pre, routes
         )
         last = int(printed[-1])
         head.kind = names[last]
@@ -882,6 +976,7 @@ def body_blocks(
     def layer_lines(plan: LayerPlan) -> list[str]:
         out: list[str] = []
         k = plan.index
+        layer_t0[0] = stats.time_s
         stats.layers += 1
         stats.section_area += float(plan.section_area)
         if plan.dropped_area > 0:

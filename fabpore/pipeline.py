@@ -36,12 +36,21 @@ from fabpore.argtypes import (
     adhesion_mm,
     finite_float,
     fraction,
+    layer_time,
     nonneg_int,
     positive_float,
+    print_speed,
     skirt_loops,
 )
 from fabpore.errors import InputError
-from fabpore.printspec import SKIRT_DISTANCE, SLICERS, TRAVELS, PrintSpec
+from fabpore.printspec import (
+    MIN_LAYER_TIME,
+    MIN_PRINT_SPEED,
+    SKIRT_DISTANCE,
+    SLICERS,
+    TRAVELS,
+    PrintSpec,
+)
 
 # Light at import time: the CLI calls add_slicing_arguments while building its parser, so
 # numpy, shapely and the stages are imported inside the functions that need them.
@@ -168,6 +177,20 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "else no slowdown)",
     )
     g.add_argument(
+        "--min-layer-time",
+        type=layer_time,
+        metavar="S",
+        help="cooling: slow the extruding moves of a layer that would print faster than this "
+        f"(default: the material's, else {MIN_LAYER_TIME:g}; 0: never)",
+    )
+    g.add_argument(
+        "--min-print-speed",
+        type=print_speed,
+        metavar="MM/S",
+        help="the cooling slowdown's lowest speed "
+        f"(default: the material's, else {MIN_PRINT_SPEED:g})",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -212,6 +235,9 @@ class SliceSettings:
         The skirt's gap and the brim's width, mm.
     overhang_speed : float or None
         Overhanging perimeters print at most this fast, mm/s (None: no slowdown).
+    min_layer_time, min_print_speed : float
+        Cooling: a layer shorter than *min_layer_time* s (0: none) has its extruding moves
+        slowed, none below *min_print_speed* mm/s (:func:`fabpore.gcode.body_blocks`).
     """
 
     printer: PrinterProfile
@@ -234,6 +260,8 @@ class SliceSettings:
     skirt_distance: float = SKIRT_DISTANCE
     brim: float = 0.0
     overhang_speed: float | None = None
+    min_layer_time: float = 0.0
+    min_print_speed: float = MIN_PRINT_SPEED
 
     def adhesion(self) -> Any:
         """The skirt and brim as a :class:`fabpore.toolpath.Adhesion` (None: neither)."""
@@ -262,6 +290,8 @@ _FLAG = {
     "skirt_distance": "--skirt-distance",
     "brim": "--brim",
     "overhang_speed": "--overhang-speed",
+    "min_layer_time": "--min-layer-time",
+    "min_print_speed": "--min-print-speed",
 }
 
 
@@ -365,9 +395,23 @@ def resolve_settings(
         outer_first=bool(pick("outer_first")[0]),
         travel=travel or "straight",
         overhang_speed=pick("overhang_speed")[0] or printer.speeds.get("overhang"),
+        **_cooling(pick, material),
         **adhesion,
         **values,
     )
+
+
+def _cooling(pick: Callable[[str], tuple[Any, str | None]], material: Any) -> dict[str, float]:
+    """``min_layer_time`` and ``min_print_speed``: the command line, the design, the material,
+    then :data:`~fabpore.printspec.MIN_LAYER_TIME` / :data:`~fabpore.printspec.MIN_PRINT_SPEED`."""
+    out = {}
+    defaults = (("min_layer_time", MIN_LAYER_TIME), ("min_print_speed", MIN_PRINT_SPEED))
+    for name, fallback in defaults:
+        v, _ = pick(name)
+        if v is None:
+            v = getattr(material, name)
+        out[name] = float(fallback if v is None else v)
+    return out
 
 
 # --------------------------------------------------------------------------- placement and layers
@@ -1154,6 +1198,8 @@ def make_jobs(
             slicer=settings.slicer,
             travel=settings.travel,
             overhang_speed=settings.overhang_speed,
+            min_layer_time=settings.min_layer_time,
+            min_print_speed=settings.min_print_speed,
         )
         fixed = [*start_lines(gs), *end_lines(gs)]
         pts = np.concatenate(

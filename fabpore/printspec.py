@@ -12,6 +12,9 @@ from dataclasses import dataclass
 
 __all__ = [
     "ADHESION_MAX_MM",
+    "MIN_LAYER_TIME",
+    "MIN_LAYER_TIME_MAX",
+    "MIN_PRINT_SPEED",
     "SKIRT_DISTANCE",
     "SKIRT_MAX_LOOPS",
     "SLICERS",
@@ -39,6 +42,19 @@ ADHESION_MAX_MM = 100.0
 #: ``[defaults]`` say (mm; CuraEngine's classic skirt distance).
 SKIRT_DISTANCE = 3.0
 
+#: Cooling: a layer whose estimated time is below this many seconds has its extruding moves
+#: slowed until it takes that long (0: never), when neither the command line, the design nor
+#: the material say; PrusaSlicer's ``slowdown_below_layer_time`` and CuraEngine's
+#: ``cool_min_layer_time`` default to 5 s too.
+MIN_LAYER_TIME = 5.0
+
+#: The cooling slowdown never takes an extruding move below this speed, mm/s (PrusaSlicer's
+#: ``min_print_speed``, CuraEngine's ``cool_min_speed``: both 10).
+MIN_PRINT_SPEED = 10.0
+
+#: ``min_layer_time``: at most this many seconds.
+MIN_LAYER_TIME_MAX = 600.0
+
 
 @dataclass(frozen=True)
 class PrintSpec:
@@ -63,3 +79,5 @@ class PrintSpec:
     skirt_distance: float | None = None
     brim: float | None = None
     overhang_speed: float | None = None
+    min_layer_time: float | None = None
+    min_print_speed: float | None = None

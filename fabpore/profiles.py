@@ -41,7 +41,7 @@ from typing import Any
 
 from fabpore import resources
 from fabpore.errors import InputError, ProfileError
-from fabpore.printspec import ADHESION_MAX_MM, SKIRT_MAX_LOOPS, TRAVELS
+from fabpore.printspec import ADHESION_MAX_MM, MIN_LAYER_TIME_MAX, SKIRT_MAX_LOOPS, TRAVELS
 
 #: Seam placements understood by the toolpath stage.
 SEAMS = ("aligned", "nearest", "random", "rear")
@@ -154,6 +154,8 @@ _MATERIAL_SCHEMA: dict[str, dict[str, _Key]] = {
         "fan_from_layer": _i(0, 1000),
         "flow": _f(0.5, 1.5),
         "travel": _Key("choice", choices=TRAVELS, required=False),
+        "min_layer_time": _f(0.0, MIN_LAYER_TIME_MAX, required=False),
+        "min_print_speed": _f(1.0, 1000.0, required=False),
     },
     "retraction": {
         "length": _f(0.0, 20.0, required=False),
@@ -358,6 +360,10 @@ class MaterialProfile:
     travel : {"straight", "comb"} or None
         The travel mode this material prints best with (PETG strings across pores: it
         combs), over the printer's ``[defaults]``; None: the printer's.
+    min_layer_time, min_print_speed : float or None
+        Cooling: a layer shorter than *min_layer_time* s has its extruding moves slowed, never
+        below *min_print_speed* mm/s; None: :data:`~fabpore.printspec.MIN_LAYER_TIME` and
+        :data:`~fabpore.printspec.MIN_PRINT_SPEED`.
     """
 
     name: str
@@ -372,6 +378,8 @@ class MaterialProfile:
     retraction_length: float | None = None
     retraction_speed: float | None = None
     travel: str | None = None
+    min_layer_time: float | None = None
+    min_print_speed: float | None = None
 
 
 def _locate(kind: str, name_or_path: str | Path) -> Path:

@@ -92,6 +92,11 @@ def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) 
                 if over is not None
                 else ""
             )
+            if stats.slowed_layers:
+                slowed += (
+                    f", {stats.slowed_layers} layers slowed to "
+                    f"{job.gcode_settings.min_layer_time:g} s for cooling"
+                )
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "
