@@ -285,6 +285,31 @@ def test_cli_writes_one_file_per_part(tmp_path: Path) -> None:
     assert len(nested.solids) == 3 and nested.name == "fig6"
 
 
+def test_cli_json_summarises_every_part(tmp_path: Path) -> None:
+    import json
+
+    proc = run_cli("gcode", "fig6", "-o", "f.gcode", "--json", "-q", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""  # -q: no summary lines; the JSON alone on stdout
+    doc = json.loads(proc.stdout)
+    assert doc["design"] == "fig6"
+    assert [p["name"] for p in doc["parts"]] == ["fig6-1", "fig6-2", "fig6-3"]
+    for part in doc["parts"]:
+        path = tmp_path / part["file"]
+        assert part["bytes"] == path.stat().st_size
+        g = read_gcode(path, paths=False)
+        assert part["layers"] == int(g.header["layers"]) == len(g.layers)
+        assert part["time_s"] == pytest.approx(
+            float(g.header["estimated printing time [s]"]), abs=1
+        )
+        assert part["filament_mm"] == pytest.approx(g.layer_extruded, rel=1e-4)
+        assert part["dropped_area"] == pytest.approx(
+            float(g.header["dropped area [mm2]"]), abs=1e-3
+        )
+        assert 0 < part["dropped_share"] < 0.05 and part["retractions"] > 0
+        assert (part["printer"], part["material"]) == ("generic-marlin", "pla")
+
+
 @needs_stages
 def test_cli_refuses_off_the_bed_and_too_hot(tmp_path: Path, write_design) -> None:
     text = (Path(__file__).parent.parent / "profiles/designs/fig3a.toml").read_text()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
+from typing import Any
 
 from fabpore.commands.common import (
     add_design_arguments,
@@ -30,6 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="one JSON document on stdout: each part's file, layers, time estimate, filament "
+        "and areas",
+    )
     add_executor_arguments(p)
     p.set_defaults(handler=run)
 
@@ -50,13 +57,53 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         # one pool for all the parts of a cascade: its workers start (and import) once
         pool = stack.enter_context(PlanningPool(jobs, workers)) if workers > 1 else None
-        _write_all(args, jobs, paths, pool)
+        done = _write_all(args, jobs, paths, pool)
+    if getattr(args, "json", False):
+        import json
+
+        doc = {"design": design.name, "parts": [summary(j, p, st) for j, p, st in done]}
+        print(json.dumps(doc))
     return 0
 
 
-def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) -> None:
+def summary(job: Any, path: Any, stats: Any) -> dict[str, Any]:
+    """``gcode --json``'s entry for one part (*job*'s file *path*, its :class:`GcodeStats`):
+    times in s, lengths in mm, areas in mm², volumes in cm³."""
+    from pathlib import Path
+
+    sliced = stats.section_area
+    return {
+        "name": job.name,
+        "file": str(path),
+        "bytes": Path(path).stat().st_size,
+        "layers": stats.layers,
+        "lines": stats.lines,
+        "time_s": round(stats.time_s, 3),
+        "filament_mm": round(stats.filament_mm, 3),
+        "filament_cm3": round(stats.filament_cm3(job.printer.filament_diameter), 6),
+        "extrusion_mm": round(stats.extrusion_length_mm, 3),
+        "travel_mm": round(stats.travel_mm, 3),
+        "retractions": stats.retractions,
+        "combed": stats.combed,
+        "section_area": round(sliced, 4),
+        "dropped_area": round(stats.dropped_area, 4),
+        "dropped_share": round(stats.dropped_area / sliced, 6) if sliced > 0 else 0.0,
+        "overhang_mm": round(stats.overhang_mm, 3),
+        "slowed_layers": stats.slowed_layers,
+        "slowed_s": round(stats.slowed_s, 3),
+        "printer": job.printer.name,
+        "material": job.material.name,
+    }
+
+
+def _write_all(
+    args: argparse.Namespace, jobs: list, paths: list, pool: object
+) -> list[tuple[Any, Any, Any]]:
+    """Write each job to its path (a progress bar on a TTY, a summary line on stderr);
+    ``(job, path, stats)`` each."""
     from fabpore.gcode import format_hms
 
+    done = []
     show_bar = not args.quiet and sys.stderr.isatty()
     for path, job in zip(paths, jobs, strict=True):
         bar = None
@@ -104,3 +151,5 @@ def _write_all(args: argparse.Namespace, jobs: list, paths: list, pool: object) 
                 f"dropped {dropped:.2f} mm²{share}{combed}{slowed} ({job.name})",
                 file=sys.stderr,
             )
+        done.append((job, path, stats))
+    return done
