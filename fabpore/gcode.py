@@ -383,6 +383,9 @@ class _Head:
     z: float = math.nan
     e: float = 0.0  # absolute E position (absolute mode only)
     f: float = math.nan  # last feed rate, mm/min
+    # the head stopped where the last plan's last bead ends (the next plan's first combed
+    # travel starts there)
+    at_plan_end: bool = False
     retracted: bool = False
     kind: str = ""
     fan: float = 0.0
@@ -835,12 +838,13 @@ def body_blocks(
         G0 lines, their times (n,))`` for :func:`_assemble_beads`, or None if there is none.
 
         A route was planned from the previous bead's end: it is taken only when that bead
-        printed (a bead with no segment longer than the minimum is left out).
+        printed (a bead with no segment longer than the minimum is left out); the first
+        bead's, from where the layer below ended, only when the head stopped there.
         """
         nv_all = fb.n_via
         assert nv_all is not None and fb.via is not None
         nv = nv_all[printed]
-        after_prev = np.r_[False, printed[1:] == printed[:-1] + 1]
+        after_prev = np.r_[head.at_plan_end and printed[0] == 0, printed[1:] == printed[:-1] + 1]
         use = leaves & (nv > 0) & after_prev
         if not use.any():
             return None
@@ -890,6 +894,8 @@ def body_blocks(
         d = np.diff(vv, axis=0)
         lengths = np.hypot(d[:, 0], d[:, 1])
         keep = (ob[1:] == ob[:-1]) & (lengths > GCODE_MIN_SEGMENT)
+        # the last segment kept: the head will stop at the plan's end (plan_end)
+        head.at_plan_end = bool(len(keep)) and bool(keep[-1])
         if not keep.any():
             return
         seg_bead = ob[1:][keep]

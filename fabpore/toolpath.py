@@ -427,6 +427,7 @@ def _finish_layer(
     # Order islands by nearest neighbour, then the beads inside each; a skirt and a brim first
     # (outermost loop first: the brim ends next to the part), as an island of their own.
     pos = np.array(start, dtype=np.float64) if start is not None else None
+    start_pos = pos
     first: list[Bead] = []
     if layer.adhesion is not None:  # round the islands that print (not what was dropped)
         printed = [p for p, isl in zip(polys, per_island, strict=True) if any(isl)]
@@ -446,7 +447,8 @@ def _finish_layer(
             islands.append(tuple(beads))
     via = n_via = None
     if layer.comb is not None:  # the skirt and brim lie outside the part: not combed
-        via, n_via = _comb(layer, islands)
+        # the first travel too, from where the layer below ended (unless a skirt comes first)
+        via, n_via = _comb(layer, islands, None if first else start_pos)
         n_via = np.r_[np.zeros(len(first), dtype=np.int64), n_via]
     if first:
         islands.insert(0, tuple(first))
@@ -456,11 +458,14 @@ def _finish_layer(
     )  # fmt: skip
 
 
-def _comb(layer: _Layer, islands: list[tuple[Bead, ...]]) -> tuple[np.ndarray, np.ndarray]:
+def _comb(
+    layer: _Layer, islands: list[tuple[Bead, ...]], start: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The combed travels of a layer whose beads are *islands* (in print order): the routes
     inside the part of the travels between two beads of one island that the section does not
-    cover, as :attr:`LayerPlan.via` and :attr:`LayerPlan.n_via` (routes the section does not
-    cover either, or between parts of the comb region, stay straight)."""
+    cover, and of the first travel, from *start* (where the layer below ended, if known), as
+    :attr:`LayerPlan.via` and :attr:`LayerPlan.n_via` (routes the section does not cover
+    either, or between parts of the comb region, stay straight)."""
     sizes = [len(isl) for isl in islands]
     n_via = np.zeros(sum(sizes), dtype=np.int64)
     beads = [b for isl in islands for b in isl]
@@ -469,10 +474,18 @@ def _comb(layer: _Layer, islands: list[tuple[Bead, ...]]) -> tuple[np.ndarray, n
     # the travels before every bead but each island's first: from the previous bead's end
     nxt = np.ones(len(beads), dtype=bool)
     nxt[np.cumsum([0, *sizes[:-1]])] = False
+    nxt[0] = start is not None
     idx = np.flatnonzero(nxt)
     if len(idx) == 0 or len(layer.comb) == 0:
         return np.zeros((0, 2)), n_via
-    ends = np.array([b.xy[0] if b.closed else b.xy[-1] for b in (beads[i - 1] for i in idx)])
+
+    def end(i: int) -> Any:  # where the travel to bead i starts
+        if i == 0:
+            return start
+        b = beads[i - 1]
+        return b.xy[0] if b.closed else b.xy[-1]
+
+    ends = np.array([end(i) for i in idx.tolist()])
     starts = np.array([beads[i].xy[0] for i in idx])
     lines = shapely.linestrings(np.stack([ends, starts], axis=1))
     # the section's valid polygons (the region itself, unless it came in invalid)

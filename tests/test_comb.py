@@ -169,6 +169,23 @@ def test_combed_gcode_prints_the_same_beads_with_fewer_retractions(fig3a_pair: d
     assert sum(int((p.n_via > 0).sum()) for p in plans) >= c_stats.combed
 
 
+def test_a_layers_first_travel_combs_from_where_the_layer_below_ended(fig3a_pair: dict) -> None:
+    from fabpore.pipeline import task_bounds
+
+    job, c_path, _ = fig3a_pair["comb"]
+    straight, combed = read_gcode(fig3a_pair["straight"][1]), read_gcode(c_path)
+    task_first = {a for a, _ in task_bounds(job.layers)}
+    routed = 0
+    for s_layer, c_layer in zip(straight.layers[1:], combed.layers[1:], strict=True):
+        t_s, t_c = s_layer.travels[0], c_layer.travels[0]
+        assert np.array_equal(t_s.xy[[0, -1]], t_c.xy[[0, -1]])  # the same ends
+        if len(t_c.xy) > 2:  # a route, planned where the layer below ended
+            routed += 1
+            assert t_s.retracted and not t_c.retracted
+            assert c_layer.index not in task_first  # a task's first layer starts from nowhere
+    assert routed > 50  # of 224 layers
+
+
 def test_combing_through_the_planning_pool_is_the_same(fig3a_pair: dict, tmp_path: Path) -> None:
     job, path, _ = fig3a_pair["comb"]  # written by the default pool of workers
     job.write(tmp_path / "one.gcode", workers=1)
