@@ -90,9 +90,22 @@ class SliceOptions(PrintSpec):
     ----------
     nested : bool
         Print every part of a cascade in place, in one job.
+    realizations : str or None
+        ``"A:B"`` or ``"N"`` (:func:`fabpore.sweep.parse_realizations`): print those
+        realizations side by side in one job, on a grid (:func:`arrange`).
+    spacing : float or None
+        The gap between two parts of such a batch, mm (None: :data:`BATCH_SPACING` plus twice
+        the brim).
     """
 
     nested: bool = False
+    realizations: str | None = None
+    spacing: float | None = None
+
+
+#: The gap between the parts of a batch of realizations (``--realizations``) when
+#: ``--spacing`` does not say, mm; twice the brim's width is added.
+BATCH_SPACING = 5.0
 
 
 def _placement(text: str) -> str | tuple[float, float]:
@@ -194,6 +207,20 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
+    )
+    g.add_argument(
+        "--realizations",
+        metavar="A:B",
+        help="print realizations A..B-1 (or 0..N-1 for N) side by side in one job, on a grid "
+        "centred as --placement says (each part of a cascade on its own, or each cascade "
+        "--nested)",
+    )
+    g.add_argument(
+        "--spacing",
+        type=adhesion_mm,
+        metavar="MM",
+        help=f"the gap between the parts of --realizations (default {BATCH_SPACING:g} "
+        "plus twice the brim)",
     )
 
 
@@ -1133,8 +1160,11 @@ def make_jobs(
     *,
     title: str = "",
     planner: Planner | None = None,
+    one_job: bool = False,
+    name: str | None = None,
 ) -> list[GcodeJob]:
-    """Place *solids*, check safety, and make their jobs (one each, or one with ``nested``).
+    """Place *solids*, check safety, and make their jobs (one each, or one with ``nested``
+    or *one_job*: all of them, placed as a whole, named *name*).
 
     Parameters
     ----------
@@ -1170,7 +1200,8 @@ def make_jobs(
             "needs the solid slicer (this is slicer = 'layers'): per-cloud-layer 2D regions do "
             "not keep a cascade's clearance, neighbouring rings can overlap",
         )
-    groups: list[list[Any]] = [list(solids)] if settings.nested else [[s] for s in solids]
+    together = settings.nested or one_job
+    groups: list[list[Any]] = [list(solids)] if together else [[s] for s in solids]
     jobs = []
     lift = effective_retraction(settings.printer, settings.material).lift
     for group in groups:
@@ -1185,7 +1216,8 @@ def make_jobs(
             layer_height=settings.layer_height,
             first_layer_height=settings.first_layer_height,
         )
-        name = group[0].name if len(group) == 1 else (title or group[0].name)
+        if not (one_job and name):
+            name = group[0].name if len(group) == 1 else (title or group[0].name)
         gs = GcodeSettings(
             printer=settings.printer,
             material=settings.material,
@@ -1290,14 +1322,97 @@ def gcode_jobs(
     from fabpore.model import build_solids
 
     settings = resolve_settings(design.print, options, design=str(design.source or design.name))
+    batch = None
+    if options.realizations is not None:
+        from fabpore.sweep import parse_realizations
+
+        batch = parse_realizations(options.realizations)
+        if realization is not None:
+            raise InputError("--realizations", "give it or --realization, not both")
     warm = _Warmup()
     on_hxt(warm.start)
     try:
-        solids = build_solids(design, realization=realization, seed=seed, executor=executor)
+        if batch is None:
+            solids = build_solids(design, realization=realization, seed=seed, executor=executor)
+        else:
+            units: list[list[Any]] = []
+            for t in batch:
+                parts = build_solids(design, realization=t, seed=seed, executor=executor)
+                units += [parts] if settings.nested else [[p] for p in parts]
     finally:
         on_hxt(warm.start, remove=True)
         warm.finish()
-    return make_jobs(solids, settings, title=design.name)
+    if batch is None:
+        return make_jobs(solids, settings, title=design.name)
+    gap = options.spacing if options.spacing is not None else BATCH_SPACING + 2 * settings.brim
+    where = f"--realizations {options.realizations}"
+    arranged = arrange(units, settings.printer, gap, where=where)
+    name = f"{design.name}-r{batch.start}-{batch.stop - 1}"
+    return make_jobs(arranged, settings, title=design.name, one_job=True, name=name)
+
+
+def arrange(
+    units: Sequence[Sequence[Any]], printer: PrinterProfile, gap: float, *, where: str
+) -> list[Any]:
+    """Solids placed side by side on a grid, each *unit* (its solids together) in a cell.
+
+    The cells are the largest unit's footprint plus *gap*; the grid takes the number of
+    columns that fits the bed best, in reading order from the back left (row 0 at the back,
+    highest y), centred on the origin; each unit's footprint is centred in its cell and its
+    bottom brought to z = 0. :func:`make_jobs` then places the grid as a whole.
+
+    Parameters
+    ----------
+    units : sequence of sequence of Solid
+    printer : PrinterProfile
+        Its bed sets the grid's shape.
+    gap : float
+        Between neighbouring footprints, mm.
+    where : str
+        Named in the error.
+
+    Returns
+    -------
+    list of Solid
+        Every unit's solids, shifted, in order.
+
+    Raises
+    ------
+    SafetyError
+        When the grid does not fit the bed.
+    """
+    import numpy as np
+
+    from fabpore.errors import SafetyError
+
+    boxes = []
+    for unit in units:
+        b = np.array([s.bounds for s in unit])
+        boxes.append(np.array([b[:, 0].min(axis=0), b[:, 1].max(axis=0)]))
+    size = np.max([hi - lo for lo, hi in boxes], axis=0)
+    cw, cd = float(size[0]) + gap, float(size[1]) + gap
+    bx, by = printer.build_volume[0], printer.build_volume[1]
+    n = len(units)
+
+    def extent(c: int) -> tuple[float, float]:
+        return c * cw - gap, math.ceil(n / c) * cd - gap
+
+    cols = min(range(1, n + 1), key=lambda c: (max(extent(c)[0] / bx, extent(c)[1] / by), c))
+    rows = math.ceil(n / cols)
+    ex, ey = extent(cols)
+    if ex > bx or ey > by:
+        raise SafetyError(
+            where,
+            f"{n} parts of {size[0]:.1f} × {size[1]:.1f} mm need {cols} × {rows} cells, "
+            f"{ex:.1f} × {ey:.1f} mm with a {gap:g} mm gap; the bed is {bx:g} × {by:g} mm",
+        )
+    out = []
+    for i, (unit, (lo, hi)) in enumerate(zip(units, boxes, strict=True)):
+        row, col = divmod(i, cols)
+        cx, cy = (col - (cols - 1) / 2) * cw, ((rows - 1) / 2 - row) * cd
+        shift = np.array([cx - (lo[0] + hi[0]) / 2, cy - (lo[1] + hi[1]) / 2, -lo[2]])
+        out += [_shifted(s, shift) for s in unit]
+    return out
 
 
 #: Modules a G-code job needs after its solid is built: the writer's, the planning workers'
