@@ -1015,6 +1015,7 @@ def body_blocks(
             beads_lines(out, fb, plan, region)
         if v_over is not None:
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
+        out.append(f";TIME_ELAPSED:{fmt(stats.time_s, 2)}")  # Cura's: the estimate so far, s
         return out
 
     for plan in plans:

@@ -606,22 +606,43 @@ class GcodeJob:
         check_writable(path)  # before a layer is sliced
         stats = GcodeStats()
         s = self.gcode_settings
+        # with M73 (the printer's progress display): each block's length and the time at its start
+        marks: list[tuple[int, float]] | None = [] if s.printer.progress else None
         with tempfile.TemporaryFile("w+", encoding="utf-8") as body:
+            t0 = 0.0
             for block in self.body_blocks(stats, workers=n_workers, pool=pool):
                 if on_line is not None:
                     for line in block:
                         on_line(line)
                 if block:  # one write per layer: per-line writes cost ≈ 2 µs each
                     block.append("")
-                    body.write("\n".join(block))
+                    text = "\n".join(block)
+                    body.write(text)
+                    if marks is not None:
+                        marks.append((len(text), t0))
+                t0 = stats.time_s
             body.seek(0)
             with atomic_write(path, "w", encoding="utf-8", newline="\n") as f:
                 f.write("\n".join(header_lines(s, stats)) + "\n")
                 f.write("\n".join(start_lines(s)) + "\n")
-                shutil.copyfileobj(body, f, 1 << 20)
+                if marks is None:
+                    shutil.copyfileobj(body, f, 1 << 20)
+                else:
+                    for size, t in marks:
+                        f.write(progress_line(t, stats.time_s) + "\n")
+                        f.write(body.read(size))
+                    f.write(progress_line(stats.time_s, stats.time_s) + "\n")
                 f.write("\n".join(end_lines(s)) + "\n")
         self.stats = stats
         return stats
+
+
+def progress_line(t: float, total: float) -> str:
+    """``M73 P<percent done> R<minutes left>`` at *t* s of an estimated *total* (Prusa's and
+    Marlin's ``LCD_SET_PROGRESS_MANUALLY`` display them; percent rounded down, minutes up)."""
+    done = 100 * t / total if total > 0 else 100.0
+    left = max(total - t, 0.0) / 60.0
+    return f"M73 P{min(math.floor(done + 1e-9), 100)} R{math.ceil(left - 1e-9)}"
 
 
 def sections_at(

@@ -98,6 +98,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "max_bed_temp": _f(0.0, 150.0),
         "relative_e": _Key("bool"),
         "baud": _Key("choice", choices=BAUD_RATES),
+        "progress": _Key("bool", required=False),
     },
     "defaults": {
         "layer_height": _f(0.02, 1.5),
@@ -302,6 +303,10 @@ class PrinterProfile:
         M83 (relative E) when true, M82 (absolute E) otherwise.
     baud : int
         Serial link speed.
+    progress : bool
+        The firmware shows ``M73 P<percent> R<minutes left>`` on its display (Prusa's, or
+        Marlin's ``LCD_SET_PROGRESS_MANUALLY``): written G-code files carry one before each
+        layer. Optional, default false.
     defaults : dict
         Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
         infill_angle, top_layers, bottom_layers, seam; and, where the profile sets them, skirt,
@@ -337,6 +342,7 @@ class PrinterProfile:
     retraction: Retraction
     start_gcode: str
     end_gcode: str
+    progress: bool = False
 
 
 @dataclass(frozen=True)
@@ -434,6 +440,7 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
         retraction=Retraction(**r),
         start_gcode=t["gcode"]["start"],
         end_gcode=t["gcode"]["end"],
+        progress=bool(p.get("progress", False)),
     )
 
 

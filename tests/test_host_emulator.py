@@ -74,6 +74,21 @@ def test_fault_matrix_executes_the_job_exactly(query: str) -> None:
         assert summary.resends > 0
 
 
+@pytest.mark.parametrize("query", ["", "advanced_ok=1", "noise_in=0.01&drop_ok=0.01&seed=15"])
+def test_commands_the_firmware_does_not_know_cost_no_stall(query: str) -> None:
+    # a job's own command that the firmware does not have (M9xx here; M73 or Prusa's M862 on
+    # a plain Marlin) draws "echo:Unknown command" and then its ok: that ok is the job line's,
+    # not a flushed fragment's, and counting it keeps the window open
+    lines = [ln if i % 25 else "M990 P1" for i, ln in enumerate(LINES)]
+    commands = [c for c in map(strip_command, lines) if c]
+    port, summary = run(query, lines=lines)
+    assert executed_job(port) == commands
+    assert sum(c == "M990 P1" for c in commands) > 20
+    if not query or query == "advanced_ok=1":  # no lost oks: nothing to wait for
+        assert summary.timeouts == 0  # 8 when those oks were taken for a fragment's
+    assert port.report()["unknown_commands"] == sum(c == "M990 P1" for c in commands)
+
+
 def test_small_rx_buffer_with_matching_option() -> None:
     port, _ = run("rx=64&noise_in=0.01&seed=13", options=HostOptions(rx_buffer=64))
     assert executed_job(port) == COMMANDS

@@ -20,7 +20,8 @@ Every ``ok`` acknowledges the oldest unacknowledged line. Replies carry no check
 ``ok`` says is believed only where it agrees with the count: ``ok N<n>`` (ADVANCED_OK) confirms
 line n only if n is the line the count expects, an ADVANCED_OK ``ok`` without N belongs to an
 unnumbered command, ``B`` (free slots) is learnt in the handshake only, and the ok that follows
-``echo:Unknown command`` (a fragment the firmware ran as garbage) is not counted. A lost ``ok``
+``echo:Unknown command`` (a fragment the firmware ran as garbage) is not counted, unless the
+echo names a job line in flight whole (a command this firmware lacks, e.g. ``M73``). A lost ``ok``
 only makes the window look fuller than it is (safe); it is repaired by the next *sync*:
 ``M118 fabpore-sync <k>-<k>``, whose echo names exactly which sync the firmware has reached, and
 so proves that every line sent before it has been processed (firmware without M118 — detected
@@ -402,10 +403,31 @@ class Protocol:
                 self._tag_unknown = True
             else:
                 self._warn(r.text)
-                if kind is Kind.OTHER and not _ours(r.text):
+                if kind is Kind.OTHER and not _ours(r.text) and not self._in_flight(r.text):
                     # a fragment left by an RX flush, run as an unnumbered line: its ok follows
                     # and must not be counted for one of ours
                     self._garbage_oks += 1
+
+    def _in_flight(self, unknown: str) -> bool:
+        """Whether an ``Unknown command: "…"`` echo names a job line in flight, whole: a
+        command this firmware does not have (``M73`` without ``SET_PROGRESS_MANUALLY``, a
+        Prusa-only code), whose ok is that line's. A flushed fragment is never a whole line:
+        it has lost its ``N`` word or its checksum, which Marlin reports as errors instead.
+        """
+        q = unknown.find('"')
+        if q < 0 or not unknown.endswith('"'):
+            return False
+        text = unknown[q + 1 : -1].encode("latin-1", "replace")
+        h = self._history
+        for number, *_ in self._fifo:
+            meta = h.get(number) if number >= 0 else None
+            if meta is not None:
+                line = meta[0]
+                head = line.find(b" ")
+                star = line.rfind(b"*")
+                if 0 < head < star and line[head + 1 : star].strip() == text:
+                    return True
+        return False
 
     def _on_tag(self, text: str, now: float) -> None:
         if text == "fabpore-hello":
