@@ -84,3 +84,15 @@ def layer_time(text: str) -> float:
 def print_speed(text: str) -> float:
     """A print speed, mm/s: above 0, at most 1000."""
     return _checked(text, float, lambda v: 0.0 < v <= 1000.0, "a number in (0, 1000] (mm/s)")
+
+
+def elephant_mm(text: str) -> float:
+    """An elephant-foot compensation, mm: 0..:data:`~fabpore.printspec.ELEPHANT_FOOT_MAX_MM`."""
+    from fabpore.printspec import ELEPHANT_FOOT_MAX_MM
+
+    return _checked(
+        text,
+        float,
+        lambda v: 0.0 <= v <= ELEPHANT_FOOT_MAX_MM,
+        f"a number 0..{ELEPHANT_FOOT_MAX_MM:g} (mm)",
+    )

@@ -32,6 +32,7 @@ from fabpore.constants import DESIGN_MAX_LAYERS, DESIGN_MAX_POINTS
 from fabpore.errors import DesignError
 from fabpore.printspec import (
     ADHESION_MAX_MM,
+    ELEPHANT_FOOT_MAX_MM,
     MIN_LAYER_TIME_MAX,
     SKIRT_MAX_LOOPS,
     SLICERS,
@@ -586,6 +587,10 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
     if "min_layer_time" in v:
         out["min_layer_time"] = r.number(
             v["min_layer_time"], "print.min_layer_time", ge=0.0, le=MIN_LAYER_TIME_MAX
+        )
+    if "elephant_foot" in v:
+        out["elephant_foot"] = r.number(
+            v["elephant_foot"], "print.elephant_foot", ge=0.0, le=ELEPHANT_FOOT_MAX_MM
         )
     if "min_print_speed" in v:
         out["min_print_speed"] = r.number(

@@ -139,6 +139,8 @@ class GcodeSettings:
         slowed by one factor until it takes that long (0: never; see :func:`body_blocks`).
     min_print_speed : float
         The slowdown takes no move below this speed, mm/s (slower ones stay as they are).
+    elephant_foot : float
+        The first layer's compensation the plans were made with, mm (the header names it).
     """
 
     printer: PrinterProfile
@@ -154,6 +156,7 @@ class GcodeSettings:
     overhang_speed: float | None = None
     min_layer_time: float = 0.0
     min_print_speed: float = MIN_PRINT_SPEED
+    elephant_foot: float = 0.0
 
     @property
     def retraction(self) -> Retraction:
@@ -521,6 +524,8 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         out.append(f"; travel = {settings.travel}")
     if settings.overhang_speed is not None:
         out.append(f"; overhang_speed = {fmt(settings.overhang_speed)}")
+    if settings.elephant_foot > 0:
+        out.append(f"; elephant_foot = {fmt(settings.elephant_foot)}")
     if settings.min_layer_time > 0:
         out.append(f"; min_layer_time = {fmt(settings.min_layer_time)}")
         out.append(f"; min_print_speed = {fmt(settings.min_print_speed)}")

@@ -34,6 +34,7 @@ __all__ = [
     "COORD_LIMIT",
     "arc_segments",
     "as_region",
+    "elephant_foot",
     "empty",
     "from_paths",
     "loops",
@@ -252,3 +253,38 @@ def opening(r: CrossSection, radius: float, join: str = "mitre") -> CrossSection
     """*r* shrunk by *radius* and grown back (:func:`offset`): what is narrower than twice
     *radius* goes."""
     return offset(offset(r, -radius, join), radius, join)
+
+
+def elephant_foot(r: CrossSection, x: float, w: float) -> CrossSection:
+    """The first layer's elephant-foot compensation: *r* shrunk by *x* where it is wide.
+
+    The first layer is squashed onto the bed and spreads; printing its outlines *x* further in
+    keeps the part's foot to size and a porous part's bottom pores open (their holes grow by
+    *x*). Features narrower than ``2x + w`` (*w* the line width) are kept as they are, so no
+    wall comes out narrower than a line or vanishes: what the opening at ``x + w/2`` takes off
+    is put back, grown by *x* within *r* (round joins: mitred, the strips it then adds along
+    the edge end in wedges whose loops stray past the section), where it joins the shrunk rest.
+
+    Parameters
+    ----------
+    r : CrossSection
+    x : float
+        The compensation, mm (≤ 0: *r* itself).
+    w : float
+        The line width, mm.
+    """
+    if x <= 0 or r.is_empty():
+        return r
+    core = offset(r, -x)
+    thin = r - opening(r, x + w / 2)
+    if thin.is_empty():
+        return core
+    out = core + (offset(thin, x, "round") ^ r)
+    # The round patches meet the shrunk edge at a slant: slivers of r between them close into
+    # holes that r does not have. What the compensation takes off touches r's edge; those do not.
+    cut, _ = polygons(r - out)
+    if len(cut) == 0:
+        return out
+    edge = shapely.boundary(shapely.union_all(polygons(r)[0]))
+    shut = cut[shapely.distance(cut, edge) > 1e-6]
+    return out + region(shut) if len(shut) else out

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from fabpore.argtypes import (
     adhesion_mm,
+    elephant_mm,
     finite_float,
     fraction,
     layer_time,
@@ -190,6 +191,14 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "else no slowdown)",
     )
     g.add_argument(
+        "--elephant-foot",
+        type=elephant_mm,
+        metavar="MM",
+        help="print the first layer's outlines this much further in where the part is wide, "
+        "against its squash onto the bed: the foot keeps to size, bottom pores stay open "
+        "(default: the printer's [defaults] elephant_foot, else 0)",
+    )
+    g.add_argument(
         "--min-layer-time",
         type=layer_time,
         metavar="S",
@@ -265,6 +274,9 @@ class SliceSettings:
     min_layer_time, min_print_speed : float
         Cooling: a layer shorter than *min_layer_time* s (0: none) has its extruding moves
         slowed, none below *min_print_speed* mm/s (:func:`fabpore.gcode.body_blocks`).
+    elephant_foot : float
+        The first layer's section is shrunk by this where it is wide, mm
+        (:func:`fabpore.offset.elephant_foot`; 0: not).
     """
 
     printer: PrinterProfile
@@ -289,6 +301,7 @@ class SliceSettings:
     overhang_speed: float | None = None
     min_layer_time: float = 0.0
     min_print_speed: float = MIN_PRINT_SPEED
+    elephant_foot: float = 0.0
 
     def adhesion(self) -> Any:
         """The skirt and brim as a :class:`fabpore.toolpath.Adhesion` (None: neither)."""
@@ -319,6 +332,7 @@ _FLAG = {
     "overhang_speed": "--overhang-speed",
     "min_layer_time": "--min-layer-time",
     "min_print_speed": "--min-print-speed",
+    "elephant_foot": "--elephant-foot",
 }
 
 
@@ -423,6 +437,11 @@ def resolve_settings(
         travel=travel or "straight",
         overhang_speed=pick("overhang_speed")[0] or printer.speeds.get("overhang"),
         **_cooling(pick, material),
+        elephant_foot=float(
+            pick("elephant_foot")[0]
+            if pick("elephant_foot")[0] is not None
+            else printer.defaults.get("elephant_foot", 0.0)
+        ),
         **adhesion,
         **values,
     )
@@ -873,8 +892,10 @@ def _plan_chunk(
             stop=keep[1],
             regions=regs,
             comb=cfg.travel == "comb",
-            # the skirt and brim go round the part's first layer: in the task that plans it
+            # the skirt and brim go round the part's first layer: in the task that plans it;
+            # so does the elephant-foot compensation
             adhesion=cfg.adhesion() if offset == 0 else None,
+            elephant_foot=cfg.elephant_foot if offset == 0 else 0.0,
         )
         out = []
         for i, p in enumerate(plans, start=keep[0]):
@@ -1253,6 +1274,7 @@ def make_jobs(
             overhang_speed=settings.overhang_speed,
             min_layer_time=settings.min_layer_time,
             min_print_speed=settings.min_print_speed,
+            elephant_foot=settings.elephant_foot,
         )
         fixed = [*start_lines(gs), *end_lines(gs)]
         pts = np.concatenate(

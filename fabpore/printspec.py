@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "ADHESION_MAX_MM",
+    "ELEPHANT_FOOT_MAX_MM",
     "MIN_LAYER_TIME",
     "MIN_LAYER_TIME_MAX",
     "MIN_PRINT_SPEED",
@@ -52,6 +53,9 @@ MIN_LAYER_TIME = 5.0
 #: ``min_print_speed``, CuraEngine's ``cool_min_speed``: both 10).
 MIN_PRINT_SPEED = 10.0
 
+#: ``elephant_foot``: at most this many mm.
+ELEPHANT_FOOT_MAX_MM = 2.0
+
 #: ``min_layer_time``: at most this many seconds.
 MIN_LAYER_TIME_MAX = 600.0
 
@@ -81,3 +85,4 @@ class PrintSpec:
     overhang_speed: float | None = None
     min_layer_time: float | None = None
     min_print_speed: float | None = None
+    elephant_foot: float | None = None

@@ -41,7 +41,13 @@ from typing import Any
 
 from fabpore import resources
 from fabpore.errors import InputError, ProfileError
-from fabpore.printspec import ADHESION_MAX_MM, MIN_LAYER_TIME_MAX, SKIRT_MAX_LOOPS, TRAVELS
+from fabpore.printspec import (
+    ADHESION_MAX_MM,
+    ELEPHANT_FOOT_MAX_MM,
+    MIN_LAYER_TIME_MAX,
+    SKIRT_MAX_LOOPS,
+    TRAVELS,
+)
 
 #: Seam placements understood by the toolpath stage.
 SEAMS = ("aligned", "nearest", "random", "rear")
@@ -114,6 +120,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "skirt_distance": _f(0.0, ADHESION_MAX_MM, required=False),
         "brim": _f(0.0, ADHESION_MAX_MM, required=False),
         "travel": _Key("choice", choices=TRAVELS, required=False),
+        "elephant_foot": _f(0.0, ELEPHANT_FOOT_MAX_MM, required=False),
     },
     "speed": {
         "outer": _f(1.0, 1000.0),
@@ -311,7 +318,8 @@ class PrinterProfile:
         Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
         infill_angle, top_layers, bottom_layers, seam; and, where the profile sets them, skirt,
         skirt_distance, brim (none, :data:`~fabpore.printspec.SKIRT_DISTANCE` and none
-        otherwise) and travel (a material's wins; else ``"straight"``).
+        otherwise), travel (a material's wins; else ``"straight"``) and elephant_foot (the
+        first layer's compensation, mm; else none).
     speeds : dict
         mm/s per move kind: outer, inner, thin, infill, solid, first_layer, travel, z; and
         overhang where the profile sets it (perimeters over air at most this fast).

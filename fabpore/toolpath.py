@@ -535,6 +535,7 @@ def plan_layers(
     regions: Sequence[Any] | None = None,
     comb: bool = False,
     adhesion: Adhesion | None = None,
+    elephant_foot: float = 0.0,
 ) -> Iterator[LayerPlan]:
     """Plan every layer, lazily (a batch of :data:`~fabpore.constants.TOOLPATH_BATCH_LAYERS`
     at a time, yielded one :class:`LayerPlan` at a time).
@@ -573,6 +574,9 @@ def plan_layers(
     adhesion : Adhesion, optional
         A skirt and a brim round the first section's layer (the part's first layer, when
         planned), printed before it.
+    elephant_foot : float
+        The first section's layer is planned on the section shrunk by this where it is wide
+        (:func:`fabpore.offset.elephant_foot`), mm; its plan's region is that one. 0: not.
 
     Yields
     ------
@@ -600,7 +604,11 @@ def plan_layers(
     regions = _Regions(sections, regions)
 
     def prepare(i: int) -> _Layer | LayerPlan:
-        region = sections[i]
+        region, clip = sections[i], regions.known(i)
+        if i == 0 and elephant_foot > 0 and not region.is_empty:
+            clip = offset.elephant_foot(regions[0], elephant_foot, line_width)
+            kept, _ = offset.polygons(clip)
+            region = kept[0] if len(kept) == 1 else shapely.MultiPolygon(list(kept))
         solid_region = None
         full = False
         if (top_layers or bottom_layers) and not region.is_empty:
@@ -610,7 +618,7 @@ def plan_layers(
             )
         return _prepare_layer(
             region,
-            clip=regions.known(i),
+            clip=clip,
             index=i,
             z=float(tops[i]),
             height=float(heights[i]),
