@@ -297,6 +297,53 @@ def test_move_time_is_a_trapezoid():
     assert out[1][0] == pytest.approx(0.0002 + 2 * (vp - v0) / a, abs=1e-9)
 
 
+def _trap(d: float, v: float, a: float, vi: float, vo: float) -> float:
+    """A move's duration from *vi* up to *v* and down to *vo* (the test's own formula)."""
+    up, down = (v * v - vi * vi) / (2 * a), (v * v - vo * vo) / (2 * a)
+    if up + down <= d:
+        return (v - vi) / a + (v - vo) / a + (d - up - down) / v
+    peak = math.sqrt((2 * a * d + vi * vi + vo * vo) / 2)
+    return (peak - vi) / a + (peak - vo) / a
+
+
+def test_look_ahead_runs_queued_moves_through_their_junctions():
+    # ten collinear 10 mm moves: the first starts at once, alone, and stops (jerk speed 10);
+    # the nine queued behind it run as one 90 mm move, from 10 mm/s up to 100 and down to 10
+    fw = booted()
+    moves = b"".join(b"G1 X%d F6000\n" % (10 * (i + 1)) for i in range(10))
+    out = timed(fw, moves + b"M400\n")
+    a, v, j = 3000.0, 100.0, 10.0
+    assert out[-1][1] == b"ok"
+    expected = 0.0002 + _trap(10, v, a, j, j) + _trap(90, v, a, j, j)
+    assert out[-1][0] == pytest.approx(expected, abs=1e-6)
+    # a 30° turn: the Y axis changes by v/2, the X axis by 0.13 v: through it at 20 mm/s
+    fw = booted()
+    out = timed(fw, b"G1 X1 F600\nG1 X51 F6000\nG1 X94.301 Y25\nM400\n")
+    c = math.cos(math.radians(30))
+    vj = min(j / (1 - c), j / 0.5)
+    d2 = math.hypot(43.301, 25)
+    first = _trap(1, 10, a, j, j)  # at 10 mm/s: the jerk speed itself
+    expected = 0.0002 + first + _trap(50, v, a, j, vj) + _trap(d2, v, a, vj, j)
+    assert vj == pytest.approx(20.0) and out[-1][0] == pytest.approx(expected, abs=1e-4)
+
+
+def test_look_ahead_makes_a_curve_of_short_segments_fast():
+    # 0.25 mm chords of a 20 mm circle at 50 mm/s: without look-ahead each would start and
+    # stop at 10 mm/s (6.6 s); with it the head keeps its speed through the 0.7° turns
+    n = 502
+    pts = [
+        (20 * math.cos(2 * math.pi * k / n), 20 * math.sin(2 * math.pi * k / n))
+        for k in range(n + 1)
+    ]
+    lines = b"G1 X20 Y0 F3000\n" + b"".join(b"G1 X%.4f Y%.4f\n" % p for p in pts[1:])
+    fw = booted(planner=16)
+    sent = lines.split(b"\n")[:-1]
+    oks = pump(fw, [ln + b"\n" for ln in sent] + [b"M400\n"], window=3)
+    length = 2 * math.pi * 20
+    isolated = n * _trap(length / n, 50, 3000, 10, 10)
+    assert length / 50 < oks[-1] < length / 50 + 0.5 < isolated
+
+
 def pump(fw: Firmware, lines: list[bytes], window: int) -> list[float]:
     """A send-ahead host in model time: keeps *window* lines in flight; returns the ok times."""
     sent = 0

@@ -18,7 +18,10 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
 * A ``bufsize``-slot command ring (the executing command keeps its slot), an ``rx``-byte RX
   buffer that holds ``rx-1`` bytes while the ring is full and drops the rest, a ``planner``-block
   planner holding ``planner-1`` moves whose ``ok`` waits while it is full; move times are
-  trapezoids from feedrate, acceleration and a jerk speed at both ends (no look-ahead).
+  trapezoids from feedrate and acceleration, with Marlin's look-ahead over the blocks not yet
+  started: junction speeds by classic jerk (each axis's speed changes by at most its jerk),
+  a stop (the jerk speed) after the last block queued, none before a block that follows
+  another.
 * ``ok`` when a command has been executed; ``ADVANCED_OK`` ``ok N<n> P<free> B<free>``.
 * Heaters: first order (full power towards a ceiling while heating, exponential cooling),
   ``M104/M109/M140/M190`` (1 s reports with ``W:``, residency 10 s), ``M105``, ``M155``.
@@ -32,7 +35,7 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
 
 Not modelled: SD card, arcs (``G2/G3`` are unknown commands, as with ``ARC_SUPPORT`` off),
 ``G20/G21``, paren comments and quoted strings (off in the default configuration), the
-Stopped state, look-ahead junction speeds, a blocking TX buffer.
+Stopped state, junction deviation (the jerk model stands in for it), a blocking TX buffer.
 """
 
 from __future__ import annotations
@@ -358,15 +361,18 @@ def checksum(data: bytes) -> int:
     return reduce(xor, data, 0)
 
 
-def _move_time(dist: float, v: float, a: float, v0: float) -> float:
-    """Duration of a trapezoid: *dist*, cruise *v*, acceleration *a*, entry = exit = *v0*."""
-    if v0 >= v:
-        return dist / v
-    d_acc = (v * v - v0 * v0) / (2.0 * a)
-    if 2.0 * d_acc <= dist:
-        return 2.0 * (v - v0) / a + (dist - 2.0 * d_acc) / v
-    vp = math.sqrt(v0 * v0 + a * dist)
-    return 2.0 * (vp - v0) / a
+def _junction_speed(
+    u0: tuple[float, ...], v0: float, u1: tuple[float, ...], v1: float, jerk: tuple[float, ...]
+) -> float:
+    """The fastest speed through the junction of a move along *u0* (nominal *v0*) and one
+    along *u1* (*v1*): Marlin's classic jerk, each axis's speed changing by at most its
+    *jerk* there (the direction cosines *u* per mm of each move's length)."""
+    vj = v0 if v0 < v1 else v1
+    for a, b, j in zip(u0, u1, jerk, strict=True):
+        diff = a - b if a > b else b - a
+        if diff * vj > j:
+            vj = j / diff
+    return vj
 
 
 _OK = object()  # reply marker: the normal ok (plain or ADVANCED_OK)
@@ -419,7 +425,7 @@ class Firmware:
         self.fan = 0
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
         self.bed = Heater(cfg.ambient, *cfg.bed)
-        self._blocks: deque[tuple[float, ...]] = deque()
+        self._blocks: deque[list[Any]] = deque()
         self._keepalive = cfg.keepalive
         # executor
         self._cur: tuple[int | None, str, bytes | None] | None = None
@@ -1136,17 +1142,88 @@ class Firmware:
             if abs(dy) * v > vmax[1] * dist:
                 v = vmax[1] * dist / abs(dy)
             v0 = cfg.jerk[2] if not (dx or dy) else cfg.jerk[0]
-        dur = _move_time(dist, v, self.accel, v0 if v0 < v else v)
+        safe = v0 if v0 < v else v
         bl = self._blocks
         while bl and bl[0][1] <= t_ready:
             bl.popleft()
         n = len(bl)
         cap = self._plan_cap
         done = bl[n - cap][1] if n >= cap else t_ready
-        begin = bl[-1][1] if bl and bl[-1][1] > done else done
-        bl.append((begin, begin + dur, x, y, z, e, pos[0], pos[1], pos[2], pos[3]))
+        # the direction cosines (per mm of the move's length) of each axis
+        unit = (dx / dist, dy / dist, dz / dist, de / dist)
+        if bl and bl[-1][1] > done:  # it follows the last block without a stop
+            prev = bl[-1]
+            v_in_max = _junction_speed(prev[12], prev[11], unit, v, cfg.jerk)
+            begin = prev[1]
+        else:
+            prev = None
+            v_in_max = safe
+            begin = done
+        a = self.accel
+        # [0 begin, 1 end, 2-5 to, 6-9 from, 10 dist, 11 v, 12 unit, 13 safe speed, 14 the
+        #  junction's limit, 15 accel, 16 entry, 17 exit, 18 highest entry (backward pass),
+        #  19 it follows the block before it without a stop]
+        block = [begin, begin, x, y, z, e, pos[0], pos[1], pos[2], pos[3], dist, v, unit, safe,
+                 v_in_max, a, v_in_max, safe, -1.0, prev is not None]  # fmt: skip
+        bl.append(block)
+        self._replan(t_ready)
         self._kind = _KIND_MOVE
         return done
+
+    def _replan(self, t: float) -> None:
+        """Marlin's look-ahead after a block was queued, over the blocks not yet started at *t*.
+
+        Backwards from the new last block (which ends at its safe speed: it may be the last)
+        each block's highest entry speed, the junction's limit or what still lets it slow down
+        to the next one's; as in Marlin's planner the pass stops at the first block whose
+        limit did not change. Then forwards from there: each block's entry is the previous
+        one's exit, its exit no more than it can reach, and its times follow. The block being
+        executed keeps its times and exit speed (Marlin never replans it).
+        """
+        bl = self._blocks
+        n = len(bl)
+        nxt = bl[-1][13]  # the last block's exit: its safe speed
+        i = n - 1
+        while i >= 0:
+            b = bl[i]
+            if b[0] < t:  # started: fixed
+                break
+            top = math.sqrt(nxt * nxt + 2.0 * b[15] * b[10])
+            rev = b[14] if b[14] < top else top
+            if i < n - 1 and rev == b[18]:
+                break  # unchanged: so are the blocks before it
+            b[18] = nxt = rev
+            i -= 1
+        # forwards from the block before the first that changed (its exit depends on it)
+        f = i if i >= 0 and bl[i][0] >= t else i + 1
+        if f >= n:
+            return
+        # a block that follows another enters at that one's exit
+        v_in = bl[f - 1][17] if f > 0 and bl[f][19] else bl[f][18]
+        sqrt = math.sqrt
+        end = bl[f][0]
+        for k in range(f, n):
+            b = bl[k]
+            if k > f and b[19]:  # it starts when the one before it ends
+                b[0] = end
+            begin = b[0]
+            dist, v, a = b[10], b[11], b[15]
+            top = sqrt(v_in * v_in + 2.0 * a * dist)
+            limit = bl[k + 1][18] if k + 1 < n else b[13]
+            v_out = limit if limit < top else top
+            b[16] = v_in
+            b[17] = v_out
+            # its trapezoid: up from v_in to v (or a peak), down to v_out
+            vv = v * v
+            d_up = (vv - v_in * v_in) / (2.0 * a)
+            d_down = (vv - v_out * v_out) / (2.0 * a)
+            if d_up + d_down <= dist:
+                dur = (2.0 * v - v_in - v_out) / a + (dist - d_up - d_down) / v
+            else:
+                peak = sqrt((2.0 * a * dist + v_in * v_in + v_out * v_out) / 2.0)
+                dur = (2.0 * peak - v_in - v_out) / a
+            b[1] = end = begin + dur
+            v_in = v_out
 
     def _g1_params(self, args: str) -> tuple[float, float, float, float]:
         """Marlin's parameter rules for what the fast split in :meth:`_g1` cannot take."""
