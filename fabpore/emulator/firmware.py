@@ -425,7 +425,8 @@ class Firmware:
         self.fan = 0
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
         self.bed = Heater(cfg.ambient, *cfg.bed)
-        self._blocks: deque[list[Any]] = deque()
+        # the planner's blocks, oldest first (a list: at most `planner` of them, indexed often)
+        self._blocks: list[list[Any]] = []
         self._keepalive = cfg.keepalive
         # executor
         self._cur: tuple[int | None, str, bytes | None] | None = None
@@ -1083,8 +1084,11 @@ class Firmware:
 
     def _purge(self, t: float) -> None:
         bl = self._blocks
-        while bl and bl[0][1] <= t:
-            bl.popleft()
+        k = 0
+        while k < len(bl) and bl[k][1] <= t:
+            k += 1
+        if k:
+            del bl[:k]
 
     def _planner_end(self) -> float:
         return self._blocks[-1][1] if self._blocks else -INF
@@ -1143,9 +1147,8 @@ class Firmware:
                 v = vmax[1] * dist / abs(dy)
             v0 = cfg.jerk[2] if not (dx or dy) else cfg.jerk[0]
         safe = v0 if v0 < v else v
+        self._purge(t_ready)
         bl = self._blocks
-        while bl and bl[0][1] <= t_ready:
-            bl.popleft()
         n = len(bl)
         cap = self._plan_cap
         done = bl[n - cap][1] if n >= cap else t_ready
