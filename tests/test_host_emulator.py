@@ -243,6 +243,26 @@ def test_cli_refuses_unsafe_line(tmp_path, capsys) -> None:
     assert "line 3" in err and "500" in err
 
 
+def test_cli_checks_a_whole_file_before_the_printer_heats(tmp_path, capsys) -> None:
+    # the unsafe move comes after the heating: refused before a line is sent
+    path = tmp_path / "job.gcode"
+    path.write_text("M140 S60\nM190 S60\nG28\n" + "G1 X10 Y10 F3000\n" * 50 + "G1 X500\n")
+    log = tmp_path / "exec.log"
+    code = main(["print-now", str(path), "--port", f"marlinsim://?log={log}"])
+    err = capsys.readouterr().err
+    assert code == 2 and "line 54" in err and "X 500" in err
+    assert "print-now:" not in err and not log.exists()  # no progress: the port never opened
+
+
+def test_cli_names_the_printer_a_file_was_written_for(tmp_path, capsys) -> None:
+    out = tmp_path / "p.gcode"
+    assert main(["gcode", "fig5", "--printer", "prusa-mk3s", "-o", str(out), "-q"]) == 0
+    code = main(["print-now", str(out), "-q"])  # checked against generic-marlin: Y −3 is off
+    err = capsys.readouterr().err
+    assert code == 2 and "written for printer prusa-mk3s: give --printer prusa-mk3s" in err
+    assert main(["print-now", str(out), "--printer", "prusa-mk3s", "-q"]) == 0
+
+
 def test_cli_design_prints_exactly(tmp_path, capsys) -> None:
     """The main job: a built-in design, sliced as it prints; the executed log is the G-code."""
     from fabpore import load_design

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from fabpore.argtypes import nonneg_int
 from fabpore.commands.common import add_executor_arguments, slab_executor
@@ -97,15 +98,52 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _gcode_job(args: argparse.Namespace):
+    """The job of a G-code file, every line of it checked against the printer first."""
     from fabpore.host.job import Limits, open_gcode
     from fabpore.profiles import load_printer
     from fabpore.safety import LineChecker
 
     printer = load_printer(args.printer or "generic-marlin")
-    job = open_gcode(
-        args.design, check=LineChecker(printer).check, limits=Limits.from_printer(printer)
-    )
+    limits = Limits.from_printer(printer)
+    _prescan(args.design, printer, limits)
+    job = open_gcode(args.design, check=LineChecker(printer).check, limits=limits)
     return job, printer
+
+
+def _prescan(path: str, printer: Any, limits: Any) -> None:
+    """Check every line of the file *path* against *printer* before the port is opened: a move
+    outside the build volume or a temperature over the limits is refused (exit 2) before the
+    printer has heated or moved, not hours into the print. The error says which printer the
+    file's header was written for when it is another one."""
+    from fabpore.errors import SafetyError
+    from fabpore.host.job import open_gcode
+    from fabpore.safety import LineChecker
+
+    scan = open_gcode(path, check=LineChecker(printer).check, limits=limits)
+    try:
+        while scan.next_command() is not None:
+            pass
+    except SafetyError as e:
+        made_for = _header_printer(path)
+        if made_for and made_for != printer.name:
+            raise SafetyError(
+                e.where,
+                f"{e.what} (the file was written for printer {made_for}: give --printer "
+                f"{made_for} if that is the printer attached)",
+            ) from e
+        raise
+
+
+def _header_printer(path: str) -> str | None:
+    """The ``; printer = NAME`` of a fabpore G-code file's header (its first 40 lines)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for _, line in zip(range(40), f, strict=False):
+                if line.startswith("; printer = "):
+                    return line[len("; printer = ") :].strip() or None
+    except OSError:
+        return None
+    return None
 
 
 def _design_job(args: argparse.Namespace):
