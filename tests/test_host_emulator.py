@@ -251,7 +251,7 @@ def test_cli_checks_a_whole_file_before_the_printer_heats(tmp_path, capsys) -> N
     code = main(["print-now", str(path), "--port", f"marlinsim://?log={log}"])
     err = capsys.readouterr().err
     assert code == 2 and "line 54" in err and "X 500" in err
-    assert "print-now:" not in err and not log.exists()  # no progress: the port never opened
+    assert "%" not in err and not log.exists()  # no progress: the port never opened
 
 
 def test_cli_names_the_printer_a_file_was_written_for(tmp_path, capsys) -> None:

@@ -105,6 +105,8 @@ def _gcode_job(args: argparse.Namespace):
 
     printer = load_printer(args.printer or "generic-marlin")
     limits = Limits.from_printer(printer)
+    if not args.quiet:  # a 500k-line file takes seconds
+        print(f"print-now: checking {args.design} against {printer.name}", file=sys.stderr)
     _prescan(args.design, printer, limits)
     job = open_gcode(args.design, check=LineChecker(printer).check, limits=limits)
     return job, printer
