@@ -1395,7 +1395,11 @@ def gcode_jobs(
 
 
 def arrange(
-    units: Sequence[Sequence[Any]], printer: PrinterProfile, gap: float, *, where: str
+    units: Sequence[Sequence[Any]],
+    printer: PrinterProfile | None,
+    gap: float,
+    *,
+    where: str,
 ) -> list[Any]:
     """Solids placed side by side on a grid, each *unit* (its solids together) in a cell.
 
@@ -1407,8 +1411,9 @@ def arrange(
     Parameters
     ----------
     units : sequence of sequence of Solid
-    printer : PrinterProfile
-        Its bed sets the grid's shape.
+    printer : PrinterProfile or None
+        Its bed sets the grid's shape, and the grid must fit it; None: the squarest grid, any
+        size (a batch of meshes, ``fabpore model --realizations``).
     gap : float
         Between neighbouring footprints, mm.
     where : str
@@ -1434,7 +1439,7 @@ def arrange(
         boxes.append(np.array([b[:, 0].min(axis=0), b[:, 1].max(axis=0)]))
     size = np.max([hi - lo for lo, hi in boxes], axis=0)
     cw, cd = float(size[0]) + gap, float(size[1]) + gap
-    bx, by = printer.build_volume[0], printer.build_volume[1]
+    bx, by = (printer.build_volume[0], printer.build_volume[1]) if printer else (1.0, 1.0)
     n = len(units)
 
     def extent(c: int) -> tuple[float, float]:
@@ -1443,7 +1448,7 @@ def arrange(
     cols = min(range(1, n + 1), key=lambda c: (max(extent(c)[0] / bx, extent(c)[1] / by), c))
     rows = math.ceil(n / cols)
     ex, ey = extent(cols)
-    if ex > bx or ey > by:
+    if printer is not None and (ex > bx or ey > by):
         raise SafetyError(
             where,
             f"{n} parts of {size[0]:.1f} × {size[1]:.1f} mm need {cols} × {rows} cells, "

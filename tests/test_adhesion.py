@@ -234,7 +234,13 @@ def test_brim_with_combing_the_layers_slicer_and_cascades(tmp_path: Path, opts: 
 @settings(max_examples=40, deadline=None)
 @given(
     st.lists(
-        st.tuples(st.floats(0, 60), st.floats(0, 60), st.floats(0.3, 8), st.floats(0.3, 8)),
+        # positions no finer than a nanometre: a subnormal one (8.7e-185 mm) makes GEOS's
+        # distance in the check below divide by zero (a RuntimeWarning, the answer right)
+        st.tuples(
+            *(st.floats(0, 60).map(lambda v: round(v, 9)) for _ in range(2)),
+            st.floats(0.3, 8),
+            st.floats(0.3, 8),
+        ),
         min_size=1,
         max_size=8,
     ),

@@ -106,3 +106,27 @@ def test_bad_batches_are_refused(tmp_path: Path) -> None:
         proc = run_cli("gcode", "fig3a", "-o", str(out), *args)
         assert says in assert_clean_error(proc), args
         assert not out.exists()
+
+
+def test_model_writes_a_batch_as_one_mesh(tmp_path: Path) -> None:
+    import trimesh
+
+    out = tmp_path / "b.stl"
+    proc = run_cli("model", "fig3a", "--realizations", "0:4", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "fig3a-r0-3" in proc.stderr
+    batch = trimesh.load(out)
+    singles = []
+    for t in range(4):
+        path = tmp_path / f"s{t}.stl"
+        assert run_cli("model", "fig3a", "-t", str(t), "-o", str(path), "-q").returncode == 0
+        singles.append(trimesh.load(path))
+    # the four meshes, side by side: the same faces and volumes, watertight, on one plane
+    assert batch.is_watertight and len(batch.faces) == sum(len(m.faces) for m in singles)
+    # (float32 STL vertices, shifted: the volumes agree to 1e-8)
+    assert batch.volume == pytest.approx(sum(m.volume for m in singles), rel=1e-7)
+    assert batch.bounds[0, 2] == pytest.approx(min(m.bounds[0, 2] for m in singles))
+    widths = [m.bounds[1, 0] - m.bounds[0, 0] for m in singles]
+    assert batch.bounds[1, 0] - batch.bounds[0, 0] >= 2 * min(widths) + BATCH_SPACING - 1e-6
+    proc = run_cli("model", "fig3a", "--realizations", "2", "-t", "1", "-o", str(out))
+    assert "give it or --realization, not both" in assert_clean_error(proc)
