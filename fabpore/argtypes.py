@@ -51,13 +51,16 @@ def dpi(text: str) -> float:
     return _checked(text, float, lambda v: 10 <= v <= 1000, "a number 10..1000")
 
 
+def _zero_to(text: str, top: float, unit: str) -> float:
+    """A number in 0..*top* (``must be a number 0..TOP (UNIT)`` otherwise)."""
+    return _checked(text, float, lambda v: 0.0 <= v <= top, f"a number 0..{top:g} ({unit})")
+
+
 def adhesion_mm(text: str) -> float:
     """A skirt distance or brim width, mm: 0..:data:`~fabpore.printspec.ADHESION_MAX_MM`."""
     from fabpore.printspec import ADHESION_MAX_MM
 
-    return _checked(
-        text, float, lambda v: 0.0 <= v <= ADHESION_MAX_MM, f"a number 0..{ADHESION_MAX_MM:g} (mm)"
-    )
+    return _zero_to(text, ADHESION_MAX_MM, "mm")
 
 
 def skirt_loops(text: str) -> int:
@@ -73,12 +76,7 @@ def layer_time(text: str) -> float:
     """A minimum layer time, s: 0..:data:`~fabpore.printspec.MIN_LAYER_TIME_MAX` (0: off)."""
     from fabpore.printspec import MIN_LAYER_TIME_MAX
 
-    return _checked(
-        text,
-        float,
-        lambda v: 0.0 <= v <= MIN_LAYER_TIME_MAX,
-        f"a number 0..{MIN_LAYER_TIME_MAX:g} (seconds)",
-    )
+    return _zero_to(text, MIN_LAYER_TIME_MAX, "seconds")
 
 
 def print_speed(text: str) -> float:
@@ -90,9 +88,4 @@ def elephant_mm(text: str) -> float:
     """An elephant-foot compensation, mm: 0..:data:`~fabpore.printspec.ELEPHANT_FOOT_MAX_MM`."""
     from fabpore.printspec import ELEPHANT_FOOT_MAX_MM
 
-    return _checked(
-        text,
-        float,
-        lambda v: 0.0 <= v <= ELEPHANT_FOOT_MAX_MM,
-        f"a number 0..{ELEPHANT_FOOT_MAX_MM:g} (mm)",
-    )
+    return _zero_to(text, ELEPHANT_FOOT_MAX_MM, "mm")
