@@ -393,11 +393,17 @@ def resolve_settings(
         values["first_layer_height"] = values["layer_height"]
         where["first_layer_height"] = where["layer_height"]
     placement, _ = pick("placement")
-    # ranges checked where they were read (the command line, the design, the profile)
-    adhesion: dict[str, Any] = {}
-    for name, fallback in (("skirt", 0), ("skirt_distance", SKIRT_DISTANCE), ("brim", 0.0)):
+    # the command line, the design, then the printer's optional [defaults] keys (ranges
+    # checked where they were read)
+    optional: dict[str, Any] = {}
+    for name, fallback in (
+        ("skirt", 0),
+        ("skirt_distance", SKIRT_DISTANCE),
+        ("brim", 0.0),
+        ("elephant_foot", 0.0),
+    ):
         v, _ = pick(name)
-        adhesion[name] = printer.defaults.get(name, fallback) if v is None else v
+        optional[name] = printer.defaults.get(name, fallback) if v is None else v
 
     def pick_choice(name: str, choices: tuple[str, ...]) -> Any:
         v, src = pick(name)
@@ -437,12 +443,7 @@ def resolve_settings(
         travel=travel or "straight",
         overhang_speed=pick("overhang_speed")[0] or printer.speeds.get("overhang"),
         **_cooling(pick, material),
-        elephant_foot=float(
-            pick("elephant_foot")[0]
-            if pick("elephant_foot")[0] is not None
-            else printer.defaults.get("elephant_foot", 0.0)
-        ),
-        **adhesion,
+        **optional,
         **values,
     )
 
@@ -1258,8 +1259,10 @@ def make_jobs(
             layer_height=settings.layer_height,
             first_layer_height=settings.first_layer_height,
         )
-        if not (one_job and name):
-            name = group[0].name if len(group) == 1 else (title or group[0].name)
+        if one_job and name:
+            job_name = name
+        else:
+            job_name = group[0].name if len(group) == 1 else (title or group[0].name)
         gs = GcodeSettings(
             printer=settings.printer,
             material=settings.material,
@@ -1268,7 +1271,7 @@ def make_jobs(
             first_layer_height=settings.first_layer_height,
             line_width=settings.line_width,
             print_max_z=float(tops[-1]) if len(tops) else 0.0,
-            title=f"{title} / {name}" if title and title != name else name,
+            title=f"{title} / {job_name}" if title and title != job_name else job_name,
             slicer=settings.slicer,
             travel=settings.travel,
             overhang_speed=settings.overhang_speed,
@@ -1281,13 +1284,19 @@ def make_jobs(
             [np.asarray(s.points)[used_vertices(len(s.points), s.tets)] for s in placed]
         )
         check_job(
-            pts, tops, settings.printer, settings.material, lift=lift, fixed_lines=fixed, where=name
+            pts,
+            tops,
+            settings.printer,
+            settings.material,
+            lift=lift,
+            fixed_lines=fixed,
+            where=job_name,
         )
         if settings.adhesion() is not None:
-            _check_adhesion(placed, mids, settings, where=name)
+            _check_adhesion(placed, mids, settings, where=job_name)
         jobs.append(
             GcodeJob(
-                name=name,
+                name=job_name,
                 layers=len(tops),
                 printer=settings.printer,
                 material=settings.material,
@@ -1365,33 +1374,60 @@ def gcode_jobs(
     from fabpore.model import build_solids
 
     settings = resolve_settings(design.print, options, design=str(design.source or design.name))
-    batch = None
-    if options.realizations is not None:
-        from fabpore.sweep import parse_realizations
-
-        batch = parse_realizations(options.realizations)
-        if realization is not None:
-            raise InputError("--realizations", "give it or --realization, not both")
+    batch = options.realizations
     warm = _Warmup()
     on_hxt(warm.start)
     try:
         if batch is None:
             solids = build_solids(design, realization=realization, seed=seed, executor=executor)
         else:
-            units: list[list[Any]] = []
-            for t in batch:
-                parts = build_solids(design, realization=t, seed=seed, executor=executor)
-                units += [parts] if settings.nested else [[p] for p in parts]
+            name, units = realization_batch(
+                design,
+                batch,
+                realization=realization,
+                seed=seed,
+                executor=executor,
+                together=settings.nested,
+            )
     finally:
         on_hxt(warm.start, remove=True)
         warm.finish()
     if batch is None:
         return make_jobs(solids, settings, title=design.name)
     gap = options.spacing if options.spacing is not None else BATCH_SPACING + 2 * settings.brim
-    where = f"--realizations {options.realizations}"
-    arranged = arrange(units, settings.printer, gap, where=where)
-    name = f"{design.name}-r{batch.start}-{batch.stop - 1}"
+    arranged = arrange(units, settings.printer, gap, where=f"--realizations {batch}")
     return make_jobs(arranged, settings, title=design.name, one_job=True, name=name)
+
+
+def realization_batch(
+    design: Any,
+    text: str,
+    *,
+    realization: int | None,
+    seed: int | None,
+    executor: Any = None,
+    together: bool,
+) -> tuple[str, list[list[Any]]]:
+    """The solids of ``--realizations TEXT`` (:func:`fabpore.sweep.parse_realizations`): the
+    batch's name ``DESIGN-rA-(B−1)`` and its units for :func:`arrange`, each realization's
+    parts together (*together*) or each part on its own.
+
+    Raises
+    ------
+    InputError
+        A malformed range, or ``--realization`` given too.
+    """
+    from fabpore.model import build_solids
+    from fabpore.sweep import parse_realizations
+
+    batch = parse_realizations(text)
+    if realization is not None:
+        raise InputError("--realizations", "give it or --realization, not both")
+    units: list[list[Any]] = []
+    for t in batch:
+        parts = build_solids(design, realization=t, seed=seed, executor=executor)
+        units += [parts] if together else [[p] for p in parts]
+    return f"{design.name}-r{batch.start}-{batch.stop - 1}", units
 
 
 def arrange(

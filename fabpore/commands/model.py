@@ -70,19 +70,18 @@ def _batch(args: argparse.Namespace, design: Any) -> Any:
     centred where the first realization stands."""
     import numpy as np
 
-    from fabpore.errors import InputError
-    from fabpore.model import build_solids
-    from fabpore.pipeline import BATCH_SPACING, arrange
+    from fabpore.pipeline import BATCH_SPACING, arrange, realization_batch
     from fabpore.solid import Solid
-    from fabpore.sweep import parse_realizations
 
-    batch = parse_realizations(args.realizations)
-    if args.realization is not None:
-        raise InputError("--realizations", "give it or --realization, not both")
-    units = []
     with slab_executor(args) as ex:
-        for t in batch:
-            units.append(build_solids(design, realization=t, seed=args.seed, executor=ex))
+        name, units = realization_batch(
+            design,
+            args.realizations,
+            realization=args.realization,
+            seed=args.seed,
+            executor=ex,
+            together=True,
+        )
     gap = BATCH_SPACING if args.spacing is None else args.spacing
     placed = arrange(units, None, gap, where=f"--realizations {args.realizations}")
     lo = np.min([np.asarray(s.points).min(axis=0) for s in units[0]], axis=0)
@@ -100,6 +99,6 @@ def _batch(args: argparse.Namespace, design: Any) -> Any:
         tets=np.concatenate(tets),
         kind=first.kind,
         alpha=first.alpha,
-        name=f"{design.name}-r{batch.start}-{batch.stop - 1}",
+        name=name,
         flat=np.concatenate(flat).reshape(-1, 4),
     )
