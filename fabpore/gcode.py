@@ -658,7 +658,6 @@ def body_blocks(
         counts: np.ndarray,
         starts: np.ndarray,
         dist: np.ndarray,
-        leaves: np.ndarray,
         moves: list[str],
         feeds: list[str],
         evals_end: np.ndarray,
@@ -668,8 +667,8 @@ def body_blocks(
         """A layer's beads in print order, each after its travel, all at once.
 
         Before bead *t* (in ``printed``): if the travel to it is at least 1e-6 mm, a retraction
-        when it *leaves* (unless the head is retracted already), a hop up when it leaves and
-        ``lift`` is set, the ``G0``, the hop down; then the priming when retracted; a
+        when it leaves the part (unless the head is retracted already), a hop up when it leaves
+        and ``lift`` is set, the ``G0``, the hop down; then the priming when retracted; a
         ``;TYPE:`` line when the kind changes; then its moves, the first with its feed rate.
         Only the first bead can find the head retracted (the layer change's retraction):
         every bead primes. Times are added to *stats* in that order, one by one, as the
@@ -677,7 +676,8 @@ def body_blocks(
 
         *routes* = ``(n_v (n,), lines, times (n,))``: a combed travel's ``G0`` lines to the
         vertices of its route before its own ``G0`` (*dist* is then the route's length, and
-        its time is given). *pre*: :func:`prefix` of the travels.
+        its time is given). *pre*: :func:`prefix` of the travels (which of them retract, hop,
+        prime, and their times).
         """
         moved, has_r, hop, has_dr, fin, tt = pre
         n = len(printed)
@@ -973,7 +973,7 @@ def body_blocks(
             stats.overhang_mm += float(lengths[over].sum())
         evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
         _assemble_beads(
-            out, names, printed, counts, starts, dist, leaves, moves, feeds, evals_end, pre, routes
+            out, names, printed, counts, starts, dist, moves, feeds, evals_end, pre, routes
         )
         last = int(printed[-1])
         head.kind = names[last]

@@ -286,6 +286,5 @@ def _order_stepwise(
 def plan_end(plan: LayerPlan) -> tuple[float, float] | None:
     if not plan.islands:
         return None
-    b = plan.islands[-1][-1]
-    p = b.xy[0] if b.closed else b.xy[-1]
+    p = plan.islands[-1][-1].end
     return float(p[0]), float(p[1])

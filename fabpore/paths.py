@@ -52,6 +52,11 @@ class Bead:
         d["width"] = width
 
     @property
+    def end(self) -> np.ndarray:
+        """(2,) float64: where the nozzle stops, a loop's first vertex or an open bead's last."""
+        return self.xy[0] if self.closed else self.xy[-1]
+
+    @property
     def segment_lengths(self) -> np.ndarray:
         """(s,) float64: length of each segment in mm."""
         pts = np.vstack([self.xy, self.xy[:1]]) if self.closed else self.xy

@@ -478,14 +478,8 @@ def _comb(
     idx = np.flatnonzero(nxt)
     if len(idx) == 0 or len(layer.comb) == 0:
         return np.zeros((0, 2)), n_via
-
-    def end(i: int) -> Any:  # where the travel to bead i starts
-        if i == 0:
-            return start
-        b = beads[i - 1]
-        return b.xy[0] if b.closed else b.xy[-1]
-
-    ends = np.array([end(i) for i in idx.tolist()])
+    # where each travel starts: the bead before's end (the first one's: start)
+    ends = np.array([beads[i - 1].end if i else start for i in idx.tolist()])
     starts = np.array([beads[i].xy[0] for i in idx])
     lines = shapely.linestrings(np.stack([ends, starts], axis=1))
     # the section's valid polygons (the region itself, unless it came in invalid)
