@@ -394,3 +394,15 @@ def read_gcode(
     """Read a G-code file (see :func:`parse_gcode`)."""
     with open(path, encoding="utf-8", errors="replace") as f:
         return parse_gcode(f, paths=paths, filament_diameter=filament_diameter)
+
+
+def read_header(path: str | _FsPath, *, lines: int = 40) -> dict[str, str]:
+    """The ``; key = value`` comments among the first *lines* lines of a G-code file (as
+    :attr:`GcodeRead.header`: the first of a key wins), without reading the rest."""
+    out: dict[str, str] = {}
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for _, line in zip(range(lines), f, strict=False):
+            m = _HEADER.match(line)
+            if m and m.group(1) not in out:
+                out[m.group(1)] = m.group(2)
+    return out

@@ -137,15 +137,13 @@ def _prescan(path: str, printer: Any, limits: Any) -> None:
 
 
 def _header_printer(path: str) -> str | None:
-    """The ``; printer = NAME`` of a fabpore G-code file's header (its first 40 lines)."""
+    """The ``; printer = NAME`` of a fabpore G-code file's header, if it has one."""
+    from fabpore.gcodeio import read_header
+
     try:
-        with open(path, encoding="utf-8", errors="replace") as f:
-            for _, line in zip(range(40), f, strict=False):
-                if line.startswith("; printer = "):
-                    return line[len("; printer = ") :].strip() or None
+        return read_header(path).get("printer") or None
     except OSError:
         return None
-    return None
 
 
 def _design_job(args: argparse.Namespace):
