@@ -1164,10 +1164,10 @@ class Firmware:
             begin = done
         a = self.accel
         # [0 begin, 1 end, 2-5 to, 6-9 from, 10 dist, 11 v, 12 unit, 13 safe speed, 14 the
-        #  junction's limit, 15 accel, 16 entry, 17 exit, 18 highest entry (backward pass),
-        #  19 it follows the block before it without a stop]
+        #  junction's limit, 15 accel, 16 exit, 17 highest entry (backward pass), 18 it follows
+        #  the block before it without a stop]
         block = [begin, begin, x, y, z, e, pos[0], pos[1], pos[2], pos[3], dist, v, unit, safe,
-                 v_in_max, a, v_in_max, safe, -1.0, prev is not None]  # fmt: skip
+                 v_in_max, a, safe, -1.0, prev is not None]  # fmt: skip
         bl.append(block)
         self._replan(t_ready)
         self._kind = _KIND_MOVE
@@ -1193,29 +1193,28 @@ class Firmware:
                 break
             top = math.sqrt(nxt * nxt + 2.0 * b[15] * b[10])
             rev = b[14] if b[14] < top else top
-            if i < n - 1 and rev == b[18]:
+            if i < n - 1 and rev == b[17]:
                 break  # unchanged: so are the blocks before it
-            b[18] = nxt = rev
+            b[17] = nxt = rev
             i -= 1
         # forwards from the block before the first that changed (its exit depends on it)
         f = i if i >= 0 and bl[i][0] >= t else i + 1
         if f >= n:
             return
         # a block that follows another enters at that one's exit
-        v_in = bl[f - 1][17] if f > 0 and bl[f][19] else bl[f][18]
+        v_in = bl[f - 1][16] if f > 0 and bl[f][18] else bl[f][17]
         sqrt = math.sqrt
         end = bl[f][0]
         for k in range(f, n):
             b = bl[k]
-            if k > f and b[19]:  # it starts when the one before it ends
+            if k > f and b[18]:  # it starts when the one before it ends
                 b[0] = end
             begin = b[0]
             dist, v, a = b[10], b[11], b[15]
             top = sqrt(v_in * v_in + 2.0 * a * dist)
-            limit = bl[k + 1][18] if k + 1 < n else b[13]
+            limit = bl[k + 1][17] if k + 1 < n else b[13]
             v_out = limit if limit < top else top
-            b[16] = v_in
-            b[17] = v_out
+            b[16] = v_out
             # its trapezoid: up from v_in to v (or a peak), down to v_out
             vv = v * v
             d_up = (vv - v_in * v_in) / (2.0 * a)
