@@ -417,16 +417,14 @@ class Protocol:
         q = unknown.find('"')
         if q < 0 or not unknown.endswith('"'):
             return False
-        text = unknown[q + 1 : -1].encode("latin-1", "replace")
+        text = unknown[q + 1 : -1]
+        if not text.isascii():
+            return False
         h = self._history
         for number, *_ in self._fifo:
             meta = h.get(number) if number >= 0 else None
-            if meta is not None:
-                line = meta[0]
-                head = line.find(b" ")
-                star = line.rfind(b"*")
-                if 0 < head < star and line[head + 1 : star].strip() == text:
-                    return True
+            if meta is not None and meta[0] == numbered(number, text):  # the line as sent
+                return True
         return False
 
     def _on_tag(self, text: str, now: float) -> None:
