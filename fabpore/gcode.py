@@ -98,6 +98,28 @@ def fmt(value: float, decimals: int = 3) -> str:
     return "0" if s in ("-0", "") else s
 
 
+def fan_duty(layer_time: float, fan: float, fan_max: float, below: float, slowdown: float) -> float:
+    """The part-cooling fan's duty (0..1) for a layer of *layer_time* s (PrusaSlicer's rule).
+
+    A layer at least *below* s long runs at *fan*; one shorter than *slowdown* s (the minimum
+    layer time, which slows it down too) at *fan_max*; in between, in proportion, *fan_max* at
+    *slowdown* to *fan* at *below*. *below* = 0: always *fan*.
+
+    Examples
+    --------
+    >>> fan_duty(30.0, 0.3, 0.5, 20.0, 5.0), fan_duty(2.0, 0.3, 0.5, 20.0, 5.0)
+    (0.3, 0.5)
+    >>> round(fan_duty(12.5, 0.3, 0.5, 20.0, 5.0), 6)
+    0.4
+    """
+    if below <= 0 or layer_time >= below:
+        return fan
+    if layer_time < slowdown:
+        return fan_max
+    t = (layer_time - slowdown) / (below - slowdown)
+    return t * fan + (1.0 - t) * fan_max
+
+
 def format_hms(seconds: float) -> str:
     """``5025`` → ``'1h23m45s'``; ``59`` → ``'59s'``."""
     s = round(seconds)
@@ -209,6 +231,9 @@ class GcodeStats:
         Layers slowed down for cooling (``min_layer_time``).
     slowed_s : float
         The time that slowdown added, s.
+    fan_layers : int
+        Layers whose fan ran faster than the material's ``fan`` for being short
+        (``fan_below_layer_time``).
     lines : int
         Body lines written.
     section_area, dropped_area : float
@@ -227,6 +252,7 @@ class GcodeStats:
     overhang_mm: float = 0.0
     slowed_layers: int = 0
     slowed_s: float = 0.0
+    fan_layers: int = 0
     lines: int = 0
     section_area: float = 0.0
     dropped_area: float = 0.0
@@ -391,7 +417,7 @@ class _Head:
     at_plan_end: bool = False
     retracted: bool = False
     kind: str = ""
-    fan: float = 0.0
+    fan: int = 0  # the fan's last M106 S value (0: off, M107)
 
 
 #: Bead kinds printed at another kind's speed: a skirt and a brim at the outer perimeter's
@@ -529,6 +555,9 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
     if settings.min_layer_time > 0:
         out.append(f"; min_layer_time = {fmt(settings.min_layer_time)}")
         out.append(f"; min_print_speed = {fmt(settings.min_print_speed)}")
+    if m.fan_below_layer_time > 0:
+        out.append(f"; fan_below_layer_time = {fmt(m.fan_below_layer_time)}")
+        out.append(f"; fan_max = {fmt(m.short_layer_fan, 3)}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
     else:
@@ -545,6 +574,11 @@ def _totals(settings: GcodeSettings, stats: GcodeStats) -> list[str]:
         *(
             [f"; layers slowed for cooling = {stats.slowed_layers}"]
             if settings.min_layer_time > 0
+            else []
+        ),
+        *(
+            [f"; layers with more fan = {stats.fan_layers}"]
+            if settings.material.fan_below_layer_time > 0
             else []
         ),
         f"; sliced area [mm2] = {fmt(stats.section_area, 2)}",
@@ -623,6 +657,7 @@ def body_blocks(
     slow_kinds = np.array([BEAD_KINDS.index(k) for k in ("outer", "inner", "thin")])
     t_min, v_min = settings.min_layer_time, settings.min_print_speed
     layer_t0 = [0.0]  # stats.time_s when the current layer began
+    ramp = m.fan_below_layer_time > 0 and m.short_layer_fan > m.fan
 
     def feed_text(v: float) -> str:
         if v not in feed_texts:
@@ -1001,9 +1036,9 @@ def body_blocks(
                 out.append(f"M104 S{fmt(m.hotend_temp, 0)}")
             if m.bed_temp != m.first_layer_bed_temp:
                 out.append(f"M140 S{fmt(m.bed_temp, 0)}")
-        if k >= m.fan_from_layer and head.fan != m.fan:
-            head.fan = m.fan
-            out.append(f"M106 S{round(255 * m.fan)}" if m.fan > 0 else "M107")
+        # the fan's line goes here, once the layer's time says how fast (see fan_duty)
+        fan_at = len(out) if k >= m.fan_from_layer else -1
+        slowed_before = stats.slowed_s
         if r.on_layer_change and not math.isnan(head.z):
             retract(out)
         if not math.isnan(head.z):
@@ -1020,6 +1055,17 @@ def body_blocks(
             beads_lines(out, fb, plan, region)
         if v_over is not None:
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
+        if fan_at >= 0:
+            duty = m.fan
+            if ramp:  # by the layer's time before any cooling slowdown
+                plain = stats.time_s - layer_t0[0] - (stats.slowed_s - slowed_before)
+                duty = fan_duty(plain, m.fan, m.short_layer_fan, m.fan_below_layer_time, t_min)
+            s = round(255 * duty)
+            if s != head.fan:
+                head.fan = s
+                out.insert(fan_at, f"M106 S{s}" if s > 0 else "M107")
+            if s > round(255 * m.fan):
+                stats.fan_layers += 1
         out.append(f";TIME_ELAPSED:{fmt(stats.time_s, 2)}")  # Cura's: the estimate so far, s
         return out
 

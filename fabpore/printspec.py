@@ -13,6 +13,7 @@ from dataclasses import dataclass
 __all__ = [
     "ADHESION_MAX_MM",
     "ELEPHANT_FOOT_MAX_MM",
+    "FAN_BELOW_LAYER_TIME_MAX",
     "MIN_LAYER_TIME",
     "MIN_LAYER_TIME_MAX",
     "MIN_PRINT_SPEED",
@@ -58,6 +59,9 @@ ELEPHANT_FOOT_MAX_MM = 2.0
 
 #: ``min_layer_time``: at most this many seconds.
 MIN_LAYER_TIME_MAX = 600.0
+
+#: A material's ``fan_below_layer_time``: at most this many seconds.
+FAN_BELOW_LAYER_TIME_MAX = 3600.0
 
 
 @dataclass(frozen=True)

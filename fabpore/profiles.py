@@ -44,6 +44,7 @@ from fabpore.errors import InputError, ProfileError
 from fabpore.printspec import (
     ADHESION_MAX_MM,
     ELEPHANT_FOOT_MAX_MM,
+    FAN_BELOW_LAYER_TIME_MAX,
     MIN_LAYER_TIME_MAX,
     SKIRT_MAX_LOOPS,
     TRAVELS,
@@ -160,6 +161,8 @@ _MATERIAL_SCHEMA: dict[str, dict[str, _Key]] = {
         "first_layer_bed_temp": _f(0.0, 150.0),
         "fan": _f(0.0, 1.0),
         "fan_from_layer": _i(0, 1000),
+        "fan_max": _f(0.0, 1.0, required=False),
+        "fan_below_layer_time": _f(0.0, FAN_BELOW_LAYER_TIME_MAX, required=False),
         "flow": _f(0.5, 1.5),
         "travel": _Key("choice", choices=TRAVELS, required=False),
         "min_layer_time": _f(0.0, MIN_LAYER_TIME_MAX, required=False),
@@ -367,6 +370,12 @@ class MaterialProfile:
         Part-cooling fan duty 0..1.
     fan_from_layer : int
         First layer index (0-based) with the fan on.
+    fan_max : float or None
+        The fan's duty for short layers (0..1, at least *fan*); None: *fan*.
+    fan_below_layer_time : float
+        Layers estimated shorter than this (s) run the fan faster than *fan*: at *fan_max*
+        below the minimum layer time, in proportion between the two (PrusaSlicer's
+        ``fan_below_layer_time``; :func:`fabpore.gcode.fan_duty`); 0: always *fan*.
     flow : float
         Extrusion multiplier.
     retraction_length, retraction_speed : float or None
@@ -394,6 +403,13 @@ class MaterialProfile:
     travel: str | None = None
     min_layer_time: float | None = None
     min_print_speed: float | None = None
+    fan_max: float | None = None
+    fan_below_layer_time: float = 0.0
+
+    @property
+    def short_layer_fan(self) -> float:
+        """The fan's duty for the shortest layers: *fan_max*, or *fan* if not given."""
+        return self.fan if self.fan_max is None else self.fan_max
 
 
 def _locate(kind: str, name_or_path: str | Path) -> Path:
@@ -463,6 +479,12 @@ def load_material(name_or_path: str | Path) -> MaterialProfile:
     path = _locate("materials", name_or_path)
     t = _validate(path, _read_toml(path), _MATERIAL_SCHEMA, _OPTIONAL_TABLES["material"])
     m, r = t["material"], t["retraction"]
+    if m.get("fan_max") is not None and m["fan_max"] < m["fan"]:
+        raise ProfileError(
+            f"{path}: [material] fan_max",
+            f"{_num(m['fan_max'])} is below fan {_num(m['fan'])} (the short layers' duty is "
+            "the higher one)",
+        )
     return MaterialProfile(
         name=path.stem,
         path=path,

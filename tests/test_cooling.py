@@ -212,3 +212,116 @@ def test_bad_cooling_in_a_design_or_material_is_refused(tmp_path: Path, write_de
     err = assert_clean_error(proc)
     assert "[material] min_print_speed" in err and "bad.toml" in err
     assert not (tmp_path / "a.gcode").exists() and not (tmp_path / "b.gcode").exists()
+
+
+# --------------------------------------------------------------------------- fan for short layers
+
+# a frustum of a cone, r 20 → 4 mm over 8 mm: its layers take from about 7 s to about 1.5 s
+FRUSTUM = """
+name = "frustum"
+
+[[cloud]]
+shape = "circle"
+center = [100.0, 100.0]
+n = 64
+radius = 20.0
+heights = { start = 0.5, step = 0.5, count = 2 }
+
+[[cloud]]
+shape = "circle"
+center = [100.0, 100.0]
+n = 64
+radius = 4.0
+heights = { start = 8.0, step = 1.0, count = 1 }
+
+[hull]
+kind = "convex"
+"""
+
+
+def _fan_material(tmp_path: Path, **keys: float) -> Path:
+    """pla.toml at fan 0.3 from layer 1, with the given fan keys."""
+    text = (MATERIALS / "pla.toml").read_text().replace("fan = 1.0 ", "fan = 0.3 ")
+    extra = "".join(f"{k} = {v}\n" for k, v in keys.items())
+    path = tmp_path / "fanned.toml"
+    path.write_text(text.replace("flow = 1.0", extra + "flow = 1.0"))
+    return path
+
+
+def _fan_by_layer(path: Path) -> tuple[list[int], list[float]]:
+    """Each layer's fan (its M106 S value in force, 0 off) and time (from ;TIME_ELAPSED:)."""
+    fans, elapsed, s = [], [0.0], 0
+    for line in path.read_text().splitlines():
+        if line.startswith("M106"):
+            s = int(parse_words(line)[1]["S"])
+        elif line.startswith("M107"):
+            s = 0
+        elif line.startswith(";TIME_ELAPSED:"):
+            fans.append(s)
+            elapsed.append(float(line.split(":")[1]))
+    return fans, list(np.diff(elapsed))
+
+
+def test_short_layers_get_more_fan_in_proportion(tmp_path: Path, write_design) -> None:
+    from fabpore.gcode import fan_duty
+
+    design = write_design(FRUSTUM, "frustum.toml")
+    mat = _fan_material(tmp_path, fan_max=0.9, fan_below_layer_time=30.0)
+    out = tmp_path / "f.gcode"
+    proc = run_cli(
+        "gcode", str(design), "--material", str(mat), "--min-layer-time", "0", "-o", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr
+    text = out.read_text()
+    assert "; fan_below_layer_time = 30" in text and "; fan_max = 0.9" in text
+    fans, times = _fan_by_layer(out)
+    assert fans[0] == 0  # fan_from_layer = 1
+    times_up = np.array(times[1:])
+    assert times_up.max() > 2 * times_up.min()  # the layers do shorten
+    want = [round(255 * fan_duty(t, 0.3, 0.9, 30.0, 0.0)) for t in times_up]
+    # the writer's layer time to the comment's 0.01 s: the same S but at a rounding edge
+    assert np.abs(np.array(fans[1:]) - want).max() <= 1
+    assert fans[-1] > fans[1] > round(255 * 0.3)  # shorter layers up the cone: more fan
+    layers = int(text.split("; layers with more fan = ")[1].split()[0])
+    assert layers == sum(s > round(255 * 0.3) for s in fans)
+
+
+def test_layers_under_the_minimum_layer_time_get_the_full_short_layer_fan(
+    tmp_path: Path, write_design
+) -> None:
+    design = write_design(FRUSTUM, "frustum.toml")
+    mat = _fan_material(tmp_path, fan_max=0.9, fan_below_layer_time=20.0)
+    out = tmp_path / "f.gcode"
+    proc = run_cli(
+        "gcode", str(design), "--material", str(mat), "--min-layer-time", "10", "-o", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr
+    fans, times = _fan_by_layer(out)
+    # every layer but the first (12 s) is under 10 s, and slowed (to 10 s, or as far as the
+    # minimum print speed lets the smallest go); its fan goes by its time before that
+    assert min(times[1:]) > 5.0 and max(times[1:]) < 10.02
+    assert set(fans[1:]) == {round(255 * 0.9)}
+
+
+def test_without_fan_below_layer_time_the_fan_stays_put(tmp_path: Path, write_design) -> None:
+    design = write_design(FRUSTUM, "frustum.toml")
+    for keys in ({}, {"fan_max": 0.9}, {"fan_below_layer_time": 30.0}):
+        mat = _fan_material(tmp_path, **keys)
+        out = tmp_path / "f.gcode"
+        proc = run_cli("gcode", str(design), "--material", str(mat), "-o", str(out))
+        assert proc.returncode == 0, proc.stderr
+        text = out.read_text()
+        # one M106 (and the end G-code's M107)
+        assert [ln for ln in text.splitlines() if ln.startswith("M106")] == [
+            f"M106 S{round(255 * 0.3)}"
+        ]
+        assert "layers with more fan" not in text or keys == {"fan_below_layer_time": 30.0}
+
+
+def test_a_short_layer_fan_below_the_regular_one_is_refused(tmp_path: Path) -> None:
+    mat = _fan_material(tmp_path, fan_max=0.2)
+    out = tmp_path / "x.gcode"
+    proc = run_cli("gcode", "fig1a", "--material", str(mat), "-o", str(out))
+    err = assert_clean_error(proc)
+    assert "[material] fan_max" in err and "below fan 0.3" in err
+    assert not out.exists()

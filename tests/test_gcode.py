@@ -119,7 +119,9 @@ def test_layer_change_retraction_and_temperatures() -> None:
     nxt = lines[layer1 : lines.index(";LAYER:2")]
     assert "M104 S245" in nxt and "M140 S85" in nxt
     assert any(ln.startswith("G1 E-5 ") for ln in nxt)
-    assert "M106 S128" in lines[lines.index(";LAYER:2") :]  # petg: half fan from layer 2
+    # petg: half fan from layer 2, more (up to 0.7) for layers under 20 s, as a ring's are
+    fan = [ln for ln in lines[lines.index(";LAYER:2") :] if ln.startswith("M106")]
+    assert fan and 128 < int(fan[0][6:]) <= 178
     assert "M106" not in " ".join(lines[: lines.index(";LAYER:2")])
 
 

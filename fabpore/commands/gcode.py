@@ -91,6 +91,7 @@ def summary(job: Any, path: Any, stats: Any) -> dict[str, Any]:
         "overhang_mm": round(stats.overhang_mm, 3),
         "slowed_layers": stats.slowed_layers,
         "slowed_s": round(stats.slowed_s, 3),
+        "fan_layers": stats.fan_layers,
         "printer": job.printer.name,
         "material": job.material.name,
     }
@@ -144,6 +145,8 @@ def _write_all(
                     f", {stats.slowed_layers} layers slowed to "
                     f"{job.gcode_settings.min_layer_time:g} s for cooling"
                 )
+            if stats.fan_layers:
+                slowed += f", {stats.fan_layers} layers with more fan"
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "
