@@ -11,10 +11,12 @@ from fabpore.emulator.firmware import (
     BOOT_LINES,
     CAPABILITIES,
     FIRMWARE_NAME,
+    MIN_PLANNER_SPEED,
     EmergencyParser,
     Firmware,
     Heater,
     MarlinConfig,
+    _jd_speed,
     checksum,
     stored_line,
     strtol,
@@ -281,8 +283,8 @@ def test_advanced_ok():
 
 
 def test_move_time_is_a_trapezoid():
-    fw = booted()
-    # 100 mm at 100 mm/s, 3000 mm/s², jerk 10 mm/s at both ends.
+    fw = booted(junction_deviation=0.0)
+    # a CLASSIC_JERK build: 100 mm at 100 mm/s, 3000 mm/s², jerk 10 mm/s at both ends.
     v, a, v0, d = 100.0, 3000.0, 10.0, 100.0
     d_acc = (v * v - v0 * v0) / (2 * a)
     expected = 2 * (v - v0) / a + (d - 2 * d_acc) / v
@@ -291,7 +293,7 @@ def test_move_time_is_a_trapezoid():
     assert out[1][1] == b"ok"
     assert out[1][0] == pytest.approx(0.0002 + expected, abs=1e-9)  # M400: when motion ends
     # A short move never reaches cruise: a triangle.
-    fw = booted()
+    fw = booted(junction_deviation=0.0)
     out = timed(fw, b"G1 X0.1 F6000\nM400\n")
     vp = math.sqrt(v0 * v0 + a * 0.1)
     assert out[1][0] == pytest.approx(0.0002 + 2 * (vp - v0) / a, abs=1e-9)
@@ -307,9 +309,9 @@ def _trap(d: float, v: float, a: float, vi: float, vo: float) -> float:
 
 
 def test_look_ahead_runs_queued_moves_through_their_junctions():
-    # ten collinear 10 mm moves: the first starts at once, alone, and stops (jerk speed 10);
-    # the nine queued behind it run as one 90 mm move, from 10 mm/s up to 100 and down to 10
-    fw = booted()
+    # classic jerk: ten collinear 10 mm moves: the first starts at once, alone, and stops
+    # (jerk speed 10); the nine queued behind it run as one 90 mm move, 10 up to 100 down to 10
+    fw = booted(junction_deviation=0.0)
     moves = b"".join(b"G1 X%d F6000\n" % (10 * (i + 1)) for i in range(10))
     out = timed(fw, moves + b"M400\n")
     a, v, j = 3000.0, 100.0, 10.0
@@ -317,7 +319,7 @@ def test_look_ahead_runs_queued_moves_through_their_junctions():
     expected = 0.0002 + _trap(10, v, a, j, j) + _trap(90, v, a, j, j)
     assert out[-1][0] == pytest.approx(expected, abs=1e-6)
     # a 30° turn: the Y axis changes by v/2, the X axis by 0.13 v: through it at 20 mm/s
-    fw = booted()
+    fw = booted(junction_deviation=0.0)
     out = timed(fw, b"G1 X1 F600\nG1 X51 F6000\nG1 X94.301 Y25\nM400\n")
     c = math.cos(math.radians(30))
     vj = min(j / (1 - c), j / 0.5)
@@ -344,6 +346,75 @@ def test_look_ahead_makes_a_curve_of_short_segments_fast():
     assert length / 50 < oks[-1] < length / 50 + 0.5 < isolated
 
 
+def test_junction_deviation_is_the_default_motion():
+    # Marlin 2.1's default: moves start and end at MINIMUM_PLANNER_SPEED (0.05 mm/s)
+    a, v, v0 = 3000.0, 100.0, MIN_PLANNER_SPEED
+    fw = booted()
+    out = timed(fw, b"G1 X100 F6000\nM400\n")
+    assert out[1][0] == pytest.approx(0.0002 + _trap(100, v, a, v0, v0), abs=1e-9)
+    # ten collinear moves: the first alone, stopping; the nine behind it as one
+    fw = booted()
+    moves = b"".join(b"G1 X%d F6000\n" % (10 * (i + 1)) for i in range(10))
+    out = timed(fw, moves + b"M400\n")
+    expected = 0.0002 + _trap(10, v, a, v0, v0) + _trap(90, v, a, v0, v0)
+    assert out[-1][0] == pytest.approx(expected, abs=1e-6)
+    # a 90° turn at 0.013 mm: v² = a·jd·sin 45° / (1 − sin 45°), 9.7 mm/s
+    fw = booted()
+    out = timed(fw, b"G1 X1 F600\nG1 X51 F6000\nG1 X51 Y50\nM400\n")
+    s = math.sin(math.radians(45))
+    vj = math.sqrt(a * 0.013 * s / (1 - s))
+    first = _trap(1, 10, a, v0, v0)
+    expected = 0.0002 + first + _trap(50, v, a, v0, vj) + _trap(50, v, a, vj, v0)
+    assert vj == pytest.approx(9.70, abs=0.01) and out[-1][0] == pytest.approx(expected, abs=1e-4)
+    # M205 J sets it: 0.1 mm lets the turn go at 27 mm/s
+    fw = booted()
+    out = timed(fw, b"M205 J0.1\nG1 X1 F600\nG1 X51 F6000\nG1 X51 Y50\nM400\n")
+    vj = math.sqrt(a * 0.1 * s / (1 - s))
+    expected = 0.0004 + first + _trap(50, v, a, v0, vj) + _trap(50, v, a, vj, v0)
+    assert out[-1][0] == pytest.approx(expected, abs=1e-4)
+
+
+def test_junction_deviation_slows_short_segments_round_a_curve():
+    # JD_HANDLE_SMALL_SEGMENTS: 0.25 mm chords turning 10° pass at √(length·a / θ), θ by
+    # Marlin's own polynomial (≥ 0.033 rad): 66 mm/s, not the JD formula's 101
+    theta = math.radians(10)
+    c = -math.cos(theta)  # Marlin's junction_cos_theta of two such chords
+    u0 = (1.0, 0.0, 0.0, 0.0)
+    u1 = (math.cos(theta), math.sin(theta), 0.0, 0.0)
+    limits = (3000, 3000, 100, 10000)
+    got = _jd_speed(u0, 200.0, u1, 200.0, 0.25, 3000.0, 0.013, limits)
+    s = math.sqrt(0.5 * (1 - c))
+    jd_only = math.sqrt(3000 * 0.013 * s / (1 - s))
+    assert jd_only == pytest.approx(101, abs=1)
+    # Marlin's acos(−t), t = −junction_cos_theta, within its stated ±0.033 rad of θ
+    t = -c
+    coef = (0.032843707, -1.451838349, 29.66153956, -131.1123477, 262.8130562, -242.7199627)
+    poly = sum(k * t**i for i, k in enumerate((*coef, 84.31466202)))
+    marlin_theta = math.pi / 2 - poly
+    assert abs(marlin_theta - theta) < 0.033
+    assert got == pytest.approx(math.sqrt(0.25 * 3000 / marlin_theta), rel=1e-9)
+    assert 60 < got < 75
+    # a chord of 1 mm or more: the JD formula alone; and never above the nominal speeds
+    assert _jd_speed(u0, 200.0, u1, 200.0, 1.0, 3000.0, 0.013, limits) == pytest.approx(jd_only)
+    assert _jd_speed(u0, 200.0, u1, 40.0, 1.0, 3000.0, 0.013, limits) == 40.0
+    # a reversal: the minimum planner speed
+    back = (-1.0, 0.0, 0.0, 0.0)
+    assert _jd_speed(u0, 200.0, back, 200.0, 5.0, 3000.0, 0.013, limits) == MIN_PLANNER_SPEED
+
+
+def test_m205_out_of_range_is_marlins_error_and_a_classic_build_takes_jerks():
+    fw = booted()
+    assert exchange(fw, b"M205 J0.5\n") == [b"Error:?J out of range (0.01 to 0.3)", b"ok"]
+    fw = booted(junction_deviation=0.0)
+    assert exchange(fw, b"M205 X20 Y20\n") == [b"ok"]
+    # a 90° turn: each axis changes by the junction speed, at most 20 mm/s now
+    out = timed(fw, b"G1 X1 F600\nG1 X51 F6000\nG1 X51 Y50\nM400\n")
+    a, v = 3000.0, 100.0
+    # (the first move runs at its own 10 mm/s, and the second enters at that)
+    expected = 0.0002 + _trap(1, 10, a, 10, 10) + _trap(50, v, a, 10, 20) + _trap(50, v, a, 20, 20)
+    assert out[-1][0] == pytest.approx(expected, abs=1e-4)
+
+
 def pump(fw: Firmware, lines: list[bytes], window: int) -> list[float]:
     """A send-ahead host in model time: keeps *window* lines in flight; returns the ok times."""
     sent = 0
@@ -363,7 +434,7 @@ def pump(fw: Firmware, lines: list[bytes], window: int) -> list[float]:
 
 
 def test_full_planner_holds_the_ok_of_a_move():
-    fw = booted()
+    fw = booted(junction_deviation=0.0)  # jerk 10 = the speed: every move takes 1 s exactly
     moves = [b"G1 X%d F600\n" % (10 * (i + 1)) for i in range(20)]  # ~1 s each
     oks = pump(fw, moves, window=4)
     assert len(oks) == 20 and fw.stats["rx_dropped"] == 0

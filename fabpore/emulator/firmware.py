@@ -19,9 +19,11 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   buffer that holds ``rx-1`` bytes while the ring is full and drops the rest, a ``planner``-block
   planner holding ``planner-1`` moves whose ``ok`` waits while it is full; move times are
   trapezoids from feedrate and acceleration, with Marlin's look-ahead over the blocks not yet
-  started: junction speeds by classic jerk (each axis's speed changes by at most its jerk),
-  a stop (the jerk speed) after the last block queued, none before a block that follows
-  another.
+  started: junction speeds by junction deviation (Marlin 2.1's default, 0.013 mm, ``M205 J``;
+  ``JD_HANDLE_SMALL_SEGMENTS``), from rest and to rest at ``MINIMUM_PLANNER_SPEED`` after the
+  last block queued, none before a block that follows another; or, with
+  ``junction_deviation = 0`` (a ``CLASSIC_JERK`` build), by classic jerk (each axis's speed
+  changes by at most its jerk, ``M205 X Y Z E``), from and to the jerk speed.
 * ``ok`` when a command has been executed; ``ADVANCED_OK`` ``ok N<n> P<free> B<free>``.
 * Heaters: first order (full power towards a ceiling while heating, exponential cooling),
   ``M104/M109/M140/M190`` (1 s reports with ``W:``, residency 10 s), ``M105``, ``M155``.
@@ -35,7 +37,8 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
 
 Not modelled: SD card, arcs (``G2/G3`` are unknown commands, as with ``ARC_SUPPORT`` off),
 ``G20/G21``, paren comments and quoted strings (off in the default configuration), the
-Stopped state, junction deviation (the jerk model stands in for it), a blocking TX buffer.
+Stopped state, per-axis acceleration limits but along a junction (``M201``; a move takes
+``M204``'s acceleration whatever its axes), ``M205`` reports, a blocking TX buffer.
 """
 
 from __future__ import annotations
@@ -147,6 +150,8 @@ class MarlinConfig:
     max_feedrate: tuple[float, float, float, float] = (300.0, 300.0, 5.0, 25.0)
     acceleration: float = 3000.0
     jerk: tuple[float, float, float, float] = (10.0, 10.0, 0.3, 5.0)
+    junction_deviation: float = 0.013
+    max_acceleration: tuple[float, float, float, float] = (3000.0, 3000.0, 100.0, 10000.0)
     default_feedrate: float = 50.0
     homing_feedrate: tuple[float, float, float] = (50.0, 50.0, 4.0)
     g29_time: float = 20.0
@@ -375,6 +380,77 @@ def _junction_speed(
     return vj
 
 
+#: Marlin's MINIMUM_PLANNER_SPEED (mm/s): with junction deviation, the speed a move starts
+#: from rest at and the last queued one ends at.
+MIN_PLANNER_SPEED = 0.05
+
+
+#: Marlin's polynomial for asin(t), t in [0.707, 1] (JD_HANDLE_SMALL_SEGMENTS), lowest first.
+_ASIN_POLY = (
+    0.032843707,
+    -1.451838349,
+    29.66153956,
+    -131.1123477,
+    262.8130562,
+    -242.7199627,
+    84.31466202,
+)
+
+
+def _asin_poly(t: float) -> float:
+    """Marlin's polynomial approximation of asin(*t*) near 1 (Horner's rule)."""
+    out = 0.0
+    for c in reversed(_ASIN_POLY):
+        out = out * t + c
+    return out
+
+
+def _jd_speed(
+    u0: tuple[float, ...],
+    v0: float,
+    u1: tuple[float, ...],
+    v1: float,
+    length: float,
+    accel: float,
+    jd: float,
+    max_accel: tuple[float, ...],
+) -> float:
+    """The fastest speed through the junction of a move along *u0* (nominal *v0*) and one of
+    *length* mm along *u1* (*v1*): Marlin 2.1's junction deviation (its default).
+
+    *u0*, *u1* are unit vectors over X, Y, Z, E (E in when the move extrudes, as Marlin
+    normalises). ``v² = a·jd·sin(θ/2) / (1 − sin(θ/2))``, *a* the acceleration limited along
+    the junction by each axis's maximum; a move shorter than 1 mm at a turn of less than 45°
+    (``JD_HANDLE_SMALL_SEGMENTS``, on by default) at most ``√(length·a / θ)``, θ its angle by
+    Marlin's own polynomial; never above either nominal speed.
+    """
+    c = -(u0[0] * u1[0] + u0[1] * u1[1] + u0[2] * u1[2] + u0[3] * u1[3])
+    if c > 0.999999:  # a full reversal
+        return MIN_PLANNER_SPEED
+    if c < -0.999999:
+        c = -0.999999
+    # the acceleration along the junction's direction, within each axis's maximum
+    jx, jy, jz, je = u1[0] - u0[0], u1[1] - u0[1], u1[2] - u0[2], u1[3] - u0[3]
+    n = math.sqrt(jx * jx + jy * jy + jz * jz + je * je)
+    a = accel
+    for jk, top in zip((jx, jy, jz, je), max_accel, strict=True):
+        if jk:
+            jk = (jk if jk > 0 else -jk) / n
+            if a * jk > top:
+                a = top / jk
+    sin_half = math.sqrt(0.5 * (1.0 - c))
+    v2 = a * jd * sin_half / (1.0 - sin_half)
+    if length < 1.0 and c < -0.7071067812:
+        t = -c  # Marlin's acos(−t) approximation (bottoms out at 0.033 rad)
+        asinx = _asin_poly(t)
+        limit = length * a / (0.5 * math.pi - asinx)
+        if limit < v2:
+            v2 = limit
+    vj = math.sqrt(v2)
+    lo = v0 if v0 < v1 else v1
+    return vj if vj < lo else lo
+
+
 _OK = object()  # reply marker: the normal ok (plain or ADVANCED_OK)
 _KIND_OTHER, _KIND_MOVE, _KIND_SYNC, _KIND_HEAT = range(4)
 
@@ -421,6 +497,8 @@ class Firmware:
         self.feedrate = cfg.default_feedrate
         self.feed_percent = 100.0
         self.accel = cfg.acceleration
+        self.junction_deviation = cfg.junction_deviation  # M205 J; 0: classic jerk
+        self.jerk = list(cfg.jerk)  # M205 X Y Z E
         self.rel = [False, False, False, False]
         self.fan = 0
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
@@ -1045,11 +1123,12 @@ class Firmware:
             ("M", 155): self._m155,
             ("M", 190): self._m190,
             ("M", 204): self._m204,
+            ("M", 205): self._m205,
             ("M", 220): self._m220,
             ("M", 400): self._m400,
             ("M", 410): self._m410,
         }
-        for code in (17, 18, 84, 75, 76, 77, 92, 201, 203, 205, 221, 999):
+        for code in (17, 18, 84, 75, 76, 77, 92, 201, 203, 221, 999):
             table[("M", code)] = self._nop
         self._codes = table
         self._fast = {f"{letter}{code}": h for (letter, code), h in table.items()}
@@ -1135,7 +1214,7 @@ class Firmware:
         v = self.feedrate * self.feed_percent * 0.01
         if e_only:
             v = min(v, vmax[3])
-            v0 = cfg.jerk[3]
+            v0 = self.jerk[3]
         else:
             if de and v * abs(de) > vmax[3] * dist:
                 v = vmax[3] * dist / abs(de)
@@ -1145,18 +1224,29 @@ class Firmware:
                 v = vmax[0] * dist / abs(dx)
             if abs(dy) * v > vmax[1] * dist:
                 v = vmax[1] * dist / abs(dy)
-            v0 = cfg.jerk[2] if not (dx or dy) else cfg.jerk[0]
+            v0 = self.jerk[2] if not (dx or dy) else self.jerk[0]
+        jd = self.junction_deviation
+        if jd > 0:  # from rest and to rest at Marlin's minimum planner speed
+            v0 = MIN_PLANNER_SPEED
         safe = v0 if v0 < v else v
         self._purge(t_ready)
         bl = self._blocks
         n = len(bl)
         cap = self._plan_cap
         done = bl[n - cap][1] if n >= cap else t_ready
-        # the direction cosines (per mm of the move's length) of each axis
-        unit = (dx / dist, dy / dist, dz / dist, de / dist)
+        if jd > 0 and de and not e_only:  # Marlin's unit vector over X, Y, Z and E
+            n4 = math.sqrt(dist * dist + de * de)
+            unit = (dx / n4, dy / n4, dz / n4, de / n4)
+        else:  # the direction cosines (per mm of the move's length) of each axis
+            unit = (dx / dist, dy / dist, dz / dist, de / dist)
         if bl and bl[-1][1] > done:  # it follows the last block without a stop
             prev = bl[-1]
-            v_in_max = _junction_speed(prev[12], prev[11], unit, v, cfg.jerk)
+            if jd > 0:
+                v_in_max = _jd_speed(
+                    prev[12], prev[11], unit, v, dist, self.accel, jd, cfg.max_acceleration
+                )
+            else:
+                v_in_max = _junction_speed(prev[12], prev[11], unit, v, self.jerk)
             begin = prev[1]
         else:
             prev = None
@@ -1421,6 +1511,24 @@ class Firmware:
         for key in ("S", "P"):
             if p.get(key) and float(p[key]) > 0:
                 self.accel = float(p[key])
+        return t + self._ct
+
+    def _m205(self, args: str, t: float) -> float:
+        """Junction deviation ``J`` (0.01..0.3 mm, else Marlin's error) or, in a classic-jerk
+        build (``junction_deviation = 0``), the jerks ``X Y Z E``; B, S, T are taken and
+        not modelled, and a bare ``M205`` gets its ``ok`` without Marlin's report."""
+        p = dict(_PARAMS.findall(args))
+        if self.junction_deviation > 0:
+            if p.get("J"):
+                jd = float(p["J"])
+                if 0.01 <= jd <= 0.3:
+                    self.junction_deviation = jd
+                else:
+                    self._emit(t, b"Error:?J out of range (0.01 to 0.3)\n")
+        else:
+            for k, axis in enumerate("XYZE"):
+                if p.get(axis):
+                    self.jerk[k] = float(p[axis])
         return t + self._ct
 
     def _m220(self, args: str, t: float) -> float:

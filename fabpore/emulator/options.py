@@ -56,6 +56,7 @@ class EmulatorOptions:
     log: str | None = None
     boot: float = 0.0
     cmd_time: float = 0.0002
+    junction_deviation: float = 0.013
 
 
 #: option name → (kind, help). Kinds: int>=0, int>=1, int>=2, float>=0, prob, bool, clock,
@@ -87,6 +88,10 @@ OPTIONS: dict[str, tuple[str, str]] = {
     "log": ("path", "file that receives each executed command, one a line (written on close)"),
     "boot": ("float>=0", "seconds from open to 'start'; bytes arriving earlier are lost"),
     "cmd_time": ("float>=0", "firmware time to parse and plan one command, seconds"),
+    "junction_deviation": (
+        "float>=0",
+        "mm (Marlin's default 0.013, M205 J); 0 = a CLASSIC_JERK build (jerks 10, 10, 0.3, 5)",
+    ),
 }
 
 _BOOL = {"1": True, "0": False, "true": True, "false": False, "yes": True, "no": False}
