@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,7 +19,10 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
     """Open a temporary file beside *path*; rename it onto *path* only on success.
 
     A failure (any exception, Ctrl-C included) removes the temporary file, so no partial
-    output is ever left behind.
+    output is ever left behind. A symbolic link is followed: the file it points to is
+    replaced, the link stays. A character device or a FIFO (``/dev/null``, a pipe) is written
+    to directly, as a shell's ``>`` would, and stays what it is (a rename would replace it
+    with a plain file).
 
     Examples
     --------
@@ -26,11 +30,15 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
     ...     f.write("x,y,z\\n")
     """
     target = check_writable(path)
+    if _special(target):
+        with open(target, mode, **kwargs) as f:
+            yield f
+        return
     directory = target.parent if str(target.parent) else Path(".")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=directory)
     except OSError as e:
-        raise InputError(str(target), f"cannot write here: {e.strerror or e}") from e
+        raise InputError(str(path), f"cannot write here: {e.strerror or e}") from e
     os.close(fd)
     try:
         with open(tmp, mode, **kwargs) as f:
@@ -39,7 +47,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
         try:
             os.replace(tmp, target)
         except OSError as e:  # e.g. the target became a directory meanwhile
-            raise InputError(str(target), f"cannot write here: {e.strerror or e}") from e
+            raise InputError(str(path), f"cannot write here: {e.strerror or e}") from e
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -47,22 +55,46 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
 
 
 def check_writable(path: str | os.PathLike[str]) -> Path:
-    """*path* as a Path, if an output file can be written there; checked before any work.
+    """Where an output file given as *path* is written, if it can be; checked before any work.
+
+    The path itself, or what a symbolic link there points to (followed to the end); an
+    existing character device or FIFO must be writable itself, anything else needs a
+    writable directory.
 
     Raises
     ------
     InputError
-        Its directory does not exist or cannot be written to, or *path* is a directory.
+        Its directory does not exist or cannot be written to, *path* is a directory, a block
+        device or a socket, or its name is too long for the system.
     """
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    if not directory.is_dir():
-        raise InputError(str(target), f"directory {str(directory)!r} does not exist")
-    if target.is_dir():
-        raise InputError(str(target), "is a directory, not a file")
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise InputError(str(target), f"directory {str(directory)!r} is not writable")
+    given = Path(path)
+    try:
+        if _special(given):  # os.stat follows links: /dev/stdout, a link to a FIFO
+            if not os.access(given, os.W_OK):
+                raise InputError(str(given), "is not writable")
+            return given
+        target = Path(os.path.realpath(given)) if given.is_symlink() else given
+        directory = target.parent if str(target.parent) else Path(".")
+        if not directory.is_dir():
+            raise InputError(str(given), f"directory {str(directory)!r} does not exist")
+        if target.is_dir():
+            raise InputError(str(given), "is a directory, not a file")
+        if target.exists() and not target.is_file():  # a block device, a socket
+            raise InputError(str(given), "is not a regular file, a character device or a FIFO")
+        if not os.access(directory, os.W_OK | os.X_OK):
+            raise InputError(str(given), f"directory {str(directory)!r} is not writable")
+    except OSError as e:  # ENAMETOOLONG, a symlink loop, …
+        raise InputError(str(given), f"cannot write here: {e.strerror or e}") from None
     return target
+
+
+def _special(path: Path) -> bool:
+    """Whether *path* is an existing character device or FIFO (written to in place)."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)
 
 
 def _umask() -> int:

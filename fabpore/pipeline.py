@@ -45,10 +45,13 @@ from fabpore.argtypes import (
 )
 from fabpore.errors import InputError
 from fabpore.printspec import (
+    LAYER_HEIGHT_MIN,
     MIN_LAYER_TIME,
     MIN_PRINT_SPEED,
+    PERIMETERS_MAX,
     SKIRT_DISTANCE,
     SLICERS,
+    SOLID_LAYERS_MAX,
     TRAVELS,
     PrintSpec,
 )
@@ -425,14 +428,19 @@ def resolve_settings(
     h_max = min(1.2 * d, w)
     for key in ("layer_height", "first_layer_height"):
         h = values[key]
-        if not 0.02 <= h <= h_max:
+        if not LAYER_HEIGHT_MIN <= h <= h_max:
             raise InputError(
                 where[key],
                 f"{h:g} mm is not printable with a {w:g} mm line and a {d:g} mm nozzle "
-                f"(0.02..{h_max:g} mm)",
+                f"({LAYER_HEIGHT_MIN:g}..{h_max:g} mm)",
             )
     if values["perimeters"] < 1:
         raise InputError(where["perimeters"], "at least 1 perimeter is needed")
+    # the printer profiles' ranges (a billion solid layers would be listed one by one)
+    for key, top in (("perimeters", PERIMETERS_MAX), ("top_layers", SOLID_LAYERS_MAX),
+                     ("bottom_layers", SOLID_LAYERS_MAX)):  # fmt: skip
+        if values[key] > top:
+            raise InputError(where[key], f"{values[key]} is more than the {top} allowed")
     return SliceSettings(
         printer=printer,
         material=material,
@@ -1253,6 +1261,13 @@ def make_jobs(
         offset = placement_offset(bounds, settings.printer, settings.placement)
         placed = [_shifted(s, offset) for s in group]
         height = float(bounds[1, 2] - bounds[0, 2])
+        if height < LAYER_HEIGHT_MIN:  # one layer of that height would put the nozzle on the bed
+            what = group[0].name if len(group) == 1 else (title or group[0].name)
+            raise InputError(
+                what,
+                f"the part is {height:.4g} mm tall, lower than the thinnest layer "
+                f"({LAYER_HEIGHT_MIN:g} mm): nothing to print",
+            )
         tops, mids = layer_levels(
             0.0,
             height,
@@ -1441,8 +1456,10 @@ def arrange(
 
     The cells are the largest unit's footprint plus *gap*; the grid takes the number of
     columns that fits the bed best, in reading order from the back left (row 0 at the back,
-    highest y), centred on the origin; each unit's footprint is centred in its cell and its
-    bottom brought to z = 0. :func:`make_jobs` then places the grid as a whole.
+    highest y), centred where the units are (the mean of their footprints' centres: with
+    ``--placement design`` the batch stays round the design's own place); each unit's
+    footprint is centred in its cell and its bottom brought to z = 0. :func:`make_jobs` then
+    places the grid as a whole.
 
     Parameters
     ----------
@@ -1490,10 +1507,12 @@ def arrange(
             f"{n} parts of {size[0]:.1f} × {size[1]:.1f} mm need {cols} × {rows} cells, "
             f"{ex:.1f} × {ey:.1f} mm with a {gap:g} mm gap; the bed is {bx:g} × {by:g} mm",
         )
+    # the grid's centre: where the units are (a design's own place, for --placement design)
+    ox, oy = np.mean([(lo[:2] + hi[:2]) / 2 for lo, hi in boxes], axis=0).tolist()
     out = []
     for i, (unit, (lo, hi)) in enumerate(zip(units, boxes, strict=True)):
         row, col = divmod(i, cols)
-        cx, cy = (col - (cols - 1) / 2) * cw, ((rows - 1) / 2 - row) * cd
+        cx, cy = ox + (col - (cols - 1) / 2) * cw, oy + ((rows - 1) / 2 - row) * cd
         shift = np.array([cx - (lo[0] + hi[0]) / 2, cy - (lo[1] + hi[1]) / 2, -lo[2]])
         out += [_shifted(s, shift) for s in unit]
     return out

@@ -14,12 +14,15 @@ __all__ = [
     "ADHESION_MAX_MM",
     "ELEPHANT_FOOT_MAX_MM",
     "FAN_BELOW_LAYER_TIME_MAX",
+    "LAYER_HEIGHT_MIN",
     "MIN_LAYER_TIME",
     "MIN_LAYER_TIME_MAX",
     "MIN_PRINT_SPEED",
+    "PERIMETERS_MAX",
     "SKIRT_DISTANCE",
     "SKIRT_MAX_LOOPS",
     "SLICERS",
+    "SOLID_LAYERS_MAX",
     "TRAVELS",
     "PrintSpec",
 ]
@@ -59,6 +62,16 @@ ELEPHANT_FOOT_MAX_MM = 2.0
 
 #: ``min_layer_time``: at most this many seconds.
 MIN_LAYER_TIME_MAX = 600.0
+
+#: The thinnest layer printed, mm (``layer_height`` and ``first_layer_height`` at least; a part
+#: lower than this has nothing to print).
+LAYER_HEIGHT_MIN = 0.02
+
+#: ``perimeters``: at most this many (a printer's ``[defaults]`` too).
+PERIMETERS_MAX = 50
+
+#: ``top_layers`` and ``bottom_layers``: at most this many each (a printer's ``[defaults]`` too).
+SOLID_LAYERS_MAX = 1000
 
 #: A material's ``fan_below_layer_time``: at most this many seconds.
 FAN_BELOW_LAYER_TIME_MAX = 3600.0

@@ -797,9 +797,9 @@ def _solid_region(regions: Sequence[Any], i: int, top: int, bottom: int) -> Any:
     for count, step in ((top, 1), (bottom, -1)):
         if count <= 0:
             continue
-        others = [i + step * k for k in range(1, count + 1)]
-        if any(j < 0 or j >= L for j in others):
+        if not 0 <= i + step * count < L:  # they run past the part: all of it is solid
             return region
+        others = [i + step * k for k in range(1, count + 1)]
         cover = regions[others[0]]
         for j in others[1:]:
             cover = cover ^ regions[j]

@@ -49,7 +49,10 @@ def test_the_grid_keeps_the_gap_and_fits_the_bed_best() -> None:
         for b in arrange(wide, printer, 5.0, where="t")
     }
     assert len(xs) == 1
-    assert np.isclose(cx.mean(), 0.0) and np.isclose(cy.mean(), 0.0)  # centred on the origin
+    # centred where the units were (the mean of their footprints' centres)
+    ox = np.mean([10.0 * i + (40.0 + i) / 2 for i in range(6)])
+    oy = np.mean([-3.0 * i + 15.0 for i in range(6)])
+    assert np.isclose(cx.mean(), ox) and np.isclose(cy.mean(), oy)
     for a, b in itertools.combinations(range(6), 2):
         dx = max(f[a, 0] - f[b, 2], f[b, 0] - f[a, 2])
         dy = max(f[a, 1] - f[b, 3], f[b, 1] - f[a, 3])

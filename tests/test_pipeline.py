@@ -260,7 +260,7 @@ def test_full_infill_deposits_the_solids_volume(name: str) -> None:
     # for the run time); the thin-walled fig5 and fig6 (25 layers each) at their own.
     thick = name in ("fig1a", "fig1c", "fig3a", "fig3b")
     coarse = {"layer_height": 0.3, "line_width": 0.5} if thick else {}
-    options = SliceOptions(infill=1.0, top_layers=10_000, bottom_layers=10_000, **coarse)
+    options = SliceOptions(infill=1.0, top_layers=1000, bottom_layers=1000, **coarse)
     jobs = gcode_jobs(design, options)
     assert len(jobs) == (3 if name == "fig6" else 1)  # each part of the cascade on its own
     for job in jobs:

@@ -47,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
     from fabpore.pipeline import PlanningPool, gcode_jobs, plan_workers, slice_options_from_args
 
     design = load_design(args.design)
+    if args.output is not None:
+        check_output(args.output, design.source)
     options = slice_options_from_args(args)
     with slab_executor(args) as ex:
         jobs = gcode_jobs(
@@ -64,6 +66,38 @@ def run(args: argparse.Namespace) -> int:
         doc = {"design": design.name, "parts": [summary(j, p, st) for j, p, st in done]}
         print(json.dumps(doc))
     return 0
+
+
+#: What ``gcode -o`` writes: the extensions slicers and hosts use for G-code (OctoPrint takes
+#: these three).
+GCODE_SUFFIXES = (".gcode", ".gco", ".g")
+
+
+def check_output(path: str, source: Any) -> None:
+    """Refuse ``-o PATH`` before any work unless it is a G-code file (or a character device
+    or FIFO, written in place) and not the design file itself.
+
+    Raises
+    ------
+    InputError
+        Exit code 2.
+    """
+    import os
+
+    from fabpore.errors import InputError
+    from fabpore.fileio import check_writable
+
+    target = check_writable(path)
+    if not target.exists() or target.is_file():
+        if target.suffix.lower() not in GCODE_SUFFIXES:
+            got = repr(target.suffix) if target.suffix else "no suffix"
+            raise InputError(path, f"G-code goes to a {', '.join(GCODE_SUFFIXES)} file, got {got}")
+        try:
+            same = source is not None and target.exists() and os.path.samefile(target, source)
+        except OSError:  # a built-in design's source is no file here
+            same = False
+        if same:
+            raise InputError(path, "is the design file itself")
 
 
 def summary(job: Any, path: Any, stats: Any) -> dict[str, Any]:
