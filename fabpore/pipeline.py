@@ -1294,7 +1294,6 @@ def make_jobs(
             min_print_speed=settings.min_print_speed,
             elephant_foot=settings.elephant_foot,
         )
-        fixed = [*start_lines(gs), *end_lines(gs)]
         pts = np.concatenate(
             [np.asarray(s.points)[used_vertices(len(s.points), s.tets)] for s in placed]
         )
@@ -1304,7 +1303,8 @@ def make_jobs(
             settings.printer,
             settings.material,
             lift=lift,
-            fixed_lines=fixed,
+            fixed_lines=start_lines(gs),
+            end_lines=end_lines(gs),
             where=job_name,
         )
         if settings.adhesion() is not None:

@@ -140,6 +140,7 @@ def check_job(
     *,
     lift: float = 0.0,
     fixed_lines: Sequence[str] = (),
+    end_lines: Sequence[str] = (),
     where: str = "part",
 ) -> None:
     """Every up-front check: temperatures, placement, and the fixed (start/end) G-code.
@@ -154,14 +155,28 @@ def check_job(
     lift : float
         Z-hop, mm.
     fixed_lines : sequence of str
-        The rendered start and end G-code.
+        The rendered start G-code (checked from power-on, the position unknown).
+    end_lines : sequence of str
+        The rendered end G-code, checked from where the print leaves the head: absolute
+        positioning at the top layer's height over the middle of the part (a relative lift
+        at the end of a part that reaches the build height goes past it).
     where : str
         The part, named in errors.
     """
     check_temperatures(printer, material)
     check_placement(points, layer_tops, printer, lift=lift, where=where)
-    checker = LineChecker(printer)
-    checker.check_all(fixed_lines)
+    for name, lines in (("start", fixed_lines), ("end", end_lines)):
+        checker = LineChecker(printer)
+        if name == "end":
+            pts = np.asarray(points, dtype=np.float64)
+            c = (pts[:, :2].min(axis=0) + pts[:, :2].max(axis=0)) / 2 if len(pts) else (0, 0)
+            top = float(layer_tops[-1]) if len(layer_tops) else 0.0
+            checker.check_all(["G90", f"G1 X{c[0]:.6f} Y{c[1]:.6f} Z{top:.6f}"])
+            checker.line = 0
+        try:
+            checker.check_all(lines)
+        except SafetyError as e:
+            raise SafetyError(f"{where}: {name} G-code {e.where}", e.what) from None
 
 
 @dataclass

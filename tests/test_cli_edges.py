@@ -162,3 +162,29 @@ def test_a_batch_placed_as_the_design_says_stays_round_the_design(
     assert (by0 + by1) / 2 == pytest.approx(100.0, abs=0.05)
     # cells of the 20 mm footprint plus the 5 mm gap: one cell further than one part
     assert bx1 - bx0 == pytest.approx((x1 - x0) + 25.0, abs=0.05)
+
+
+def test_the_end_gcode_is_checked_from_the_top_of_the_part(tmp_path: Path, write_design) -> None:
+    # a part up to 249.5 mm on a 250 mm printer: the shipped end G-code lifts to the build
+    # height at most; a profile lifting 2 mm relative to there is refused before anything
+    design = write_design(CYLINDER.replace("[0.0, 2.0]", "[1.0, 250.5]"))
+    out = tmp_path / "t.gcode"
+    for printer in ("generic-marlin", "creality-ender3"):
+        proc = run_cli("gcode", str(design), "-o", str(out), "--printer", printer, "-q")
+        assert proc.returncode == 0, proc.stderr
+        lifts = [ln for ln in out.read_text().splitlines()[-12:] if ln.startswith("G1 Z")]
+        assert lifts and all(float(ln.split()[1][1:]) <= 250.0 for ln in lifts)
+    text = (Path(__file__).parents[1] / "profiles" / "printers" / "generic-marlin.toml").read_text()
+    lifted = text.replace("G1 Z{min(print_max_z + 2, max_z)} F600", "G91\nG1 Z2 F600\nG90")
+    assert lifted != text
+    printer = tmp_path / "lift.toml"
+    printer.write_text(lifted)
+    out.unlink()
+    proc = run_cli("gcode", str(design), "-o", str(out), "--printer", str(printer))
+    err = assert_clean_error(proc)
+    assert "end G-code line 2: Z 251.5 is beyond the build volume's 250 by 1.5 mm" in err
+    assert not out.exists()
+    # the same profile is fine for a part that leaves room
+    low = write_design(CYLINDER, "low.toml")
+    proc = run_cli("gcode", str(low), "-o", str(out), "--printer", str(printer), "-q")
+    assert proc.returncode == 0, proc.stderr
