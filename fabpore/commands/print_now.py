@@ -98,30 +98,32 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _gcode_job(args: argparse.Namespace):
-    """The job of a G-code file, every line of it checked against the printer first."""
+    """The job of a G-code file, every line of it checked against the printer first
+    (:class:`~fabpore.host.checks.CommandChecker`), then again as it is sent."""
+    from fabpore.host.checks import CommandChecker
     from fabpore.host.job import Limits, open_gcode
     from fabpore.profiles import load_printer
-    from fabpore.safety import LineChecker
 
     printer = load_printer(args.printer or "generic-marlin")
     limits = Limits.from_printer(printer)
     if not args.quiet:  # a 500k-line file takes seconds
         print(f"print-now: checking {args.design} against {printer.name}", file=sys.stderr)
     _prescan(args.design, printer, limits)
-    job = open_gcode(args.design, check=LineChecker(printer).check, limits=limits)
+    job = open_gcode(args.design, check=CommandChecker(limits).check, limits=limits)
     return job, printer
 
 
 def _prescan(path: str, printer: Any, limits: Any) -> None:
     """Check every line of the file *path* against *printer* before the port is opened: a move
-    outside the build volume or a temperature over the limits is refused (exit 2) before the
-    printer has heated or moved, not hours into the print. The error says which printer the
-    file's header was written for when it is another one."""
+    outside the build volume (arcs included, in the printer's coordinates whatever G92
+    shifted) or a heater target over the limits is refused (exit 2) before the printer has
+    heated or moved, not hours into the print. The error says which printer the file's header
+    was written for when it is another one."""
     from fabpore.errors import SafetyError
+    from fabpore.host.checks import CommandChecker
     from fabpore.host.job import open_gcode
-    from fabpore.safety import LineChecker
 
-    scan = open_gcode(path, check=LineChecker(printer).check, limits=limits)
+    scan = open_gcode(path, check=CommandChecker(limits).check, limits=limits)
     try:
         while scan.next_command() is not None:
             pass
@@ -149,9 +151,9 @@ def _header_printer(path: str) -> str | None:
 def _design_job(args: argparse.Namespace):
     from fabpore.design import load_design
     from fabpore.errors import InputError
+    from fabpore.host.checks import CommandChecker
     from fabpore.host.job import Job, Limits
     from fabpore.pipeline import gcode_jobs, slice_options_from_args
-    from fabpore.safety import LineChecker
 
     design = load_design(args.design)
     with slab_executor(args) as ex:
@@ -173,10 +175,11 @@ def _design_job(args: argparse.Namespace):
             "or one at a time with --part K",
         )
     g = jobs[0]
+    limits = Limits.from_printer(g.printer)
     job = Job(
         g.lines,
-        check=LineChecker(g.printer).check,
-        limits=Limits.from_printer(g.printer),
+        check=CommandChecker(limits).check,
+        limits=limits,
         name=g.name,
         layers=g.layers,
     )

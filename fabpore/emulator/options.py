@@ -2,7 +2,7 @@
 
 The same table (``OPTIONS``) drives the URL handler, ``fabpore emulate`` and the docs, so the
 three never drift apart. Every value is checked; an unknown option or a bad value raises
-:class:`~fabpore.errors.InputError` naming the option.
+:class:`OptionError` (an :class:`~fabpore.errors.InputError`) naming the option.
 """
 
 from __future__ import annotations
@@ -15,6 +15,29 @@ from typing import Any
 from fabpore.errors import InputError
 
 FAULT_KINDS = ("kill", "thermal", "disconnect", "stall")
+
+
+class OptionError(InputError):
+    """A bad emulator option or URL.
+
+    ``where``/``what`` read well after the ``emulate`` command's flags
+    (``marlinsim option 'baud': '-5': must be >= 0``); :attr:`in_url` is the same, naming the
+    option once, for a message that starts with the URL itself.
+
+    Attributes
+    ----------
+    option : str or None
+        The option at fault (``None``: the URL as a whole, or an unknown option).
+    """
+
+    def __init__(self, where: str, what: str, *, option: str | None = None) -> None:
+        super().__init__(where, what)
+        self.option = option
+
+    @property
+    def in_url(self) -> str:
+        """What is wrong, for a message that names the URL: ``option 'baud': '-5': …``."""
+        return self.what if self.option is None else f"option {self.option!r}: {self.what}"
 
 
 @dataclass(frozen=True)
@@ -139,9 +162,9 @@ def parse_faults(text: str, *, where: str = "fault") -> tuple[Fault, ...]:
 
 
 def convert(name: str, value: str) -> Any:
-    """Convert and check one option given as text; raises :class:`InputError` naming it."""
+    """Convert and check one option given as text; raises :class:`OptionError` naming it."""
     if name not in OPTIONS:
-        raise InputError(
+        raise OptionError(
             "marlinsim", f"unknown option {name!r} (known: {', '.join(sorted(OPTIONS))})"
         )
     kind = OPTIONS[name][0]
@@ -157,7 +180,10 @@ def convert(name: str, value: str) -> Any:
                 raise ValueError("expected 0 or 1")
             return _BOOL[v.lower()]
         if kind == "faults":
-            return parse_faults(v, where=where)
+            try:
+                return parse_faults(v, where=where)
+            except InputError as e:
+                raise OptionError(where, e.what, option=name) from None
         if kind == "path":
             if not v:
                 raise ValueError("expected a file path")
@@ -175,7 +201,7 @@ def convert(name: str, value: str) -> Any:
             raise ValueError("must be a probability in [0, 1]")
         return x
     except ValueError as e:
-        raise InputError(where, f"{value!r}: {e}") from None
+        raise OptionError(where, f"{value!r}: {e}", option=name) from None
 
 
 def from_pairs(pairs: list[tuple[str, str]]) -> EmulatorOptions:
@@ -202,15 +228,15 @@ def from_url(url: str) -> EmulatorOptions:
     """
     parts = urllib.parse.urlsplit(url)
     if parts.scheme.lower() != "marlinsim":
-        raise InputError("marlinsim", f"not a marlinsim:// URL: {url!r}")
+        raise OptionError("marlinsim", f"not a marlinsim:// URL: {url!r}")
     if parts.netloc or parts.path not in ("", "/"):
-        raise InputError(
+        raise OptionError(
             "marlinsim", f"options go in the query string (marlinsim://?baud=0), got {url!r}"
         )
     try:
         pairs = urllib.parse.parse_qsl(parts.query, keep_blank_values=True, strict_parsing=False)
     except ValueError as e:
-        raise InputError("marlinsim", f"bad query string {parts.query!r}: {e}") from None
+        raise OptionError("marlinsim", f"bad query string {parts.query!r}: {e}") from None
     return from_pairs(pairs)
 
 

@@ -27,7 +27,7 @@ from typing import Any
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException, to_bytes
 
 from fabpore.emulator.link import Session
-from fabpore.emulator.options import EmulatorOptions
+from fabpore.emulator.options import EmulatorOptions, OptionError
 from fabpore.emulator.options import from_url as _options_from_url
 from fabpore.errors import InputError
 
@@ -55,11 +55,21 @@ class Serial(SerialBase):
     # ------------------------------------------------------------------ setup
 
     def from_url(self, url: str) -> EmulatorOptions:
-        """Parse a ``marlinsim://?…`` URL; bad or unknown options raise SerialException."""
+        """Parse a ``marlinsim://?…`` URL.
+
+        Raises
+        ------
+        SerialException
+            For a bad or unknown option (pyserial's error for a port that cannot be opened),
+            its message naming the option; its ``__cause__`` is an
+            :class:`~fabpore.errors.InputError` whose ``where`` is the URL and ``what`` names
+            the option once, which :func:`fabpore.host.open_port` reports as the user's
+            mistake (exit 2).
+        """
         try:
             return _options_from_url(url)
-        except InputError as e:
-            raise SerialException(f"marlinsim: {e}") from e
+        except OptionError as e:
+            raise SerialException(str(e)) from InputError(url, e.in_url)
 
     def open(self) -> None:
         """Power on the virtual printer (it prints ``start`` after ``boot`` seconds)."""

@@ -2,6 +2,8 @@
 
 - :mod:`fabpore.host.replies` — pure parsers of the firmware's reply lines.
 - :mod:`fabpore.host.job` — job lines from a file or an iterator: stripped, safety-checked.
+- :mod:`fabpore.host.checks` — the per-command safety check: moves and arcs in the printer's
+  own coordinates (G92's workspace offset followed), every heater target.
 - :mod:`fabpore.host.protocol` — the protocol as a state machine (no I/O).
 - :mod:`fabpore.host.pump` — the thin pump over a pyserial port; :func:`stream` prints a job.
 - :mod:`fabpore.host.progress` — progress lines for a terminal or a log.
@@ -9,11 +11,13 @@
 
 from __future__ import annotations
 
+from fabpore.host.checks import CommandChecker
 from fabpore.host.job import Job, Limits, open_gcode
 from fabpore.host.protocol import HostOptions, Protocol, State
 from fabpore.host.pump import Summary, open_port, stream
 
 __all__ = [
+    "CommandChecker",
     "HostOptions",
     "Job",
     "Limits",

@@ -9,6 +9,7 @@ else :func:`time.monotonic`, so timeouts cost no wall time under the emulator.
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -72,9 +73,13 @@ def open_port(url: str, *, baud: int | None = None) -> serial.SerialBase:
     Raises
     ------
     InputError
-        For a URL pyserial does not understand or options it refuses.
+        For a URL pyserial does not understand or options it refuses, and for options a URL
+        handler refuses (its ``SerialException`` caused by an :class:`InputError`, as the
+        ``marlinsim://`` handler raises: that error is reported as it is, the option named
+        once).
     PrinterError
-        When the device cannot be opened.
+        When the device cannot be opened (no such device, permission denied, not a serial
+        port): the system's reason.
     """
     import fabpore  # noqa: F401  (registers the marlinsim:// handler)
 
@@ -86,7 +91,21 @@ def open_port(url: str, *, baud: int | None = None) -> serial.SerialBase:
     except ValueError as e:
         raise InputError(url, f"cannot open the port: {e}") from e
     except serial.SerialException as e:
-        raise PrinterError(url, f"cannot open the port: {e}") from e
+        cause = e.__cause__
+        if isinstance(cause, InputError):  # the user's options, refused by the URL handler
+            raise InputError(cause.where, cause.what) from e
+        raise PrinterError(url, f"cannot open the port: {_reason(e)}") from e
+
+
+def _reason(e: serial.SerialException) -> str:
+    """The system's reason a port did not open, without pyserial's repetitions.
+
+    pyserial's ``[Errno 2] could not open port /dev/x: [Errno 2] No such file or directory:
+    '/dev/x'`` becomes ``No such file or directory``; other messages are kept.
+    """
+    if isinstance(e.errno, int) and e.errno > 0:
+        return os.strerror(e.errno)
+    return str(e)
 
 
 def pump(port: Any, protocol: Protocol, *, progress: ProgressHook | None = None) -> None:
