@@ -181,7 +181,7 @@ class InstantMarlin:
 
 def cpu(n: int, repeat: int) -> list[str]:
     from fabpore.profiles import load_printer
-    from fabpore.safety import LineChecker
+    from fabpore.safety import CommandChecker
 
     lines = moves(n)
     printer = load_printer("generic-marlin")
@@ -193,7 +193,7 @@ def cpu(n: int, repeat: int) -> list[str]:
         cpus, walls = [], []
         for _ in range(repeat):
             port = make() if make else serial.serial_for_url("marlinsim://?baud=0", timeout=0.05)
-            job = Job(lines, check=LineChecker(printer).check, limits=LIMITS)
+            job = Job(lines, check=CommandChecker.for_printer(printer).check, limits=LIMITS)
             c0, w0 = time.process_time(), time.perf_counter()
             s = stream(job, port=port)
             cpus.append(s.lines / (time.process_time() - c0))
@@ -212,14 +212,14 @@ _CHILD = textwrap.dedent(
     from bench_host import InstantMarlin, LIMITS
     from fabpore.host import open_gcode, stream
     from fabpore.profiles import load_printer
-    from fabpore.safety import LineChecker
+    from fabpore.safety import CommandChecker
     def hwm():  # peak RSS of this process in kB (VmHWM restarts at exec, unlike ru_maxrss)
         for line in open("/proc/self/status"):
             if line.startswith("VmHWM:"):
                 return int(line.split()[1])
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     base = hwm()
-    job = open_gcode(sys.argv[1], check=LineChecker(load_printer("generic-marlin")).check,
+    job = open_gcode(sys.argv[1], check=CommandChecker.for_printer(load_printer("generic-marlin")).check,
                      limits=LIMITS)
     s = stream(job, port=InstantMarlin())
     peak = hwm()

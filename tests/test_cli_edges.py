@@ -188,3 +188,18 @@ def test_the_end_gcode_is_checked_from_the_top_of_the_part(tmp_path: Path, write
     low = write_design(CYLINDER, "low.toml")
     proc = run_cli("gcode", str(low), "-o", str(out), "--printer", str(printer), "-q")
     assert proc.returncode == 0, proc.stderr
+
+
+def test_the_start_gcode_is_checked_by_the_hosts_own_rules(tmp_path: Path) -> None:
+    # G92 shifts the workspace: a start G-code that lifts past the build height through it
+    # is refused before anything is written, as print-now would refuse it line by line
+    text = (Path(__file__).parents[1] / "profiles" / "printers" / "generic-marlin.toml").read_text()
+    shifted = text.replace("G1 Z5 F600\n", "G1 Z5 F600\nG92 Z-300\nG1 Z1 F600\n", 1)
+    assert shifted != text
+    printer = tmp_path / "shift.toml"
+    printer.write_text(shifted)
+    out = tmp_path / "x.gcode"
+    proc = run_cli("gcode", "fig1a", "-o", str(out), "--printer", str(printer))
+    err = assert_clean_error(proc)
+    assert "start G-code line" in err and "Z 306 is beyond the build volume's 250" in err
+    assert "shifted +305 mm by G92" in err and not out.exists()

@@ -8,7 +8,7 @@ from conftest import assert_clean_error, run_cli
 
 from fabpore.errors import SafetyError
 from fabpore.profiles import load_material, load_printer
-from fabpore.safety import LineChecker, check_job, check_placement, check_temperatures
+from fabpore.safety import CommandChecker, check_job, check_placement, check_temperatures
 
 ENDER = load_printer("creality-ender3")  # 220 × 220 × 250, hotend ≤ 260, bed ≤ 100
 
@@ -18,21 +18,22 @@ ENDER = load_printer("creality-ender3")  # 220 × 220 × 250, hotend ≤ 260, be
     [
         (["G1 X221"], "line 1: X 221 is beyond the build volume's 220 by 1 mm"),
         (["G28", "G91", "G1 Z200", "G1 Z60"], "line 4: Z 260 is beyond the build volume's 250"),
-        ([";LAYER:7", "G1 X10 Y-0.5"], "line 2 (layer 7): Y -0.5 is below the build volume's 0"),
+        ([";LAYER:7", "G1 X10 Y-0.5"], "line 2: Y -0.5 is below the build volume's 0"),
         (["M104 S261"], "line 1: M104 S261 exceeds the maximum hotend temperature 260 °C by 1"),
         (["M190 S120"], "line 1: M190 S120 exceeds the maximum bed temperature 100 °C by 20"),
-        (["M109 R270 ; wait"], "M109 S270 exceeds the maximum hotend temperature"),
+        (["M109 R270 ; wait"], "M109 R270 exceeds the maximum hotend temperature"),
         (["G92 X0", "G91", "G1 X-1"], "X -1 is below"),
         (["N12 G1 X300*45"], "X 300 is beyond"),
-        # NaN compares false with every bound: it must be refused, not let through
-        (["G1 Xnan Y10"], "line 1: X nan is not a finite number"),
-        (["G91", "G1 Zinf"], "line 2: Z inf is not a finite number"),
-        (["M104 Snan"], "line 1: M104 Snan is not a finite temperature"),
-        (["M140 Sinf"], "line 1: M140 Sinf is not a finite temperature"),
+        # a number too large for a float is infinite (Marlin's strtof too): refused, not let
+        # through (an infinite or NaN value compares false with every bound)
+        (["G1 X1" + "0" * 400 + " Y10"], "line 1: X inf is not a finite number"),
+        (["G91", "G1 Z1" + "0" * 400], "line 2: Z inf is not a finite number"),
+        (["M104 S1" + "0" * 400], "line 1: M104 Sinf is not a finite temperature"),
+        (["M140 S1" + "0" * 400], "line 1: M140 Sinf is not a finite temperature"),
     ],
 )
-def test_line_checker_refuses(lines: list[str], message: str) -> None:
-    c = LineChecker(ENDER)
+def test_command_checker_refuses(lines: list[str], message: str) -> None:
+    c = CommandChecker.for_printer(ENDER)
     with pytest.raises(SafetyError) as e:
         c.check_all(lines)
     assert message in str(e.value)
@@ -44,16 +45,19 @@ def test_line_checker_refuses(lines: list[str], message: str) -> None:
         ["G28", "G1 X220 Y220 Z250", "M104 S260", "M140 S100", "; X999 in a comment"],
         ["G90", "G1 X10 Y10", "G91", "G1 X-10 Y-10", "G90", "G1 X0"],
         ["M104", "M106 S255", "garbage line", "G4 S10"],
+        # Marlin's parser: a value starts with a digit, a sign or a point; "nan" is none, so
+        # X has no value and does not move
+        ["G1 Xnan Y10", "M104 Snan"],
     ],
 )
-def test_line_checker_accepts(lines: list[str]) -> None:
-    LineChecker(ENDER).check_all(lines)
+def test_command_checker_accepts(lines: list[str]) -> None:
+    CommandChecker.for_printer(ENDER).check_all(lines)
 
 
 def test_mk3s_intro_line_is_allowed() -> None:
-    LineChecker(load_printer("prusa-mk3s")).check_all(["G1 Y-3 F1000", "G1 X60 E9"])
+    CommandChecker.for_printer(load_printer("prusa-mk3s")).check_all(["G1 Y-3 F1000", "G1 X60 E9"])
     with pytest.raises(SafetyError):
-        LineChecker(ENDER).check_all(["G1 Y-3 F1000"])
+        CommandChecker.for_printer(ENDER).check_all(["G1 Y-3 F1000"])
 
 
 def _ring(cx: float, cy: float, r: float, z0: float, z1: float) -> np.ndarray:

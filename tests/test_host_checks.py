@@ -1,4 +1,4 @@
-"""The print host's safety check (fabpore.host.checks) and what print-now does with it: G92's
+"""The print host's safety check (fabpore.safety.CommandChecker) and what print-now does with it: G92's
 workspace offset, arcs, every heater target, resume past the end, bad emulator URLs."""
 
 from __future__ import annotations
@@ -14,15 +14,15 @@ from hypothesis import strategies as st
 import fabpore  # noqa: F401  (registers marlinsim://)
 from fabpore.errors import InputError, SafetyError
 from fabpore.host import Job, Limits, stream
-from fabpore.host.checks import (
+from fabpore.host.job import MachineState, resume_commands, shutdown_commands, strip_command
+from fabpore.profiles import load_printer
+from fabpore.safety import (
     ARC_MIN_TURN,
     TAU,
     CommandChecker,
     arc_extent,
     radius_centre,
 )
-from fabpore.host.job import MachineState, resume_commands, shutdown_commands, strip_command
-from fabpore.profiles import load_printer
 
 LIMITS = Limits.from_printer(load_printer("generic-marlin"))  # 220 × 220 × 250, 275 / 110 °C
 

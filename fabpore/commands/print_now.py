@@ -99,10 +99,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _gcode_job(args: argparse.Namespace):
     """The job of a G-code file, every line of it checked against the printer first
-    (:class:`~fabpore.host.checks.CommandChecker`), then again as it is sent."""
-    from fabpore.host.checks import CommandChecker
+    (:class:`~fabpore.safety.CommandChecker`), then again as it is sent."""
     from fabpore.host.job import Limits, open_gcode
     from fabpore.profiles import load_printer
+    from fabpore.safety import CommandChecker
 
     printer = load_printer(args.printer or "generic-marlin")
     limits = Limits.from_printer(printer)
@@ -120,8 +120,8 @@ def _prescan(path: str, printer: Any, limits: Any) -> None:
     heated or moved, not hours into the print. The error says which printer the file's header
     was written for when it is another one."""
     from fabpore.errors import SafetyError
-    from fabpore.host.checks import CommandChecker
     from fabpore.host.job import open_gcode
+    from fabpore.safety import CommandChecker
 
     scan = open_gcode(path, check=CommandChecker(limits).check, limits=limits)
     try:
@@ -151,9 +151,9 @@ def _header_printer(path: str) -> str | None:
 def _design_job(args: argparse.Namespace):
     from fabpore.design import load_design
     from fabpore.errors import InputError
-    from fabpore.host.checks import CommandChecker
     from fabpore.host.job import Job, Limits
     from fabpore.pipeline import gcode_jobs, slice_options_from_args
+    from fabpore.safety import CommandChecker
 
     design = load_design(args.design)
     with slab_executor(args) as ex:

@@ -1,0 +1,281 @@
+"""The Marlin machine a stream of G-code commands sets up, as Marlin's parser reads them.
+
+Pure, no I/O: the command's code and parameters (:func:`split_command`, :func:`parameters`),
+the state the commands leave (:class:`MachineState`: position in the job's coordinates and
+Marlin's workspace offset, E, modes, temperatures, fan, layer) and what the printer allows
+(:class:`Limits`). The safety check (:mod:`fabpore.safety`) and the print host
+(:mod:`fabpore.host`) follow commands with the same model, so that they cannot disagree.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+__all__ = [
+    "Limits",
+    "MachineState",
+    "command_code",
+    "parameters",
+    "split_command",
+    "strip_command",
+]
+
+
+def strip_command(line: str) -> str:
+    """The command part of a G-code line: ``;`` comment and surrounding blanks removed.
+
+    Marlin drops ``;`` comments before checking the checksum, and blank or comment-only lines
+    get no ``ok``: such lines are never sent.
+    """
+    i = line.find(";")
+    if i >= 0:
+        line = line[:i]
+    return line.strip()
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """What the printer allows: its volume and maximum temperatures.
+
+    Attributes
+    ----------
+    build_volume : (3,) float
+        X, Y, Z extent in mm from the origin.
+    max_hotend, max_bed : float
+        Highest allowed target temperatures in °C.
+    min_xy : (2,) float
+        Lowest reachable X and Y in mm (≤ 0: an intro line may run there); Z's is 0.
+    max_chamber : float
+        Highest allowed chamber target in °C. Printer profiles declare no heated chamber, so
+        this is 0: a chamber may only be switched off (``M141 S0``).
+    name : str
+        The printer's name, for messages.
+    """
+
+    build_volume: tuple[float, float, float]
+    max_hotend: float
+    max_bed: float
+    min_xy: tuple[float, float] = (0.0, 0.0)
+    max_chamber: float = 0.0
+    name: str = ""
+
+    @classmethod
+    def from_printer(cls, printer: object) -> Limits:
+        """Limits from a printer profile (build volume, reach, maximum temperatures)."""
+        bv = tuple(float(v) for v in printer.build_volume)  # type: ignore[attr-defined]
+        lo = tuple(float(v) for v in printer.min_xy)  # type: ignore[attr-defined]
+        return cls(
+            build_volume=(bv[0], bv[1], bv[2]),
+            max_hotend=float(printer.max_hotend_temp),  # type: ignore[attr-defined]
+            max_bed=float(printer.max_bed_temp),  # type: ignore[attr-defined]
+            min_xy=(lo[0], lo[1]),
+            name=str(printer.name),  # type: ignore[attr-defined]
+        )
+
+
+_WORD_RE = re.compile(r"([A-Z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+_CODE_RE = re.compile(r"([GM])(\d+)")
+#: A code as Marlin's parser takes it: letter, blanks, number, and an optional ``.subcode``.
+_CODE_AT = re.compile(r"([GM])\s*(\d+)(\.\d+)?")
+_AXES = "XYZ"
+#: Commands that move to the X Y Z E of their parameters (an arc to its end point).
+_MOVE_CODES = frozenset({"G0", "G1", "G2", "G3"})
+
+
+def command_code(command: str) -> str:
+    """``"G1"`` for ``"G1 X10"``, ``"M109"`` for ``"M109 S200"``; ``""`` for anything else."""
+    m = _CODE_RE.match(command)
+    if m is None:
+        return ""
+    return m.group(1) + str(int(m.group(2)))
+
+
+def parameters(rest: str) -> list[tuple[str, float]]:
+    """The lettered values of a command's parameter text, in order, as Marlin reads them.
+
+    A value starts with a digit, a sign or a point (blanks after the letter are skipped) and
+    ends where the number does: ``X1E3`` is X 1 and E 3, as in Marlin. Letters without a value
+    are left out.
+
+    >>> parameters(" X10 Y-2.5E3 F")
+    [('X', 10.0), ('Y', -2.5), ('E', 3.0)]
+    """
+    return [(k, float(v)) for k, v in _WORD_RE.findall(rest)]
+
+
+def split_command(command: str) -> tuple[str, str | None, str]:
+    """A stripped command's code, subcode and parameter text, as Marlin's parser reads them.
+
+    Letters count whatever their case (Marlin's ``GCODE_CASE_INSENSITIVE``; the text comes
+    back upper-cased) and blanks between a code's letter and its number are skipped.
+
+    Returns
+    -------
+    (str, str or None, str)
+        The code (``""`` when the command is not a G or M code), the subcode (``"1"`` for
+        ``G92.1``) and the rest of the command.
+
+    Examples
+    --------
+    >>> split_command("g1 x10 y5")
+    ('G1', None, ' X10 Y5')
+    >>> split_command("G92.1")
+    ('G92', '1', '')
+    """
+    text = command.upper()
+    m = _CODE_AT.match(text)
+    if m is None:
+        return "", None, text
+    sub = m.group(3)
+    return m.group(1) + str(int(m.group(2))), (sub[1:] if sub else None), text[m.end() :]
+
+
+class MachineState:
+    """The state a stream of commands sets up in the printer, tracked as lines are handed out.
+
+    Position ``x, y, z`` in mm in the job's (logical) coordinates and ``offset``, Marlin's
+    workspace offset of each axis: the nozzle is physically at ``logical + offset``
+    (:attr:`physical`). ``G92`` sets the logical position without moving (the offset takes
+    the difference; ``G92`` with no value does nothing, as in Marlin), and ``G28`` zeroes the
+    position and the offset of the axes it homes. ``e`` is the extruder's position (``G92 E``
+    sets it directly). Modes ``absolute`` (G90/G91) and ``e_relative`` (M82/M83), feed rate
+    ``f`` in mm/min, targets ``hotend`` and ``bed`` in °C, ``fan`` (0–255), ``filament`` (net
+    mm of filament pushed), ``layer`` (number of ``;LAYER:`` comments seen). Used for the
+    checks, the summary, the disconnect message, resume and the safe shutdown.
+    """
+
+    __slots__ = (
+        "absolute",
+        "bed",
+        "e",
+        "e_relative",
+        "f",
+        "fan",
+        "filament",
+        "hotend",
+        "layer",
+        "offset",
+        "x",
+        "y",
+        "z",
+    )
+
+    def __init__(self) -> None:
+        self.x = self.y = self.z = self.e = 0.0
+        self.offset = [0.0, 0.0, 0.0]
+        self.f = 0.0
+        self.absolute = True
+        self.e_relative = False
+        self.hotend = self.bed = 0.0
+        self.fan = 0
+        self.filament = 0.0
+        self.layer = 0
+
+    @property
+    def logical(self) -> tuple[float, float, float]:
+        """``(x, y, z)``: the position in the job's coordinates."""
+        return (self.x, self.y, self.z)
+
+    @property
+    def physical(self) -> tuple[float, float, float]:
+        """The nozzle's position in the printer's own coordinates: logical + workspace offset."""
+        o = self.offset
+        return (self.x + o[0], self.y + o[1], self.z + o[2])
+
+    def apply(self, command: str) -> None:
+        """Update the state for one stripped command."""
+        c0 = command[:1]
+        if c0 != "G" and c0 != "M" and c0 != "g" and c0 != "m":
+            return
+        if command.startswith(("G1 ", "G0 ")) and command.isupper():
+            self._move(command[3:])
+            return
+        code, sub, rest = split_command(command)
+        if sub is None:  # G92.1 and the like are not followed (the host's checker refuses them)
+            self.update(code, rest)
+
+    def update(self, code: str, rest: str) -> None:
+        """Update the state for a command split by :func:`split_command`."""
+        if code in _MOVE_CODES:
+            self._move(rest)
+        elif code == "G90":
+            self.absolute = True
+            self.e_relative = False
+        elif code == "G91":
+            self.absolute = False
+            self.e_relative = True
+        elif code == "G92":
+            self._set_position(rest)
+        elif code == "G28":
+            self._home(rest)
+        elif code == "M82":
+            self.e_relative = False
+        elif code == "M83":
+            self.e_relative = True
+        elif code in ("M104", "M109", "M140", "M190"):
+            words = dict(_WORD_RE.findall(rest))
+            value = words.get("S", words.get("R"))
+            if value is not None:
+                if code in ("M140", "M190"):
+                    self.bed = float(value)
+                else:
+                    self.hotend = float(value)
+        elif code == "M106":
+            words = dict(_WORD_RE.findall(rest))
+            self.fan = int(float(words.get("S", 255)))
+        elif code == "M107":
+            self.fan = 0
+
+    def _axis(self, i: int) -> float:
+        return self.x if i == 0 else self.y if i == 1 else self.z
+
+    def _set_axis(self, i: int, value: float) -> None:
+        if i == 0:
+            self.x = value
+        elif i == 1:
+            self.y = value
+        else:
+            self.z = value
+
+    def _set_position(self, rest: str) -> None:
+        """``G92``: declare the logical position; X, Y, Z shift the workspace, E is set."""
+        for k, v in _WORD_RE.findall(rest):
+            value = float(v)
+            if k == "E":
+                self.e = value
+                continue
+            i = _AXES.find(k)
+            if i >= 0:
+                self.offset[i] += self._axis(i) - value
+                self._set_axis(i, value)
+
+    def _home(self, rest: str) -> None:
+        """``G28``: the axes named (all when none is) at 0, their workspace offset cleared."""
+        named = [i for i, k in enumerate(_AXES) if k in rest]
+        for i in named or range(3):
+            self._set_axis(i, 0.0)
+            self.offset[i] = 0.0
+
+    def _move(self, rest: str) -> None:
+        self.move(parameters(rest))
+
+    def move(self, params: Iterable[tuple[str, float]]) -> None:
+        """Follow a move (``G0``–``G3``) to the X Y Z E F of its parsed *params*."""
+        for k, value in params:
+            if k == "E":
+                if self.e_relative:
+                    self.filament += value
+                    self.e += value
+                else:
+                    self.filament += value - self.e
+                    self.e = value
+            elif k == "F":
+                self.f = value
+            elif k == "X":
+                self.x = value if self.absolute else self.x + value
+            elif k == "Y":
+                self.y = value if self.absolute else self.y + value
+            elif k == "Z":
+                self.z = value if self.absolute else self.z + value
