@@ -30,6 +30,11 @@ HOST_HISTORY = 512
 HOST_MAX_RESENDS = 10
 #: Marlin's MAX_CMD_SIZE − 1: longer lines are truncated by the firmware.
 HOST_MAX_LINE = 95
+#: Characters a numbered line adds to its command: ``N``, the space after the number, ``*`` and
+#: up to three checksum digits (``N<number> <command>*<checksum>``).
+HOST_LINE_FRAMING = 6
+#: Digits of the largest line number Marlin takes (its ``long``: 2,147,483,647).
+MARLIN_LINE_NUMBER_DIGITS = 10
 #: mm a move may lie outside the build volume (purge lines at Y−3 and the like).
 HOST_SAFETY_MARGIN = 5.0
 
@@ -165,3 +170,14 @@ TOOLPATH_BALANCE_STEPS = 12
 #: ``fabpore gcode``).
 DESIGN_MAX_LAYERS = 100_000
 DESIGN_MAX_POINTS = 10_000_000
+
+#: Largest sweep accepted (``fabpore sweep``): values of one ``--vary``, grid points (designs ×
+#: the product of the axes' values) and rows (grid points × realizations). A typo in a STEP
+#: (``8:9:1e-9``: 10⁹ values) is refused at once instead of filling memory. Each grid point is
+#: a validated design mapping the plan keeps (≈ 0.5 ms and 1.3 kB: 100,000 take a minute and
+#: 130 MB before the first row); each row ≈ 1.1 kB of the driver's bookkeeping (its task, its
+#: CSV line kept for the final sort: 1 M rows ≈ 1.1 GB) and tens of milliseconds of a core
+#: (fig3a ≈ 25 ms: 1 M rows ≈ 3.5 h on 2 cores; the paper's comparisons take 200).
+SWEEP_MAX_VALUES = 100_000
+SWEEP_MAX_POINTS = 100_000
+SWEEP_MAX_ROWS = 1_000_000

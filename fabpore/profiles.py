@@ -14,9 +14,13 @@ templates). A material profile (``profiles/materials/*.toml``) has ``[material]`
 Templates
 ---------
 The start and end G-code are templates: ``{name}`` or ``{expression}`` with the variables of
-:data:`TEMPLATE_VARIABLES`, ``+ - * /``, parentheses, numbers and ``min``/``max``, e.g.
-``G1 Z{min(print_max_z + 50, max_z)}``. Numbers are written compactly (``210``, ``0.2``).
-``{{`` and ``}}`` stand for literal braces.
+:data:`TEMPLATE_VARIABLES`, ``+ - * /``, parentheses, numbers and ``min``/``max``/``round``,
+e.g. ``G1 Z{min(print_max_z + 50, max_z)}``. Numbers are written compactly (``210``, ``0.2``).
+``{{`` and ``}}`` stand for literal braces. A placeholder that cannot be evaluated (division by
+zero, a value that overflows: every G-code number is finite) and a line whose command is longer
+than :data:`TEMPLATE_MAX_COMMAND` characters (what ``print-now`` can send to Marlin) are a
+:class:`~fabpore.errors.ProfileError`: when the profile loads if it fails with every variable
+at 1, else when a job's G-code is rendered, before anything is written or sent.
 
 Examples
 --------
@@ -31,6 +35,7 @@ Examples
 from __future__ import annotations
 
 import ast
+import math
 import operator
 import re
 import tomllib
@@ -40,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from fabpore import resources
+from fabpore.constants import HOST_LINE_FRAMING, HOST_MAX_LINE, MARLIN_LINE_NUMBER_DIGITS
 from fabpore.errors import InputError, ProfileError
 from fabpore.printspec import (
     ADHESION_MAX_MM,
@@ -518,6 +524,19 @@ _BINOPS = {
 }
 _FUNCS: dict[str, Callable[..., Any]] = {"min": min, "max": max, "round": round}
 
+#: Longest command (comment and blanks left out) a rendered start/end G-code line may have:
+#: what ``print-now`` can send to Marlin with any line number the firmware takes
+#: (:data:`~fabpore.constants.HOST_MAX_LINE` less the number and checksum), wherever in a
+#: job the line falls. 79 characters.
+TEMPLATE_MAX_COMMAND = HOST_MAX_LINE - HOST_LINE_FRAMING - MARLIN_LINE_NUMBER_DIGITS
+
+#: Characters of a placeholder or a line quoted in an error message.
+_SHOWN = 40
+
+
+class _NotFinite(ArithmeticError):
+    """A template value overflowed to ±inf or became NaN."""
+
 
 def _num(v: float) -> str:
     """A number written compactly: ``210``, ``0.2``, ``-1.5`` (at most 4 decimals)."""
@@ -525,17 +544,24 @@ def _num(v: float) -> str:
     return "0" if s in ("-0", "") else s
 
 
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise _NotFinite(v)
+    return v
+
+
 def _eval(node: ast.AST, env: Mapping[str, float]) -> float:
+    """The value of an expression's syntax tree; every intermediate value must be finite."""
     if isinstance(node, ast.Expression):
         return _eval(node.body, env)
     if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
-        return float(node.value)
+        return _finite(float(node.value))
     if isinstance(node, ast.Name):
         if node.id not in env:
             raise KeyError(node.id)
-        return float(env[node.id])
+        return _finite(float(env[node.id]))
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-        return _BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env))
+        return _finite(_BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env)))
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
         return -_eval(node.operand, env)
     if (
@@ -544,12 +570,46 @@ def _eval(node: ast.AST, env: Mapping[str, float]) -> float:
         and node.func.id in _FUNCS
         and not node.keywords
     ):
-        return float(_FUNCS[node.func.id](*(_eval(a, env) for a in node.args)))
+        return _finite(float(_FUNCS[node.func.id](*(_eval(a, env) for a in node.args))))
     raise ValueError(ast.dump(node))
+
+
+def _shown(text: str) -> str:
+    """*text* on one line (blanks collapsed), cut to :data:`_SHOWN` characters."""
+    one = " ".join(text.split())
+    return one if len(one) <= _SHOWN else one[: _SHOWN - 1] + "…"
+
+
+def _placeholder_value(expr: str, env: Mapping[str, float], where: str) -> str:
+    """The text of the placeholder ``{expr}``, or a :class:`ProfileError` naming it."""
+    shown = f"{{{_shown(expr)}}}"
+    try:
+        try:
+            tree = ast.parse(expr, mode="eval")
+        except MemoryError:  # the parser's stack, not the machine's memory: nested too deep
+            raise RecursionError from None
+        return _num(_eval(tree, env))
+    except KeyError as e:
+        raise ProfileError(
+            where,
+            f"unknown variable {e.args[0]!r} in {shown} (known: {', '.join(TEMPLATE_VARIABLES)})",
+        ) from e
+    except ZeroDivisionError as e:
+        raise ProfileError(where, f"{shown} divides by zero") from e
+    except (OverflowError, _NotFinite) as e:
+        raise ProfileError(where, f"{shown} overflows: a G-code number must be finite") from e
+    except RecursionError as e:
+        raise ProfileError(where, f"{shown} is nested too deeply") from e
+    except (SyntaxError, ValueError, TypeError, ArithmeticError) as e:
+        raise ProfileError(where, f"{shown} is not simple arithmetic") from e
 
 
 def render_template(text: str, env: Mapping[str, float], *, where: str = "template") -> list[str]:
     """Expand a start/end G-code template into lines.
+
+    Every line's command (its ``;`` comment and blanks left out, as ``print-now`` counts it)
+    must fit Marlin's line buffer with any line number: at most
+    :data:`TEMPLATE_MAX_COMMAND` characters.
 
     Parameters
     ----------
@@ -568,7 +628,9 @@ def render_template(text: str, env: Mapping[str, float], *, where: str = "templa
     Raises
     ------
     ProfileError
-        On an unknown variable or an expression that is not simple arithmetic.
+        On an unknown variable, an expression that is not simple arithmetic or cannot be
+        evaluated (division by zero, a value that is not finite, too deep), or a line too
+        long for Marlin.
     """
 
     def sub(m: re.Match[str]) -> str:
@@ -576,22 +638,32 @@ def render_template(text: str, env: Mapping[str, float], *, where: str = "templa
             return "{"
         if m.group(0) == "}}":
             return "}"
-        expr = m.group(1).strip()
-        try:
-            return _num(_eval(ast.parse(expr, mode="eval"), env))
-        except KeyError as e:
-            raise ProfileError(
-                where,
-                f"unknown variable {e.args[0]!r} in {{{expr}}} "
-                f"(known: {', '.join(TEMPLATE_VARIABLES)})",
-            ) from e
-        except (SyntaxError, ValueError, TypeError, ZeroDivisionError) as e:
-            raise ProfileError(where, f"{{{expr}}} is not simple arithmetic") from e
+        return _placeholder_value(m.group(1).strip(), env, where)
 
     out = _PLACEHOLDER.sub(sub, text)
-    return [ln.strip() for ln in out.splitlines() if ln.strip()]
+    lines = [ln.strip() for ln in out.splitlines() if ln.strip()]
+    for ln in lines:
+        command = ln.split(";", 1)[0].strip()  # the host's strip_command
+        if not command.isascii():  # print-now sends ASCII only (a comment may be anything)
+            raise ProfileError(
+                where, f"the line {_shown(command)!r} is not ASCII: print-now could not send it"
+            )
+        if len(command) > TEMPLATE_MAX_COMMAND:
+            raise ProfileError(
+                where,
+                f"the line {_shown(command)!r} is {len(command)} characters without its comment: "
+                f"too long for Marlin (at most {TEMPLATE_MAX_COMMAND}; {HOST_MAX_LINE} with the "
+                "line number and checksum print-now adds)",
+            )
+    return lines
 
 
 def check_template(text: str, where: str) -> None:
-    """Refuse a template with unknown variables or bad expressions (renders it with 1s)."""
+    """Refuse a template with unknown variables, bad expressions or lines too long for Marlin.
+
+    It is rendered with every variable at 1: what fails whatever the values (a constant that
+    overflows, a line too long without its placeholders) is refused when the profile loads;
+    what depends on the values is refused when the job's G-code is rendered, before a line is
+    written or sent (:func:`render_template`).
+    """
     render_template(text, dict.fromkeys(TEMPLATE_VARIABLES, 1.0), where=where)

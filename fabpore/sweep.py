@@ -42,10 +42,11 @@ import os
 import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from decimal import Decimal, InvalidOperation
+from decimal import Decimal, InvalidOperation, Overflow, localcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from fabpore.constants import SWEEP_MAX_POINTS, SWEEP_MAX_ROWS, SWEEP_MAX_VALUES
 from fabpore.errors import DesignError, FabporeError, InputError, WorkError
 
 if TYPE_CHECKING:
@@ -120,8 +121,49 @@ def _scalar(text: str) -> Any:
     return s
 
 
-def _from_decimal(d: Decimal, integral: bool) -> int | float:
-    return int(d) if integral else float(d)
+#: Digits of the decimal arithmetic of ranges: exact for STARTs, STOPs and STEPs of up to
+#: about 30 significant digits (the default context's 28 would round 31-digit integers).
+_RANGE_DIGITS = 60
+
+
+def _count(what: int | Decimal) -> str:
+    """A count for a message: ``1,000,000,001``, or ``about 1.00E+400`` when astronomical."""
+    return f"{int(what):,}" if what < 10**18 else f"about {Decimal(what):.2E}"
+
+
+def _magnitude(start: Decimal, stop: Decimal, step: Decimal) -> str:
+    """Roughly how many values a range too long for decimal arithmetic has: ``about 1E+N``."""
+    return f"about 1E+{max(start.adjusted(), stop.adjusted()) - step.adjusted()}"
+
+
+def _too_many(count: str) -> str:
+    return f"{count} values, more than the {SWEEP_MAX_VALUES:,} a --vary may take (a larger STEP?)"
+
+
+def _range_values(
+    start: Decimal, stop: Decimal, step: Decimal, integral: bool, where: str
+) -> tuple[int | float, ...]:
+    """START, START + STEP, … up to STOP (included), counted before any is made.
+
+    Raises
+    ------
+    InputError
+        More than :data:`~fabpore.constants.SWEEP_MAX_VALUES` values.
+    """
+    with localcontext() as ctx:
+        ctx.prec = _RANGE_DIGITS
+        ctx.traps[Overflow] = False  # an astronomical quotient is Infinity: refused below
+        span = stop - start
+        quotient = span / step
+        if quotient.is_infinite():
+            raise InputError(where, _too_many(_magnitude(start, stop, step)))
+        if quotient >= SWEEP_MAX_VALUES:
+            raise InputError(where, _too_many(_count(quotient + 1)))
+        count = int(span // step) + 1  # the exact integer part: the stop is kept if reached
+        if integral:
+            first, inc = int(start), int(step)
+            return tuple(first + i * inc for i in range(count))
+        return tuple(float(start + i * step) for i in range(count))
 
 
 def parse_vary(text: str) -> Axis:
@@ -131,10 +173,13 @@ def parse_vary(text: str) -> Axis:
     1.0, 1.05, 1.1, 1.15, 1.2. When START, STOP and STEP are all integers the values are
     ints (``cloud.0.n=30:80:10``), else floats.
 
+    The number of values is counted before any is made: more than
+    :data:`~fabpore.constants.SWEEP_MAX_VALUES` are refused.
+
     Raises
     ------
     InputError
-        A malformed text, a step ≤ 0 or an empty range (STOP < START).
+        A malformed text, a step ≤ 0, an empty range (STOP < START) or too many values.
     """
     where = f"--vary {text}"
     key, sep, spec = text.partition("=")
@@ -156,12 +201,13 @@ def parse_vary(text: str) -> Axis:
         if stop < start:
             raise InputError(where, f"empty range: STOP {stop} is below START {start}")
         integral = all(re.fullmatch(r"\s*[+-]?\d+\s*", f) for f in fields)
-        count = int((stop - start) / step) + 1
-        values = tuple(_from_decimal(start + i * step, integral) for i in range(count))
+        values = _range_values(start, stop, step, integral, where)
     else:
         items = [s for s in spec.split(",") if s.strip()]
         if not items:
             raise InputError(where, "empty list of values")
+        if len(items) > SWEEP_MAX_VALUES:
+            raise InputError(where, _too_many(f"{len(items):,}"))
         values = tuple(_scalar(s) for s in items)
     if len(set(map(repr, values))) != len(values):
         raise InputError(where, "the values repeat")
@@ -321,7 +367,9 @@ def make_plan(
     Raises
     ------
     InputError
-        Duplicate design names or keys, or a key the designs do not have.
+        Duplicate design names or keys, a key the designs do not have, or a sweep larger
+        than :data:`~fabpore.constants.SWEEP_MAX_POINTS` grid points or
+        :data:`~fabpore.constants.SWEEP_MAX_ROWS` rows (checked before the grid is built).
     DesignError
         A grid value the design refuses (names the key and the value).
     """
@@ -338,6 +386,7 @@ def make_plan(
     for k in keys:
         if k in ("design", *KEY_TAIL):
             raise InputError(f"--vary {k}", "not a design key")
+    _check_size(len(designs), axes, realizations)
     combos: list[tuple[Any, ...]] = [()]
     for a in axes:
         combos = [(*c, v) for c in combos for v in a.values]
@@ -366,6 +415,31 @@ def make_plan(
     }
     digest = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
     return Plan(tuple(names), tuple(axes), tuple(points), realizations, detailed, digest[:16])
+
+
+def _check_size(n_designs: int, axes: Sequence[Axis], realizations: range) -> None:
+    """Refuse a sweep of more than SWEEP_MAX_POINTS grid points or SWEEP_MAX_ROWS rows."""
+    points = n_designs * math.prod(len(a.values) for a in axes)
+    if points > SWEEP_MAX_POINTS:
+        sizes = " × ".join(
+            [f"{n_designs} designs"] * (n_designs > 1) + [f"{len(a.values):,}" for a in axes]
+        )
+        raise InputError(
+            "--vary",
+            f"the grid has {points:,} points ({sizes}), more than the {SWEEP_MAX_POINTS:,} "
+            "a sweep may have",
+        )
+    try:
+        n_real = len(realizations)
+    except OverflowError:  # more than 2**63 − 1 of them
+        n_real = abs(realizations.stop - realizations.start) // abs(realizations.step)
+    rows = points * n_real
+    if rows > SWEEP_MAX_ROWS:
+        raise InputError(
+            f"--realizations {realizations.start}:{realizations.stop}",
+            f"{_count(n_real)} realizations × {points:,} grid point{'s' * (points > 1)} "
+            f"= {_count(rows)} rows, more than the {SWEEP_MAX_ROWS:,} a sweep may have",
+        )
 
 
 def fmt(v: Any) -> str:

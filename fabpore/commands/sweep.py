@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from fabpore.argtypes import nonneg_int
+from fabpore.constants import SWEEP_MAX_POINTS, SWEEP_MAX_ROWS, SWEEP_MAX_VALUES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,8 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="Monte Carlo study: metrics over realizations × a parameter grid, on Dask",
         description=(
             "Measure the solid of every realization at every grid point, write one CSV row "
-            "per realization (and part), a summary per grid point (mean, std, 95 %% "
-            "t-interval of the mean, 2.5–97.5 %% percentiles) beside it, and resume an "
+            "per realization (and part), a summary per grid point (mean, std, 95 % "
+            "t-interval of the mean, 2.5–97.5 % percentiles) beside it, and resume an "
             "interrupted sweep when re-run."
         ),
     )
@@ -47,7 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="KEY=START:STOP:STEP",
         help="vary a dotted design key over START..STOP (included), or KEY=V1,V2,…; "
-        "several make a grid (e.g. cloud.0.radius.b=22:40:2, hull.alpha.scale=1:1.2:0.05)",
+        "several make a grid (e.g. cloud.0.radius.b=22:40:2, hull.alpha.scale=1:1.2:0.05); "
+        f"at most {SWEEP_MAX_VALUES:,} values a key, {SWEEP_MAX_POINTS:,} grid points and "
+        f"{SWEEP_MAX_ROWS:,} rows (grid points × realizations)",
     )
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv", help="the rows (CSV)")
     p.add_argument(

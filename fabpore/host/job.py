@@ -17,7 +17,7 @@ from functools import reduce
 from operator import xor
 from pathlib import Path
 
-from fabpore.constants import HOST_MAX_LINE
+from fabpore.constants import HOST_LINE_FRAMING, HOST_MAX_LINE
 from fabpore.errors import InputError, SafetyError
 from fabpore.machine import Limits, MachineState, command_code, strip_command
 
@@ -159,7 +159,7 @@ class Job:
             number = self.number + 1
             if not command.isascii():
                 raise InputError(self._where(number), f"{command!r} is not ASCII")
-            if len(command) + len(str(number)) + 6 > HOST_MAX_LINE:
+            if len(command) + len(str(number)) + HOST_LINE_FRAMING > HOST_MAX_LINE:
                 raise InputError(
                     self._where(number),
                     f"{command!r} is too long for Marlin (at most {HOST_MAX_LINE} characters "
