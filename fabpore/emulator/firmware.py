@@ -431,13 +431,16 @@ def _jd_speed(
         c = -0.999999
     # the acceleration along the junction's direction, within each axis's maximum
     jx, jy, jz, je = u1[0] - u0[0], u1[1] - u0[1], u1[2] - u0[2], u1[3] - u0[3]
-    n = math.sqrt(jx * jx + jy * jy + jz * jz + je * je)
     a = accel
-    for jk, top in zip((jx, jy, jz, je), max_accel, strict=True):
-        if jk:
-            jk = (jk if jk > 0 else -jk) / n
-            if a * jk > top:
-                a = top / jk
+    # an axis's share of the junction is at most 1: only Z's low maximum, or an acceleration
+    # above another axis's, can bite (most junctions: neither)
+    if jz or a > max_accel[0] or a > max_accel[1] or a > max_accel[3]:
+        n = math.sqrt(jx * jx + jy * jy + jz * jz + je * je)
+        for jk, top in zip((jx, jy, jz, je), max_accel, strict=True):
+            if jk:
+                jk = (jk if jk > 0 else -jk) / n
+                if a * jk > top:
+                    a = top / jk
     sin_half = math.sqrt(0.5 * (1.0 - c))
     v2 = a * jd * sin_half / (1.0 - sin_half)
     if length < 1.0 and c < -0.7071067812:
