@@ -52,9 +52,9 @@ def moves(n: int) -> list[str]:
 
 def still_moves(n: int) -> list[str]:
     """*n* zero-length ``G0`` moves (≈ 43 bytes numbered): the firmware answers each in its
-    ``cmd_time``, so the link alone sets the rate. (The emulator's planner has no look-ahead:
-    every real move accelerates from the jerk speed, and 0.25 mm segments cap the *printer*
-    itself near 60 lines/s — see the second table.)"""
+    ``cmd_time``, so the link alone sets the rate. (Real moves take the emulated printer's
+    time: the zig-zag's 0.25 mm segments, each a turn at its junction, cap the *printer*
+    itself near 100 lines/s — see the second table.)"""
     return ["G90", "G0 X123.456 Y78.901 Z1.000 F6000"] + [
         "G0 X123.456 Y78.901 Z1.000 F6000" for _ in range(n)
     ]
@@ -219,8 +219,8 @@ _CHILD = textwrap.dedent(
                 return int(line.split()[1])
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     base = hwm()
-    job = open_gcode(sys.argv[1], check=CommandChecker.for_printer(load_printer("generic-marlin")).check,
-                     limits=LIMITS)
+    checker = CommandChecker.for_printer(load_printer("generic-marlin"))
+    job = open_gcode(sys.argv[1], check=checker.check, limits=LIMITS)
     s = stream(job, port=InstantMarlin())
     peak = hwm()
     print(s.lines, base, peak)
