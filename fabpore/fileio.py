@@ -125,8 +125,19 @@ def part_paths(path: str | os.PathLike[str], count: int) -> list[Path]:
         The path the user gave.
     count
         Number of parts.
+
+    Raises
+    ------
+    InputError
+        Several parts and *path* a character device or FIFO.
     """
     p = Path(path)
     if count == 1:
         return [p]
+    if _special(p):  # /dev/null-1 … would be new files beside the device
+        raise InputError(
+            str(path),
+            f"is a device or FIFO, and there are {count} parts: give a file name (the parts go "
+            "to FILE-1, FILE-2, …)",
+        )
     return [p.with_name(f"{p.stem}-{i}{p.suffix}") for i in range(1, count + 1)]

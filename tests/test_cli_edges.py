@@ -203,3 +203,11 @@ def test_the_start_gcode_is_checked_by_the_hosts_own_rules(tmp_path: Path) -> No
     err = assert_clean_error(proc)
     assert "start G-code line" in err and "Z 306 is beyond the build volume's 250" in err
     assert "shifted +305 mm by G92" in err and not out.exists()
+
+
+def test_the_parts_of_a_cascade_need_a_file_name(tmp_path: Path) -> None:
+    fifo = tmp_path / "out.gcode"
+    os.mkfifo(fifo)
+    proc = run_cli("gcode", "fig6", "-o", str(fifo))
+    assert "is a device or FIFO, and there are 3 parts" in assert_clean_error(proc)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.gcode"]
