@@ -437,3 +437,19 @@ def test_strip_command_is_what_the_checker_sees() -> None:
     c = CommandChecker(LIMITS)
     c.check("G1 X10 ; X500 in a comment")
     assert c.state.physical[0] == 10.0 and strip_command("  G1 X1 ; c ") == "G1 X1"
+
+
+def test_a_resume_that_fails_before_its_first_line_is_resumed_from_that_line(tmp_path) -> None:
+    # the link drops while the resume reheats and homes: no line of the job went through, so
+    # the advice is the line it resumed from (not line 1, which would reprint layer 0)
+    path = tmp_path / "f5.gcode"
+    assert run_cli("gcode", "fig5", "-o", str(path), "-q").returncode == 0
+    port = "marlinsim://?fault=disconnect@10"
+    proc = run_cli("print-now", str(path), "--resume-from-line", "3000", "--port", port, "-q")
+    assert proc.returncode == 1
+    assert "no line of the job from line 3000 was acknowledged" in proc.stderr
+    assert "continue with --resume-from-line 3000" in proc.stderr
+    proc = run_cli("print-now", str(path), "--resume-from-line", "3000", "--port",
+                   "marlinsim://?fault=disconnect@40", "-q")  # fmt: skip
+    assert proc.returncode == 1 and "continue with --resume-from-line 30" in proc.stderr
+    assert "--resume-from-line 3000" not in proc.stderr

@@ -227,6 +227,8 @@ class Protocol:
         self._out: list[bytes] = []  # committed to the FIFO, not yet returned by poll()
         self._control: deque[str] = deque(resume or ())  # numbered commands before the job
         self._resume_at = job.number + 1 if resume else None
+        #: the job's first line this stream sends (a resume's line; 1 otherwise)
+        self.first_line = job.number + 1
         self._pending: str | None = None  # next job command, pulled but not yet sent
         self._pending_data: tuple[int, bytes] | None = None  # ... and its numbered form
         self._next = 1  # number of the next numbered line

@@ -144,7 +144,15 @@ def pump(port: Any, protocol: Protocol, *, progress: ProgressHook | None = None)
 
 
 def _where(protocol: Protocol) -> str:
+    """Where the job stands, and the line to resume from: the one after the last acknowledged,
+    or, before any line of the job was (a resume failing in its reheat and homing), the line
+    this stream started from."""
     s = protocol.stats
+    if s.acked < protocol.first_line:
+        return (
+            f"no line of the job from line {protocol.first_line} was acknowledged; continue "
+            f"with --resume-from-line {protocol.first_line}"
+        )
     return (
         f"last line acknowledged: {s.acked} (layer {s.acked_layer}, z {s.acked_z:.2f} mm); "
         f"continue with --resume-from-line {s.acked + 1}"
