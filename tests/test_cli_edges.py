@@ -87,7 +87,7 @@ def test_gcode_goes_to_a_gcode_file_only(tmp_path: Path, write_design, name: str
     out = tmp_path / name
     proc = run_cli("gcode", str(design), "-o", str(out))
     err = assert_clean_error(proc)
-    assert "G-code goes to a .gcode, .gco, .g file" in err
+    assert "G-code goes to a .gcode, .gco, .g, .nc file" in err
     assert design.read_text() == before  # the design is not overwritten
     assert name == "d.toml" or not out.exists()
 

@@ -453,3 +453,16 @@ def test_a_resume_that_fails_before_its_first_line_is_resumed_from_that_line(tmp
                    "marlinsim://?fault=disconnect@40", "-q")  # fmt: skip
     assert proc.returncode == 1 and "continue with --resume-from-line 30" in proc.stderr
     assert "--resume-from-line 3000" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--timeout", "nan"], "--timeout: must be > 0 and at most 86400 seconds, not nan"),
+        (["--timeout", "1e9"], "--timeout: must be > 0 and at most 86400"),
+        (["--rx-buffer", "100000000"], "--rx-buffer: must be 32..32768 bytes"),
+    ],
+)
+def test_print_now_refuses_absurd_link_settings(args, says) -> None:
+    proc = run_cli("print-now", "fig5", "-q", *args)
+    assert says in assert_clean_error(proc)

@@ -69,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 #: What ``gcode -o`` writes: the extensions slicers and hosts use for G-code (OctoPrint takes
-#: these three).
-GCODE_SUFFIXES = (".gcode", ".gco", ".g")
+#: the first three; print-now reads all four as G-code).
+GCODE_SUFFIXES = (".gcode", ".gco", ".g", ".nc")
 
 
 def check_output(path: str, source: Any) -> None:

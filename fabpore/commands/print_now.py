@@ -11,6 +11,10 @@ from fabpore.argtypes import nonneg_int
 from fabpore.commands.common import add_executor_arguments, slab_executor
 from fabpore.constants import HOST_RX_BUFFER, HOST_TIMEOUT
 
+#: ``--timeout`` at most this many seconds (a day: a heat-up never takes longer).
+TIMEOUT_MAX = 86_400.0
+#: ``--rx-buffer`` at most this many bytes (Marlin's RX_BUFFER_SIZE is at most 32 KiB).
+RX_BUFFER_MAX = 32_768
 _GCODE_SUFFIXES = (".gcode", ".gco", ".g", ".nc")
 
 
@@ -191,10 +195,12 @@ def run(args: argparse.Namespace) -> int:
     from fabpore.host import HostOptions, stream
     from fabpore.host.progress import Reporter, hms
 
-    if args.timeout <= 0:
-        raise InputError("--timeout", f"must be > 0 seconds, not {args.timeout:g}")
-    if args.rx_buffer < 32:
-        raise InputError("--rx-buffer", f"must be at least 32 bytes, not {args.rx_buffer}")
+    if not (0 < args.timeout <= TIMEOUT_MAX):  # NaN too
+        raise InputError(
+            "--timeout", f"must be > 0 and at most {TIMEOUT_MAX:g} seconds, not {args.timeout:g}"
+        )
+    if not 32 <= args.rx_buffer <= RX_BUFFER_MAX:
+        raise InputError("--rx-buffer", f"must be 32..{RX_BUFFER_MAX} bytes, not {args.rx_buffer}")
     if args.window is not None and args.window < 1:
         raise InputError("--window", f"must be ≥ 1, not {args.window}")
     if str(args.design).lower().endswith(_GCODE_SUFFIXES):
