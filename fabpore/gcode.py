@@ -992,10 +992,11 @@ def body_blocks(
             if other + t_ext < t_min:
                 other += prefix_time(pre)
                 if other + t_ext < t_min:
-                    v, seg_t = cooled(d, lengths, v, first, last, t_min - other)
-                    slowed = True
-                    stats.slowed_layers += 1
-                    stats.slowed_s += float(seg_t.sum()) - t_ext
+                    v_c, t_c = cooled(d, lengths, v, first, last, t_min - other)
+                    if (v_c != v).any():  # none faster than the minimum speed: unchanged
+                        v, seg_t, slowed = v_c, t_c, True
+                        stats.slowed_layers += 1
+                        stats.slowed_s += float(seg_t.sum()) - t_ext
         stats.time_s += float(seg_t.sum())
         if over is not None or slowed:  # each bead's first move at its first segment's
             # speed, and a feed rate wherever the speed changes inside a bead

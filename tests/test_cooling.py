@@ -153,7 +153,7 @@ def test_the_slowdown_stops_at_the_minimum_print_speed(tiny: Path, tmp_path: Pat
     args = ("--min-layer-time", "60", "--min-print-speed", "12")
     proc = run_cli("gcode", str(tiny), "-o", str(out), *args)
     assert proc.returncode == 0, proc.stderr
-    assert "20 layers slowed to 60 s for cooling" in proc.stderr
+    assert "20 layers slowed for cooling (to 60 s, or 12 mm/s)" in proc.stderr
     prints, _ = _feeds(out)
     assert set(prints) == {12 * 60.0}  # every speed was above 12 mm/s: all at 12
     times, stats = _layer_estimates(tiny, min_layer_time=60.0, min_print_speed=12.0)
@@ -325,3 +325,23 @@ def test_a_short_layer_fan_below_the_regular_one_is_refused(tmp_path: Path) -> N
     err = assert_clean_error(proc)
     assert "[material] fan_max" in err and "below fan 0.3" in err
     assert not out.exists()
+
+
+def test_a_layer_no_faster_than_the_minimum_speed_is_not_counted_as_slowed(
+    tiny: Path, tmp_path: Path
+) -> None:
+    # every move already at or below 1000 mm/s: nothing can be slowed, nothing is claimed
+    plain, capped = tmp_path / "p.gcode", tmp_path / "c.gcode"
+    assert (
+        run_cli("gcode", str(tiny), "-o", str(plain), "-q", "--min-layer-time", "0").returncode == 0
+    )
+    args = ("--min-layer-time", "600", "--min-print-speed", "1000")
+    proc = run_cli("gcode", str(tiny), "-o", str(capped), *args)
+    assert proc.returncode == 0, proc.stderr
+    assert "slowed" not in proc.stderr
+    assert "; layers slowed for cooling = 0" in capped.read_text()
+
+    def moves(p: Path) -> list[str]:
+        return [ln for ln in p.read_text().splitlines() if not ln.startswith(";")]
+
+    assert moves(capped) == moves(plain)

@@ -176,8 +176,9 @@ def _write_all(
             )
             if stats.slowed_layers:
                 slowed += (
-                    f", {stats.slowed_layers} layers slowed to "
-                    f"{job.gcode_settings.min_layer_time:g} s for cooling"
+                    f", {stats.slowed_layers} layers slowed for cooling (to "
+                    f"{job.gcode_settings.min_layer_time:g} s, or "
+                    f"{job.gcode_settings.min_print_speed:g} mm/s)"
                 )
             if stats.fan_layers:
                 slowed += f", {stats.fan_layers} layers with more fan"
