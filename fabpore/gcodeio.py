@@ -30,7 +30,13 @@ import numpy as np
 
 from fabpore.constants import GCODE_MIN_SEGMENT
 
-_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+# a value as Marlin's parser reads it: a digit, sign or point first, no exponent (``X1E3`` is
+# X 1 and E 3)
+_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
+#: A move's X, Y or Z beyond this many mm (a kilometre) is a bad line to the reader: no
+#: printer goes there, and a picture of it has no scale.
+READ_COORD_LIMIT = 1e6
 _HEADER = re.compile(r"^;\s*([^=;]+?)\s*=\s*(.*?)\s*$")
 
 
@@ -191,19 +197,25 @@ def parse_words(line: str) -> tuple[str, dict[str, float]]:
             return "", {}
     tokens = code.split()
     head = tokens[0]
-    if len(head) > 1 and head[0] in "GMTgmt" and head[1:].isdigit():
-        try:  # the common case: space-separated words
-            params = {t[0].upper(): float(t[1:]) for t in tokens[1:]}
-            if all(t[0].isalpha() for t in tokens[1:]):
-                return head[0].upper() + str(int(head[1:])), params
-        except (ValueError, IndexError):
-            pass
+    # the common case: space-separated words, each a letter and a plain number
+    if (
+        len(head) > 1
+        and head[0] in "GMTgmt"
+        and head[1:].isdigit()
+        and all(t[0].isalpha() and _NUMBER.fullmatch(t, 1) for t in tokens[1:])
+    ):
+        params = {t[0].upper(): float(t[1:]) for t in tokens[1:]}
+        if all(map(math.isfinite, params.values())):
+            return head[0].upper() + str(int(head[1:])), params
     words = _WORD.findall(code)
     if not words:
         raise ValueError(code)
     letter, num = words[0]
     cmd = letter.upper() + (num if "." in num else str(int(num)))  # M862.3 keeps its dot
     params = {k.upper(): float(v) for k, v in words[1:]}
+    for k, v in params.items():
+        if not math.isfinite(v):  # a number too large for a float: no move the reader draws
+            raise ValueError(f"{k} is not a finite number in {code!r}")
     return cmd, params
 
 
@@ -306,6 +318,9 @@ def parse_gcode(
         if not cmd:
             continue
         if cmd in ("G0", "G1"):
+            if any(abs(p.get(k, 0.0)) > READ_COORD_LIMIT for k in "XYZ"):
+                out.bad_lines.append((number, line))  # a kilometre off: no printer's move
+                continue
             out.moves += 1
             x0, y0, z0 = pos
             x1 = (x0 if x0 == x0 else 0.0) + p["X"] if rel_xyz and "X" in p else p.get("X", x0)

@@ -211,3 +211,30 @@ def test_the_parts_of_a_cascade_need_a_file_name(tmp_path: Path) -> None:
     proc = run_cli("gcode", "fig6", "-o", str(fifo))
     assert "is a device or FIFO, and there are 3 parts" in assert_clean_error(proc)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.gcode"]
+
+
+def test_the_reader_takes_numbers_as_marlin_does() -> None:
+    # no exponent: X1E3 is X 1 and E 3, as Marlin's parser reads it; words need no spaces
+    assert parse_words("G1X20Y10E1") == ("G1", {"X": 20.0, "Y": 10.0, "E": 1.0})
+    assert parse_words("G1 X1E3") == ("G1", {"X": 1.0, "E": 3.0})
+    with pytest.raises(ValueError, match="not a finite number"):
+        parse_words("G1 X1" + "0" * 400)
+
+
+def test_preview_of_unspaced_or_wild_gcode(tmp_path: Path) -> None:
+    compact = tmp_path / "c.gcode"
+    compact.write_text(
+        ";LAYER:0\nG1Z0.2F600\nG1X10Y10\nG1X20Y10E1\nG1X20Y20E2\nG1X10Y20E3\nG1X10Y10E4\n"
+    )
+    proc = run_cli("preview", str(compact), "-o", str(tmp_path / "c.png"))
+    assert proc.returncode == 0, proc.stderr
+    far = tmp_path / "far.gcode"  # a kilometre and more away, and a number past a float
+    far.write_text(
+        ";LAYER:0\nG1 Z0.2 F600\nG1 X10 Y10\nG1 X20 Y10 E1\nG1 X20 Y20 E2\n"
+        f"G1 X1{'0' * 300} Y10 E3\nG1 X1{'0' * 400} Y10 E4\n"
+    )
+    for view in ("layers", "all"):
+        out = tmp_path / f"{view}.png"
+        proc = run_cli("preview", str(far), "-o", str(out), "--view", view)
+        assert proc.returncode == 0, proc.stderr
+        assert out.stat().st_size > 0
