@@ -1025,6 +1025,14 @@ def summarize(plan: Plan, store: RowStore) -> Summary:
 # Plot
 
 
+def _is_number(text: str) -> bool:
+    """Whether a grid value, as the summary holds it, is a finite number."""
+    try:
+        return math.isfinite(float(text))
+    except (TypeError, ValueError):
+        return False
+
+
 def plot_summary(
     summary: Summary, path: str | os.PathLike[str], *, metrics: Sequence[str] | None = None
 ) -> None:
@@ -1061,9 +1069,17 @@ def plot_summary(
                     if c not in (x_key,) and (c != "part" or summary._multipart())
                 )
                 series.setdefault(label, []).append(r)
+            # a numeric parameter on a numeric axis; others (hull.kind=convex,concave,
+            # alpha=auto,5) as categories in the grid's order
+            cats = list(dict.fromkeys(str(r[x_key]) for r in rows))
+            numeric = all(_is_number(c) for c in cats)
             for label, rs in series.items():
-                rs.sort(key=lambda r: float(r[x_key]))
-                x = [float(r[x_key]) for r in rs]
+                if numeric:
+                    rs.sort(key=lambda r: float(r[x_key]))
+                    x = [float(r[x_key]) for r in rs]
+                else:
+                    rs.sort(key=lambda r: cats.index(str(r[x_key])))
+                    x = [float(cats.index(str(r[x_key]))) for r in rs]
                 (line,) = ax.plot(
                     x,
                     [r["mean"] for r in rs],
@@ -1090,6 +1106,8 @@ def plot_summary(
                     lw=0,
                 )
             ax.set_xlabel(x_key)
+            if not numeric:
+                ax.set_xticks(range(len(cats)), cats)
             if len(series) > 1:
                 ax.legend(fontsize=7)
         else:

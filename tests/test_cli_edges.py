@@ -238,3 +238,11 @@ def test_preview_of_unspaced_or_wild_gcode(tmp_path: Path) -> None:
         proc = run_cli("preview", str(far), "-o", str(out), "--view", view)
         assert proc.returncode == 0, proc.stderr
         assert out.stat().st_size > 0
+
+
+def test_a_sweep_over_words_plots_them_as_categories(tmp_path: Path) -> None:
+    out, png = tmp_path / "k.csv", tmp_path / "k.png"
+    args = ("--realizations", "0:2", "--vary", "hull.kind=convex,concave", "--workers", "0")
+    proc = run_cli("sweep", "fig3a", *args, "-o", str(out), "--plot", str(png), "-q")
+    assert proc.returncode == 0, proc.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
