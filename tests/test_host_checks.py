@@ -466,3 +466,15 @@ def test_a_resume_that_fails_before_its_first_line_is_resumed_from_that_line(tmp
 def test_print_now_refuses_absurd_link_settings(args, says) -> None:
     proc = run_cli("print-now", "fig5", "-q", *args)
     assert says in assert_clean_error(proc)
+
+
+def test_an_emulator_log_that_cannot_be_written_is_refused_before_the_print(tmp_path) -> None:
+    path = tmp_path / "s.gcode"
+    path.write_text("G28\nG1 Z5 F600\nG1 X10 Y10 F3000\n")
+    log = tmp_path / "missing" / "x.log"
+    proc = run_cli("print-now", str(path), "--port", f"marlinsim://?log={log}", "--json")
+    err = assert_clean_error(proc)
+    assert "option 'log'" in err and "does not exist" in err
+    assert proc.stdout == ""  # nothing printed: refused before the port opened
+    proc = run_cli("emulate", "--pty", "--log", str(log), timeout=30)
+    assert "does not exist" in assert_clean_error(proc)

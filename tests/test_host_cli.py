@@ -94,8 +94,7 @@ def test_sigint_runs_the_safe_shutdown(tmp_path) -> None:
         env=env,
     )
     assert proc.stderr is not None
-    first = proc.stderr.readline()  # the whole file checked first
-    assert first.startswith("print-now: checking "), first
+    # (the whole file is checked first, silently: stderr is no terminal)
     first = proc.stderr.readline()  # the first progress line: the job is streaming
     assert first.startswith("print-now: "), first
     proc.send_signal(signal.SIGINT)

@@ -110,7 +110,9 @@ def _gcode_job(args: argparse.Namespace):
 
     printer = load_printer(args.printer or "generic-marlin")
     limits = Limits.from_printer(printer)
-    if not args.quiet:  # a 500k-line file takes seconds
+    # a 500k-line file takes seconds: say so on a terminal (a log or a pipe gets the verdict:
+    # nothing, or the one error line)
+    if not args.quiet and sys.stderr.isatty():
         print(f"print-now: checking {args.design} against {printer.name}", file=sys.stderr)
     _prescan(args.design, printer, limits)
     job = open_gcode(args.design, check=CommandChecker(limits).check, limits=limits)

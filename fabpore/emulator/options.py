@@ -187,6 +187,12 @@ def convert(name: str, value: str) -> Any:
         if kind == "path":
             if not v:
                 raise ValueError("expected a file path")
+            from fabpore.fileio import check_writable
+
+            try:  # written on close: a bad place must be refused now, not after the print
+                check_writable(value)
+            except InputError as e:
+                raise ValueError(e.what) from None
             return value
         if kind.startswith("int"):
             n = int(v)
