@@ -1414,6 +1414,11 @@ def gcode_jobs(
     return make_jobs(arranged, settings, title=design.name, one_job=True, name=name)
 
 
+#: Realizations one ``--realizations`` batch may hold (a grid of a thousand parts is already
+#: more than any bed takes but the smallest; each is built before the grid is measured).
+BATCH_MAX = 1000
+
+
 def realization_batch(
     design: Any,
     text: str,
@@ -1438,6 +1443,11 @@ def realization_batch(
     batch = parse_realizations(text)
     if realization is not None:
         raise InputError("--realizations", "give it or --realization, not both")
+    if len(batch) > BATCH_MAX:  # each is built before the grid is measured against the bed
+        raise InputError(
+            f"--realizations {text}",
+            f"{len(batch):,} realizations, more than the {BATCH_MAX:,} a batch may hold",
+        )
     units: list[list[Any]] = []
     for t in batch:
         parts = build_solids(design, realization=t, seed=seed, executor=executor)

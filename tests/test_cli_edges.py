@@ -246,3 +246,11 @@ def test_a_sweep_over_words_plots_them_as_categories(tmp_path: Path) -> None:
     proc = run_cli("sweep", "fig3a", *args, "-o", str(out), "--plot", str(png), "-q")
     assert proc.returncode == 0, proc.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("command", ["gcode", "model", "preview"])
+def test_a_batch_of_a_hundred_thousand_is_refused_at_once(tmp_path: Path, command: str) -> None:
+    out = tmp_path / {"gcode": "b.gcode", "model": "b.stl", "preview": "b.png"}[command]
+    proc = run_cli(command, "fig3a", "--realizations", "0:100000", "-o", str(out), timeout=60)
+    err = assert_clean_error(proc)
+    assert "100,000 realizations, more than the 1,000 a batch may hold" in err
