@@ -219,6 +219,81 @@ def parse_words(line: str) -> tuple[str, dict[str, float]]:
     return cmd, params
 
 
+#: The longest chord an arc is read as, mm (Marlin's ``MAX_ARC_SEGMENT_MM``).
+ARC_CHORD = 1.0
+
+
+def arc_moves(
+    p: dict[str, float],
+    pos: list[float],
+    e: float,
+    rel_xyz: bool,
+    rel_e: bool,
+    *,
+    clockwise: bool,
+) -> list[dict[str, float]] | None:
+    """A ``G2``/``G3`` arc as the ``G1`` moves of its chords, as Marlin cuts it (chords of at
+    most :data:`ARC_CHORD` mm; the centre from ``I``/``J`` or ``R``, by
+    :func:`fabpore.machine.radius_centre`), in the modes in force; None where Marlin would not
+    move (no centre, ``R`` ending at the start) or the start is unknown.
+
+    Parameters
+    ----------
+    p : dict
+        The arc's parameters.
+    pos : (3,) list
+        Where the head is (NaN: unknown).
+    e : float
+        The absolute E before it.
+    rel_xyz, rel_e : bool
+        Relative positioning and relative E.
+    """
+    from fabpore.machine import arc_turn, radius_centre
+
+    x0, y0, z0 = pos
+    if x0 != x0 or y0 != y0:
+        return None
+    x1 = x0 + p.get("X", 0.0) if rel_xyz else p.get("X", x0)
+    y1 = y0 + p.get("Y", 0.0) if rel_xyz else p.get("Y", y0)
+    z1 = (z0 + p.get("Z", 0.0) if rel_xyz else p.get("Z", z0)) if z0 == z0 else p.get("Z", z0)
+    if "R" in p:
+        if p["R"] == 0 or (x1, y1) == (x0, y0):
+            return None
+        centre = radius_centre((x0, y0), (x1, y1), p["R"], clockwise)
+    elif "I" in p or "J" in p:
+        centre = (x0 + p.get("I", 0.0), y0 + p.get("J", 0.0))
+        if centre == (x0, y0):
+            return None
+    else:
+        return None
+    turn = arc_turn((x0, y0), (x1, y1), centre, clockwise)
+    r = math.hypot(x0 - centre[0], y0 - centre[1])
+    n = max(1, min(3600, math.ceil(abs(turn) * r / ARC_CHORD)))
+    a0 = math.atan2(y0 - centre[1], x0 - centre[0])
+    pts = [
+        (centre[0] + r * math.cos(a0 + turn * k / n), centre[1] + r * math.sin(a0 + turn * k / n))
+        for k in range(1, n)
+    ]
+    pts.append((x1, y1))
+    de = (p["E"] if rel_e else p["E"] - e) if "E" in p else 0.0
+    out: list[dict[str, float]] = []
+    px, py, pz, pe = x0, y0, z0, e
+    for k, (x, y) in enumerate(pts, 1):
+        z = z0 + (z1 - z0) * k / n if z0 == z0 else z1
+        move = {"X": x - px, "Y": y - py} if rel_xyz else {"X": x, "Y": y}
+        if z == z:
+            move["Z"] = z - pz if rel_xyz and pz == pz else z
+        if "E" in p:
+            step = de / n
+            move["E"] = step if rel_e else pe + step
+            pe += step
+        if "F" in p:
+            move["F"] = p["F"]
+        out.append(move)
+        px, py, pz = x, y, z
+    return out
+
+
 def parse_gcode(
     lines: Iterable[str],
     *,
@@ -317,10 +392,17 @@ def parse_gcode(
             continue
         if not cmd:
             continue
-        if cmd in ("G0", "G1"):
+        if cmd in ("G2", "G3"):  # an arc: the chords Marlin moves along, as G1 moves
+            chords = arc_moves(p, pos, e_abs, rel_xyz, rel_e, clockwise=cmd == "G2")
+            if chords is None:
+                out.bad_lines.append((number, line))
+                continue
+        else:
+            chords = [p] if cmd in ("G0", "G1") else []
+        for p in chords:  # a G1 is its own only chord
             if any(abs(p.get(k, 0.0)) > READ_COORD_LIMIT for k in "XYZ"):
                 out.bad_lines.append((number, line))  # a kilometre off: no printer's move
-                continue
+                break
             out.moves += 1
             x0, y0, z0 = pos
             x1 = (x0 if x0 == x0 else 0.0) + p["X"] if rel_xyz and "X" in p else p.get("X", x0)
@@ -372,7 +454,7 @@ def parse_gcode(
                     trip.append((x1, y1))
                 flush()
             pos = [x1, y1, z1]
-        elif cmd == "G90":
+        if cmd == "G90":
             rel_xyz = False
         elif cmd == "G91":
             rel_xyz = True

@@ -58,7 +58,16 @@ import numpy as np
 
 from fabpore.constants import SAFETY_SLACK
 from fabpore.errors import SafetyError
-from fabpore.machine import Limits, MachineState, parameters, split_command, strip_command
+from fabpore.machine import (
+    TAU,
+    Limits,
+    MachineState,
+    arc_turn,
+    parameters,
+    radius_centre,
+    split_command,
+    strip_command,
+)
 from fabpore.profiles import MaterialProfile, PrinterProfile
 
 
@@ -209,14 +218,6 @@ def check_job(
             raise SafetyError(f"{where}: {name} G-code {e.where}", e.what) from None
 
 
-TAU = 2.0 * math.pi
-#: mm: an arc ending this close to its start is checked as a full circle (Marlin's own test,
-#: 1e-6 mm on its float32 position, could go either way: the full turn covers both).
-ARC_SAME_POINT = 1e-3
-#: rad: an arc turning less than this is checked as a full circle (Marlin's float32 angle
-#: could come out on the other side of zero, which makes it turn the long way round).
-ARC_MIN_TURN = 1e-4
-
 #: Marlin 2.1's default targets of ``M303`` without ``S`` (``PREHEAT_1_TEMP_*``): heater id
 #: (``E``) → (heater, °C); every id from 0 up is a hotend.
 _AUTOTUNE = {-2: ("chamber", 35.0), -1: ("bed", 70.0)}
@@ -268,63 +269,6 @@ _LETTER = re.compile(r"[A-Z]")
 _NUMBERED = re.compile(r"[Nn]\s*\d+\s*(.*?)\s*(?:\*\d*)?$")
 
 Handler = Callable[["CommandChecker", str, dict[str, float], str], None]
-
-
-def radius_centre(
-    start: tuple[float, float], end: tuple[float, float], r: float, clockwise: bool
-) -> tuple[float, float]:
-    """The centre of an ``R`` arc, by Marlin's rule.
-
-    The centre lies on the chord's perpendicular bisector, on the side that makes the arc
-    shorter than a half circle when *r* > 0 and longer when *r* < 0; when |*r*| is less than
-    half the chord, at the chord's midpoint. *start* and *end* must differ.
-
-    Examples
-    --------
-    >>> radius_centre((0.0, 0.0), (10.0, 0.0), 5.0, True)
-    (5.0, 0.0)
-    >>> radius_centre((0.0, 0.0), (10.0, 0.0), 13.0, False)
-    (5.0, 12.0)
-    """
-    dx, dy = (end[0] - start[0]) / 2, (end[1] - start[1]) / 2
-    side = -1.0 if clockwise != (r < 0) else 1.0
-    half = math.hypot(dx, dy)
-    h2 = (r - half) * (r + half)
-    h = math.sqrt(h2) if h2 >= 0 else 0.0
-    return start[0] + dx - dy / half * side * h, start[1] + dy + dx / half * side * h
-
-
-def arc_turn(
-    start: tuple[float, float],
-    end: tuple[float, float],
-    centre: tuple[float, float],
-    clockwise: bool,
-) -> float:
-    """The angle an arc turns through, radians, negative clockwise, as Marlin plans it.
-
-    ±2π (a full circle) when the end is the start, and when Marlin's float32 arithmetic
-    could read the arc as one (:data:`ARC_SAME_POINT`, :data:`ARC_MIN_TURN`).
-
-    Examples
-    --------
-    >>> round(arc_turn((5.0, 100.0), (5.0, 120.0), (5.0, 110.0), True), 6)
-    -3.141593
-    >>> arc_turn((1.0, 0.0), (1.0, 0.0), (0.0, 0.0), False) == TAU
-    True
-    """
-    full = -TAU if clockwise else TAU
-    if math.hypot(end[0] - start[0], end[1] - start[1]) < ARC_SAME_POINT:
-        return full
-    ax, ay = start[0] - centre[0], start[1] - centre[1]
-    bx, by = end[0] - centre[0], end[1] - centre[1]
-    turn = math.atan2(ax * by - ay * bx, ax * bx + ay * by)
-    if abs(turn) < ARC_MIN_TURN:
-        return full
-    if clockwise and turn > 0:
-        turn -= TAU
-    elif not clockwise and turn < 0:
-        turn += TAU
-    return turn
 
 
 def arc_extent(

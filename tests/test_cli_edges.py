@@ -9,6 +9,7 @@ import stat
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import assert_clean_error, run_cli
 
@@ -254,3 +255,27 @@ def test_a_batch_of_a_hundred_thousand_is_refused_at_once(tmp_path: Path, comman
     proc = run_cli(command, "fig3a", "--realizations", "0:100000", "-o", str(out), timeout=60)
     err = assert_clean_error(proc)
     assert "100,000 realizations, more than the 1,000 a batch may hold" in err
+
+
+def test_the_reader_follows_arcs_as_marlin_cuts_them() -> None:
+    from fabpore.gcodeio import parse_gcode
+
+    lines = [
+        ";LAYER:0", "M83", "G1 Z0.2 F600", "G1 X110 Y100 F3000",
+        "G2 X110 Y100 I-10 J0 E2 F1200",  # a full circle round (100, 100), clockwise
+        "G3 X100 Y110 R10 E0.5",  # a quarter, counter-clockwise, round (100, 100)
+        "G1 X100 Y120 E0.5",
+    ]  # fmt: skip
+    g = parse_gcode(lines)
+    layer = g.layers[0]
+    assert layer.extruded == pytest.approx(3.0)
+    xy = np.concatenate([p.xy for p in layer.paths])
+    r = np.hypot(xy[:-1, 0] - 100, xy[:-1, 1] - 100)  # every vertex but the last on the circle
+    assert np.allclose(r, 10.0)
+    # the chords reach the circle's extremes to within their sagitta (≤ 1 mm chords: 0.013)
+    assert g.bounds[0, :2] == pytest.approx([90.0, 90.0], abs=0.02)
+    assert g.bounds[1, 1] == pytest.approx(120.0)
+    length = sum(float(np.hypot(*np.diff(p.xy, axis=0).T).sum()) for p in layer.paths)
+    assert length == pytest.approx(2.5 * np.pi * 10 + 10, rel=2e-3)  # chords of ≤ 1 mm
+    bad = parse_gcode([";LAYER:0", "G1 X10 Y10", "G2 X20 Y10"])  # no centre: no move
+    assert len(bad.bad_lines) == 1

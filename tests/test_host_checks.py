@@ -15,14 +15,9 @@ import fabpore  # noqa: F401  (registers marlinsim://)
 from fabpore.errors import InputError, SafetyError
 from fabpore.host import Job, Limits, stream
 from fabpore.host.job import MachineState, resume_commands, shutdown_commands, strip_command
+from fabpore.machine import ARC_MIN_TURN, TAU, radius_centre
 from fabpore.profiles import load_printer
-from fabpore.safety import (
-    ARC_MIN_TURN,
-    TAU,
-    CommandChecker,
-    arc_extent,
-    radius_centre,
-)
+from fabpore.safety import CommandChecker, arc_extent
 
 LIMITS = Limits.from_printer(load_printer("generic-marlin"))  # 220 × 220 × 250, 275 / 110 °C
 
