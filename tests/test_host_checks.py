@@ -473,3 +473,12 @@ def test_an_emulator_log_that_cannot_be_written_is_refused_before_the_print(tmp_
     assert proc.stdout == ""  # nothing printed: refused before the port opened
     proc = run_cli("emulate", "--pty", "--log", str(log), timeout=30)
     assert "does not exist" in assert_clean_error(proc)
+
+
+def test_a_files_refusal_names_the_line_an_editor_shows(tmp_path) -> None:
+    path = tmp_path / "c.gcode"
+    path.write_text("; a header\n\nG28\n; moving\nG1 Z5 F600\nG1 X500 Y10 F3000\n")
+    proc = run_cli("print-now", str(path), "-q")
+    err = assert_clean_error(proc)
+    # the third command, on the file's sixth line
+    assert "c.gcode: line 3 (file line 6, layer 0): X 500 is beyond" in err

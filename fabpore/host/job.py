@@ -128,6 +128,9 @@ class Job:
         self.bytes_read = 0
         self.layers = layers
         self.exhausted = False
+        #: raw lines read (comments and blanks too); errors name it for a file's job
+        self.file_line = 0
+        self.from_file = False
 
     def next_command(self) -> str | None:
         """The next command (stripped), or ``None`` at the end of the job.
@@ -144,6 +147,7 @@ class Job:
         state = self.state
         for raw in self._lines:
             self.bytes_read += len(raw) + 1
+            self.file_line += 1
             i = raw.find(";")
             if i >= 0:
                 if raw.startswith(";LAYER:", i):
@@ -177,7 +181,14 @@ class Job:
         return None
 
     def _where(self, number: int) -> str:
-        return f"{self.name}: line {number} (layer {self.state.layer})"
+        """The job, the command (its number, as ``--resume-from-line`` counts) and, for a
+        file, the line an editor shows it at (comments and blanks count there)."""
+        where = f"line {number}"
+        if self.from_file and self.file_line != number:
+            where += f" (file line {self.file_line}, layer {self.state.layer})"
+        else:
+            where += f" (layer {self.state.layer})"
+        return f"{self.name}: {where}"
 
     @property
     def fraction(self) -> float | None:
@@ -266,9 +277,11 @@ def open_gcode(
         size, layers = scan_gcode(p)
     except OSError as e:
         raise InputError(str(p), f"cannot read the G-code file: {e.strerror or e}") from e
-    return Job(
+    job = Job(
         file_lines(p), check=check, limits=limits, name=p.name, total_bytes=size, layers=layers
     )
+    job.from_file = True
+    return job
 
 
 def _num(v: float) -> str:
