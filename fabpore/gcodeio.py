@@ -29,11 +29,11 @@ from pathlib import Path as _FsPath
 import numpy as np
 
 from fabpore.constants import GCODE_MIN_SEGMENT
+from fabpore.machine import NUMBER
 
-# a value as Marlin's parser reads it: a digit, sign or point first, no exponent (``X1E3`` is
-# X 1 and E 3)
-_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
-_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
+# values as Marlin's parser reads them (fabpore.machine.NUMBER: no exponent)
+_WORD = re.compile(rf"([A-Za-z])\s*({NUMBER})")
+_NUMBER = re.compile(NUMBER)
 #: A move's X, Y or Z beyond this many mm (a kilometre) is a bad line to the reader: no
 #: printer goes there, and a picture of it has no scale.
 READ_COORD_LIMIT = 1e6
@@ -234,7 +234,7 @@ def arc_moves(
 ) -> list[dict[str, float]] | None:
     """A ``G2``/``G3`` arc as the ``G1`` moves of its chords, as Marlin cuts it (chords of at
     most :data:`ARC_CHORD` mm; the centre from ``I``/``J`` or ``R``, by
-    :func:`fabpore.machine.radius_centre`), in the modes in force; None where Marlin would not
+    :func:`fabpore.machine.arc_centre`), in the modes in force; None where Marlin would not
     move (no centre, ``R`` ending at the start) or the start is unknown.
 
     Parameters
@@ -248,7 +248,7 @@ def arc_moves(
     rel_xyz, rel_e : bool
         Relative positioning and relative E.
     """
-    from fabpore.machine import arc_turn, radius_centre
+    from fabpore.machine import arc_centre, arc_turn
 
     x0, y0, z0 = pos
     if x0 != x0 or y0 != y0:
@@ -256,15 +256,9 @@ def arc_moves(
     x1 = x0 + p.get("X", 0.0) if rel_xyz else p.get("X", x0)
     y1 = y0 + p.get("Y", 0.0) if rel_xyz else p.get("Y", y0)
     z1 = (z0 + p.get("Z", 0.0) if rel_xyz else p.get("Z", z0)) if z0 == z0 else p.get("Z", z0)
-    if "R" in p:
-        if p["R"] == 0 or (x1, y1) == (x0, y0):
-            return None
-        centre = radius_centre((x0, y0), (x1, y1), p["R"], clockwise)
-    elif "I" in p or "J" in p:
-        centre = (x0 + p.get("I", 0.0), y0 + p.get("J", 0.0))
-        if centre == (x0, y0):
-            return None
-    else:
+    try:
+        centre = arc_centre(p, (x0, y0), (x1, y1), clockwise)
+    except ValueError:  # Marlin would not move
         return None
     turn = arc_turn((x0, y0), (x1, y1), centre, clockwise)
     r = math.hypot(x0 - centre[0], y0 - centre[1])

@@ -17,9 +17,11 @@ from dataclasses import dataclass
 __all__ = [
     "ARC_MIN_TURN",
     "ARC_SAME_POINT",
+    "NUMBER",
     "TAU",
     "Limits",
     "MachineState",
+    "arc_centre",
     "arc_turn",
     "command_code",
     "parameters",
@@ -81,7 +83,10 @@ class Limits:
         )
 
 
-_WORD_RE = re.compile(r"([A-Z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+#: A value as Marlin's parser reads it: a digit, a sign or a point first, no exponent
+#: (``X1E3`` is X 1 and E 3). The pattern's text, for other readers of G-code.
+NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)"
+_WORD_RE = re.compile(rf"([A-Z])\s*({NUMBER})")
 _CODE_RE = re.compile(r"([GM])(\d+)")
 #: A code as Marlin's parser takes it: letter, blanks, number, and an optional ``.subcode``.
 _CODE_AT = re.compile(r"([GM])\s*(\d+)(\.\d+)?")
@@ -351,3 +356,34 @@ def arc_turn(
     elif not clockwise and turn < 0:
         turn += TAU
     return turn
+
+
+def arc_centre(
+    p: dict[str, float], start: tuple[float, float], end: tuple[float, float], clockwise: bool
+) -> tuple[float, float]:
+    """The centre of an arc of parameters *p* from *start* to *end*, by Marlin's rules: ``R``
+    with a value wins (:func:`radius_centre`), else ``I``/``J`` relative to the start.
+
+    Raises
+    ------
+    ValueError
+        Where Marlin reports bad arc parameters and does not move; the message says why
+        (after the command's code: ``G2 R0 is refused …``).
+    """
+    if "R" in p:
+        if p["R"] == 0:
+            raise ValueError("R0 is refused: Marlin reports bad arc parameters")
+        if start == end:
+            raise ValueError(
+                "with R ends where it starts: Marlin reports bad arc parameters "
+                "(give I and J for a full circle)"
+            )
+        return radius_centre(start, end, p["R"], clockwise)
+    if "I" not in p and "J" not in p:
+        raise ValueError(
+            "has neither I/J nor R: Marlin reports bad arc parameters and does not move"
+        )
+    i, j = p.get("I", 0.0), p.get("J", 0.0)
+    if i == 0 and j == 0:
+        raise ValueError("I0 J0 puts the centre at the start: Marlin refuses it")
+    return start[0] + i, start[1] + j

@@ -62,9 +62,9 @@ from fabpore.machine import (
     TAU,
     Limits,
     MachineState,
+    arc_centre,
     arc_turn,
     parameters,
-    radius_centre,
     split_command,
     strip_command,
 )
@@ -483,7 +483,10 @@ class CommandChecker:
         clockwise = code == "G2"
         sx, sy, _ = self.state.physical
         ex, ey, _ = self._check_end(p)  # the end, and a helix's Z, which moves linearly
-        centre = self._arc_centre(code, p, (sx, sy), (ex, ey), clockwise)
+        try:
+            centre = arc_centre(p, (sx, sy), (ex, ey), clockwise)
+        except ValueError as e:
+            self._refuse(f"{code} {e}")
         full = p.get("P", 0.0) >= 1  # ARC_P_CIRCLES: whole turns first
         extent = arc_extent((sx, sy), (ex, ey), centre, clockwise, full=full)
         radius = math.hypot(sx - centre[0], sy - centre[1])
@@ -495,34 +498,6 @@ class CommandChecker:
                         f"{code} arc leaves the build volume: {why} (centre X{centre[0]:g} "
                         f"Y{centre[1]:g}, radius {radius:g} mm)"
                     )
-
-    def _arc_centre(
-        self,
-        code: str,
-        p: dict[str, float],
-        start: tuple[float, float],
-        end: tuple[float, float],
-        clockwise: bool,
-    ) -> tuple[float, float]:
-        """The physical centre of an arc, or a refusal where Marlin would not move."""
-        if "R" in p:  # R with a value wins over I and J, as in Marlin
-            r = p["R"]
-            if r == 0:
-                self._refuse(f"{code} R0 is refused: Marlin reports bad arc parameters")
-            if start == end:
-                self._refuse(
-                    f"{code} with R ends where it starts: Marlin reports bad arc parameters "
-                    "(give I and J for a full circle)"
-                )
-            return radius_centre(start, end, r, clockwise)
-        if "I" not in p and "J" not in p:
-            self._refuse(
-                f"{code} has neither I/J nor R: Marlin reports bad arc parameters and does not move"
-            )
-        i, j = p.get("I", 0.0), p.get("J", 0.0)
-        if i == 0 and j == 0:
-            self._refuse(f"{code} I0 J0 puts the centre at the start: Marlin refuses it")
-        return start[0] + i, start[1] + j
 
     def _targets(self, code: str, p: dict[str, float], rest: str) -> None:
         for letter, heater, what in _TARGETS[code]:
