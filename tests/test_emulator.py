@@ -17,11 +17,12 @@ from fabpore.emulator.firmware import (
     Heater,
     MarlinConfig,
     _jd_speed,
+    arc_segments,
     checksum,
     stored_line,
     strtol,
 )
-from fabpore.emulator.options import Fault
+from fabpore.emulator.options import Fault, from_url
 
 TEMPS_IDLE = b" T:21.00 /0.00 B:21.00 /0.00 @:0 B@:0"
 
@@ -159,7 +160,7 @@ CS_BAD = b"N1 G1 X1*99\n"  # the right checksum is 97
         ),
         ("lowercase n is not a line number", b"n5 M400\n", [b"ok"]),
         ("unknown command", b"M9999\n", [b'echo:Unknown command: "M9999"', b"ok"]),
-        ("unknown with arguments", b"G2 X1 Y1\n", [b'echo:Unknown command: "G2 X1 Y1"', b"ok"]),
+        ("unknown with arguments", b"G5 X1 Y1\n", [b'echo:Unknown command: "G5 X1 Y1"', b"ok"]),
         ("unknown numbered", num(1, "M9999"), [b'echo:Unknown command: "M9999"', b"ok"]),
         ("not a command at all", b"hello\n", [b'echo:Unknown command: "hello"', b"ok"]),
         ("an empty numbered command", num(1, ""), [b'echo:Unknown command: "*95"', b"ok"]),
@@ -413,6 +414,125 @@ def test_m205_out_of_range_is_marlins_error_and_a_classic_build_takes_jerks():
     # (the first move runs at its own 10 mm/s, and the second enters at that)
     expected = 0.0002 + _trap(1, 10, a, 10, 10) + _trap(50, v, a, 10, 20) + _trap(50, v, a, 20, 20)
     assert out[-1][0] == pytest.approx(expected, abs=1e-4)
+
+
+# ---------------------------------------------------------------- arcs (ARC_SUPPORT)
+
+
+def _m114(lines: list[bytes]) -> bytes:
+    return next(ln for ln in lines if ln.startswith(b"X:"))
+
+
+def test_arc_full_circle_ends_at_its_start_with_all_its_e():
+    fw = booted()
+    out = exchange(fw, b"G1 X50 Y50 F1200\nG2 X50 Y50 I10 J0 E5\nM114\n")
+    assert _m114(out) == b"X:50.00 Y:50.00 Z:0.00 E:5.00 Count X:4000 Y:4000 Z:0"
+    assert not any(b"Error" in ln or b"Unknown" in ln for ln in out)
+    assert fw.extruded == pytest.approx(5.0)
+    # a helix: Z and E shared out along it, the end exactly where G3 says
+    out = exchange(fw, b"G3 X60 Y60 Z2 I10 J0 E6\nM114\n")
+    assert _m114(out).startswith(b"X:60.00 Y:60.00 Z:2.00 E:6.00")
+
+
+@pytest.mark.parametrize(
+    ("flat", "min_segments", "segments"),
+    [
+        (2 * math.pi * 10, 72, 72),  # a circle of radius 10: 72 of 0.87 mm (MIN_CIRCLE_SEGMENTS)
+        (2 * math.pi * 50, 72, 315),  # radius 50: whole millimetres would be 1.0005 mm: 315
+        (2 * math.pi * 0.5, 72, 31),  # radius 0.5: 72 would be 0.04 mm; 0.1 mm at least
+        (math.pi * 20 / 2, 18, 32),  # a quarter of radius 20: 31.4 mm, 32 segments
+        (0.05, 1, 1),  # shorter than MIN_ARC_SEGMENT_MM: one segment
+        (1e9, 72, 65535),  # Marlin's 16-bit count
+    ],
+)
+def test_arc_segments_follow_plan_arc(flat, min_segments, segments):
+    assert arc_segments(flat, min_segments) == segments
+
+
+def test_arc_takes_the_time_of_its_chords_at_the_feedrate():
+    # a circle of radius 10 at 20 mm/s from rest: 72 chords; every junction inside it may
+    # pass at √(a·r) = 173 mm/s, so the head cruises round: one trapezoid over the chords
+    fw = booted()
+    out = timed(fw, b"G1 X50 Y50 F1200\nM400\nG2 X50 Y50 I10 J0 F1200\nM400\n")
+    oks = [t for t, ln in out if ln == b"ok"]
+    chords = 72 * 2 * 10 * math.sin(math.pi / 72)
+    expected = _trap(chords, 20.0, 3000.0, MIN_PLANNER_SPEED, MIN_PLANNER_SPEED)
+    assert oks[-1] - oks[1] == pytest.approx(0.0002 + expected, abs=1e-6)
+
+
+def test_arc_ok_waits_for_the_planner_to_take_its_last_segment():
+    # 72 segments, a planner holding 15: G2's ok comes when segment 57 has started, not at
+    # once as a G1's would (the host's window sees the arc as one slow command)
+    fw = booted()
+    out = timed(fw, b"G2 X0 Y0 I10 J0 F600\nM400\n")
+    (arc_ok, end) = [t for t, ln in out if ln == b"ok"]
+    assert 0.7 * end < arc_ok < 0.85 * end
+    # meanwhile Marlin's keepalive: the arc blocks the command queue for seconds
+    assert [ln for t, ln in out if t < arc_ok] == [b"echo:busy: processing"] * 2
+    assert end == pytest.approx(72 * 2 * 10 * math.sin(math.pi / 72) / 10.0, rel=0.01)
+
+
+def test_arc_by_radius_short_and_long_way():
+    # R > 0: the short arc (60° of a radius-10 circle), R < 0: the long one (300°)
+    fw = booted()
+    short = timed(fw, b"G2 X10 Y0 R10 F600\nM400\nM114\n")
+    fw = booted()
+    long_ = timed(fw, b"G2 X10 Y0 R-10 F600\nM400\nM114\n")
+    t_short = [t for t, ln in short if ln == b"ok"][1]
+    t_long = [t for t, ln in long_ if ln == b"ok"][1]
+    assert t_short == pytest.approx(10 * math.pi / 3 / 10, rel=0.01)
+    assert t_long == pytest.approx(10 * 5 * math.pi / 3 / 10, rel=0.01)
+    for out in (short, long_):
+        assert _m114([ln for _, ln in out]).startswith(b"X:10.00 Y:0.00")
+
+
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        b"G2 X10",  # neither I/J nor R
+        b"G2 X10 R0",  # R0
+        b"G2 R5",  # R ending where it starts
+        b"G2 X10 I0 J0",  # a centre at the start
+        b"G3 X10 R",  # R without a value is not R: and no I/J either
+    ],
+)
+def test_arc_without_a_centre_is_marlins_error_and_no_move(cmd):
+    fw = booted()
+    out = exchange(fw, cmd + b"\nM114\n")
+    assert out[:2] == [b"Error:G2/G3 bad parameters", b"ok"]
+    assert _m114(out).startswith(b"X:0.00 Y:0.00 Z:0.00 E:0.00")
+
+
+def test_arc_marlins_corner_cases():
+    fw = booted()
+    # an end on the ray from the centre through the start turns 0°: plan_arc returns, and
+    # nothing moves, not even the E the line asks for
+    out = exchange(fw, b"G1 X10 F3000\nG2 X20 Y0 I-5 J0 E1\nM114\n")
+    assert _m114(out).startswith(b"X:10.00 Y:0.00 Z:0.00 E:0.00")
+    # a circle too small to move along: its E goes to G1 (a retraction or a prime)
+    out = exchange(fw, b"G2 I0.00001 J0 E-2\nM114\n")
+    assert _m114(out).startswith(b"X:10.00 Y:0.00 Z:0.00 E:-2.00")
+
+
+def test_a_build_without_arc_support():
+    assert from_url("marlinsim://?arcs=0").arcs is False
+    assert from_url("marlinsim://").arcs is True
+    fw = booted(arcs=False)
+    assert exchange(fw, b"G2 X10 I5\n") == [b'echo:Unknown command: "G2 X10 I5"', b"ok"]
+
+
+def test_jd_speed_inside_an_arc_is_the_curve_radius_hint():
+    u0 = (1.0, 0.0, 0.0, 0.0)
+    theta = math.radians(5)
+    u1 = (math.cos(theta), math.sin(theta), 0.0, 0.0)
+    limits = (3000, 3000, 100, 10000)
+    # v² = a·r: 77.5 mm/s round a radius of 2 mm, whatever the chord
+    got = _jd_speed(u0, 200.0, u1, 200.0, 0.17, 3000.0, 0.013, limits, 2.0)
+    assert got == pytest.approx(math.sqrt(3000 * 2.0))
+    assert _jd_speed(u0, 50.0, u1, 200.0, 0.17, 3000.0, 0.013, limits, 2.0) == 50.0
+    # the hint does not change a reversal
+    back = (-1.0, 0.0, 0.0, 0.0)
+    assert _jd_speed(u0, 200.0, back, 200.0, 1, 3000.0, 0.013, limits, 2.0) == MIN_PLANNER_SPEED
 
 
 def pump(fw: Firmware, lines: list[bytes], window: int) -> list[float]:

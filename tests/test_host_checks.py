@@ -135,6 +135,12 @@ def test_cli_prints_an_arc_inside_the_volume(tmp_path) -> None:
     proc = run_cli("print-now", path, "-q", "--port", f"marlinsim://?log={log}")
     assert proc.returncode == 0, proc.stderr
     assert "G3 X5 Y120 I0 J10" in log.read_text().splitlines()
+    # the emulator has ARC_SUPPORT, as Marlin 2.1 builds by default: no warning
+    assert "Unknown command" not in proc.stderr + proc.stdout
+    # a build without it answers the arc as unknown, which print-now passes on
+    proc = run_cli("print-now", path, "-q", "--port", "marlinsim://?arcs=0")
+    assert proc.returncode == 0, proc.stderr
+    assert 'Unknown command: "G3 X5 Y120 I0 J10"' in proc.stderr + proc.stdout
 
 
 @pytest.mark.parametrize(
@@ -397,7 +403,7 @@ def test_resume_past_the_end_of_an_empty_job() -> None:
 @pytest.mark.parametrize(
     "query,option,says",
     [
-        ("bogus=1", "'bogus'", "unknown option 'bogus' (known: advanced_ok, baud,"),
+        ("bogus=1", "'bogus'", "unknown option 'bogus' (known: advanced_ok, arcs, baud,"),
         ("noise_in=2", "'noise_in'", "option 'noise_in': '2': must be a probability in [0, 1]"),
         ("baud=-5", "'baud'", "option 'baud': '-5': must be >= 0"),
         ("latency=nan", "'latency'", "option 'latency': 'nan': must be a finite number >= 0"),

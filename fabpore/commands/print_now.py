@@ -93,7 +93,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="at most N lines in flight (1 = ping-pong; default: as the buffers allow)",
     )
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress and no summary")
+    p.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="no progress and no summary (what the printer reported and went on from, such as "
+        "an unknown command, is still shown)",
+    )
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
@@ -230,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
             reporter.close()
     if args.json:
         print(json.dumps(summary.as_json()))
+    _report_warnings(job.name, summary)
     if not args.quiet:
         print(
             f"printed {job.name}: {summary.lines} lines in {hms(summary.seconds)} "
@@ -238,3 +245,25 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
+
+
+#: Printer messages print-now lists after a print (the rest are counted; --json has 50).
+WARNINGS_SHOWN = 5
+
+
+def _report_warnings(name: str, summary: Any) -> None:
+    """What the firmware reported and went on from, on stderr: a command it does not know
+    runs as nothing, a refused one (bad arc parameters) leaves the head where it was."""
+    n = summary.warning_count
+    if not n:
+        return
+    print(
+        f"fabpore: warning: {name}: the printer reported {n} "
+        f"message{'s' if n != 1 else ''} while printing:",
+        file=sys.stderr,
+    )
+    for layer, command, message in summary.warnings[:WARNINGS_SHOWN]:
+        at = f"layer {layer}, {command}" if command else f"layer {layer}"
+        print(f"  {at}: {message}", file=sys.stderr)
+    if n > WARNINGS_SHOWN:
+        print(f"  … and {n - WARNINGS_SHOWN} more (--json lists the first 50)", file=sys.stderr)

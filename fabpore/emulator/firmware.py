@@ -24,6 +24,12 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   last block queued, none before a block that follows another; or, with
   ``junction_deviation = 0`` (a ``CLASSIC_JERK`` build), by classic jerk (each axis's speed
   changes by at most its jerk, ``M205 X Y Z E``), from and to the jerk speed.
+* Arcs (``ARC_SUPPORT``, on in Marlin 2.1's default configuration; ``arcs = 0`` turns it
+  off): ``G2``/``G3`` with ``I``/``J`` or ``R``, cut as ``plan_arc`` cuts them (segments of at
+  most 1 mm, at least 72 a full turn pro rata, none under 0.1 mm), queued one block each with
+  the planner's hints (the junctions inside an arc at ``√(a·r)``; a segment last in the queue
+  may end at the speed that still stops by the arc's end); ``Error:G2/G3 bad parameters``
+  without a centre. ``ARC_P_CIRCLES`` and the other planes (``G18``/``G19``) are off.
 * ``ok`` when a command has been executed; ``ADVANCED_OK`` ``ok N<n> P<free> B<free>``.
 * Heaters: first order (full power towards a ceiling while heating, exponential cooling),
   ``M104/M109/M140/M190`` (1 s reports with ``W:``, residency 10 s), ``M105``, ``M155``.
@@ -35,10 +41,10 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   L-th command: the fault fires when the firmware is about to execute that command, so after
   ``kill@L`` exactly ``L-1`` commands have been executed.
 
-Not modelled: SD card, arcs (``G2/G3`` are unknown commands, as with ``ARC_SUPPORT`` off),
-``G20/G21``, paren comments and quoted strings (off in the default configuration), the
-Stopped state, per-axis acceleration limits but along a junction (``M201``; a move takes
-``M204``'s acceleration whatever its axes), ``M205`` reports, a blocking TX buffer.
+Not modelled: SD card, ``G20/G21``, paren comments and quoted strings (off in the default
+configuration), the Stopped state, per-axis acceleration limits but along a junction
+(``M201``; a move takes ``M204``'s acceleration whatever its axes), ``M205`` reports, a
+blocking TX buffer.
 """
 
 from __future__ import annotations
@@ -67,6 +73,7 @@ STR_ERR_NO_CHECKSUM = b"No Checksum with line number, Last Line: "
 STR_ERR_KILLED = b"Printer halted. kill() called!"
 STR_BUSY_PROCESSING = b"busy: processing"
 STR_UNKNOWN_COMMAND = b'Unknown command: "'
+STR_ERR_ARC_ARGS = b"G2/G3 bad parameters"
 STR_THERMAL_RUNAWAY = b"Thermal Runaway"
 STR_STOPPED_HEATER = b", system stopped! Heater_ID: "
 M112_KILL_STR = b"M112 Shutdown"
@@ -151,6 +158,7 @@ class MarlinConfig:
     acceleration: float = 3000.0
     jerk: tuple[float, float, float, float] = (10.0, 10.0, 0.3, 5.0)
     junction_deviation: float = 0.013
+    arcs: bool = True
     max_acceleration: tuple[float, float, float, float] = (3000.0, 3000.0, 100.0, 10000.0)
     default_feedrate: float = 50.0
     homing_feedrate: tuple[float, float, float] = (50.0, 50.0, 4.0)
@@ -380,6 +388,17 @@ def _junction_speed(
     return vj
 
 
+TAU = 2.0 * math.pi
+#: Marlin 2.1's arc settings (Configuration_adv.h): MAX_ARC_SEGMENT_MM, MIN_ARC_SEGMENT_MM and
+#: MIN_CIRCLE_SEGMENTS (an arc's segments at least this many a full turn, pro rata).
+ARC_SEGMENT_MAX = 1.0
+ARC_SEGMENT_MIN = 0.1
+ARC_CIRCLE_SEGMENTS = 72
+#: Marlin counts an arc's segments in 16 bits.
+ARC_SEGMENTS_LIMIT = 65535
+#: Marlin's NEAR_ZERO (mm): an arc ending this close to its start is a full circle.
+ARC_NEAR = 1e-6
+
 #: Marlin's MINIMUM_PLANNER_SPEED (mm/s): with junction deviation, the speed a move starts
 #: from rest at and the last queued one ends at.
 MIN_PLANNER_SPEED = 0.05
@@ -395,6 +414,33 @@ _ASIN_POLY = (
     -242.7199627,
     84.31466202,
 )
+
+
+def arc_segments(flat: float, min_segments: int) -> int:
+    """The segments Marlin 2.1's ``plan_arc`` cuts an arc *flat* mm long into.
+
+    As many whole :data:`ARC_SEGMENT_MAX` mm as fit, but at least *min_segments* (the arc's
+    share of :data:`ARC_CIRCLE_SEGMENTS`); segments that come out shorter than
+    :data:`ARC_SEGMENT_MIN` are merged to that length (one at least); at most
+    :data:`ARC_SEGMENTS_LIMIT`.
+
+    Examples
+    --------
+    >>> arc_segments(62.83, 72)  # a full circle of radius 10: 72 of 0.87 mm
+    72
+    >>> arc_segments(314.16, 72)  # radius 50: 314 of 1.0005 mm, more than 1 mm: 315
+    315
+    >>> arc_segments(3.1416, 72)  # radius 0.5: 72 would be 0.04 mm, so 31 of 0.1 mm
+    31
+    """
+    nominal = max(math.floor(flat / ARC_SEGMENT_MAX), min_segments)
+    if flat / nominal > ARC_SEGMENT_MAX:
+        segments = math.ceil(flat / ARC_SEGMENT_MAX)
+    elif flat / nominal < ARC_SEGMENT_MIN:
+        segments = max(1, math.floor(flat / ARC_SEGMENT_MIN))
+    else:
+        segments = nominal
+    return min(segments, ARC_SEGMENTS_LIMIT)
 
 
 def _asin_poly(t: float) -> float:
@@ -414,6 +460,7 @@ def _jd_speed(
     accel: float,
     jd: float,
     max_accel: tuple[float, ...],
+    radius: float = 0.0,
 ) -> float:
     """The fastest speed through the junction of a move along *u0* (nominal *v0*) and one of
     *length* mm along *u1* (*v1*): Marlin 2.1's junction deviation (its default).
@@ -422,13 +469,12 @@ def _jd_speed(
     normalises). ``v² = a·jd·sin(θ/2) / (1 − sin(θ/2))``, *a* the acceleration limited along
     the junction by each axis's maximum; a move shorter than 1 mm at a turn of less than 45°
     (``JD_HANDLE_SMALL_SEGMENTS``, on by default) at most ``√(length·a / θ)``, θ its angle by
-    Marlin's own polynomial; never above either nominal speed.
+    Marlin's own polynomial; inside an arc (*radius* > 0, the planner's curve-radius hint)
+    ``v² = a·radius`` instead; never above either nominal speed.
     """
     c = -(u0[0] * u1[0] + u0[1] * u1[1] + u0[2] * u1[2] + u0[3] * u1[3])
     if c > 0.999999:  # a full reversal
         return MIN_PLANNER_SPEED
-    if c < -0.999999:
-        c = -0.999999
     # the acceleration along the junction's direction, within each axis's maximum
     jx, jy, jz, je = u1[0] - u0[0], u1[1] - u0[1], u1[2] - u0[2], u1[3] - u0[3]
     a = accel
@@ -441,6 +487,12 @@ def _jd_speed(
                 jk = (jk if jk > 0 else -jk) / n
                 if a * jk > top:
                     a = top / jk
+    if radius > 0.0:
+        vj = math.sqrt(a * radius)
+        lo = v0 if v0 < v1 else v1
+        return vj if vj < lo else lo
+    if c < -0.999999:
+        c = -0.999999
     sin_half = math.sqrt(0.5 * (1.0 - c))
     v2 = a * jd * sin_half / (1.0 - sin_half)
     if length < 1.0 and c < -0.7071067812:
@@ -1131,6 +1183,9 @@ class Firmware:
             ("M", 400): self._m400,
             ("M", 410): self._m410,
         }
+        if self.cfg.arcs:  # ARC_SUPPORT (Marlin 2.1's default); without it G2/G3 are unknown
+            table[("G", 2)] = self._g2
+            table[("G", 3)] = self._g3
         for code in (17, 18, 84, 75, 76, 77, 92, 201, 203, 221, 999):
             table[("M", code)] = self._nop
         self._codes = table
@@ -1198,10 +1253,27 @@ class Firmware:
                 raise ValueError
         except ValueError:
             x, y, z, e = self._g1_params(args)
+        return self._buffer_line(x, y, z, e, t + self._ct)
+
+    def _buffer_line(
+        self,
+        x: float,
+        y: float,
+        z: float,
+        e: float,
+        t_ready: float,
+        radius: float = 0.0,
+        exit_sqr: float = 0.0,
+    ) -> float:
+        """Marlin's ``buffer_line`` to (*x*, *y*, *z*, *e*) at time *t_ready*: the block queued
+        (waiting for a free one while the planner is full) and the plan redone; the time it
+        is queued. An arc's segments give the planner hints (``PlannerHints``): *radius*, the
+        arc's, sets the junction speed (``√(a·r)``, junction deviation only) and *exit_sqr*
+        the speed² the segment may end at while it is the last block queued."""
+        pos = self.pos
         dx, dy, dz, de = x - pos[0], y - pos[1], z - pos[2], e - pos[3]
         self.pos = [x, y, z, e]
         self.extruded += de
-        t_ready = t + self._ct
         e_only = False
         if dz:
             dist = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -1246,7 +1318,7 @@ class Firmware:
             prev = bl[-1]
             if jd > 0:
                 v_in_max = _jd_speed(
-                    prev[12], prev[11], unit, v, dist, self.accel, jd, cfg.max_acceleration
+                    prev[12], prev[11], unit, v, dist, self.accel, jd, cfg.max_acceleration, radius
                 )
             else:
                 v_in_max = _junction_speed(prev[12], prev[11], unit, v, self.jerk)
@@ -1256,11 +1328,20 @@ class Firmware:
             v_in_max = safe
             begin = done
         a = self.accel
+        # the speed it ends at while it is the last block queued: its safe speed, or an arc
+        # segment's hint (what still lets the head stop by the arc's end)
+        last_exit = safe
+        if exit_sqr > 0.0:
+            last_exit = math.sqrt(exit_sqr)
+            if last_exit > v:
+                last_exit = v
+            if last_exit < safe:
+                last_exit = safe
         # [0 begin, 1 end, 2-5 to, 6-9 from, 10 dist, 11 v, 12 unit, 13 safe speed, 14 the
         #  junction's limit, 15 accel, 16 exit, 17 highest entry (backward pass), 18 it follows
-        #  the block before it without a stop]
+        #  the block before it without a stop, 19 its exit while it is the last]
         block = [begin, begin, x, y, z, e, pos[0], pos[1], pos[2], pos[3], dist, v, unit, safe,
-                 v_in_max, a, safe, -1.0, prev is not None]  # fmt: skip
+                 v_in_max, a, safe, -1.0, prev is not None, last_exit]  # fmt: skip
         bl.append(block)
         self._replan(t_ready)
         self._kind = _KIND_MOVE
@@ -1278,7 +1359,7 @@ class Firmware:
         """
         bl = self._blocks
         n = len(bl)
-        nxt = bl[-1][13]  # the last block's exit: its safe speed
+        nxt = bl[-1][19]  # the last block's exit: its safe speed (or an arc's hint)
         i = n - 1
         while i >= 0:
             b = bl[i]
@@ -1305,7 +1386,7 @@ class Firmware:
             begin = b[0]
             dist, v, a = b[10], b[11], b[15]
             top = sqrt(v_in * v_in + 2.0 * a * dist)
-            limit = bl[k + 1][17] if k + 1 < n else b[13]
+            limit = bl[k + 1][17] if k + 1 < n else b[19]
             v_out = limit if limit < top else top
             b[16] = v_out
             # its trapezoid: up from v_in to v (or a peak), down to v_out
@@ -1340,6 +1421,90 @@ class Firmware:
                 if f > 0:
                     self.feedrate = f / 60.0
         return x, y, z, e
+
+    def _g2(self, args: str, t: float) -> float:
+        return self._arc(args, t, True)
+
+    def _g3(self, args: str, t: float) -> float:
+        return self._arc(args, t, False)
+
+    def _arc(self, args: str, t: float, clockwise: bool) -> float:
+        """``G2``/``G3`` as Marlin 2.1's ``G2_G3`` and ``plan_arc`` (the XY plane): the centre
+        from ``R`` (with a value, not 0, the end not the start) or else ``I``/``J``; neither
+        gives ``Error:G2/G3 bad parameters`` and no move. The arc is cut into segments of at
+        most :data:`ARC_SEGMENT_MAX` mm (fewer than :data:`ARC_SEGMENT_MIN` mm only when
+        :data:`ARC_CIRCLE_SEGMENTS` a turn demand it), Z and E shared out evenly, each
+        queued as its own block with the planner's hints (see :meth:`_buffer_line`); the command is
+        done when its last segment is queued. An end at the start is a full circle."""
+        x0, y0, z0, e0 = self.pos
+        x1, y1, z1, e1 = self._g1_params(args)  # X Y Z E F as G1 takes them
+        t_ready = t + self._ct
+        p = dict(_PARAMS.findall(args))
+        off_i = off_j = 0.0
+        if p.get("R"):
+            r = float(p["R"])
+            if r and (x0 != x1 or y0 != y1):
+                hx, hy = (x1 - x0) * 0.5, (y1 - y0) * 0.5
+                side = -1.0 if clockwise != (r < 0) else 1.0
+                half = math.hypot(hx, hy)
+                h2 = (r - half) * (r + half)
+                h = math.sqrt(h2) if h2 >= 0 else 0.0
+                off_i, off_j = hx - hy / half * side * h, hy + hx / half * side * h
+        else:
+            if p.get("I"):
+                off_i = float(p["I"])
+            if p.get("J"):
+                off_j = float(p["J"])
+        if not (off_i or off_j):
+            self._emit(t, b"Error:" + STR_ERR_ARC_ARGS + b"\n")
+            return t_ready
+        rx, ry = -off_i, -off_j  # from the centre to the start
+        radius = math.hypot(rx, ry)
+        cx, cy = x0 - rx, y0 - ry
+        tx, ty = x1 - cx, y1 - cy
+        if abs(x0 - x1) < ARC_NEAR and abs(y0 - y1) < ARC_NEAR:  # a full circle
+            turn = -TAU if clockwise else TAU
+            min_segments = ARC_CIRCLE_SEGMENTS
+        else:
+            turn = math.atan2(rx * ty - ry * tx, rx * tx + ry * ty)
+            if turn == 0.0:
+                return t_ready  # Marlin returns: nothing moves
+            if clockwise and turn > 0:
+                turn -= TAU
+            elif not clockwise and turn < 0:
+                turn += TAU
+            min_segments = math.ceil(ARC_CIRCLE_SEGMENTS * abs(turn) / TAU)
+        dz, de = z1 - z0, e1 - e0
+        flat = radius * abs(turn)
+        if flat < 0.0001 and abs(dz) < ARC_NEAR:
+            if abs(de) >= ARC_NEAR:  # Marlin hands a retraction or a prime on to G1
+                return self._buffer_line(x1, y1, z1, e1, t_ready)
+            return t_ready
+        segments = arc_segments(flat, min_segments)
+        if segments > 1:
+            cfg = self.cfg
+            theta = turn / segments
+            seg_mm = flat / segments
+            a_lim = min(cfg.max_acceleration[0], cfg.max_acceleration[1])
+            # Marlin's own limit: X's top speed and Y's acceleration (sic)
+            v_lim = min(cfg.max_feedrate[0], cfg.max_acceleration[1])
+            v_f = self.feedrate * self.feed_percent * 0.01
+            lim_sqr = min(v_lim * v_lim, a_lim * radius, v_f * v_f)
+            hint = 0.0  # the first segment meets the move before it as any block does
+            for i in range(1, segments):
+                c, s = math.cos(i * theta), math.sin(i * theta)
+                exit_sqr = min(lim_sqr, 2.0 * a_lim * (flat - seg_mm * i))
+                t_ready = self._buffer_line(
+                    cx + rx * c - ry * s,
+                    cy + rx * s + ry * c,
+                    z0 + dz * i / segments,
+                    e0 + de * i / segments,
+                    t_ready,
+                    hint,
+                    exit_sqr,
+                )
+                hint = radius
+        return self._buffer_line(x1, y1, z1, e1, t_ready)  # the last lands on the end exactly
 
     def _sync(self, t: float, own: float) -> float:
         self._kind = _KIND_SYNC

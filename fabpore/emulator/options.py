@@ -80,6 +80,7 @@ class EmulatorOptions:
     boot: float = 0.0
     cmd_time: float = 0.0002
     junction_deviation: float = 0.013
+    arcs: bool = True
 
 
 #: option name → (kind, help). Kinds: int>=0, int>=1, int>=2, float>=0, prob, bool, clock,
@@ -114,6 +115,11 @@ OPTIONS: dict[str, tuple[str, str]] = {
     "junction_deviation": (
         "float>=0",
         "mm (Marlin's default 0.013, M205 J); 0 = a CLASSIC_JERK build (jerks 10, 10, 0.3, 5)",
+    ),
+    "arcs": (
+        "bool",
+        "1 = ARC_SUPPORT (G2/G3 cut into segments of at most 1 mm, Marlin 2.1's default); "
+        "0 = a build without it (G2/G3 are unknown commands)",
     ),
 }
 

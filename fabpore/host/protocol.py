@@ -153,7 +153,11 @@ class Stats:
     firmware: str = ""  #: the M115 FIRMWARE_NAME line
     capabilities: dict[str, bool] = field(default_factory=dict)
     advanced_ok: bool = False  #: the firmware answers ``ok N… P… B…``
-    warnings: list[str] = field(default_factory=list)  #: firmware errors that were not fatal
+    #: what the firmware reported that was not fatal (an unknown command, an error it went on
+    #: from), the first :data:`MAX_WARNINGS`: ``(layer, command, message)``, the command being
+    #: executed then (the oldest job line not yet acknowledged; ``""`` if none)
+    warnings: list[tuple[int, str, str]] = field(default_factory=list)
+    warning_count: int = 0  #: all of them
 
 
 # flags of a line in flight
@@ -165,7 +169,7 @@ _SYNC = 16  # a sync marker sent by the host (tagged M118, or M105 without M118)
 _M110 = 32  # sets the line number when *executed*: nothing numbered may follow until its ok
 _BARE = -1  # the "number" of an unnumbered line
 
-_MAX_WARNINGS = 50
+MAX_WARNINGS = 50
 _OURS = ("M118 fabpore", "M105", "M108", "M115", "M155", "M110")
 
 
@@ -403,12 +407,12 @@ class Protocol:
         elif kind is Kind.ERROR or (kind is Kind.OTHER and "Unknown command" in r.text):
             if self._hs_step == "M118" and "M118" in r.text:
                 self._tag_unknown = True
-            else:
-                self._warn(r.text)
-                if kind is Kind.OTHER and not _ours(r.text) and not self._in_flight(r.text):
-                    # a fragment left by an RX flush, run as an unnumbered line: its ok follows
-                    # and must not be counted for one of ours
-                    self._garbage_oks += 1
+            elif kind is Kind.ERROR or self._in_flight(r.text):
+                self._warn(r.text)  # the job's: a command this firmware lacks, an error
+            elif not _ours(r.text):
+                # a fragment left by an RX flush, run as an unnumbered line: its ok follows
+                # and must not be counted for one of ours (line noise, not the job's doing)
+                self._garbage_oks += 1
 
     def _in_flight(self, unknown: str) -> bool:
         """Whether an ``Unknown command: "…"`` echo names a job line in flight, whole: a
@@ -453,8 +457,20 @@ class Protocol:
                 return
 
     def _warn(self, text: str) -> None:
-        if len(self.stats.warnings) < _MAX_WARNINGS:
-            self.stats.warnings.append(text)
+        s = self.stats
+        s.warning_count += 1
+        if len(s.warnings) < MAX_WARNINGS:
+            s.warnings.append((*self._executing(), text))
+
+    def _executing(self) -> tuple[int, str]:
+        """The layer and command of the oldest job line not yet acknowledged (the one Marlin
+        is executing when it reports something), or the acknowledged layer and ``""``."""
+        for number, _, flags, _ in self._fifo:
+            meta = self._history.get(number) if flags & _JOB else None
+            if meta is not None:  # b"N12 G1 X5*93\n" → "G1 X5"
+                text = meta[0].decode("ascii", "replace").rstrip("\n").rpartition("*")[0]
+                return meta[2], text.partition(" ")[2]
+        return self.stats.acked_layer, ""
 
     def _fail(self, what: str) -> None:
         self.state = State.FAILED

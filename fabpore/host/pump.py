@@ -46,6 +46,12 @@ class Summary:
         Net filament pushed by the lines sent (mm).
     port
         The port's URL or device.
+    warnings
+        What the firmware reported and went on from (``echo:Unknown command``, an ``Error:``
+        that was not a resend), the first :data:`~fabpore.host.protocol.MAX_WARNINGS`:
+        ``(layer, command being executed, message)``.
+    warning_count
+        All of them.
     """
 
     lines: int
@@ -54,6 +60,8 @@ class Summary:
     seconds: float
     filament_mm: float
     port: str
+    warnings: tuple[tuple[int, str, str], ...] = ()
+    warning_count: int = 0
 
     def as_json(self) -> dict[str, Any]:
         """The DESIGN.md ``print-now --json`` keys."""
@@ -64,6 +72,11 @@ class Summary:
             "seconds": round(self.seconds, 6),
             "filament_mm": round(self.filament_mm, 3),
             "port": self.port,
+            "warning_count": self.warning_count,
+            "warnings": [
+                {"layer": layer, "command": command, "message": message}
+                for layer, command, message in self.warnings
+            ],
         }
 
 
@@ -235,6 +248,8 @@ def stream(
         seconds=seconds,
         filament_mm=job.state.filament,
         port=name,
+        warnings=tuple(s.warnings),
+        warning_count=s.warning_count,
     )
 
 
