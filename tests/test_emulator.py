@@ -269,6 +269,14 @@ def test_m115():
     assert caps[b"EMERGENCY_PARSER"] == b"1"
     assert len(caps) == len(CAPABILITIES)
     assert lines[-1] == b"ok"
+    assert caps[b"ARCS"] == b"1"  # ARC_SUPPORT, as Marlin 2.1 builds by default
+    no_arcs = dict(ln.split(b":")[1:] for ln in exchange(booted(arcs=False), b"M115\n")[1:-1])
+    assert no_arcs[b"ARCS"] == b"0" and caps[b"PROGRESS"] == b"0"
+    # SET_PROGRESS_MANUALLY: M73 is taken, and M115 says so
+    fw = booted(progress=True)
+    assert exchange(fw, b"M73 P50 R10\n") == [b"ok"]
+    assert b"Cap:PROGRESS:1" in exchange(fw, b"M115\n")
+    assert exchange(booted(), b"M73 P50\n") == [b'echo:Unknown command: "M73 P50"', b"ok"]
 
 
 def test_advanced_ok():

@@ -487,4 +487,25 @@ def test_a_files_refusal_names_the_line_an_editor_shows(tmp_path) -> None:
     proc = run_cli("print-now", str(path), "-q")
     err = assert_clean_error(proc)
     # the third command, on the file's sixth line
-    assert "c.gcode: line 3 (file line 6, layer 0): X 500 is beyond" in err
+    assert "c.gcode: line 3 (file line 6): X 500 is beyond" in err
+
+
+def test_messages_name_the_layer_as_the_file_numbers_it(tmp_path) -> None:
+    # ;LAYER:n is what an editor finds: a move in ";LAYER:1" is layer 1 (not the second
+    # layer comment seen), before the first comment it says so, and a raft's negative
+    # layers (Cura's ";LAYER:-2") keep their numbers
+    path = gcode_file(
+        tmp_path,
+        ";LAYER_COUNT:2\nG28\n;LAYER:0\nG1 Z0.2 F600\nG1 X5 Y5 F3000\n;LAYER:1\nG1 X500 Y5\n",
+    )
+    err = assert_clean_error(run_cli("print-now", path, "-q"))
+    assert "line 4 (file line 7, layer 1): X 500 is beyond" in err
+    path = gcode_file(tmp_path, ";LAYER_COUNT:2\nG28\nG1 X500 Y5\n;LAYER:0\n", name="s.gcode")
+    err = assert_clean_error(run_cli("print-now", path, "-q"))
+    assert "line 2 (file line 3, before the first layer): X 500" in err
+    job = Job([";LAYER:-2", "G1 X1", ";LAYER:-1", ";LAYER:x", ";LAYER:0"], layers=5)
+    while job.next_command() is not None:
+        pass
+    assert [job.layer_name(k) for k in range(6)] == [None, -2, -1, 2, 0, 4]
+    assert job.layer_text(0) == "before the first layer" and job.layer_text(1) == "layer -2"
+    assert Job(["G1 X1"]).layer_text(0) == ""  # no layers at all: nothing to say

@@ -159,7 +159,7 @@ def test_kill_stops_sending_and_names_the_line() -> None:
     with pytest.raises(PrinterError, match=r"kill\(\) called") as e:
         stream(Job(moves(500)), port=port)
     assert port.halt_read and port.writes_after_halt == []
-    assert "the printer halted after line 99 (layer 1" in str(e.value)
+    assert "the printer halted after line 99 (layer 0" in str(e.value)
 
 
 def test_disconnect_names_the_last_line_and_resume_finishes() -> None:
@@ -171,7 +171,7 @@ def test_disconnect_names_the_last_line_and_resume_finishes() -> None:
 
     port = FakeMarlin(hook=hook)
     with pytest.raises(
-        DisconnectError, match=r"last line acknowledged: \d+ \(layer 1, z 0.20 mm\)"
+        DisconnectError, match=r"last line acknowledged: \d+ \(layer 0, z 0.20 mm\)"
     ) as e:
         stream(Job(lines, limits=LIMITS), port=port)
     resume = int(re.search(r"--resume-from-line (\d+)", str(e.value)).group(1))

@@ -263,7 +263,9 @@ def _report_warnings(name: str, summary: Any) -> None:
         file=sys.stderr,
     )
     for layer, command, message in summary.warnings[:WARNINGS_SHOWN]:
-        at = f"layer {layer}, {command}" if command else f"layer {layer}"
-        print(f"  {at}: {message}", file=sys.stderr)
+        at = [f"layer {layer}"] if layer is not None else []
+        if command:
+            at.append(command)
+        print(f"  {', '.join(at) or 'the printer'}: {message}", file=sys.stderr)
     if n > WARNINGS_SHOWN:
         print(f"  … and {n - WARNINGS_SHOWN} more (--json lists the first 50)", file=sys.stderr)

@@ -84,7 +84,8 @@ FIRMWARE_NAME = (
     "SOURCE_CODE_URL:github.com/MarlinFirmware/Marlin PROTOCOL_VERSION:1.0 "
     "MACHINE_TYPE:fabpore marlinsim EXTRUDER_COUNT:1 UUID:cede2a2f-41a2-4748-9b12-c55c62f367ff"
 )
-#: ``Cap:`` lines of M115, in Marlin's order.
+#: ``Cap:`` lines of M115, in Marlin's order (``ARCS`` and ``PROGRESS`` follow the ``arcs``
+#: and ``progress`` settings).
 CAPABILITIES: tuple[tuple[str, int], ...] = (
     ("SERIAL_XON_XOFF", 0),
     ("BINARY_FILE_TRANSFER", 0),
@@ -112,7 +113,7 @@ CAPABILITIES: tuple[tuple[str, int], ...] = (
     ("LONG_FILENAME", 0),
     ("THERMAL_PROTECTION", 1),
     ("MOTION_MODES", 0),
-    ("ARCS", 0),
+    ("ARCS", 1),
     ("BABYSTEPPING", 0),
     ("CHAMBER_TEMPERATURE", 0),
     ("COOLER_TEMPERATURE", 0),
@@ -159,6 +160,7 @@ class MarlinConfig:
     jerk: tuple[float, float, float, float] = (10.0, 10.0, 0.3, 5.0)
     junction_deviation: float = 0.013
     arcs: bool = True
+    progress: bool = False
     max_acceleration: tuple[float, float, float, float] = (3000.0, 3000.0, 100.0, 10000.0)
     default_feedrate: float = 50.0
     homing_feedrate: tuple[float, float, float] = (50.0, 50.0, 4.0)
@@ -1186,6 +1188,8 @@ class Firmware:
         if self.cfg.arcs:  # ARC_SUPPORT (Marlin 2.1's default); without it G2/G3 are unknown
             table[("G", 2)] = self._g2
             table[("G", 3)] = self._g3
+        if self.cfg.progress:  # SET_PROGRESS_MANUALLY (off by default): M73 P… R… taken
+            table[("M", 73)] = self._nop
         for code in (17, 18, 84, 75, 76, 77, 92, 201, 203, 221, 999):
             table[("M", code)] = self._nop
         self._codes = table
@@ -1649,6 +1653,10 @@ class Firmware:
     def _m115(self, args: str, t: float) -> float:
         self._emit(t, FIRMWARE_NAME.encode() + b"\n")
         for name, value in CAPABILITIES:
+            if name == "ARCS":
+                value = int(self.cfg.arcs)
+            elif name == "PROGRESS":
+                value = int(self.cfg.progress)
             self._emit(t, b"Cap:%s:%d\n" % (name.encode(), value))
         return t + self._ct
 

@@ -81,6 +81,7 @@ class EmulatorOptions:
     cmd_time: float = 0.0002
     junction_deviation: float = 0.013
     arcs: bool = True
+    progress: bool = False
 
 
 #: option name → (kind, help). Kinds: int>=0, int>=1, int>=2, float>=0, prob, bool, clock,
@@ -120,6 +121,11 @@ OPTIONS: dict[str, tuple[str, str]] = {
         "bool",
         "1 = ARC_SUPPORT (G2/G3 cut into segments of at most 1 mm, Marlin 2.1's default); "
         "0 = a build without it (G2/G3 are unknown commands)",
+    ),
+    "progress": (
+        "bool",
+        "1 = SET_PROGRESS_MANUALLY (M73 P… R… taken, as Prusa's firmware does); 0 = Marlin 2.1's "
+        "default (M73 is an unknown command)",
     ),
 }
 

@@ -131,6 +131,9 @@ class Job:
         #: raw lines read (comments and blanks too); errors name it for a file's job
         self.file_line = 0
         self.from_file = False
+        #: each ``;LAYER:`` comment's own number, in order (None where it has none): the
+        #: layer messages name (:meth:`layer_text`), as the file and ``fabpore gcode`` do
+        self.layer_names: list[int | None] = []
 
     def next_command(self) -> str | None:
         """The next command (stripped), or ``None`` at the end of the job.
@@ -152,6 +155,11 @@ class Job:
             if i >= 0:
                 if raw.startswith(";LAYER:", i):
                     state.layer += 1
+                    word = raw[i + 7 :].split(maxsplit=1)
+                    try:
+                        self.layer_names.append(int(word[0]) if word else None)
+                    except ValueError:
+                        self.layer_names.append(None)
                 elif raw.startswith(";LAYER_COUNT:", i) and self.layers is None:
                     digits = raw[i + 13 :].strip()
                     if digits.isdigit():
@@ -183,12 +191,34 @@ class Job:
     def _where(self, number: int) -> str:
         """The job, the command (its number, as ``--resume-from-line`` counts) and, for a
         file, the line an editor shows it at (comments and blanks count there)."""
-        where = f"line {number}"
+        parts = []
         if self.from_file and self.file_line != number:
-            where += f" (file line {self.file_line}, layer {self.state.layer})"
-        else:
-            where += f" (layer {self.state.layer})"
+            parts.append(f"file line {self.file_line}")
+        layer = self.layer_text(self.state.layer)
+        if layer:
+            parts.append(layer)
+        where = f"line {number}" + (f" ({', '.join(parts)})" if parts else "")
         return f"{self.name}: {where}"
+
+    def layer_name(self, count: int) -> int | None:
+        """The layer a line after *count* ``;LAYER:`` comments is in, as the file numbers
+        it (its last comment's ``n``; the count less one where that has no number); None
+        before the first."""
+        if count <= 0:
+            return None
+        if count <= len(self.layer_names):
+            name = self.layer_names[count - 1]
+            if name is not None:
+                return name
+        return count - 1
+
+    def layer_text(self, count: int) -> str:
+        """``layer n`` (:meth:`layer_name`), ``before the first layer``, or ``""`` for a job
+        without layers (a file with no ``;LAYER:`` comment)."""
+        name = self.layer_name(count)
+        if name is not None:
+            return f"layer {name}"
+        return "before the first layer" if self.layers else ""
 
     @property
     def fraction(self) -> float | None:

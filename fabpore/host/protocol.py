@@ -155,8 +155,9 @@ class Stats:
     advanced_ok: bool = False  #: the firmware answers ``ok N… P… B…``
     #: what the firmware reported that was not fatal (an unknown command, an error it went on
     #: from), the first :data:`MAX_WARNINGS`: ``(layer, command, message)``, the command being
-    #: executed then (the oldest job line not yet acknowledged; ``""`` if none)
-    warnings: list[tuple[int, str, str]] = field(default_factory=list)
+    #: executed then (the oldest job line not yet acknowledged; ``""`` if none) and its layer
+    #: as the file numbers it (None: before the first)
+    warnings: list[tuple[int | None, str, str]] = field(default_factory=list)
     warning_count: int = 0  #: all of them
 
 
@@ -462,15 +463,15 @@ class Protocol:
         if len(s.warnings) < MAX_WARNINGS:
             s.warnings.append((*self._executing(), text))
 
-    def _executing(self) -> tuple[int, str]:
+    def _executing(self) -> tuple[int | None, str]:
         """The layer and command of the oldest job line not yet acknowledged (the one Marlin
         is executing when it reports something), or the acknowledged layer and ``""``."""
         for number, _, flags, _ in self._fifo:
             meta = self._history.get(number) if flags & _JOB else None
             if meta is not None:  # b"N12 G1 X5*93\n" → "G1 X5"
                 text = meta[0].decode("ascii", "replace").rstrip("\n").rpartition("*")[0]
-                return meta[2], text.partition(" ")[2]
-        return self.stats.acked_layer, ""
+                return self.job.layer_name(meta[2]), text.partition(" ")[2]
+        return self.job.layer_name(self.stats.acked_layer), ""
 
     def _fail(self, what: str) -> None:
         self.state = State.FAILED
@@ -480,7 +481,8 @@ class Protocol:
         s = self.stats
         if s.started is None:
             return "during the handshake"
-        return f"after line {s.acked} (layer {s.acked_layer}, z {s.acked_z:.2f} mm)"
+        layer = self.job.layer_text(s.acked_layer)
+        return f"after line {s.acked} ({layer + ', ' if layer else ''}z {s.acked_z:.2f} mm)"
 
     def _temps(self, r: Reply) -> None:
         if not r.temps:

@@ -60,7 +60,7 @@ class Summary:
     seconds: float
     filament_mm: float
     port: str
-    warnings: tuple[tuple[int, str, str], ...] = ()
+    warnings: tuple[tuple[int | None, str, str], ...] = ()
     warning_count: int = 0
 
     def as_json(self) -> dict[str, Any]:
@@ -166,8 +166,10 @@ def _where(protocol: Protocol) -> str:
             f"no line of the job from line {protocol.first_line} was acknowledged; continue "
             f"with --resume-from-line {protocol.first_line}"
         )
+    layer = protocol.job.layer_text(s.acked_layer)
     return (
-        f"last line acknowledged: {s.acked} (layer {s.acked_layer}, z {s.acked_z:.2f} mm); "
+        f"last line acknowledged: {s.acked} ({layer + ', ' if layer else ''}"
+        f"z {s.acked_z:.2f} mm); "
         f"continue with --resume-from-line {s.acked + 1}"
     )
 
