@@ -234,27 +234,32 @@ def test_cli_gcode_file_json(tmp_path, capsys) -> None:
 def test_cli_reports_what_the_printer_went_on_from(tmp_path, capsys) -> None:
     # a command the firmware lacks and one it refuses: the print goes on, and print-now says
     # so after it (with -q too), naming the layer as the file numbers it (;LAYER:n) and the
-    # command; --json lists them
+    # command, each kind once with how often it came; --json lists every one (up to 50)
     path = tmp_path / "job.gcode"
     lines = ["G28", "G1 Z5 F600", ";LAYER:0", "M205 J0.5", "G1 X10 Y10 F3000", ";LAYER:1"]
-    lines += [f"M73 P{k}" for k in range(7)] + ["G1 X20 Y20"]
+    lines += [f"M73 P{k}" for k in range(7)] + [";LAYER:2", "M73 P9", "G1 X20 Y20"]
+    lines += [f"M{7000 + k}" for k in range(5)]  # five more kinds: two beyond what is listed
     path.write_text("\n".join(lines) + "\n")
     code = main(["print-now", str(path), "--json", "-q"])
     captured = capsys.readouterr()
     assert code == 0
     out = json.loads(captured.out)
-    assert out["warning_count"] == 8
+    assert out["warning_count"] == 14 and len(out["warnings"]) == 14
     assert out["warnings"][0] == {
         "layer": 0, "command": "M205 J0.5", "message": "Error:?J out of range (0.01 to 0.3)"
     }  # fmt: skip
     assert out["warnings"][1] == {
         "layer": 1, "command": "M73 P0", "message": 'echo:Unknown command: "M73 P0"'
     }  # fmt: skip
-    err = captured.err.splitlines()
-    assert err[0] == "fabpore: warning: job.gcode: the printer reported 8 messages while printing:"
-    assert err[1] == "  layer 0, M205 J0.5: Error:?J out of range (0.01 to 0.3)"
-    assert err[2] == '  layer 1, M73 P0: echo:Unknown command: "M73 P0"'
-    assert err[-1] == "  … and 3 more (--json lists the first 50)" and len(err) == 7
+    assert captured.err.splitlines() == [
+        "fabpore: warning: job.gcode: the printer reported 14 messages while printing:",
+        "  layer 0, M205 J0.5: Error:?J out of range (0.01 to 0.3)",
+        '  layer 1, M73 P0: echo:Unknown command: "M73 P0" (8 times, to layer 2)',
+        '  layer 2, M7000: echo:Unknown command: "M7000"',
+        '  layer 2, M7001: echo:Unknown command: "M7001"',
+        '  layer 2, M7002: echo:Unknown command: "M7002"',
+        "  … and 2 more (--json lists the first 50)",
+    ]
 
 
 def test_cli_kill_exit_1(tmp_path, capsys) -> None:

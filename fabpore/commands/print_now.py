@@ -247,13 +247,23 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: Printer messages print-now lists after a print (the rest are counted; --json has 50).
+#: Kinds of printer message print-now lists after a print (the rest are counted; --json
+#: has the first 50 messages).
 WARNINGS_SHOWN = 5
+
+
+def _warning_kind(command: str, message: str) -> str:
+    """Messages of one kind are listed once: an unknown command by its code (every ``M73``),
+    anything else by its text."""
+    if "Unknown command" in message and command:
+        return "unknown " + command.split(maxsplit=1)[0]
+    return message
 
 
 def _report_warnings(name: str, summary: Any) -> None:
     """What the firmware reported and went on from, on stderr: a command it does not know
-    runs as nothing, a refused one (bad arc parameters) leaves the head where it was."""
+    runs as nothing, a refused one (bad arc parameters) leaves the head where it was. Each
+    kind once, at its first line, with how often and to which layer it recurred."""
     n = summary.warning_count
     if not n:
         return
@@ -262,10 +272,19 @@ def _report_warnings(name: str, summary: Any) -> None:
         f"message{'s' if n != 1 else ''} while printing:",
         file=sys.stderr,
     )
-    for layer, command, message in summary.warnings[:WARNINGS_SHOWN]:
+    kinds: dict[str, list[Any]] = {}  # kind → [first (layer, command, message), count, last layer]
+    for w in summary.warnings:
+        k = kinds.setdefault(_warning_kind(w[1], w[2]), [w, 0, w[0]])
+        k[1] += 1
+        k[2] = w[0]
+    for (layer, command, message), count, last in list(kinds.values())[:WARNINGS_SHOWN]:
         at = [f"layer {layer}"] if layer is not None else []
         if command:
             at.append(command)
-        print(f"  {', '.join(at) or 'the printer'}: {message}", file=sys.stderr)
-    if n > WARNINGS_SHOWN:
-        print(f"  … and {n - WARNINGS_SHOWN} more (--json lists the first 50)", file=sys.stderr)
+        more = ""
+        if count > 1:
+            more = f" ({count} times" + (f", to layer {last})" if last != layer else ")")
+        print(f"  {', '.join(at) or 'the printer'}: {message}{more}", file=sys.stderr)
+    listed = sum(c for _, c, _ in list(kinds.values())[:WARNINGS_SHOWN])
+    if n > listed:
+        print(f"  … and {n - listed} more (--json lists the first 50)", file=sys.stderr)
