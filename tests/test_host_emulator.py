@@ -186,6 +186,32 @@ def test_long_stall_fails_cleanly() -> None:
         run("fault=stall@300:60", options=HostOptions(timeout=10.0))
 
 
+def test_pause_and_resume_on_the_printer() -> None:
+    # the LCD's Pause in a host print (HOST_ACTION_COMMANDS): "//action:pause", and the host
+    # sends no job line until "//action:resume" (30 s later); nothing is lost or repeated
+    _, plain = run("")
+    port, paused = run("fault=pause@300:30")
+    assert executed_job(port) == COMMANDS
+    assert paused.pauses == 1 and paused.paused_s == pytest.approx(30.0, abs=0.5)
+    # what was queued when the pause began ran on (its long moves: about 10 s), then the
+    # printer idled: the print is 30 s longer, less that (a host that went on sending: 0)
+    assert 15.0 < paused.seconds - plain.seconds <= 30.5
+    assert paused.as_json()["pauses"] == 1 and plain.as_json()["paused_seconds"] == 0
+
+
+def test_stop_on_the_printer_cancels_with_the_safe_shutdown() -> None:
+    # "//action:cancel": the host sends no more of the job, shuts the printer down safely and
+    # reports the print as failed (exit 1), naming where it stopped
+    port = serial.serial_for_url("marlinsim://?fault=cancel@300", timeout=0.05)
+    with pytest.raises(PrinterError, match=r"cancelled on the printer after line \d+ \(layer"):
+        stream(Job(LINES, limits=LIMITS), port=port)
+    cmds = [c for n, c in port.executed if not c.startswith("M118")]
+    i = max(k for k, c in enumerate(cmds) if c.startswith("M110 N") and k > 0)
+    assert cmds[i + 1 : i + 3] == ["M104 S0", "M140 S0"] and cmds[-1] == "M84"
+    before = [c for n, c in port.executed[:i] if n is not None and n >= 1]
+    assert before == COMMANDS[: len(before)] and 290 < len(before) < 320
+
+
 def test_cancel_sends_the_safe_shutdown() -> None:
     def lines():
         for i, line in enumerate(LINES):
@@ -224,7 +250,7 @@ def test_cli_gcode_file_json(tmp_path, capsys) -> None:
     # DESIGN.md's keys, and what the printer reported (line noise is not the job's: none)
     assert set(out) == {
         "lines", "resends", "timeouts", "seconds", "filament_mm", "port",
-        "warning_count", "warnings",
+        "pauses", "paused_seconds", "warning_count", "warnings",
     }  # fmt: skip
     assert out["lines"] == len(COMMANDS) and out["seconds"] > 0
     assert out["filament_mm"] == pytest.approx(4 * 150 * 0.05, rel=1e-6)

@@ -25,6 +25,9 @@ KINDS = [
     ("0k", Kind.OK),
     ("o", Kind.OK),
     (" k", Kind.OK),
+    ("//action:pause", Kind.ACTION),  # HOST_ACTION_COMMANDS: the printer's buttons
+    ("// action:paused", Kind.ACTION),  # Prusa's firmware spells it with a space
+    ("//action:cancel", Kind.ACTION),
     ("Resend: 42", Kind.RESEND),
     ("Resend:42", Kind.RESEND),
     ("rs N42", Kind.RESEND),

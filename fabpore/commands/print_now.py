@@ -241,7 +241,12 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"printed {job.name}: {summary.lines} lines in {hms(summary.seconds)} "
             f"(printer time), {summary.resends} resends, {summary.timeouts} timeouts, "
-            f"{summary.filament_mm / 1000:.2f} m filament, on {summary.port}",
+            f"{summary.filament_mm / 1000:.2f} m filament, on {summary.port}"
+            + (
+                f"; paused {summary.pauses}× on the printer for {hms(summary.paused_s)}"
+                if summary.pauses
+                else ""
+            ),
             file=sys.stderr,
         )
     return 0

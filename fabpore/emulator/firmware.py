@@ -39,7 +39,9 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
 * Faults (seeded, each from its own random stream): ``noise_in``, ``noise_out``, ``drop_ok``,
   ``spurious_resend``, ``busy`` bursts, and ``kill``/``thermal``/``disconnect``/``stall`` at the
   L-th command: the fault fires when the firmware is about to execute that command, so after
-  ``kill@L`` exactly ``L-1`` commands have been executed.
+  ``kill@L`` exactly ``L-1`` commands have been executed; ``pause@L:S`` and ``cancel@L`` are
+  the LCD's Pause and Stop in a host print (``HOST_ACTION_COMMANDS``): ``//action:pause`` and
+  ``//action:resume`` S seconds later, ``//action:cancel``.
 
 Not modelled: SD card, ``G20/G21``, paren comments and quoted strings (off in the default
 configuration), the Stopped state, per-axis acceleration limits but along a junction
@@ -74,6 +76,8 @@ STR_ERR_KILLED = b"Printer halted. kill() called!"
 STR_BUSY_PROCESSING = b"busy: processing"
 STR_UNKNOWN_COMMAND = b'Unknown command: "'
 STR_ERR_ARC_ARGS = b"G2/G3 bad parameters"
+#: Marlin's ACTION_ON_PAUSE, ACTION_ON_RESUME, ACTION_ON_CANCEL (host_actions.h)
+ACTION_PAUSE, ACTION_RESUME, ACTION_CANCEL = b"pause", b"resume", b"cancel"
 STR_THERMAL_RUNAWAY = b"Thermal Runaway"
 STR_STOPPED_HEATER = b", system stopped! Heater_ID: "
 M112_KILL_STR = b"M112 Shutdown"
@@ -579,6 +583,7 @@ class Firmware:
         self._boot_at = self._boot_time
         self._frozen_until = -INF
         self._unfreeze_at = INF
+        self._action_at = INF  # a pause fault's resume
         self._busy_next = INF
         self._report_next = INF
         self._auto_next = INF
@@ -1059,6 +1064,12 @@ class Firmware:
                 self._unfreeze_at = t + f.seconds
                 self._retimer()
                 return True
+            if f.kind == "pause":  # the LCD's Pause in a host print (HOST_ACTION_COMMANDS)
+                self._emit(t, b"//action:" + ACTION_PAUSE + b"\n")
+                self._action_at = t + f.seconds
+                self._retimer()
+            elif f.kind == "cancel":  # its Stop: the host is told to cancel
+                self._emit(t, b"//action:" + ACTION_CANCEL + b"\n")
         return False
 
     def _kill(self, t: float, reason: str, lines: list[bytes]) -> None:
@@ -1108,7 +1119,12 @@ class Firmware:
 
     def _retimer(self) -> None:
         self._t_timer = min(
-            self._boot_at, self._unfreeze_at, self._busy_next, self._report_next, self._auto_next
+            self._boot_at,
+            self._unfreeze_at,
+            self._busy_next,
+            self._report_next,
+            self._auto_next,
+            self._action_at,
         )
 
     def _timers(self, t: float) -> None:
@@ -1120,6 +1136,9 @@ class Firmware:
             self._unfreeze_at = INF
             if self._blocked:
                 self._t_reader = t
+        if self._action_at <= t:  # the user pressed Resume
+            self._action_at = INF
+            self._emit(t, b"//action:" + ACTION_RESUME + b"\n")
         frozen = t < self._frozen_until
         if self._busy_next <= t:
             if frozen:

@@ -14,7 +14,7 @@ from typing import Any
 
 from fabpore.errors import InputError
 
-FAULT_KINDS = ("kill", "thermal", "disconnect", "stall")
+FAULT_KINDS = ("kill", "thermal", "disconnect", "stall", "pause", "cancel")
 
 
 class OptionError(InputError):
@@ -44,8 +44,10 @@ class OptionError(InputError):
 class Fault:
     """A scheduled fault: fires when the firmware is about to execute its ``line``-th command.
 
-    ``kind`` is one of ``kill``, ``thermal``, ``disconnect``, ``stall``; ``seconds`` is the
-    length of a stall (0 for the others).
+    ``kind`` is one of ``kill``, ``thermal``, ``disconnect``, ``stall``, ``pause`` (the
+    printer's Pause button: ``//action:pause``, then ``//action:resume`` after ``seconds``)
+    and ``cancel`` (its Stop button: ``//action:cancel``); ``seconds`` is the length of a
+    stall or a pause (0 for the others).
     """
 
     kind: str
@@ -53,7 +55,8 @@ class Fault:
     seconds: float = 0.0
 
     def __str__(self) -> str:
-        return f"{self.kind}@{self.line}" + (f":{self.seconds:g}" if self.kind == "stall" else "")
+        timed = self.kind in ("stall", "pause")
+        return f"{self.kind}@{self.line}" + (f":{self.seconds:g}" if timed else "")
 
 
 @dataclass(frozen=True)
@@ -106,7 +109,8 @@ OPTIONS: dict[str, tuple[str, str]] = {
     "busy_time": ("float>=0", "length in seconds of a busy burst"),
     "fault": (
         "faults",
-        "kill@L, thermal@L, disconnect@L, stall@L:S (comma-separated, several allowed): "
+        "kill@L, thermal@L, disconnect@L, stall@L:S, pause@L:S (the printer's Pause button, "
+        "resumed S s later), cancel@L (its Stop button) (comma-separated, several allowed): "
         "when the firmware is about to execute its L-th command",
     ),
     "seed": ("int>=0", "seed of every random choice"),
@@ -148,7 +152,8 @@ def parse_faults(text: str, *, where: str = "fault") -> tuple[Fault, ...]:
         if not at or kind not in FAULT_KINDS:
             raise InputError(
                 where,
-                f"{item!r} is not a fault; expected kill@L, thermal@L, disconnect@L or stall@L:S",
+                f"{item!r} is not a fault; expected kill@L, thermal@L, disconnect@L, "
+                "stall@L:S, pause@L:S or cancel@L",
             )
         line_s, colon, secs_s = rest.partition(":")
         try:
@@ -158,17 +163,17 @@ def parse_faults(text: str, *, where: str = "fault") -> tuple[Fault, ...]:
         if line < 1:
             raise InputError(where, f"{item!r}: line must be >= 1")
         seconds = 0.0
-        if kind == "stall":
+        if kind in ("stall", "pause"):
             try:
                 seconds = float(secs_s)
             except ValueError:
                 raise InputError(
-                    where, f"{item!r}: stall needs seconds, e.g. stall@{line}:2.5"
+                    where, f"{item!r}: {kind} needs seconds, e.g. {kind}@{line}:2.5"
                 ) from None
             if not (seconds > 0 and math.isfinite(seconds)):
-                raise InputError(where, f"{item!r}: stall seconds must be > 0")
+                raise InputError(where, f"{item!r}: {kind} seconds must be > 0")
         elif colon:
-            raise InputError(where, f"{item!r}: only stall takes ':SECONDS'")
+            raise InputError(where, f"{item!r}: only stall and pause take ':SECONDS'")
         out.append(Fault(kind, line, seconds))
     return tuple(out)
 

@@ -44,6 +44,8 @@ def status_line(protocol: Protocol, now: float) -> str:
         parts.append(f"{hms(elapsed)} elapsed{eta}")
     else:
         parts.append(protocol.state.value)
+    if protocol.paused:
+        parts.append("paused on the printer")
     temps = " ".join(t for t in (_temp("hotend", s.hotend), _temp("bed", s.bed)) if t)
     if temps:
         parts.append(temps)

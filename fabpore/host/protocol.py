@@ -159,6 +159,9 @@ class Stats:
     #: as the file numbers it (None: before the first)
     warnings: list[tuple[int | None, str, str]] = field(default_factory=list)
     warning_count: int = 0  #: all of them
+    pauses: int = 0  #: times the printer asked to pause (``//action:pause``)
+    paused_s: float = 0.0  #: time spent paused, resumes done
+    paused_since: float | None = None  #: ``now`` when the pause under way began
 
 
 # flags of a line in flight
@@ -389,6 +392,8 @@ class Protocol:
             if self._resend_ok_votes >= 0:
                 self._expect_resend_ok = True
             self._request_resend(n, now)
+        elif kind is Kind.ACTION:
+            self._on_action(r.text, now)
         elif kind is Kind.FATAL:
             self._fail(f"the printer halted {self._at()}: {r.text}")
         elif kind is Kind.START:
@@ -456,6 +461,41 @@ class Protocol:
                 for _ in range(i):
                     self._pop_front()
                 return
+
+    def _on_action(self, text: str, now: float) -> None:
+        """The printer's own Pause, Resume and Cancel (Marlin's ``HOST_ACTION_COMMANDS``), as
+        OctoPrint takes them: ``pause``/``paused`` stops handing out job lines (what is queued
+        runs out; a printer set up to park does so itself), ``resume``/``resumed`` goes on,
+        ``cancel`` runs the safe shutdown and ends the print as failed. Other actions
+        (prompts, notifications) are not the job's."""
+        self._progress = now
+        words = text.split(":", 1)[1].split()
+        name = words[0] if words else ""
+        s = self.stats
+        if name in ("pause", "paused"):
+            if self.state is State.PRINTING and s.paused_since is None:
+                s.pauses += 1
+                s.paused_since = now
+        elif name in ("resume", "resumed"):
+            self._unpause(now)
+        elif name == "cancel":
+            if self.state in (State.PRINTING, State.FINISHING) and self.failure is None:
+                self.failure = PrinterError(
+                    self.where, f"the print was cancelled on the printer {self._at()}"
+                )
+                self._unpause(now)
+                self._begin_shutdown(now)
+
+    def _unpause(self, now: float) -> None:
+        s = self.stats
+        if s.paused_since is not None:
+            s.paused_s += now - s.paused_since
+            s.paused_since = None
+
+    @property
+    def paused(self) -> bool:
+        """The printer asked to pause and has not asked to resume."""
+        return self.stats.paused_since is not None
 
     def _warn(self, text: str) -> None:
         s = self.stats
@@ -920,8 +960,8 @@ class Protocol:
                     self._control.append(f"M110 N{self._resume_at - 1}")
                     self._resume_at = None
                 continue
-            if self.state is not State.PRINTING:
-                break
+            if self.state is not State.PRINTING or self.stats.paused_since is not None:
+                break  # (paused: no job line until the printer asks to resume)
             job_command = self._pending
             if job_command is None:
                 self._pending_data = None

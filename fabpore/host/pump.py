@@ -52,6 +52,9 @@ class Summary:
         ``(layer, command being executed, message)``.
     warning_count
         All of them.
+    pauses, paused_s
+        Times the printer asked to pause (its own Pause button: ``//action:pause``), and the
+        time spent paused (within *seconds*).
     """
 
     lines: int
@@ -62,6 +65,8 @@ class Summary:
     port: str
     warnings: tuple[tuple[int | None, str, str], ...] = ()
     warning_count: int = 0
+    pauses: int = 0
+    paused_s: float = 0.0
 
     def as_json(self) -> dict[str, Any]:
         """The DESIGN.md ``print-now --json`` keys."""
@@ -72,6 +77,8 @@ class Summary:
             "seconds": round(self.seconds, 6),
             "filament_mm": round(self.filament_mm, 3),
             "port": self.port,
+            "pauses": self.pauses,
+            "paused_seconds": round(self.paused_s, 6),
             "warning_count": self.warning_count,
             "warnings": [
                 {"layer": layer, "command": command, "message": message}
@@ -252,6 +259,8 @@ def stream(
         port=name,
         warnings=tuple(s.warnings),
         warning_count=s.warning_count,
+        pauses=s.pauses,
+        paused_s=s.paused_s,
     )
 
 

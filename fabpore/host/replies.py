@@ -29,6 +29,7 @@ class Kind(enum.Enum):
     CAP = "cap"  #: ``Cap:NAME:1``
     FIRMWARE = "firmware"  #: ``FIRMWARE_NAME:Marlin …``
     WAIT = "wait"  #: ``wait`` (NO_TIMEOUTS idle marker)
+    ACTION = "action"  #: ``//action:pause`` … (HOST_ACTION_COMMANDS): the printer's own buttons
     ERROR = "error"  #: another ``Error:`` line (reported, not fatal)
     OTHER = "other"  #: echo lines, banners, garbage
 
@@ -195,6 +196,8 @@ def classify(line: str) -> Reply:
         return Reply(Kind.START, text)
     if is_fatal(text):
         return Reply(Kind.FATAL, text)
+    if text.startswith(("//action:", "// action:")):
+        return Reply(Kind.ACTION, text)
     if low.startswith(("echo:busy", "busy:")):
         return Reply(Kind.BUSY, text)
     if low.startswith("error"):
