@@ -478,13 +478,16 @@ class Protocol:
                 s.paused_since = now
         elif name in ("resume", "resumed"):
             self._unpause(now)
-        elif name == "cancel":
-            if self.state in (State.PRINTING, State.FINISHING) and self.failure is None:
-                self.failure = PrinterError(
-                    self.where, f"the print was cancelled on the printer {self._at()}"
-                )
-                self._unpause(now)
-                self._begin_shutdown(now)
+        elif (
+            name == "cancel"
+            and self.state in (State.PRINTING, State.FINISHING)
+            and self.failure is None
+        ):
+            self.failure = PrinterError(
+                self.where, f"the print was cancelled on the printer {self._at()}"
+            )
+            self._unpause(now)
+            self._begin_shutdown(now)
 
     def _unpause(self, now: float) -> None:
         s = self.stats
