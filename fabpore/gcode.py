@@ -50,6 +50,9 @@ from fabpore.profiles import (
     render_template,
 )
 
+#: The junction deviation ``M205 J`` Marlin takes (mm; outside, ``Error:?J out of range``).
+JD_MIN, JD_MAX = 0.01, 0.3
+
 #: Cross-section shape factor of PrusaSlicer's flow model: area = h (w − h · FLOW_SHAPE).
 FLOW_SHAPE = 1.0 - math.pi / 4.0
 
@@ -293,6 +296,15 @@ def _move_times(
     return (2.0 * vp - vin - vout) / a + cruise / vp
 
 
+def junction_speeds(u0: np.ndarray, u1: np.ndarray, a: float, jd: float) -> np.ndarray:
+    """Marlin's junction-deviation speed from unit directions *u0* to *u1* ((n, 2) each), mm/s:
+    ``v² = a·jd·sin(θ/2) / (1 − sin(θ/2))``, θ the angle between −u0 and u1."""
+    cos_theta = -np.einsum("ij,ij->i", u0, u1)
+    sin_half = np.sqrt(np.clip(0.5 * (1.0 - cos_theta), 0.0, 1.0))
+    with np.errstate(divide="ignore"):
+        return np.sqrt(a * jd * sin_half / np.maximum(1.0 - sin_half, 1e-12))
+
+
 def segment_times(
     d: np.ndarray,
     lengths: np.ndarray,
@@ -301,8 +313,11 @@ def segment_times(
     last: np.ndarray,
     a: float,
     jd: float,
+    v_start: np.ndarray | None = None,
+    v_end: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Estimated time of each segment of many polylines, each run from a stop to a stop, s.
+    """Estimated time of each segment of many polylines, each run from a stop to a stop (or
+    from *v_start* to *v_end*), s.
 
     Junction speeds follow Marlin's junction deviation, ``v² = a·jd·sin(θ/2) / (1 − sin(θ/2))``
     at a turn θ, capped by both segments' speeds; each segment is a trapezoid (or triangle)
@@ -317,9 +332,13 @@ def segment_times(
     v : (s,) float
         Cruise speed of each segment, mm/s.
     first, last : (s,) bool
-        Segments that start / end a polyline (the tool stops there).
+        Segments that start / end a polyline (the tool stops there, unless *v_start* /
+        *v_end* say otherwise).
     a, jd : float
         Acceleration (mm/s²) and junction deviation (mm).
+    v_start, v_end : (s,) float, optional
+        The speed at a polyline's start (read at its first segment) and end (at its last):
+        where it flows on from a move before it or into one after it. Default 0.
 
     Returns
     -------
@@ -329,15 +348,12 @@ def segment_times(
     if len(lengths) == 0:
         return np.zeros(0)
     u = d / lengths[:, None]
-    cos_theta = -np.einsum("ij,ij->i", u[:-1], u[1:])
-    sin_half = np.sqrt(np.clip(0.5 * (1.0 - cos_theta), 0.0, 1.0))
-    with np.errstate(divide="ignore"):
-        vj = np.sqrt(a * jd * sin_half / np.maximum(1.0 - sin_half, 1e-12))
+    vj = junction_speeds(u[:-1], u[1:], a, jd)
     vj = np.minimum(vj, np.minimum(v[:-1], v[1:]))  # junction before segment i+1
     v_in = np.concatenate([[0.0], vj])
-    v_in[first] = 0.0
+    v_in[first] = 0.0 if v_start is None else np.minimum(v_start[first], v[first])
     v_out = np.concatenate([vj, [0.0]])
-    v_out[last] = 0.0
+    v_out[last] = 0.0 if v_end is None else np.minimum(v_end[last], v[last])
     return _move_times(lengths, v, a, v_in, v_out)
 
 
@@ -501,13 +517,31 @@ def _g0_words(xy: np.ndarray) -> np.ndarray:
     return np.strings.add(np.strings.add(np.strings.add("G0 X", xs), " Y"), ys)
 
 
+def motion_lines(printer: PrinterProfile) -> list[str]:
+    """The accelerations and junction deviation the time estimate assumes, set on the printer
+    (as PrusaSlicer emits its machine limits): ``M204 P… R… T…`` (print, retraction, travel;
+    Marlin ≥ 1.1 and Prusa's firmware read them alike; ``S`` is not written: Prusa's firmware
+    reads ``S … T …`` as print and retraction), and
+    ``M205 J…`` where Marlin takes it (0.01–0.3 mm; a classic-jerk build ignores J). The
+    printer's start G-code comes after: its own M204 wins. None when the profile says
+    ``[motion] emit = false``."""
+    if not printer.emit_motion:
+        return []
+    retract = printer.retract_accel or printer.accel
+    out = [f"M204 P{fmt(printer.accel)} R{fmt(retract)} T{fmt(printer.travel_accel)}"]
+    if JD_MIN <= printer.junction_deviation <= JD_MAX:
+        out.append(f"M205 J{fmt(printer.junction_deviation, 4)}")
+    return out
+
+
 def start_lines(settings: GcodeSettings) -> list[str]:
-    """The printer's start G-code, rendered, then G90, the E mode and ``G92 E0``."""
+    """:func:`motion_lines`, the printer's start G-code, rendered, then G90, the E mode and
+    ``G92 E0``."""
     p = settings.printer
     lines = render_template(
         p.start_gcode, settings.template_env(), where=f"{p.path}: [gcode] start"
     )
-    return [*lines, "G90", "M83" if p.relative_e else "M82", "G92 E0"]
+    return [*motion_lines(p), *lines, "G90", "M83" if p.relative_e else "M82", "G92 E0"]
 
 
 def end_lines(settings: GcodeSettings) -> list[str]:
@@ -676,14 +710,14 @@ def body_blocks(
         if r.length > 0 and not head.retracted:
             head.retracted = True
             stats.retractions += 1
-            stats.time_s += r.length / r.speed
+            stats.time_s += rt
             # absolute E: a retraction goes to head.e − length, the priming back to head.e
             out.append(retract_text(head.e))
 
     def deretract(out: list[str]) -> None:
         if head.retracted:
             head.retracted = False
-            stats.time_s += r.length / (r.deretract_speed or r.speed)
+            stats.time_s += dt
             out.append(deretract_text(head.e))
 
     def _assemble_beads(
@@ -782,7 +816,11 @@ def body_blocks(
         stats.retractions += int(has_r.sum())
         head.retracted = False
 
-    rt, dt = r.length / r.speed, r.length / (r.deretract_speed or r.speed)
+    # a retraction and its priming, each E alone from a stop to a stop at the retraction
+    # acceleration (motion_lines sets it on the printer)
+    a_r = p.retract_accel or p.accel
+    rt = float(stop_to_stop_time(np.array([r.length]), r.speed, a_r)[0])
+    dt = float(stop_to_stop_time(np.array([r.length]), r.deretract_speed or r.speed, a_r)[0])
     ht = 2 * r.lift / p.speeds["z"]
 
     def prefix(
@@ -807,6 +845,59 @@ def body_blocks(
             tt[routes[0] > 0] = routes[2][routes[0] > 0]
         return moved, has_r, hop, has_dr, fin, tt
 
+    def flows(
+        d: np.ndarray,
+        lengths: np.ndarray,
+        v: np.ndarray,
+        n_seg: np.ndarray,
+        starts: np.ndarray,
+        froms: np.ndarray,
+        dist: np.ndarray,
+        pre: tuple[np.ndarray, ...],
+        routes: tuple[np.ndarray, list[str], np.ndarray] | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Where the head does not stop between two beads: a travel that neither retracts nor
+        hops nor is combed, or none at all (the next bead starts where one ended). Marlin
+        carries the speed through such junctions (junction deviation, the travel's own
+        acceleration into it, the print's out of it): the speeds each bead starts (*v_start*)
+        and ends (*v_end*) at, (s,) read at its first and last segment, and the travel's time
+        from one to the other (``pre``'s travel times, updated). Else a stop, as before."""
+        s = len(lengths)
+        v_start, v_end = np.zeros(s), np.zeros(s)
+        moved, has_r, hop, has_dr, _, tt = pre
+        if len(n_seg) < 2:
+            return v_start, v_end
+        i_last = np.cumsum(n_seg) - 1  # each printed bead's last segment
+        i_first = i_last - n_seg + 1
+        a_j, b_j = i_last[:-1], i_first[1:]  # the junction before printed bead j ≥ 1
+        free = ~(has_r | hop | has_dr)[1:] & np.isfinite(dist[1:])
+        if routes is not None:  # a combed route: timed on its own, from a stop to a stop
+            free &= routes[0][1:] == 0
+        if not free.any():
+            return v_start, v_end
+        j = np.flatnonzero(free)
+        a_j, b_j = a_j[j], b_j[j]
+        u0 = d[a_j] / lengths[a_j, None]
+        u1 = d[b_j] / lengths[b_j, None]
+        go = moved[1:][j]
+        va, vb = np.zeros(len(j)), np.zeros(len(j))
+        if (~go).any():  # no travel: one bead's end is the next one's start
+            k = ~go
+            vd = junction_speeds(u0[k], u1[k], p.accel, jd)
+            va[k] = vb[k] = np.minimum(vd, np.minimum(v[a_j[k]], v[b_j[k]]))
+        if go.any():
+            t = j[go] + 1
+            ut = (starts[t] - froms[t]) / dist[t, None]
+            va[go] = np.minimum(
+                junction_speeds(u0[go], ut, p.travel_accel, jd), np.minimum(v[a_j[go]], travel_v)
+            )
+            vb[go] = np.minimum(
+                junction_speeds(ut, u1[go], p.accel, jd), np.minimum(travel_v, v[b_j[go]])
+            )
+            tt[t] = _move_times(dist[t], travel_v, p.travel_accel, va[go], vb[go])
+        v_end[a_j], v_start[b_j] = va, vb
+        return v_start, v_end
+
     def prefix_time(pre: tuple[np.ndarray, ...]) -> float:
         """The time of :func:`prefix`'s retractions, hops, travels and primings, s."""
         _, has_r, hop, has_dr, fin, tt = pre
@@ -819,6 +910,8 @@ def body_blocks(
         first: np.ndarray,
         last: np.ndarray,
         target: float,
+        v_start: np.ndarray | None = None,
+        v_end: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The speeds *v* (s,) slowed by one factor k so that the moves take *target* s.
 
@@ -832,7 +925,7 @@ def body_blocks(
         def at(k: float) -> tuple[np.ndarray, np.ndarray]:
             vk = v.copy()
             vk[fast] = np.maximum(np.floor(v[fast] * (60.0 * k)) / 60.0, v_min)
-            return vk, segment_times(d, lengths, vk, first, last, p.accel, jd)
+            return vk, segment_times(d, lengths, vk, first, last, p.accel, jd, v_start, v_end)
 
         best = at(0.0)
         if float(best[1].sum()) <= target:
@@ -959,17 +1052,6 @@ def body_blocks(
                 v = np.where(over, np.minimum(v, v_over), v)
             else:
                 over = None
-        seg_t = segment_times(d, lengths, v, first, last, p.accel, jd)
-        de = lengths * cross_section(plan.height, width) * e_per_area
-        evals = de if rel else head.e + np.cumsum(de)
-        # every extruding move of the layer, "G1 X… Y… E…", built at once
-        moves = np.strings.add(
-            np.strings.add(np.strings.add("G1 X", numbers(ends[:, 0], 3, text=False)), " Y"),
-            np.strings.add(
-                np.strings.add(numbers(ends[:, 1], 3, text=False), " E"),
-                numbers(evals, 5, text=False),
-            ),
-        ).tolist()
         # travels: from where the head is (then each bead's end) to each bead's start
         printed = np.flatnonzero(counts)
         starts = xy_all[first_v[printed]]
@@ -983,6 +1065,18 @@ def body_blocks(
         if fb.n_via is not None and leaves.any():
             routes = combed(fb, printed, froms, starts, dist, leaves)
         pre = prefix(dist, leaves, routes)
+        v_start, v_end = flows(d, lengths, v, counts[printed], starts, froms, dist, pre, routes)
+        seg_t = segment_times(d, lengths, v, first, last, p.accel, jd, v_start, v_end)
+        de = lengths * cross_section(plan.height, width) * e_per_area
+        evals = de if rel else head.e + np.cumsum(de)
+        # every extruding move of the layer, "G1 X… Y… E…", built at once
+        moves = np.strings.add(
+            np.strings.add(np.strings.add("G1 X", numbers(ends[:, 0], 3, text=False)), " Y"),
+            np.strings.add(
+                np.strings.add(numbers(ends[:, 1], 3, text=False), " E"),
+                numbers(evals, 5, text=False),
+            ),
+        ).tolist()
         # cooling: a layer shorter than t_min has its extruding moves slowed (travels,
         # retractions and the layer change keep their speeds, and count)
         slowed = False
@@ -992,7 +1086,7 @@ def body_blocks(
             if other + t_ext < t_min:
                 other += prefix_time(pre)
                 if other + t_ext < t_min:
-                    v_c, t_c = cooled(d, lengths, v, first, last, t_min - other)
+                    v_c, t_c = cooled(d, lengths, v, first, last, t_min - other, v_start, v_end)
                     if (v_c != v).any():  # none faster than the minimum speed: unchanged
                         v, seg_t, slowed = v_c, t_c, True
                         stats.slowed_layers += 1

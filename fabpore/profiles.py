@@ -144,6 +144,8 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "accel": _f(10.0, 100000.0),
         "travel_accel": _f(10.0, 100000.0),
         "junction_deviation": _f(0.001, 1.0),
+        "retract_accel": _f(10.0, 100000.0, required=False),
+        "emit": _Key("bool", required=False),
     },
     "retraction": {
         "length": _f(0.0, 20.0),
@@ -334,8 +336,15 @@ class PrinterProfile:
         overhang where the profile sets it (perimeters over air at most this fast).
     accel, travel_accel : float
         mm/s².
+    retract_accel : float
+        mm/s², retractions and primings (E alone); ``[motion] retract_accel``, else ``accel``.
     junction_deviation : float
         Marlin's junction deviation, mm (used by the time estimate).
+    emit_motion : bool
+        Write ``accel``, ``travel_accel`` and ``junction_deviation`` into the G-code
+        (``M204``/``M205`` before the start G-code), so that the printer runs what the time
+        estimate and the cooling assume (``[motion] emit``, default true; false leaves the
+        firmware's own settings, PrusaSlicer's "use for time estimate only").
     retraction : Retraction
     start_gcode, end_gcode : str
         Templates (see the module docstring).
@@ -360,6 +369,8 @@ class PrinterProfile:
     start_gcode: str
     end_gcode: str
     progress: bool = False
+    emit_motion: bool = True
+    retract_accel: float = 0.0  # 0: not given (``accel``; see the loader)
 
 
 @dataclass(frozen=True)
@@ -471,6 +482,8 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
         start_gcode=t["gcode"]["start"],
         end_gcode=t["gcode"]["end"],
         progress=bool(p.get("progress", False)),
+        emit_motion=bool(t["motion"].get("emit", True)),
+        retract_accel=t["motion"].get("retract_accel", t["motion"]["accel"]),
     )
 
 

@@ -161,6 +161,8 @@ class MarlinConfig:
     keepalive: float = 2.0
     max_feedrate: tuple[float, float, float, float] = (300.0, 300.0, 5.0, 25.0)
     acceleration: float = 3000.0
+    travel_acceleration: float = 3000.0
+    retract_acceleration: float = 3000.0
     jerk: tuple[float, float, float, float] = (10.0, 10.0, 0.3, 5.0)
     junction_deviation: float = 0.013
     arcs: bool = True
@@ -557,7 +559,9 @@ class Firmware:
         self.extruded = 0.0
         self.feedrate = cfg.default_feedrate
         self.feed_percent = 100.0
-        self.accel = cfg.acceleration
+        self.accel = cfg.acceleration  # M204 P: moves that extrude
+        self.travel_accel = cfg.travel_acceleration  # M204 T: moves that do not
+        self.retract_accel = cfg.retract_acceleration  # M204 R: E alone
         self.junction_deviation = cfg.junction_deviation  # M205 J; 0: classic jerk
         self.jerk = list(cfg.jerk)  # M205 X Y Z E
         self.rel = [False, False, False, False]
@@ -1337,11 +1341,13 @@ class Firmware:
             unit = (dx / n4, dy / n4, dz / n4, de / n4)
         else:  # the direction cosines (per mm of the move's length) of each axis
             unit = (dx / dist, dy / dist, dz / dist, de / dist)
+        # Marlin's block acceleration: M204 R for E alone, P for a move that extrudes, T else
+        a = self.retract_accel if e_only else self.accel if de else self.travel_accel
         if bl and bl[-1][1] > done:  # it follows the last block without a stop
             prev = bl[-1]
             if jd > 0:
                 v_in_max = _jd_speed(
-                    prev[12], prev[11], unit, v, dist, self.accel, jd, cfg.max_acceleration, radius
+                    prev[12], prev[11], unit, v, dist, a, jd, cfg.max_acceleration, radius
                 )
             else:
                 v_in_max = _junction_speed(prev[12], prev[11], unit, v, self.jerk)
@@ -1350,7 +1356,6 @@ class Firmware:
             prev = None
             v_in_max = safe
             begin = done
-        a = self.accel
         # the speed it ends at while it is the last block queued: its safe speed, or an arc
         # segment's hint (what still lets the head stop by the arc's end)
         last_exit = safe
@@ -1702,10 +1707,17 @@ class Firmware:
         return t + self._ct
 
     def _m204(self, args: str, t: float) -> float:
+        """Accelerations as Marlin 2.1 sets them: ``S`` (legacy) printing and travel, then
+        ``P`` printing, ``R`` retraction (E alone), ``T`` travel."""
         p = dict(_PARAMS.findall(args))
-        for key in ("S", "P"):
-            if p.get(key) and float(p[key]) > 0:
-                self.accel = float(p[key])
+        if p.get("S") and float(p["S"]) > 0:
+            self.accel = self.travel_accel = float(p["S"])
+        if p.get("P") and float(p["P"]) > 0:
+            self.accel = float(p["P"])
+        if p.get("R") and float(p["R"]) > 0:
+            self.retract_accel = float(p["R"])
+        if p.get("T") and float(p["T"]) > 0:
+            self.travel_accel = float(p["T"])
         return t + self._ct
 
     def _m205(self, args: str, t: float) -> float:
