@@ -12,7 +12,7 @@ from types import SimpleNamespace
 from fabpore.cli import main
 from fabpore.host.job import Job
 from fabpore.host.progress import Reporter, hms, status_line
-from fabpore.host.protocol import Protocol
+from fabpore.host.protocol import Protocol, State
 
 
 def _protocol() -> Protocol:
@@ -35,6 +35,13 @@ def test_status_line() -> None:
     assert "0:01:40 elapsed, ETA 0:05:00" in line
     assert "hotend 205/210°C bed 60/60°C" in line
     assert "2 resends, 0 timeouts" in line
+    assert "paused" not in line
+    p = _protocol()
+    p.state = State.PRINTING
+    p.receive("//action:pause", 105.0)  # the printer's Pause button
+    assert p.paused and "paused on the printer" in status_line(p, 110.0)
+    p.receive("//action:resume", 140.0)
+    assert not p.paused and p.stats.pauses == 1 and p.stats.paused_s == 35.0
 
 
 def test_reporter_tty_rewrites_one_line() -> None:
