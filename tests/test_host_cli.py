@@ -44,6 +44,31 @@ def test_status_line() -> None:
     assert not p.paused and p.stats.pauses == 1 and p.stats.paused_s == 35.0
 
 
+def test_eta_from_the_files_own_estimate() -> None:
+    # fabpore's header total and its ;TIME_ELAPSED: after each layer (Cura writes ;TIME: and
+    # the same comments): time left = the total less what the estimate had reached by the
+    # last line acknowledged; heating before the first layer is not in either
+    lines = ["; estimated printing time [s] = 600", "M109 S200", ";LAYER:0", "G1 X1 F600"]
+    lines += ["G1 X2", ";TIME_ELAPSED:100", ";LAYER:1", "G1 X3", ";TIME_ELAPSED:250", "G1 X4"]
+    job = Job(lines, total_bytes=1000)
+    while job.next_command() is not None:
+        pass
+    assert job.estimate == 600.0
+    assert [job.remaining(n) for n in (0, 1, 2, 3, 4, 5)] == [600, 600, 600, 500, 350, 350]
+    job = Job(lines, total_bytes=1000)
+    for _ in range(4):  # handed out to the window: the mark after command 3 has passed
+        job.next_command()
+    p = Protocol(job)
+    p.stats.started, p.stats.acked = 0.0, 3
+    p.job.bytes_read = 100  # 10 %: by the bytes the ETA would be 9 × the elapsed time
+    assert "0:05:00 elapsed, ETA 0:08:20" in status_line(p, 300.0)
+    cura = Job([";TIME:90", ";LAYER:0", "G1 X1", ";TIME_ELAPSED:30.5"])
+    while cura.next_command() is not None:
+        pass
+    assert cura.estimate == 90 and cura.remaining(1) == 59.5
+    assert Job(["G1 X1"]).remaining(1) is None  # none: the ETA goes by the bytes
+
+
 def test_reporter_tty_rewrites_one_line() -> None:
     out = io.StringIO()
     r = Reporter(out, tty=True, interval=0.0)

@@ -10,7 +10,9 @@ fan, layer; the position in the job's coordinates and Marlin's workspace offset)
 
 from __future__ import annotations
 
+import bisect
 import itertools
+import math
 import os
 from collections.abc import Callable, Iterable, Iterator
 from functools import reduce
@@ -80,6 +82,19 @@ LONG_CODES = frozenset(
 HEAT_WAIT_CODES = frozenset({"M109", "M190", "M191", "M116"})
 
 
+#: Header comments that give a file's time estimate: fabpore's (seconds) and Cura's.
+_ESTIMATE_KEYS = ("; estimated printing time [s] =", ";TIME:")
+
+
+def _seconds(text: str) -> float | None:
+    """A comment's number of seconds, or None if it is not one (or not finite, or negative)."""
+    try:
+        t = float(text.strip())
+    except ValueError:
+        return None
+    return t if math.isfinite(t) and t >= 0 else None
+
+
 class Job:
     """A job's commands, pulled one at a time with flat memory.
 
@@ -134,6 +149,12 @@ class Job:
         #: each ``;LAYER:`` comment's own number, in order (None where it has none): the
         #: layer messages name (:meth:`layer_text`), as the file and ``fabpore gcode`` do
         self.layer_names: list[int | None] = []
+        #: the file's own time estimate (s), from its header (fabpore's ``; estimated printing
+        #: time [s] = …``, Cura's ``;TIME:…``), and where it had got to: ``;TIME_ELAPSED:t``
+        #: after command ``n`` (the ends of layers), for :meth:`remaining`
+        self.estimate: float | None = None
+        self._mark_at: list[int] = []
+        self._mark_t: list[float] = []
 
     def next_command(self) -> str | None:
         """The next command (stripped), or ``None`` at the end of the job.
@@ -160,6 +181,13 @@ class Job:
                         self.layer_names.append(int(word[0]) if word else None)
                     except ValueError:
                         self.layer_names.append(None)
+                elif raw.startswith(";TIME_ELAPSED:", i):
+                    t = _seconds(raw[i + 14 :])
+                    if t is not None:
+                        self._mark_at.append(self.number)
+                        self._mark_t.append(t)
+                elif self.estimate is None and raw.startswith(_ESTIMATE_KEYS, i):
+                    self.estimate = _seconds(raw[i:].partition("=" if "=" in raw else ":")[2])
                 elif raw.startswith(";LAYER_COUNT:", i) and self.layers is None:
                     digits = raw[i + 13 :].strip()
                     if digits.isdigit():
@@ -199,6 +227,15 @@ class Job:
             parts.append(layer)
         where = f"line {number}" + (f" ({', '.join(parts)})" if parts else "")
         return f"{self.name}: {where}"
+
+    def remaining(self, acked: int) -> float | None:
+        """The file's own estimate of the time left once command *acked* has run (s): its
+        total less what its ``;TIME_ELAPSED:`` comments had reached by then; None for a job
+        without them (a design streamed: its totals come at its end)."""
+        if self.estimate is None or not self._mark_t:
+            return None
+        k = bisect.bisect_right(self._mark_at, acked) - 1
+        return max(self.estimate - (self._mark_t[k] if k >= 0 else 0.0), 0.0)
 
     def layer_name(self, count: int) -> int | None:
         """The layer a line after *count* ``;LAYER:`` comments is in, as the file numbers

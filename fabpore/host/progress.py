@@ -39,7 +39,10 @@ def status_line(protocol: Protocol, now: float) -> str:
     if s.started is not None:
         elapsed = now - s.started
         eta = ""
-        if fraction and 0.01 < fraction < 1.0:
+        left = job.remaining(s.acked)  # the file's own estimate, where it has one
+        if left is not None and fraction != 1.0:
+            eta = f", ETA {hms(left)}"
+        elif fraction and 0.01 < fraction < 1.0:
             eta = f", ETA {hms(elapsed * (1 - fraction) / fraction)}"
         parts.append(f"{hms(elapsed)} elapsed{eta}")
     else:
