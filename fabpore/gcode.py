@@ -534,6 +534,51 @@ def motion_lines(printer: PrinterProfile) -> list[str]:
     return out
 
 
+def fixed_time(
+    lines: Iterable[str],
+    printer: PrinterProfile,
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> float:
+    """The time of the start or end G-code's moves and dwells, s, as the body's is estimated.
+
+    Each move runs from a stop to a stop at its feed rate (E alone at the retraction's
+    acceleration, a move that extrudes at the print's, the others at the travel's), ``G4``
+    dwells its ``S`` or ``P``; heating waits, homing and probing are not timed (the estimate
+    leaves them out, as PrusaSlicer's does: they depend on the printer's state). *start*: where
+    the head is (the end G-code starts at the top of the part).
+    """
+    from fabpore.machine import MachineState, parameters, split_command, strip_command
+
+    st = MachineState()
+    st.x, st.y, st.z = (0.0 if c != c else float(c) for c in start)  # NaN: not known
+    a_r = printer.retract_accel or printer.accel
+    total = 0.0
+    for raw in lines:
+        command = strip_command(raw)
+        if not command:
+            continue
+        code, sub, rest = split_command(command)
+        if code == "G4" and sub is None:
+            words = dict(parameters(rest))
+            total += words.get("S", words.get("P", 0.0) / 1000.0)
+            continue
+        before = (st.x, st.y, st.z, st.e)
+        st.apply(command)
+        if code not in ("G0", "G1") or st.f <= 0:
+            continue
+        dx, dy, dz = st.x - before[0], st.y - before[1], st.z - before[2]
+        de = st.e - before[3]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if length > 0:
+            a = printer.accel if de > 0 else printer.travel_accel
+        elif de:
+            length, a = abs(de), a_r
+        else:
+            continue
+        total += float(stop_to_stop_time(np.array([length]), st.f / 60.0, a)[0])
+    return total
+
+
 def start_lines(settings: GcodeSettings) -> list[str]:
     """:func:`motion_lines`, the printer's start G-code, rendered, then G90, the E mode and
     ``G92 E0``."""
@@ -1164,6 +1209,9 @@ def body_blocks(
         out.append(f";TIME_ELAPSED:{fmt(stats.time_s, 2)}")  # Cura's: the estimate so far, s
         return out
 
+    # the start G-code's moves and dwells (its heating is not timed) come first; the end
+    # G-code's, from the top of the part, with the closing retraction
+    stats.time_s += fixed_time(start_lines(settings), p)
     for plan in plans:
         out = layer_lines(plan)
         stats.lines += len(out)
@@ -1171,6 +1219,7 @@ def body_blocks(
     out = []
     retract(out)
     stats.lines += len(out)
+    stats.time_s += fixed_time(end_lines(settings), p, (head.x, head.y, head.z))
     yield out
 
 

@@ -11,7 +11,7 @@ from conftest import assert_clean_error, run_cli
 
 from fabpore import load_design
 from fabpore.emulator.firmware import Firmware, MarlinConfig
-from fabpore.gcode import GcodeStats
+from fabpore.gcode import GcodeStats, fixed_time, start_lines
 from fabpore.gcodeio import parse_words
 from fabpore.pipeline import SliceOptions, gcode_jobs
 from fabpore.printspec import MIN_LAYER_TIME, MIN_PRINT_SPEED
@@ -43,7 +43,9 @@ def tiny(write_design) -> Path:
 def _layer_estimates(design: Path, **options) -> tuple[np.ndarray, GcodeStats]:
     """The writer's estimate of each layer's time (s), from its running total."""
     job = gcode_jobs(load_design(design), SliceOptions(**options))[0]
-    stats, times, before = GcodeStats(), [], 0.0
+    s = job.gcode_settings
+    # the running total starts with the start G-code's moves (fixed_time): not a layer's
+    stats, times, before = GcodeStats(), [], fixed_time(start_lines(s), s.printer)
     for _ in job.body_blocks(stats, workers=1):
         times.append(stats.time_s - before)
         before = stats.time_s

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from fabpore import load_design
+from fabpore.gcode import end_lines, fixed_time, start_lines
 from fabpore.pipeline import SliceOptions, gcode_jobs, progress_line
 from fabpore.profiles import load_printer
 
@@ -46,7 +47,13 @@ def test_time_elapsed_after_every_layer_and_no_m73_by_default(tmp_path: Path) ->
     assert not any(ln.startswith("M73") for ln in lines)
     elapsed = [float(ln.split(":")[1]) for ln in lines if ln.startswith(";TIME_ELAPSED:")]
     assert len(elapsed) == stats.layers and elapsed == sorted(elapsed)
-    assert elapsed[-1] == pytest.approx(stats.time_s, abs=0.5)  # less the closing retraction
+    # the total adds the closing retraction and the end G-code's moves (fixed_time), and the
+    # first layer's mark the start G-code's
+    s = job.gcode_settings
+    end = fixed_time(end_lines(s), s.printer, (100.0, 100.0, stats.layers * 0.2))
+    assert end > 1.0
+    assert elapsed[-1] + end == pytest.approx(stats.time_s, abs=0.5)
+    assert elapsed[0] > fixed_time(start_lines(s), s.printer) > 0.5
     # each closes its layer: the next line starts the next one
     ends = [i for i, ln in enumerate(lines) if ln.startswith(";TIME_ELAPSED:")]
     assert all(lines[i + 1].startswith(";LAYER:") for i in ends[:-1])
