@@ -13,7 +13,7 @@ from conftest import run_cli
 
 from fabpore import resources
 from fabpore.emulator.firmware import MIN_PLANNER_SPEED, Firmware, MarlinConfig
-from fabpore.gcode import GcodeSettings, motion_lines, start_lines
+from fabpore.gcode import GcodeSettings, fixed_time, motion_lines, start_lines
 from fabpore.profiles import load_material, load_printer
 
 
@@ -22,7 +22,7 @@ from fabpore.profiles import load_material, load_printer
     [
         ("generic-marlin", ["M204 P1000 R1000 T1500", "M205 J0.013"]),
         ("creality-ender3", ["M204 P500 R500 T1000", "M205 J0.08"]),
-        ("prusa-mk3s", ["M204 P1000 R1000 T1250", "M205 J0.0256"]),  # Prusa's reads P R T too
+        ("prusa-mk3s", ["M204 P1000 R1250 T1250", "M205 J0.0256"]),  # Prusa's reads P R T too
     ],
 )
 def test_the_file_sets_what_the_estimate_assumes(printer: str, lines: list[str]) -> None:
@@ -37,6 +37,19 @@ def test_the_file_sets_what_the_estimate_assumes(printer: str, lines: list[str])
     # Marlin refuses a J outside 0.01-0.3 (Error:?J out of range): then M204 alone
     assert motion_lines(dataclasses.replace(p, junction_deviation=0.005)) == [lines[0]]
     assert motion_lines(dataclasses.replace(p, emit_motion=False)) == []
+
+
+def test_the_start_and_end_gcode_are_timed_as_the_body() -> None:
+    p = load_printer("generic-marlin")  # 1000 / 1500 mm/s², retractions at 1000
+    # a dwell, a Z move from the homed 0 at 10 mm/s, a prime (E alone), a purge line
+    lines = ["G28", "G4 S2", "G4 P500", "G1 Z5 F600", "M109 S215", "G92 E0", "G1 E3 F1200",
+             "G1 X60 E9 F1000"]  # fmt: skip
+    expected = 2.5 + _trap(5, 10, 1500, 0) + _trap(3, 20, 1000, 0) + _trap(60, 1000 / 60, 1000, 0)
+    assert fixed_time(lines, p) == pytest.approx(expected)
+    # the end G-code starts at the top of the part: an absolute lift of 2 mm, not 52
+    end = ["G1 Z52 F600", "G91", "G1 Z1", "G90"]
+    lift = _trap(2, 10, 1500, 0) + _trap(1, 10, 1500, 0)
+    assert fixed_time(end, p, (10.0, 10.0, 50.0)) == pytest.approx(lift)
 
 
 def test_a_profile_can_leave_the_firmwares_motion(tmp_path: Path) -> None:
