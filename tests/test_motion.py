@@ -108,21 +108,23 @@ def test_the_emulator_takes_m204_as_marlin(setting: str, move: str, accel: float
 
 
 @pytest.mark.parametrize(
-    ("design", "printer", "layers"),
+    ("design", "printer", "material", "layers"),
     [
-        ("fig3a", "creality-ender3", 225),  # 500 / 1000 mm/s², J 0.08: loops and pores
-        ("fig5", "generic-marlin", 25),  # 1000 / 1500 mm/s², J 0.013: thin walls, bead by bead
+        ("fig3a", "creality-ender3", "pla", 225),  # 500 / 1000 mm/s², J 0.08: loops and pores
+        ("fig3a", "creality-ender3", "petg", 225),  # PETG combs: routes round the pores
+        ("fig5", "generic-marlin", "pla", 25),  # 1000 / 1500 mm/s², J 0.013: thin walls
     ],
 )
 def test_the_estimate_is_the_emulated_printers_time(
-    tmp_path: Path, design: str, printer: str, layers: int
+    tmp_path: Path, design: str, printer: str, material: str, layers: int
 ) -> None:
     # per layer, the header's ;TIME_ELAPSED: against the firmware model fed as fast as it
     # reads (an ideal host), an M400 at each layer change; heating and homing left out (the
     # estimate leaves them out). fig5's beads follow one another without a stop: an estimate
     # that stopped at each was 15-20 % long there.
     out = tmp_path / "e.gcode"
-    proc = run_cli("gcode", design, "--printer", printer, "-o", str(out), "-q")
+    args = ("gcode", design, "--printer", printer, "--material", material, "-o", str(out), "-q")
+    proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
     skip = ("M109", "M190", "M104", "M140", "G28", "G4")
     lines, est, before, k = [], [], 0.0, 0
