@@ -527,8 +527,8 @@ def motion_lines(printer: PrinterProfile) -> list[str]:
     ``[motion] emit = false``."""
     if not printer.emit_motion:
         return []
-    retract = printer.retract_accel or printer.accel
-    out = [f"M204 P{fmt(printer.accel)} R{fmt(retract)} T{fmt(printer.travel_accel)}"]
+    a, a_r, a_t = printer.accel, printer.retraction_accel, printer.travel_accel
+    out = [f"M204 P{fmt(a)} R{fmt(a_r)} T{fmt(a_t)}"]
     if JD_MIN <= printer.junction_deviation <= JD_MAX:
         out.append(f"M205 J{fmt(printer.junction_deviation, 4)}")
     return out
@@ -551,7 +551,7 @@ def fixed_time(
 
     st = MachineState()
     st.x, st.y, st.z = (0.0 if c != c else float(c) for c in start)  # NaN: not known
-    a_r = printer.retract_accel or printer.accel
+    a_r = printer.retraction_accel
     total = 0.0
     for raw in lines:
         command = strip_command(raw)
@@ -863,7 +863,7 @@ def body_blocks(
 
     # a retraction and its priming, each E alone from a stop to a stop at the retraction
     # acceleration (motion_lines sets it on the printer)
-    a_r = p.retract_accel or p.accel
+    a_r = p.retraction_accel
     rt = float(stop_to_stop_time(np.array([r.length]), r.speed, a_r)[0])
     dt = float(stop_to_stop_time(np.array([r.length]), r.deretract_speed or r.speed, a_r)[0])
     ht = 2 * r.lift / p.speeds["z"]

@@ -337,7 +337,8 @@ class PrinterProfile:
     accel, travel_accel : float
         mm/s².
     retract_accel : float
-        mm/s², retractions and primings (E alone); ``[motion] retract_accel``, else ``accel``.
+        mm/s², retractions and primings (E alone), ``[motion] retract_accel``; 0 when not
+        given (:attr:`retraction_accel` is then ``accel``).
     junction_deviation : float
         Marlin's junction deviation, mm (used by the time estimate).
     emit_motion : bool
@@ -370,7 +371,12 @@ class PrinterProfile:
     end_gcode: str
     progress: bool = False
     emit_motion: bool = True
-    retract_accel: float = 0.0  # 0: not given (``accel``; see the loader)
+    retract_accel: float = 0.0  # 0: not given (``accel``; see :attr:`retraction_accel`)
+
+    @property
+    def retraction_accel(self) -> float:
+        """mm/s² of a retraction or priming: ``retract_accel``, else ``accel``."""
+        return self.retract_accel or self.accel
 
 
 @dataclass(frozen=True)
@@ -483,7 +489,7 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
         end_gcode=t["gcode"]["end"],
         progress=bool(p.get("progress", False)),
         emit_motion=bool(t["motion"].get("emit", True)),
-        retract_accel=t["motion"].get("retract_accel", t["motion"]["accel"]),
+        retract_accel=t["motion"].get("retract_accel", 0.0),
     )
 
 

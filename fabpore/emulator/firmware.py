@@ -63,6 +63,7 @@ from typing import Any
 
 from fabpore.constants import EMULATOR_BYTE_SLACK
 from fabpore.emulator.options import Fault
+from fabpore.machine import TAU, radius_centre
 
 INF = math.inf
 
@@ -396,7 +397,6 @@ def _junction_speed(
     return vj
 
 
-TAU = 2.0 * math.pi
 #: Marlin 2.1's arc settings (Configuration_adv.h): MAX_ARC_SEGMENT_MM, MIN_ARC_SEGMENT_MM and
 #: MIN_CIRCLE_SEGMENTS (an arc's segments at least this many a full turn, pro rata).
 ARC_SEGMENT_MAX = 1.0
@@ -1471,13 +1471,9 @@ class Firmware:
         off_i = off_j = 0.0
         if p.get("R"):
             r = float(p["R"])
-            if r and (x0 != x1 or y0 != y1):
-                hx, hy = (x1 - x0) * 0.5, (y1 - y0) * 0.5
-                side = -1.0 if clockwise != (r < 0) else 1.0
-                half = math.hypot(hx, hy)
-                h2 = (r - half) * (r + half)
-                h = math.sqrt(h2) if h2 >= 0 else 0.0
-                off_i, off_j = hx - hy / half * side * h, hy + hx / half * side * h
+            if r and (x0 != x1 or y0 != y1):  # Marlin's rule, as the safety check follows it
+                cx, cy = radius_centre((x0, y0), (x1, y1), r, clockwise)
+                off_i, off_j = cx - x0, cy - y0
         else:
             if p.get("I"):
                 off_i = float(p["I"])
