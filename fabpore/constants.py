@@ -6,8 +6,16 @@ GEOM_RTOL = 1e-9
 #: G-code: segments shorter than this (mm) are not extrusions of their own (reader, writer).
 GCODE_MIN_SEGMENT = 1e-6
 
+#: G-code: runs over air printed with the overhang fan less than this far apart (mm of
+#: extrusion, a few hundredths of a second) are one run: the fan is not switched back for it.
+GCODE_FAN_JOIN = 2.0
+
 #: Safety envelope: slack allowed beyond the build volume for rounding, mm.
 SAFETY_SLACK = 1e-3
+
+#: Marlin's default most Z accelerates (``DEFAULT_MAX_ACCELERATION``'s Z, ``M201 Z``), mm/s²:
+#: a printer profile's ``[motion] z_accel`` when it gives none.
+MARLIN_Z_ACCEL = 100.0
 
 # --- host (print-now) -----------------------------------------------------------------------
 #: Seconds without progress (an ``ok``, a resend, a busy or heating report) before an M105 poke.

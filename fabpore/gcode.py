@@ -39,7 +39,7 @@ import numpy as np
 import shapely
 
 from fabpore._version import __version__
-from fabpore.constants import GCODE_MIN_SEGMENT
+from fabpore.constants import GCODE_FAN_JOIN, GCODE_MIN_SEGMENT
 from fabpore.paths import BEAD_KINDS, FlatBeads, LayerPlan, flat_beads
 from fabpore.printspec import MIN_PRINT_SPEED
 from fabpore.profiles import (
@@ -237,6 +237,8 @@ class GcodeStats:
     fan_layers : int
         Layers whose fan ran faster than the material's ``fan`` for being short
         (``fan_below_layer_time``).
+    overhang_fan_runs : int
+        Runs of extrusion over air printed with the material's ``overhang_fan``.
     lines : int
         Body lines written.
     section_area, dropped_area : float
@@ -256,6 +258,7 @@ class GcodeStats:
     slowed_layers: int = 0
     slowed_s: float = 0.0
     fan_layers: int = 0
+    overhang_fan_runs: int = 0
     lines: int = 0
     section_area: float = 0.0
     dropped_area: float = 0.0
@@ -542,7 +545,8 @@ def fixed_time(
     """The time of the start or end G-code's moves and dwells, s, as the body's is estimated.
 
     Each move runs from a stop to a stop at its feed rate (E alone at the retraction's
-    acceleration, a move that extrudes at the print's, the others at the travel's), ``G4``
+    acceleration, a move that extrudes at the print's, the others at the travel's; one along
+    Z no faster than ``z_accel`` allows its share of the move), ``G4``
     dwells its ``S`` or ``P``; heating waits, homing and probing are not timed (the estimate
     leaves them out, as PrusaSlicer's does: they depend on the printer's state). *start*: where
     the head is (the end G-code starts at the top of the part).
@@ -571,6 +575,8 @@ def fixed_time(
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         if length > 0:
             a = printer.accel if de > 0 else printer.travel_accel
+            if dz:  # Z's share within its maximum, as the firmware holds it
+                a = min(a, printer.z_accel * length / abs(dz))
         elif de:
             length, a = abs(de), a_r
         else:
@@ -629,6 +635,8 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         out.append(f"; travel = {settings.travel}")
     if settings.overhang_speed is not None:
         out.append(f"; overhang_speed = {fmt(settings.overhang_speed)}")
+    if m.overhang_fan is not None:
+        out.append(f"; overhang_fan = {fmt(m.overhang_fan, 3)}")
     if settings.elephant_foot > 0:
         out.append(f"; elephant_foot = {fmt(settings.elephant_foot)}")
     if settings.min_layer_time > 0:
@@ -734,6 +742,12 @@ def body_blocks(
     # the layer below's section for the overhang test: "bed" before the first layer
     below: list[Any] = ["bed"]
     slow_kinds = np.array([BEAD_KINDS.index(k) for k in ("outer", "inner", "thin")])
+    # the overhang fan: perimeters, thin walls and solid infill (bridges) over air
+    fan_kinds = np.array([BEAD_KINDS.index(k) for k in ("outer", "inner", "thin", "solid")])
+    s_over = -1 if m.overhang_fan is None else round(255 * m.overhang_fan)
+    # only where it can be above a layer's own duty (at least the material's fan)
+    fan_over = s_over > round(255 * m.fan)
+    fan_runs: list[tuple[np.ndarray, np.ndarray]] = []  # the layer's: first and last lines
     t_min, v_min = settings.min_layer_time, settings.min_print_speed
     layer_t0 = [0.0]  # stats.time_s when the current layer began
     ramp = m.fan_below_layer_time > 0 and m.short_layer_fan > m.fan
@@ -777,8 +791,9 @@ def body_blocks(
         evals_end: np.ndarray,
         pre: tuple[np.ndarray, ...],
         routes: tuple[np.ndarray, list[str], np.ndarray] | None = None,
-    ) -> None:
-        """A layer's beads in print order, each after its travel, all at once.
+    ) -> np.ndarray:
+        """A layer's beads in print order, each after its travel, all at once; each move's
+        index in *out* (in the order of *moves*).
 
         Before bead *t* (in ``printed``): if the travel to it is at least 1e-6 mm, a retraction
         when it leaves the part (unless the head is retracted already), a hop up when it leaves
@@ -834,6 +849,7 @@ def body_blocks(
         ]
         where = np.repeat(off + pre - mfirst, c) + np.arange(len(moves))
         lines[where] = mv
+        base = len(out)
         out += lines.tolist()
         # the time and length of each bead's prefix, added in the order of its lines
         if routes is not None:
@@ -860,13 +876,17 @@ def body_blocks(
                 stats.time_s += dt
         stats.retractions += int(has_r.sum())
         head.retracted = False
+        return where + base
 
     # a retraction and its priming, each E alone from a stop to a stop at the retraction
     # acceleration (motion_lines sets it on the printer)
     a_r = p.retraction_accel
     rt = float(stop_to_stop_time(np.array([r.length]), r.speed, a_r)[0])
     dt = float(stop_to_stop_time(np.array([r.length]), r.deretract_speed or r.speed, a_r)[0])
-    ht = 2 * r.lift / p.speeds["z"]
+    # a hop up and down, and the layer change: Z alone, at the travel's acceleration held
+    # within Z's maximum (the firmware's M201 Z)
+    z_v, z_a = p.speeds["z"], min(p.travel_accel, p.z_accel)
+    ht = 2 * float(stop_to_stop_time(np.array([r.lift]), z_v, z_a)[0])
 
     def prefix(
         dist: np.ndarray,
@@ -985,10 +1005,13 @@ def body_blocks(
                 hi = mid
         return best
 
-    def overhanging(region: Any, mid: np.ndarray, kind: np.ndarray) -> np.ndarray:
-        """(s,) bool: perimeter and thin-wall segments (of *kind* (s,) codes) whose mid-points
-        *mid* (s, 2) lie outside the layer below's section *region* (None: there is none)."""
-        out = np.isin(kind, slow_kinds)
+    def overhanging(
+        region: Any, mid: np.ndarray, kind: np.ndarray, kinds: np.ndarray
+    ) -> np.ndarray:
+        """(s,) bool: the segments of the *kinds* (codes; *kind* (s,) each segment's) whose
+        mid-points *mid* (s, 2) lie outside the layer below's section *region* (None: there
+        is none)."""
+        out = np.isin(kind, kinds)
         if region is not None and out.any():
             idx = np.flatnonzero(out)
             out[idx] = ~shapely.contains_xy(region, mid[idx, 0], mid[idx, 1])
@@ -1090,13 +1113,21 @@ def body_blocks(
         v = speeds[seg_bead]
         first = np.r_[True, seg_bead[1:] != seg_bead[:-1]]
         last = np.r_[seg_bead[1:] != seg_bead[:-1], True]
-        over = None
-        if v_over is not None and not isinstance(below[0], str):
-            over = overhanging(below[0], ends - 0.5 * d, fb.kind[seg_bead])
-            if over.any():
-                v = np.where(over, np.minimum(v, v_over), v)
-            else:
-                over = None
+        over = hang = None
+        fan_here = fan_over and plan.index >= m.fan_from_layer
+        if (v_over is not None or fan_here) and not isinstance(below[0], str):
+            kind_s = fb.kind[seg_bead]
+            hang = overhanging(
+                below[0], ends - 0.5 * d, kind_s, fan_kinds if fan_here else slow_kinds
+            )
+            if v_over is not None:
+                over = hang & np.isin(kind_s, slow_kinds) if fan_here else hang
+                if over.any():
+                    v = np.where(over, np.minimum(v, v_over), v)
+                else:
+                    over = None
+            if not fan_here or not hang.any():
+                hang = None
         # travels: from where the head is (then each bead's end) to each bead's start
         printed = np.flatnonzero(counts)
         starts = xy_all[first_v[printed]]
@@ -1147,9 +1178,12 @@ def body_blocks(
         if over is not None:
             stats.overhang_mm += float(lengths[over].sum())
         evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
-        _assemble_beads(
+        at = _assemble_beads(
             out, names, printed, counts, starts, dist, moves, feeds, evals_end, pre, routes
         )
+        if hang is not None:
+            first_seg, last_seg = overhang_runs(hang, lengths, GCODE_FAN_JOIN)
+            fan_runs.append((at[first_seg], at[last_seg]))
         last = int(printed[-1])
         head.kind = names[last]
         head.f = speeds[last] * 60.0
@@ -1163,6 +1197,7 @@ def body_blocks(
         out: list[str] = []
         k = plan.index
         layer_t0[0] = stats.time_s
+        fan_runs.clear()
         stats.layers += 1
         stats.section_area += float(plan.section_area)
         if plan.dropped_area > 0:
@@ -1182,7 +1217,7 @@ def body_blocks(
         if r.on_layer_change and not math.isnan(head.z):
             retract(out)
         if not math.isnan(head.z):
-            stats.time_s += abs(plan.z - head.z) / p.speeds["z"]
+            stats.time_s += float(stop_to_stop_time(np.array([abs(plan.z - head.z)]), z_v, z_a)[0])
         head.z = float(plan.z)
         out.append(f"G1 Z{fmt(plan.z)} F{fmt(z_feed, 0)}")
         region = plan.region
@@ -1193,7 +1228,7 @@ def body_blocks(
         fb = flat_beads(plan)
         if len(fb):
             beads_lines(out, fb, plan, region)
-        if v_over is not None:
+        if v_over is not None or fan_over:
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
         if fan_at >= 0:
             duty = m.fan
@@ -1201,6 +1236,10 @@ def body_blocks(
                 plain = stats.time_s - layer_t0[0] - (stats.slowed_s - slowed_before)
                 duty = fan_duty(plain, m.fan, m.short_layer_fan, m.fan_below_layer_time, t_min)
             s = round(255 * duty)
+            if fan_runs and s_over > s:  # over air the overhang fan, then the layer's again
+                a, b = fan_runs[0]
+                out = with_fan_runs(out, a, b, f"M106 S{s_over}", f"M106 S{s}" if s else "M107")
+                stats.overhang_fan_runs += len(a)
             if s != head.fan:
                 head.fan = s
                 out.insert(fan_at, f"M106 S{s}" if s > 0 else "M107")
@@ -1221,6 +1260,48 @@ def body_blocks(
     stats.lines += len(out)
     stats.time_s += fixed_time(end_lines(settings), p, (head.x, head.y, head.z))
     yield out
+
+
+def overhang_runs(
+    hang: np.ndarray, lengths: np.ndarray, join: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The runs of overhanging segments: each one's first and last segment, (r,) each.
+
+    Parameters
+    ----------
+    hang : (s,) bool
+        The layer's extruding segments in print order that lie over air.
+    lengths : (s,) float
+        Their lengths, mm.
+    join : float
+        Runs less than this far apart (mm of extrusion between them) are one run: the fan is
+        not switched back for a moment.
+    """
+    edges = np.diff(np.r_[0, hang.astype(np.int8), 0])
+    first = np.flatnonzero(edges == 1)
+    last = np.flatnonzero(edges == -1) - 1
+    if len(first) > 1:
+        cum = np.r_[0.0, np.cumsum(lengths)]
+        apart = cum[first[1:]] - cum[last[:-1] + 1] >= join
+        first, last = first[np.r_[True, apart]], last[np.r_[apart, True]]
+    return first, last
+
+
+def with_fan_runs(
+    lines: list[str], first: np.ndarray, last: np.ndarray, on: str, off: str
+) -> list[str]:
+    """*lines* with *on* before each line ``first[i]`` and *off* after each ``last[i]``
+    (increasing, ``first[i] ≤ last[i] < first[i + 1]``)."""
+    out: list[str] = []
+    at = 0
+    for a, b in zip(first.tolist(), last.tolist(), strict=True):
+        out += lines[at:a]
+        out.append(on)
+        out += lines[a : b + 1]
+        out.append(off)
+        at = b + 1
+    out += lines[at:]
+    return out
 
 
 def kind_names() -> tuple[str, ...]:

@@ -45,7 +45,12 @@ from pathlib import Path
 from typing import Any
 
 from fabpore import resources
-from fabpore.constants import HOST_LINE_FRAMING, HOST_MAX_LINE, MARLIN_LINE_NUMBER_DIGITS
+from fabpore.constants import (
+    HOST_LINE_FRAMING,
+    HOST_MAX_LINE,
+    MARLIN_LINE_NUMBER_DIGITS,
+    MARLIN_Z_ACCEL,
+)
 from fabpore.errors import InputError, ProfileError
 from fabpore.printspec import (
     ADHESION_MAX_MM,
@@ -145,6 +150,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "travel_accel": _f(10.0, 100000.0),
         "junction_deviation": _f(0.001, 1.0),
         "retract_accel": _f(10.0, 100000.0, required=False),
+        "z_accel": _f(1.0, 100000.0, required=False),
         "emit": _Key("bool", required=False),
     },
     "retraction": {
@@ -171,6 +177,7 @@ _MATERIAL_SCHEMA: dict[str, dict[str, _Key]] = {
         "fan_from_layer": _i(0, 1000),
         "fan_max": _f(0.0, 1.0, required=False),
         "fan_below_layer_time": _f(0.0, FAN_BELOW_LAYER_TIME_MAX, required=False),
+        "overhang_fan": _f(0.0, 1.0, required=False),
         "flow": _f(0.5, 1.5),
         "travel": _Key("choice", choices=TRAVELS, required=False),
         "min_layer_time": _f(0.0, MIN_LAYER_TIME_MAX, required=False),
@@ -341,6 +348,10 @@ class PrinterProfile:
         given (:attr:`retraction_accel` is then ``accel``).
     junction_deviation : float
         Marlin's junction deviation, mm (used by the time estimate).
+    z_accel : float
+        The firmware's most Z may accelerate, mm/s² (its ``M201 Z``; ``[motion] z_accel``,
+        default Marlin's 100): a move along Z (the layer change, a hop) accelerates no faster
+        than that, whatever ``M204`` says. For the estimate only: it is not written.
     emit_motion : bool
         Write ``accel``, ``travel_accel`` and ``junction_deviation`` into the G-code
         (``M204``/``M205`` before the start G-code), so that the printer runs what the time
@@ -372,6 +383,7 @@ class PrinterProfile:
     progress: bool = False
     emit_motion: bool = True
     retract_accel: float = 0.0  # 0: not given (``accel``; see :attr:`retraction_accel`)
+    z_accel: float = MARLIN_Z_ACCEL
 
     @property
     def retraction_accel(self) -> float:
@@ -399,6 +411,10 @@ class MaterialProfile:
         Layers estimated shorter than this (s) run the fan faster than *fan*: at *fan_max*
         below the minimum layer time, in proportion between the two (PrusaSlicer's
         ``fan_below_layer_time``; :func:`fabpore.gcode.fan_duty`); 0: always *fan*.
+    overhang_fan : float or None
+        The fan's duty (0..1) while perimeters, thin walls and solid infill print over air
+        (PrusaSlicer's ``bridge_fan_speed``: bridges and overhangs), where it is above the
+        layer's own duty, from *fan_from_layer* on; None: the layer's duty throughout.
     flow : float
         Extrusion multiplier.
     retraction_length, retraction_speed : float or None
@@ -428,6 +444,7 @@ class MaterialProfile:
     min_print_speed: float | None = None
     fan_max: float | None = None
     fan_below_layer_time: float = 0.0
+    overhang_fan: float | None = None
 
     @property
     def short_layer_fan(self) -> float:
@@ -490,6 +507,7 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
         progress=bool(p.get("progress", False)),
         emit_motion=bool(t["motion"].get("emit", True)),
         retract_accel=t["motion"].get("retract_accel", 0.0),
+        z_accel=t["motion"].get("z_accel", MARLIN_Z_ACCEL),
     )
 
 

@@ -40,16 +40,22 @@ def test_the_file_sets_what_the_estimate_assumes(printer: str, lines: list[str])
 
 
 def test_the_start_and_end_gcode_are_timed_as_the_body() -> None:
-    p = load_printer("generic-marlin")  # 1000 / 1500 mm/s², retractions at 1000
-    # a dwell, a Z move from the homed 0 at 10 mm/s, a prime (E alone), a purge line
+    p = load_printer("generic-marlin")  # 1000 / 1500 mm/s², retractions at 1000, Z at 100
+    # a dwell, a Z move from the homed 0 at 10 mm/s (Z's 100 mm/s², not the travel's 1500), a
+    # prime (E alone), a purge line
     lines = ["G28", "G4 S2", "G4 P500", "G1 Z5 F600", "M109 S215", "G92 E0", "G1 E3 F1200",
              "G1 X60 E9 F1000"]  # fmt: skip
-    expected = 2.5 + _trap(5, 10, 1500, 0) + _trap(3, 20, 1000, 0) + _trap(60, 1000 / 60, 1000, 0)
+    expected = 2.5 + _trap(5, 10, 100, 0) + _trap(3, 20, 1000, 0) + _trap(60, 1000 / 60, 1000, 0)
     assert fixed_time(lines, p) == pytest.approx(expected)
-    # the end G-code starts at the top of the part: an absolute lift of 2 mm, not 52
-    end = ["G1 Z52 F600", "G91", "G1 Z1", "G90"]
-    lift = _trap(2, 10, 1500, 0) + _trap(1, 10, 1500, 0)
+    # the end G-code starts at the top of the part: an absolute lift of 2 mm, not 52; a move
+    # up and across holds Z's share (3/5 of the move) within its 100 mm/s²
+    end = ["G1 Z52 F600", "G91", "G1 Z1", "G90", "G1 X14 Z56 F600"]
+    lift = _trap(2, 10, 100, 0) + _trap(1, 10, 100, 0) + _trap(5, 10, 100 * 5 / 3, 0)
     assert fixed_time(end, p, (10.0, 10.0, 50.0)) == pytest.approx(lift)
+    # a profile's own z_accel
+    assert fixed_time(["G1 Z5 F600"], dataclasses.replace(p, z_accel=50.0)) == pytest.approx(
+        _trap(5, 10, 50, 0)
+    )
 
 
 def test_a_profile_can_leave_the_firmwares_motion(tmp_path: Path) -> None:
@@ -105,6 +111,29 @@ def test_the_emulator_takes_m204_as_marlin(setting: str, move: str, accel: float
     d, v = (5.0, 25.0) if move.startswith("G1 E") else (100.0, 100.0)
     # (the move starts after M204's and its own 0.0002 s of command time)
     assert t == pytest.approx(0.0004 + _trap(d, v, accel, MIN_PLANNER_SPEED), abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("setting", "move", "d", "v", "accel"),
+    [
+        ("", "G1 Z10 F300", 10.0, 5.0, 100.0),  # Z alone: Z's maximum, not the travel's 3000
+        ("", "G1 X10 Z10 F420", 200**0.5, 7.0, 100.0 * 2**0.5),  # Z's share of the move
+        ("M201 Z50", "G1 Z10 F300", 10.0, 5.0, 50.0),  # M201 sets it
+        ("M201 Z50 E400", "G1 E5 F1500", 5.0, 25.0, 400.0),  # E alone: E's maximum
+        ("M203 Z2", "G1 Z10 F300", 10.0, 2.0, 100.0),  # M203: no axis faster than its own
+        ("M201 X500 Y600", "G1 X30 Y40 F6000", 50.0, 100.0, 750.0),  # Y bites: 600 / 0.8
+        ("M201 X0 Y-5", "G1 X100 F6000", 100.0, 100.0, 3000.0),  # not positive: left as it was
+    ],
+)
+def test_the_emulator_holds_each_axis_within_its_maximum(
+    setting: str, move: str, d: float, v: float, accel: float
+) -> None:
+    # Marlin's planner limits a block's acceleration so that no axis exceeds its M201 maximum
+    # (a·|Δaxis|/length ≤ max): a Z move or a hop runs at Z's 100 mm/s², not M204's
+    fw = _booted()
+    t = _m400_time(fw, (setting + "\n" if setting else "") + move)
+    start = 0.0004 if setting else 0.0002
+    assert t == pytest.approx(start + _trap(d, v, accel, MIN_PLANNER_SPEED), abs=1e-6)
 
 
 @pytest.mark.parametrize(

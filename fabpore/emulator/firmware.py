@@ -44,9 +44,8 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   ``//action:resume`` S seconds later, ``//action:cancel``.
 
 Not modelled: SD card, ``G20/G21``, paren comments and quoted strings (off in the default
-configuration), the Stopped state, per-axis acceleration limits but along a junction
-(``M201``; a move takes ``M204``'s acceleration whatever its axes), ``M205`` reports, a
-blocking TX buffer.
+configuration), the Stopped state, ``M201``'s XY frequency limit (``F``, ``S``), ``M205``
+reports, a blocking TX buffer.
 """
 
 from __future__ import annotations
@@ -564,6 +563,9 @@ class Firmware:
         self.retract_accel = cfg.retract_acceleration  # M204 R: E alone
         self.junction_deviation = cfg.junction_deviation  # M205 J; 0: classic jerk
         self.jerk = list(cfg.jerk)  # M205 X Y Z E
+        self.max_accel = list(cfg.max_acceleration)  # M201 X Y Z E
+        self.max_feed = list(cfg.max_feedrate)  # M203 X Y Z E
+        self._accel_floor = min(self.max_accel)  # below it no axis's limit can bite
         self.rel = [False, False, False, False]
         self.fan = 0
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
@@ -1202,6 +1204,8 @@ class Firmware:
             ("M", 140): self._m140,
             ("M", 155): self._m155,
             ("M", 190): self._m190,
+            ("M", 201): self._m201,
+            ("M", 203): self._m203,
             ("M", 204): self._m204,
             ("M", 205): self._m205,
             ("M", 220): self._m220,
@@ -1213,7 +1217,7 @@ class Firmware:
             table[("G", 3)] = self._g3
         if self.cfg.progress:  # SET_PROGRESS_MANUALLY (off by default): M73 P… R… taken
             table[("M", 73)] = self._nop
-        for code in (17, 18, 84, 75, 76, 77, 92, 201, 203, 221, 999):
+        for code in (17, 18, 84, 75, 76, 77, 92, 221, 999):
             table[("M", code)] = self._nop
         self._codes = table
         self._fast = {f"{letter}{code}": h for (letter, code), h in table.items()}
@@ -1311,8 +1315,7 @@ class Firmware:
             e_only = True
         else:
             return t_ready
-        cfg = self.cfg
-        vmax = cfg.max_feedrate
+        vmax = self.max_feed
         v = self.feedrate * self.feed_percent * 0.01
         if e_only:
             v = min(v, vmax[3])
@@ -1341,13 +1344,25 @@ class Firmware:
             unit = (dx / n4, dy / n4, dz / n4, de / n4)
         else:  # the direction cosines (per mm of the move's length) of each axis
             unit = (dx / dist, dy / dist, dz / dist, de / dist)
-        # Marlin's block acceleration: M204 R for E alone, P for a move that extrudes, T else
+        # Marlin's block acceleration: M204 R for E alone, P for a move that extrudes, T else;
+        # then no axis past its own maximum (M201): a·|Δ|/length ≤ that axis's
         a = self.retract_accel if e_only else self.accel if de else self.travel_accel
+        if a > self._accel_floor:
+            ma = self.max_accel
+            if e_only:
+                if a > ma[3]:
+                    a = ma[3]
+            else:
+                for dk, top in ((dx, ma[0]), (dy, ma[1]), (dz, ma[2]), (de, ma[3])):
+                    if dk:
+                        share = (dk if dk > 0 else -dk) / dist
+                        if a * share > top:
+                            a = top / share
         if bl and bl[-1][1] > done:  # it follows the last block without a stop
             prev = bl[-1]
             if jd > 0:
                 v_in_max = _jd_speed(
-                    prev[12], prev[11], unit, v, dist, a, jd, cfg.max_acceleration, radius
+                    prev[12], prev[11], unit, v, dist, a, jd, self.max_accel, radius
                 )
             else:
                 v_in_max = _junction_speed(prev[12], prev[11], unit, v, self.jerk)
@@ -1506,12 +1521,12 @@ class Firmware:
             return t_ready
         segments = arc_segments(flat, min_segments)
         if segments > 1:
-            cfg = self.cfg
             theta = turn / segments
             seg_mm = flat / segments
-            a_lim = min(cfg.max_acceleration[0], cfg.max_acceleration[1])
+            ma = self.max_accel
+            a_lim = min(ma[0], ma[1])
             # Marlin's own limit: X's top speed and Y's acceleration (sic)
-            v_lim = min(cfg.max_feedrate[0], cfg.max_acceleration[1])
+            v_lim = min(self.max_feed[0], ma[1])
             v_f = self.feedrate * self.feed_percent * 0.01
             lim_sqr = min(v_lim * v_lim, a_lim * radius, v_f * v_f)
             hint = 0.0  # the first segment meets the move before it as any block does
@@ -1700,6 +1715,25 @@ class Firmware:
             self._auto_interval = float(int(s))
             self._auto_next = t + self._auto_interval if self._auto_interval > 0 else INF
             self._retimer()
+        return t + self._ct
+
+    def _m201(self, args: str, t: float) -> float:
+        """Each axis's maximum acceleration (``X Y Z E``, mm/s²): a block's acceleration is
+        held so that no axis exceeds its own; ``F``/``S`` (XY frequency limit) not modelled."""
+        p = dict(_PARAMS.findall(args))
+        for k, axis in enumerate("XYZE"):
+            if p.get(axis) and float(p[axis]) > 0:
+                self.max_accel[k] = float(p[axis])
+        self._accel_floor = min(self.max_accel)
+        return t + self._ct
+
+    def _m203(self, args: str, t: float) -> float:
+        """Each axis's maximum feed rate (``X Y Z E``, mm/s): a move is slowed so that no
+        axis runs faster than its own."""
+        p = dict(_PARAMS.findall(args))
+        for k, axis in enumerate("XYZE"):
+            if p.get(axis) and float(p[axis]) > 0:
+                self.max_feed[k] = float(p[axis])
         return t + self._ct
 
     def _m204(self, args: str, t: float) -> float:
