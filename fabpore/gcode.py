@@ -668,6 +668,11 @@ def _totals(settings: GcodeSettings, stats: GcodeStats) -> list[str]:
             if settings.material.fan_below_layer_time > 0
             else []
         ),
+        *(
+            [f"; overhangs with more fan = {stats.overhang_fan_runs}"]
+            if settings.material.overhang_fan is not None
+            else []
+        ),
         f"; sliced area [mm2] = {fmt(stats.section_area, 2)}",
         f"; dropped area [mm2] = {fmt(stats.dropped_area, 3)}",
     ]

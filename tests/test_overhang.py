@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from pathlib import Path
 
@@ -158,7 +159,9 @@ def test_the_overhang_fan_runs_over_air_and_only_there(tmp_path: Path, solid: in
     # on the part below, the fan only stays up between runs closer than GCODE_FAN_JOIN
     assert inside_len <= 2.0 * stats.overhang_fan_runs
     # the same moves, E and times: only the fan's lines are added, each run's two
-    assert "; overhang_fan = 0.7" in out.read_text()[:3000]
+    text = out.read_text()
+    assert "; overhang_fan = 0.7" in text[:3000]
+    assert f"; overhangs with more fan = {stats.overhang_fan_runs}" in text[:3000]
 
     def moves(p: Path) -> list[str]:
         return [ln for ln in p.read_text().splitlines() if not ln.startswith((";", "M106"))]
@@ -198,6 +201,17 @@ def test_runs_over_air_closer_than_the_join_are_one(
     got = with_fan_runs(lines, a, b, "ON", "OFF")
     assert [ln for ln in got if ln.startswith("L")] == lines
     assert got.count("ON") == got.count("OFF") == len(first)
+
+
+def test_gcode_says_how_many_overhangs_ran_with_more_fan(tmp_path: Path) -> None:
+    out = tmp_path / "f.gcode"
+    proc = run_cli("gcode", "fig3a", "--material", "petg", "-o", str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    runs = json.loads(proc.stdout)["parts"][0]["overhang_fan_runs"]
+    assert runs > 200 and f", {runs} overhangs with more fan" in proc.stderr
+    proc = run_cli("gcode", "fig3a", "-o", str(out), "--json")  # PLA: at full fan anyway
+    assert json.loads(proc.stdout)["parts"][0]["overhang_fan_runs"] == 0
+    assert "overhangs with more fan" not in proc.stderr
 
 
 def test_a_bad_overhang_fan_is_refused(tmp_path: Path) -> None:

@@ -126,6 +126,7 @@ def summary(job: Any, path: Any, stats: Any) -> dict[str, Any]:
         "slowed_layers": stats.slowed_layers,
         "slowed_s": round(stats.slowed_s, 3),
         "fan_layers": stats.fan_layers,
+        "overhang_fan_runs": stats.overhang_fan_runs,
         "printer": job.printer.name,
         "material": job.material.name,
     }
@@ -182,6 +183,8 @@ def _write_all(
                 )
             if stats.fan_layers:
                 slowed += f", {stats.fan_layers} layers with more fan"
+            if stats.overhang_fan_runs:
+                slowed += f", {stats.overhang_fan_runs} overhangs with more fan"
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "
