@@ -73,6 +73,35 @@ def test_a_profile_can_leave_the_firmwares_motion(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "[motion] emit" in proc.stderr
 
 
+def test_a_profile_sets_zs_acceleration(tmp_path: Path) -> None:
+    # the estimate's Z moves follow [motion] z_accel (default Marlin's 100 mm/s²)
+    text = (resources.profiles_root() / "printers" / "generic-marlin.toml").read_text()
+    assert load_printer("generic-marlin").z_accel == 100.0
+    assert load_printer("prusa-mk3s").z_accel == 200.0
+    path = tmp_path / "stiff.toml"
+    path.write_text(text.replace("[motion]\n", "[motion]\nz_accel = 400.0\n"))
+    assert load_printer(path).z_accel == 400.0
+    out = {}
+    for name, prof in (("slow", "generic-marlin"), ("stiff", str(path))):
+        out[name] = tmp_path / f"{name}.gcode"
+        proc = run_cli("gcode", "fig1a", "--printer", prof, "-o", str(out[name]), "-q")
+        assert proc.returncode == 0, proc.stderr
+
+    def total(p: Path) -> float:
+        return float(p.read_text().split("; estimated printing time [s] = ")[1].split()[0])
+
+    def body(p: Path) -> list[str]:
+        return [ln for ln in p.read_text().splitlines() if not ln.startswith(";")]
+
+    # the same moves; 225 layer changes of 0.2 mm: 2√(0.2/a) each
+    assert body(out["slow"]) == body(out["stiff"])
+    gain = total(out["slow"]) - total(out["stiff"])
+    assert gain == pytest.approx(224 * 2 * (np.sqrt(0.2 / 100) - np.sqrt(0.2 / 400)), abs=1.5)
+    path.write_text(text.replace("[motion]\n", "[motion]\nz_accel = 0\n"))
+    proc = run_cli("gcode", "fig1a", "--printer", str(path), "-o", str(tmp_path / "x.gcode"))
+    assert proc.returncode == 2 and "[motion] z_accel" in proc.stderr
+
+
 def _booted(**cfg) -> Firmware:
     fw = Firmware(MarlinConfig(**cfg))
     fw.run_until(0.0)
