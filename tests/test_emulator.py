@@ -8,6 +8,7 @@ import math
 import pytest
 
 from fabpore.emulator.firmware import (
+    BLOCK_DELAY_1ST_MOVE,
     BOOT_LINES,
     CAPABILITIES,
     FIRMWARE_NAME,
@@ -300,12 +301,14 @@ def test_move_time_is_a_trapezoid():
     out = timed(fw, b"G1 X100 F6000\nM400\n")
     assert out[0] == (pytest.approx(0.0002), b"ok")
     assert out[1][1] == b"ok"
-    assert out[1][0] == pytest.approx(0.0002 + expected, abs=1e-9)  # M400: when motion ends
+    # M400: when motion ends; a move alone in the planner starts BLOCK_DELAY_FOR_1ST_MOVE late
+    wait = 0.0002 + BLOCK_DELAY_1ST_MOVE
+    assert out[1][0] == pytest.approx(wait + expected, abs=1e-9)
     # A short move never reaches cruise: a triangle.
     fw = booted(junction_deviation=0.0)
     out = timed(fw, b"G1 X0.1 F6000\nM400\n")
     vp = math.sqrt(v0 * v0 + a * 0.1)
-    assert out[1][0] == pytest.approx(0.0002 + 2 * (vp - v0) / a, abs=1e-9)
+    assert out[1][0] == pytest.approx(wait + 2 * (vp - v0) / a, abs=1e-9)
 
 
 def _trap(d: float, v: float, a: float, vi: float, vo: float) -> float:
@@ -318,14 +321,15 @@ def _trap(d: float, v: float, a: float, vi: float, vo: float) -> float:
 
 
 def test_look_ahead_runs_queued_moves_through_their_junctions():
-    # classic jerk: ten collinear 10 mm moves: the first starts at once, alone, and stops
-    # (jerk speed 10); the nine queued behind it run as one 90 mm move, 10 up to 100 down to 10
+    # classic jerk: ten collinear 10 mm moves: the first waits in the empty planner until the
+    # third is queued (BLOCK_DELAY_FOR_1ST_MOVE), then all run as one 100 mm move, 10 up to 100
+    # down to 10 (jerk speed 10)
     fw = booted(junction_deviation=0.0)
     moves = b"".join(b"G1 X%d F6000\n" % (10 * (i + 1)) for i in range(10))
     out = timed(fw, moves + b"M400\n")
     a, v, j = 3000.0, 100.0, 10.0
     assert out[-1][1] == b"ok"
-    expected = 0.0002 + _trap(10, v, a, j, j) + _trap(90, v, a, j, j)
+    expected = 0.0006 + _trap(100, v, a, j, j)
     assert out[-1][0] == pytest.approx(expected, abs=1e-6)
     # a 30° turn: the Y axis changes by v/2, the X axis by 0.13 v: through it at 20 mm/s
     fw = booted(junction_deviation=0.0)
@@ -334,7 +338,7 @@ def test_look_ahead_runs_queued_moves_through_their_junctions():
     vj = min(j / (1 - c), j / 0.5)
     d2 = math.hypot(43.301, 25)
     first = _trap(1, 10, a, j, j)  # at 10 mm/s: the jerk speed itself
-    expected = 0.0002 + first + _trap(50, v, a, j, vj) + _trap(d2, v, a, vj, j)
+    expected = 0.0006 + first + _trap(50, v, a, j, vj) + _trap(d2, v, a, vj, j)
     assert vj == pytest.approx(20.0) and out[-1][0] == pytest.approx(expected, abs=1e-4)
 
 
@@ -360,26 +364,28 @@ def test_junction_deviation_is_the_default_motion():
     a, v, v0 = 3000.0, 100.0, MIN_PLANNER_SPEED
     fw = booted()
     out = timed(fw, b"G1 X100 F6000\nM400\n")
-    assert out[1][0] == pytest.approx(0.0002 + _trap(100, v, a, v0, v0), abs=1e-9)
-    # ten collinear moves: the first alone, stopping; the nine behind it as one
+    wait = 0.0002 + BLOCK_DELAY_1ST_MOVE  # alone in the planner: held back, then run
+    assert out[1][0] == pytest.approx(wait + _trap(100, v, a, v0, v0), abs=1e-9)
+    # ten collinear moves: once the third is queued, all as one
     fw = booted()
     moves = b"".join(b"G1 X%d F6000\n" % (10 * (i + 1)) for i in range(10))
     out = timed(fw, moves + b"M400\n")
-    expected = 0.0002 + _trap(10, v, a, v0, v0) + _trap(90, v, a, v0, v0)
+    expected = 0.0006 + _trap(100, v, a, v0, v0)
     assert out[-1][0] == pytest.approx(expected, abs=1e-6)
     # a 90° turn at 0.013 mm: v² = a·jd·sin 45° / (1 − sin 45°), 9.7 mm/s
     fw = booted()
     out = timed(fw, b"G1 X1 F600\nG1 X51 F6000\nG1 X51 Y50\nM400\n")
     s = math.sin(math.radians(45))
     vj = math.sqrt(a * 0.013 * s / (1 - s))
-    first = _trap(1, 10, a, v0, v0)
-    expected = 0.0002 + first + _trap(50, v, a, v0, vj) + _trap(50, v, a, vj, v0)
+    # (planned together: the first, at its own 10 mm/s, flows into the second at that)
+    first = _trap(1, 10, a, v0, 10)
+    expected = 0.0006 + first + _trap(50, v, a, 10, vj) + _trap(50, v, a, vj, v0)
     assert vj == pytest.approx(9.70, abs=0.01) and out[-1][0] == pytest.approx(expected, abs=1e-4)
     # M205 J sets it: 0.1 mm lets the turn go at 27 mm/s
     fw = booted()
     out = timed(fw, b"M205 J0.1\nG1 X1 F600\nG1 X51 F6000\nG1 X51 Y50\nM400\n")
     vj = math.sqrt(a * 0.1 * s / (1 - s))
-    expected = 0.0004 + first + _trap(50, v, a, v0, vj) + _trap(50, v, a, vj, v0)
+    expected = 0.0008 + first + _trap(50, v, a, 10, vj) + _trap(50, v, a, vj, v0)
     assert out[-1][0] == pytest.approx(expected, abs=1e-4)
 
 
@@ -411,6 +417,34 @@ def test_junction_deviation_slows_short_segments_round_a_curve():
     assert _jd_speed(u0, 200.0, back, 200.0, 5.0, 3000.0, 0.013, limits) == MIN_PLANNER_SPEED
 
 
+@pytest.mark.parametrize(
+    ("gaps", "starts"),
+    [
+        ((0.03, 0.03), 0.0602),  # the third move 60 ms after the first: it starts then
+        ((0.05, 0.2), 0.1002),  # two within 100 ms: the first starts at BLOCK_DELAY_FOR_1ST_MOVE
+        ((0.0,), 0.1002),  # two at once: the same
+    ],
+)
+def test_a_move_into_an_empty_planner_waits_for_the_next(gaps: tuple, starts: float):
+    # Marlin's BLOCK_DELAY_FOR_1ST_MOVE: the stepper takes the first block of an empty
+    # planner after 100 ms, or as soon as three blocks are queued, whichever comes first
+    fw = booted()
+    fw.receive(b"G1 X100 F600\n", 0.0)
+    t = 0.0
+    for k, gap in enumerate(gaps):
+        t += gap
+        fw.run_until(t)
+        fw.receive(b"G1 Y%d F600\n" % (10 * (k + 1)), t)
+    fw.run_until(t + 0.001)
+    block = fw._blocks[0]
+    assert block[2] == 100.0 and block[0] == pytest.approx(starts, abs=1e-9)
+    # a move started is not held again: the next move, queued behind it, follows it
+    fw.receive(b"G1 X0 F600\n", 0.5)
+    fw.run_until(0.501)
+    assert fw._blocks[0][0] == pytest.approx(starts, abs=1e-9)
+    assert all(b[18] for b in fw._blocks[1:])
+
+
 def test_m205_out_of_range_is_marlins_error_and_a_classic_build_takes_jerks():
     fw = booted()
     assert exchange(fw, b"M205 J0.5\n") == [b"Error:?J out of range (0.01 to 0.3)", b"ok"]
@@ -420,7 +454,7 @@ def test_m205_out_of_range_is_marlins_error_and_a_classic_build_takes_jerks():
     out = timed(fw, b"G1 X1 F600\nG1 X51 F6000\nG1 X51 Y50\nM400\n")
     a, v = 3000.0, 100.0
     # (the first move runs at its own 10 mm/s, and the second enters at that)
-    expected = 0.0002 + _trap(1, 10, a, 10, 10) + _trap(50, v, a, 10, 20) + _trap(50, v, a, 20, 20)
+    expected = 0.0006 + _trap(1, 10, a, 10, 10) + _trap(50, v, a, 10, 20) + _trap(50, v, a, 20, 20)
     assert out[-1][0] == pytest.approx(expected, abs=1e-4)
 
 
@@ -718,7 +752,8 @@ def test_m410_quickstop_clears_the_planner():
     fw.run_until(5.0)
     fw.receive(b"M410\n", 5.0)
     fw.run_until(5.01)
-    assert fw.pos[0] == pytest.approx(50.0, abs=0.5)
+    # at 10 mm/s from 0.1 s (the first of two moves waits BLOCK_DELAY_FOR_1ST_MOVE)
+    assert fw.pos[0] == pytest.approx(49.0, abs=0.5)
     oks = [te for te, line in fw.out if line == b"ok\n"]
     assert oks == [0.0002, 0.0004, 5.0, pytest.approx(5.0002)]  # M400 released at once
 

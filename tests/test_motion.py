@@ -12,7 +12,12 @@ import pytest
 from conftest import run_cli
 
 from fabpore import resources
-from fabpore.emulator.firmware import MIN_PLANNER_SPEED, Firmware, MarlinConfig
+from fabpore.emulator.firmware import (
+    BLOCK_DELAY_1ST_MOVE,
+    MIN_PLANNER_SPEED,
+    Firmware,
+    MarlinConfig,
+)
 from fabpore.gcode import GcodeSettings, fixed_time, motion_lines, start_lines
 from fabpore.profiles import load_material, load_printer
 
@@ -138,8 +143,10 @@ def test_the_emulator_takes_m204_as_marlin(setting: str, move: str, accel: float
     fw = _booted()
     t = _m400_time(fw, setting + "\n" + move)
     d, v = (5.0, 25.0) if move.startswith("G1 E") else (100.0, 100.0)
-    # (the move starts after M204's and its own 0.0002 s of command time)
-    assert t == pytest.approx(0.0004 + _trap(d, v, accel, MIN_PLANNER_SPEED), abs=1e-6)
+    # (the move starts after M204's and its own 0.0002 s of command time, and waits alone in
+    # the planner for BLOCK_DELAY_FOR_1ST_MOVE)
+    start = 0.0004 + BLOCK_DELAY_1ST_MOVE
+    assert t == pytest.approx(start + _trap(d, v, accel, MIN_PLANNER_SPEED), abs=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -161,7 +168,7 @@ def test_the_emulator_holds_each_axis_within_its_maximum(
     # (a·|Δaxis|/length ≤ max): a Z move or a hop runs at Z's 100 mm/s², not M204's
     fw = _booted()
     t = _m400_time(fw, (setting + "\n" if setting else "") + move)
-    start = 0.0004 if setting else 0.0002
+    start = (0.0004 if setting else 0.0002) + BLOCK_DELAY_1ST_MOVE
     assert t == pytest.approx(start + _trap(d, v, accel, MIN_PLANNER_SPEED), abs=1e-6)
 
 

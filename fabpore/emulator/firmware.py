@@ -19,9 +19,12 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   buffer that holds ``rx-1`` bytes while the ring is full and drops the rest, a ``planner``-block
   planner holding ``planner-1`` moves whose ``ok`` waits while it is full; move times are
   trapezoids from feedrate and acceleration, with Marlin's look-ahead over the blocks not yet
-  started: junction speeds by junction deviation (Marlin 2.1's default, 0.013 mm, ``M205 J``;
-  ``JD_HANDLE_SMALL_SEGMENTS``), from rest and to rest at ``MINIMUM_PLANNER_SPEED`` after the
-  last block queued, none before a block that follows another; or, with
+  started (a block queued into an empty planner waits ``BLOCK_DELAY_FOR_1ST_MOVE``, 0.1 s, or
+  until three are queued), each block's acceleration within each axis's ``M201`` maximum and
+  its speed within each one's ``M203``: junction speeds by junction deviation (Marlin 2.1's
+  default, 0.013 mm, ``M205 J``; ``JD_HANDLE_SMALL_SEGMENTS``), from rest and to rest at
+  ``MINIMUM_PLANNER_SPEED`` after the last block queued, none before a block that follows
+  another; or, with
   ``junction_deviation = 0`` (a ``CLASSIC_JERK`` build), by classic jerk (each axis's speed
   changes by at most its jerk, ``M205 X Y Z E``), from and to the jerk speed.
 * Arcs (``ARC_SUPPORT``, on in Marlin 2.1's default configuration; ``arcs = 0`` turns it
@@ -409,6 +412,10 @@ ARC_NEAR = 1e-6
 #: Marlin's MINIMUM_PLANNER_SPEED (mm/s): with junction deviation, the speed a move starts
 #: from rest at and the last queued one ends at.
 MIN_PLANNER_SPEED = 0.05
+
+#: Marlin's BLOCK_DELAY_FOR_1ST_MOVE (s): a move queued into an empty planner starts this
+#: much later, or as soon as three moves are queued, so that it is planned with the next ones.
+BLOCK_DELAY_1ST_MOVE = 0.1
 
 
 #: Marlin's polynomial for asin(t), t in [0.707, 1] (JD_HANDLE_SMALL_SEGMENTS), lowest first.
@@ -1371,6 +1378,8 @@ class Firmware:
             prev = None
             v_in_max = safe
             begin = done
+            if not bl:  # into an empty planner: held back for the next moves
+                begin += BLOCK_DELAY_1ST_MOVE
         # the speed it ends at while it is the last block queued: its safe speed, or an arc
         # segment's hint (what still lets the head stop by the arc's end)
         last_exit = safe
@@ -1386,11 +1395,16 @@ class Firmware:
         block = [begin, begin, x, y, z, e, pos[0], pos[1], pos[2], pos[3], dist, v, unit, safe,
                  v_in_max, a, safe, -1.0, prev is not None, last_exit]  # fmt: skip
         bl.append(block)
-        self._replan(t_ready)
+        # the third move queued while the first is held back: it goes now, planned with them
+        if len(bl) == 3 and bl[0][0] > t_ready and not bl[0][18]:
+            bl[0][0] = t_ready
+            self._replan(t_ready, 0)
+        else:
+            self._replan(t_ready)
         self._kind = _KIND_MOVE
         return done
 
-    def _replan(self, t: float) -> None:
+    def _replan(self, t: float, first: int | None = None) -> None:
         """Marlin's look-ahead after a block was queued, over the blocks not yet started at *t*.
 
         Backwards from the new last block (which ends at its safe speed: it may be the last)
@@ -1416,6 +1430,8 @@ class Firmware:
             i -= 1
         # forwards from the block before the first that changed (its exit depends on it)
         f = i if i >= 0 and bl[i][0] >= t else i + 1
+        if first is not None and first < f:  # a block whose start moved: from it on
+            f = first
         if f >= n:
             return
         # a block that follows another enters at that one's exit
