@@ -572,7 +572,8 @@ class Firmware:
         self.jerk = list(cfg.jerk)  # M205 X Y Z E
         self.max_accel = list(cfg.max_acceleration)  # M201 X Y Z E
         self.max_feed = list(cfg.max_feedrate)  # M203 X Y Z E
-        self._accel_floor = min(self.max_accel)  # below it no axis's limit can bite
+        # at or below it no axis's limit but Z's can bite
+        self._accel_floor = min(self.max_accel[0], self.max_accel[1], self.max_accel[3])
         self.rel = [False, False, False, False]
         self.fan = 0
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
@@ -1354,7 +1355,7 @@ class Firmware:
         # Marlin's block acceleration: M204 R for E alone, P for a move that extrudes, T else;
         # then no axis past its own maximum (M201): a·|Δ|/length ≤ that axis's
         a = self.retract_accel if e_only else self.accel if de else self.travel_accel
-        if a > self._accel_floor:
+        if dz or a > self._accel_floor:
             ma = self.max_accel
             if e_only:
                 if a > ma[3]:
@@ -1740,7 +1741,7 @@ class Firmware:
         for k, axis in enumerate("XYZE"):
             if p.get(axis) and float(p[axis]) > 0:
                 self.max_accel[k] = float(p[axis])
-        self._accel_floor = min(self.max_accel)
+        self._accel_floor = min(self.max_accel[0], self.max_accel[1], self.max_accel[3])
         return t + self._ct
 
     def _m203(self, args: str, t: float) -> float:
