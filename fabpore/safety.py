@@ -16,7 +16,11 @@ Two kinds of check:
   - **a move** (``G0``/``G1``) whose end, in the printer's own (physical) coordinates, lies
     outside the build volume ``[min_xy, build_volume]`` (Z from 0). ``G92`` sets the logical
     position without moving (physical = logical + offset) and ``G28`` clears the offset of the
-    axes it homes, as Marlin does.
+    axes it homes, as Marlin does. Where a ``G28`` that homes Z leaves X and Y depends on the
+    build: at their endstops (0), or at the bed's centre with ``Z_SAFE_HOMING`` (on in most
+    configurations with a probe); until an absolute X and Y move puts the head in one place,
+    every move is checked from both (:attr:`CommandChecker.safe_homed`), so that a relative
+    move from the centre cannot leave the bed unnoticed.
   - **an arc** (``G2`` clockwise, ``G3`` counter-clockwise; Marlin 2.1 builds ``ARC_SUPPORT`` by
     default) any part of which leaves the volume: the centre from ``I``/``J``, or from ``R`` when
     ``R`` has a value (Marlin's rule: the shorter arc for R > 0, the longer for R < 0, the chord's
@@ -49,6 +53,7 @@ Both raise :class:`~fabpore.errors.SafetyError` naming the layer or line and by 
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Callable, Iterable, Sequence
@@ -343,6 +348,10 @@ class CommandChecker:
         self.line = 0
         self._lo = (limits.min_xy[0], limits.min_xy[1], 0.0)
         self._hi = limits.build_volume
+        #: The state on a printer that homes Z at the bed's centre (``Z_SAFE_HOMING``: a
+        #: ``G28`` that homes Z leaves X and Y there, not at 0), while it differs from
+        #: :attr:`state`; every move is checked in both.
+        self.safe_homed: MachineState | None = None
 
     @classmethod
     def for_printer(cls, printer: object) -> CommandChecker:
@@ -364,10 +373,16 @@ class CommandChecker:
             m = _NUMBERED.match(text)
             if m is not None:
                 text = m.group(1)
+        alt = self.safe_homed
         if text.startswith(("G1 ", "G0 ")) and text.isupper():  # most of a job
             pairs = parameters(text[3:])
-            self._check_end(self._unique(text[:2], pairs))
+            p = self._unique(text[:2], pairs)
+            self._check_end(p)
             self.state.move(pairs)
+            if alt is not None:
+                self._check_end(p, alt)
+                alt.move(pairs)
+                self._merge()
             return
         if text[:1] not in ("G", "M", "g", "m"):
             return
@@ -379,6 +394,12 @@ class CommandChecker:
             handler(self, code, self._params(code, rest), rest)
         if sub is None:
             self.state.update(code, rest)
+            if alt is not None:
+                alt.update(code, rest)
+            if code == "G28":
+                self._home_safely(rest)
+            if self.safe_homed is not None:
+                self._merge()
 
     def check_all(self, lines: Iterable[str]) -> None:
         """Check every line of *lines*."""
@@ -386,6 +407,30 @@ class CommandChecker:
             self.check(line)
 
     # ------------------------------------------------------------------ helpers
+
+    def _states(self) -> Iterable[MachineState]:
+        """The states a move is checked in: :attr:`state`, and :attr:`safe_homed` if any."""
+        return (self.state,) if self.safe_homed is None else (self.state, self.safe_homed)
+
+    def _home_safely(self, rest: str) -> None:
+        """After a ``G28`` that homes Z: the state where X and Y are at the bed's centre."""
+        if "Z" not in rest and any(k in rest for k in "XY"):
+            return  # X and/or Y alone: homed where they are homed anyway
+        alt = copy.copy(self.state)
+        alt.offset = list(self.state.offset)
+        cx, cy = self._safe_point()
+        alt.x, alt.y = cx - alt.offset[0], cy - alt.offset[1]
+        self.safe_homed = alt
+
+    def _safe_point(self) -> tuple[float, float]:
+        """Marlin's default ``Z_SAFE_HOMING_X_POINT`` / ``Y_POINT``: the bed's centre."""
+        return self._hi[0] / 2, self._hi[1] / 2
+
+    def _merge(self) -> None:
+        """Forget :attr:`safe_homed` once both states have the head in the same place."""
+        a, b = self.state, self.safe_homed
+        if b is not None and a.x == b.x and a.y == b.y and a.offset == b.offset:
+            self.safe_homed = None
 
     def _refuse(self, what: str) -> NoReturn:
         raise SafetyError(f"line {self.line}", what)
@@ -417,12 +462,13 @@ class CommandChecker:
             return f"{k} {v:g} is beyond the build volume's {hi:g} by {v - hi:g} mm"
         return None
 
-    def _check_end(self, p: dict[str, float]) -> list[float]:
+    def _check_end(self, p: dict[str, float], st: MachineState | None = None) -> list[float]:
         """Refuse a move whose end leaves the volume; its physical end (X, Y, Z) otherwise.
 
-        Only the axes the move names are checked: the others stay where they were.
+        Only the axes the move names are checked: the others stay where they were. *st*: the
+        state to check it in (default :attr:`state`).
         """
-        st = self.state
+        st = self.state if st is None else st
         offset = st.offset
         logical = st.logical
         end = list(st.physical)
@@ -436,15 +482,25 @@ class CommandChecker:
             x = v + offset[i]
             end[i] = x
             if not lo[i] - SAFETY_SLACK <= x <= hi[i] + SAFETY_SLACK:  # NaN too
-                self._refuse_end(i, x, v)
+                self._refuse_end(i, x, v, st)
         return end
 
-    def _refuse_end(self, i: int, x: float, logical: float) -> NoReturn:
+    def _refuse_end(self, i: int, x: float, logical: float, st: MachineState) -> NoReturn:
         why = self._outside(i, x) or f"{'XYZ'[i]} {x:g} is outside the build volume"
-        off = self.state.offset[i]
+        off = st.offset[i]
         if off:
             why += f" (the job's {'XYZ'[i]}{logical:g}, shifted {off:+g} mm by G92)"
-        self._refuse(why)
+        self._refuse(why + self._safe_note(st))
+
+    def _safe_note(self, st: MachineState) -> str:
+        """What a refusal in :attr:`safe_homed` adds to the reason (nothing in :attr:`state`)."""
+        if st is self.state:
+            return ""
+        cx, cy = self._safe_point()
+        return (
+            f" on a printer that homes Z at the bed's centre (Z_SAFE_HOMING: G28 leaves the "
+            f"head at X{cx:g} Y{cy:g}); give an absolute X and Y after G28"
+        )
 
     def _limit(self, heater: str) -> float:
         lim = self.limits
@@ -472,7 +528,8 @@ class CommandChecker:
     # ------------------------------------------------------------------ handlers
 
     def _move(self, code: str, p: dict[str, float], rest: str) -> None:
-        self._check_end(p)
+        for st in self._states():
+            self._check_end(p, st)
 
     def _arc(self, code: str, p: dict[str, float], rest: str) -> None:
         if self.plane != "XY":
@@ -480,9 +537,13 @@ class CommandChecker:
                 f"{code} in the {self.plane} plane (G18/G19) is refused: fabpore checks arcs "
                 "in the XY plane only"
             )
+        for st in self._states():
+            self._check_arc(code, p, st)
+
+    def _check_arc(self, code: str, p: dict[str, float], st: MachineState) -> None:
         clockwise = code == "G2"
-        sx, sy, _ = self.state.physical
-        ex, ey, _ = self._check_end(p)  # the end, and a helix's Z, which moves linearly
+        sx, sy, _ = st.physical
+        ex, ey, _ = self._check_end(p, st)  # the end, and a helix's Z, which moves linearly
         try:
             centre = arc_centre(p, (sx, sy), (ex, ey), clockwise)
         except ValueError as e:
@@ -496,7 +557,7 @@ class CommandChecker:
                 if why is not None:
                     self._refuse(
                         f"{code} arc leaves the build volume: {why} (centre X{centre[0]:g} "
-                        f"Y{centre[1]:g}, radius {radius:g} mm)"
+                        f"Y{centre[1]:g}, radius {radius:g} mm)" + self._safe_note(st)
                     )
 
     def _targets(self, code: str, p: dict[str, float], rest: str) -> None:

@@ -7,6 +7,7 @@ import pytest
 from conftest import assert_clean_error, run_cli
 
 from fabpore.errors import SafetyError
+from fabpore.gcode import GcodeSettings, start_lines
 from fabpore.profiles import load_material, load_printer
 from fabpore.safety import CommandChecker, check_job, check_placement, check_temperatures
 
@@ -52,6 +53,58 @@ def test_command_checker_refuses(lines: list[str], message: str) -> None:
 )
 def test_command_checker_accepts(lines: list[str]) -> None:
     CommandChecker.for_printer(ENDER).check_all(lines)
+
+
+@pytest.mark.parametrize(
+    ("lines", "refused", "centred"),
+    [
+        # a relative move after G28 is checked from both homes: X 0 (endstops) and the bed's
+        # centre (Z_SAFE_HOMING), 110 + 150 = 260 on the Ender's 220 mm
+        (["G28", "G91", "G1 X150", "G90"], "line 3: X 260 is beyond the build volume's 220", True),
+        (["G28 Z", "G91", "G1 Y115"], "line 3: Y 225 is beyond the build volume's 220 by 5", True),
+        (["G28", "G1 Z5", "G91", "G1 X150"], "X 260", True),  # a Z move: X, Y still either
+        # G92 keeps both: the job's X150 is X260 from the centre
+        (["G28", "G92 X0 Y0", "G1 X150"], "the job's X150, shifted +110 mm by G92", True),
+        (
+            ["G28", "G91", "G1 X20 Y100", "G2 X0 Y0 I0 J8 P1"],
+            "G2 arc leaves the build volume: Y 226",
+            True,
+        ),
+        (["G28", "G91", "G1 X-5"], "X -5 is below", False),  # from the endstops, as before
+        (["G28", "G91", "G1 X50", "G1 X50"], None, False),  # 210 at most
+        (["G28", "G1 X10 Y10", "G91", "G1 X150"], None, False),  # absolute X and Y: one place
+        (["G28 X Y", "G91", "G1 X150"], None, False),  # Z not homed: no safe point
+    ],
+)
+def test_a_relative_move_after_g28_is_checked_from_either_home(
+    lines: list[str], refused: str | None, centred: bool
+) -> None:
+    c = CommandChecker.for_printer(ENDER)
+    if refused is None:
+        c.check_all(lines)
+        return
+    with pytest.raises(SafetyError) as e:
+        c.check_all(lines)
+    assert refused in str(e.value)
+    note = "on a printer that homes Z at the bed's centre (Z_SAFE_HOMING: G28 leaves the head at"
+    assert (note in str(e.value)) == centred
+
+
+@pytest.mark.parametrize("printer", ["generic-marlin", "creality-ender3", "prusa-mk3s"])
+def test_the_shipped_start_gcodes_leave_one_place_for_the_head(printer: str) -> None:
+    # after each maker's G28 the start G-code (or the first layer's first travel) moves X and
+    # Y absolutely: from there both homes agree, and the body is checked once
+    p = load_printer(printer)
+    s = GcodeSettings(
+        printer=p, material=load_material("pla"), layers=1, layer_height=0.2,
+        first_layer_height=0.2, line_width=0.45, print_max_z=0.2, title="t",
+    )  # fmt: skip
+    c = CommandChecker.for_printer(p)
+    lines = start_lines(s)
+    c.check_all(lines)
+    assert any(ln.startswith("G28") for ln in lines)
+    c.check("G0 X110 Y100 F9000")
+    assert c.safe_homed is None
 
 
 def test_mk3s_intro_line_is_allowed() -> None:
