@@ -166,6 +166,11 @@ class GcodeSettings:
         The slowdown takes no move below this speed, mm/s (slower ones stay as they are).
     elephant_foot : float
         The first layer's compensation the plans were made with, mm (the header names it).
+    objects : tuple of (str, float, float, float, float)
+        The job's objects when it prints several (``--realizations``): each one's name and XY
+        footprint ``(xmin, ymin, xmax, ymax)`` on the bed. Each layer's beads of an object are
+        labelled as PrusaSlicer labels them for OctoPrint's Cancel Objects (``; printing
+        object NAME`` before, ``; stop printing object NAME`` after); none: no labels.
     """
 
     printer: PrinterProfile
@@ -182,6 +187,7 @@ class GcodeSettings:
     min_layer_time: float = 0.0
     min_print_speed: float = MIN_PRINT_SPEED
     elephant_foot: float = 0.0
+    objects: tuple[tuple[str, float, float, float, float], ...] = ()
 
     @property
     def retraction(self) -> Retraction:
@@ -753,6 +759,10 @@ def body_blocks(
     # only where it can be above a layer's own duty (at least the material's fan)
     fan_over = s_over > round(255 * m.fan)
     fan_runs: list[tuple[np.ndarray, np.ndarray]] = []  # the layer's: first and last lines
+    objects = settings.objects
+    boxes = np.array([o[1:] for o in objects], dtype=np.float64).reshape(-1, 4)
+    adhesion = np.array([BEAD_KINDS.index(k) for k in ("skirt", "brim")])
+    object_runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # object, first, last
     t_min, v_min = settings.min_layer_time, settings.min_print_speed
     layer_t0 = [0.0]  # stats.time_s when the current layer began
     ramp = m.fan_below_layer_time > 0 and m.short_layer_fan > m.fan
@@ -796,9 +806,10 @@ def body_blocks(
         evals_end: np.ndarray,
         pre: tuple[np.ndarray, ...],
         routes: tuple[np.ndarray, list[str], np.ndarray] | None = None,
-    ) -> np.ndarray:
-        """A layer's beads in print order, each after its travel, all at once; each move's
-        index in *out* (in the order of *moves*).
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A layer's beads in print order, each after its travel, all at once; the index in
+        *out* of each move (in the order of *moves*), and of each printed bead's first line
+        (its travel's, or its first move) and last.
 
         Before bead *t* (in ``printed``): if the travel to it is at least 1e-6 mm, a retraction
         when it leaves the part (unless the head is retracted already), a hop up when it leaves
@@ -881,7 +892,7 @@ def body_blocks(
                 stats.time_s += dt
         stats.retractions += int(has_r.sum())
         head.retracted = False
-        return where + base
+        return where + base, off + base, off + size - 1 + base
 
     # a retraction and its priming, each E alone from a stop to a stop at the retraction
     # acceleration (motion_lines sets it on the printer)
@@ -1183,9 +1194,25 @@ def body_blocks(
         if over is not None:
             stats.overhang_mm += float(lengths[over].sum())
         evals_end = evals[np.cumsum(counts[printed]) - 1]  # E at each bead's end (absolute)
-        at = _assemble_beads(
+        at, block_first, block_last = _assemble_beads(
             out, names, printed, counts, starts, dist, moves, feeds, evals_end, pre, routes
         )
+        if len(objects) > 1:
+            # each printed bead's object: the footprint holding its start (none for a skirt
+            # or brim, which go round them all); runs of one object in print order
+            xy = starts
+            inside = (
+                (xy[:, None, 0] >= boxes[None, :, 0])
+                & (xy[:, None, 0] <= boxes[None, :, 2])
+                & (xy[:, None, 1] >= boxes[None, :, 1])
+                & (xy[:, None, 1] <= boxes[None, :, 3])
+            )
+            obj = np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
+            obj[np.isin(fb.kind[printed], adhesion)] = -1
+            cut = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
+            run_last = np.r_[cut[1:], len(obj)] - 1
+            keep = obj[cut] >= 0
+            object_runs.append((obj[cut][keep], block_first[cut][keep], block_last[run_last][keep]))
         if hang is not None:
             first_seg, last_seg = overhang_runs(hang, lengths, GCODE_FAN_JOIN)
             fan_runs.append((at[first_seg], at[last_seg]))
@@ -1203,6 +1230,7 @@ def body_blocks(
         k = plan.index
         layer_t0[0] = stats.time_s
         fan_runs.clear()
+        object_runs.clear()
         stats.layers += 1
         stats.section_area += float(plan.section_area)
         if plan.dropped_area > 0:
@@ -1218,6 +1246,8 @@ def body_blocks(
                 out.append(f"M140 S{fmt(m.bed_temp, 0)}")
         # the fan's line goes here, once the layer's time says how fast (see fan_duty)
         fan_at = len(out) if k >= m.fan_from_layer else -1
+        # lines to put in once the layer is assembled: (positions, priority, lines)
+        events: list[tuple[np.ndarray, int, list[str]]] = []
         slowed_before = stats.slowed_s
         if r.on_layer_change and not math.isnan(head.z):
             retract(out)
@@ -1235,6 +1265,13 @@ def body_blocks(
             beads_lines(out, fb, plan, region)
         if v_over is not None or fan_over:
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
+        if object_runs:
+            which, first_line, last_line = object_runs[0]
+            label = [objects[i][0] for i in which.tolist()]
+            events += [
+                (first_line, 2, [f"; printing object {n}" for n in label]),
+                (last_line + 1, 1, [f"; stop printing object {n}" for n in label]),
+            ]
         if fan_at >= 0:
             duty = m.fan
             if ramp:  # by the layer's time before any cooling slowdown
@@ -1243,13 +1280,21 @@ def body_blocks(
             s = round(255 * duty)
             if fan_runs and s_over > s:  # over air the overhang fan, then the layer's again
                 a, b = fan_runs[0]
-                out = with_fan_runs(out, a, b, f"M106 S{s_over}", f"M106 S{s}" if s else "M107")
+                on, off = f"M106 S{s_over}", f"M106 S{s}" if s else "M107"
+                # the layer's duty back before an object's label ends (priority 0), the
+                # overhang fan after one begins (3)
+                events += [(a, 3, [on] * len(a)), (b + 1, 0, [off] * len(a))]
                 stats.overhang_fan_runs += len(a)
+            if events:
+                out = spliced(out, events)
+                events = []
             if s != head.fan:
                 head.fan = s
                 out.insert(fan_at, f"M106 S{s}" if s > 0 else "M107")
             if s > round(255 * m.fan):
                 stats.fan_layers += 1
+        if events:  # a layer before the fan starts: its labels
+            out = spliced(out, events)
         out.append(f";TIME_ELAPSED:{fmt(stats.time_s, 2)}")  # Cura's: the estimate so far, s
         return out
 
@@ -1292,19 +1337,21 @@ def overhang_runs(
     return first, last
 
 
-def with_fan_runs(
-    lines: list[str], first: np.ndarray, last: np.ndarray, on: str, off: str
-) -> list[str]:
-    """*lines* with *on* before each line ``first[i]`` and *off* after each ``last[i]``
-    (increasing, ``first[i] ≤ last[i] < first[i + 1]``)."""
+def spliced(lines: list[str], events: list[tuple[np.ndarray, int, list[str]]]) -> list[str]:
+    """*lines* with more put in: each event ``(positions (k,), priority, texts (k,))`` puts
+    ``texts[j]`` before ``lines[positions[j]]`` (``len(lines)``: at the end). Lines put at one
+    position come in order of priority, then in the order given."""
+    pos = np.concatenate([e[0] for e in events]).astype(np.int64)
+    prio = np.concatenate([np.full(len(e[0]), e[1]) for e in events])
+    texts = [t for e in events for t in e[2]]
+    order = np.lexsort((np.arange(len(pos)), prio, pos))
     out: list[str] = []
     at = 0
-    for a, b in zip(first.tolist(), last.tolist(), strict=True):
-        out += lines[at:a]
-        out.append(on)
-        out += lines[a : b + 1]
-        out.append(off)
-        at = b + 1
+    for j in order.tolist():
+        p = int(pos[j])
+        out += lines[at:p]
+        out.append(texts[j])
+        at = p
     out += lines[at:]
     return out
 

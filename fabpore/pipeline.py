@@ -1213,9 +1213,14 @@ def make_jobs(
     planner: Planner | None = None,
     one_job: bool = False,
     name: str | None = None,
+    objects: Sequence[tuple[str, int]] = (),
 ) -> list[GcodeJob]:
     """Place *solids*, check safety, and make their jobs (one each, or one with ``nested``
     or *one_job*: all of them, placed as a whole, named *name*).
+
+    *objects*: with *one_job*, the objects the solids make, in order: each one's name and
+    how many of the solids it has (``--realizations``: a realization, or one of its parts);
+    the G-code labels each one's beads (:attr:`fabpore.gcode.GcodeSettings.objects`).
 
     Parameters
     ----------
@@ -1278,6 +1283,15 @@ def make_jobs(
             job_name = name
         else:
             job_name = group[0].name if len(group) == 1 else (title or group[0].name)
+        footprints = []
+        if one_job and len(objects) > 1:
+            at = 0
+            for obj_name, n in objects:  # each one's XY bounds, a line width round
+                ob = np.array([s.bounds for s in placed[at : at + n]])
+                lo, hi = ob[:, 0, :2].min(axis=0), ob[:, 1, :2].max(axis=0)
+                w = settings.line_width
+                footprints.append((obj_name, lo[0] - w, lo[1] - w, hi[0] + w, hi[1] + w))
+                at += n
         gs = GcodeSettings(
             printer=settings.printer,
             material=settings.material,
@@ -1293,6 +1307,7 @@ def make_jobs(
             min_layer_time=settings.min_layer_time,
             min_print_speed=settings.min_print_speed,
             elephant_foot=settings.elephant_foot,
+            objects=tuple(footprints),
         )
         pts = np.concatenate(
             [np.asarray(s.points)[used_vertices(len(s.points), s.tets)] for s in placed]
@@ -1411,7 +1426,18 @@ def gcode_jobs(
         return make_jobs(solids, settings, title=design.name)
     gap = options.spacing if options.spacing is not None else BATCH_SPACING + 2 * settings.brim
     arranged = arrange(units, settings.printer, gap, where=f"--realizations {batch}")
-    return make_jobs(arranged, settings, title=design.name, one_job=True, name=name)
+    # the objects: each realization (its parts together), or each part of each, "NAME-rT"
+    from fabpore.sweep import parse_realizations
+
+    ts = list(parse_realizations(batch))
+    per = len(units) // len(ts)
+    objects = [
+        (f"{design.name if settings.nested else unit[0].name}-r{ts[i // per]}", len(unit))
+        for i, unit in enumerate(units)
+    ]
+    return make_jobs(
+        arranged, settings, title=design.name, one_job=True, name=name, objects=objects
+    )
 
 
 #: Realizations one ``--realizations`` batch may hold (a grid of a thousand parts is already

@@ -12,7 +12,7 @@ import shapely
 from conftest import assert_clean_error, run_cli
 
 from fabpore import load_design
-from fabpore.gcode import overhang_runs, with_fan_runs
+from fabpore.gcode import overhang_runs, spliced
 from fabpore.gcodeio import parse_words
 from fabpore.pipeline import SliceOptions, gcode_jobs, sections_at
 from fabpore.profiles import load_printer
@@ -198,7 +198,7 @@ def test_runs_over_air_closer_than_the_join_are_one(
     a, b = overhang_runs(np.array(hang, dtype=bool), np.array(lengths, dtype=float), 2.0)
     assert a.tolist() == first and b.tolist() == last
     lines = [f"L{i}" for i in range(len(hang))]
-    got = with_fan_runs(lines, a, b, "ON", "OFF")
+    got = spliced(lines, [(a, 1, ["ON"] * len(a)), (b + 1, 0, ["OFF"] * len(b))])
     assert [ln for ln in got if ln.startswith("L")] == lines
     assert got.count("ON") == got.count("OFF") == len(first)
 
