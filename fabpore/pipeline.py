@@ -1411,7 +1411,7 @@ def gcode_jobs(
         if batch is None:
             solids = build_solids(design, realization=realization, seed=seed, executor=executor)
         else:
-            name, units = realization_batch(
+            name, units, unit_names = realization_batch(
                 design,
                 batch,
                 realization=realization,
@@ -1426,15 +1426,8 @@ def gcode_jobs(
         return make_jobs(solids, settings, title=design.name)
     gap = options.spacing if options.spacing is not None else BATCH_SPACING + 2 * settings.brim
     arranged = arrange(units, settings.printer, gap, where=f"--realizations {batch}")
-    # the objects: each realization (its parts together), or each part of each, "NAME-rT"
-    from fabpore.sweep import parse_realizations
-
-    ts = list(parse_realizations(batch))
-    per = len(units) // len(ts)
-    objects = [
-        (f"{design.name if settings.nested else unit[0].name}-r{ts[i // per]}", len(unit))
-        for i, unit in enumerate(units)
-    ]
+    # the objects: each realization (its parts together), or each part of each
+    objects = [(n, len(unit)) for n, unit in zip(unit_names, units, strict=True)]
     return make_jobs(
         arranged, settings, title=design.name, one_job=True, name=name, objects=objects
     )
@@ -1453,10 +1446,11 @@ def realization_batch(
     seed: int | None,
     executor: Any = None,
     together: bool,
-) -> tuple[str, list[list[Any]]]:
+) -> tuple[str, list[list[Any]], list[str]]:
     """The solids of ``--realizations TEXT`` (:func:`fabpore.sweep.parse_realizations`): the
-    batch's name ``DESIGN-rA-(B−1)`` and its units for :func:`arrange`, each realization's
-    parts together (*together*) or each part on its own.
+    batch's name ``DESIGN-rA-(B−1)``, its units for :func:`arrange`, each realization's
+    parts together (*together*) or each part on its own, and each unit's name (``DESIGN-rT``
+    together, ``PART-rT`` on its own).
 
     Raises
     ------
@@ -1475,10 +1469,12 @@ def realization_batch(
             f"{len(batch):,} realizations, more than the {BATCH_MAX:,} a batch may hold",
         )
     units: list[list[Any]] = []
+    names: list[str] = []
     for t in batch:
         parts = build_solids(design, realization=t, seed=seed, executor=executor)
         units += [parts] if together else [[p] for p in parts]
-    return f"{design.name}-r{batch.start}-{batch.stop - 1}", units
+        names += [f"{design.name}-r{t}"] if together else [f"{p.name}-r{t}" for p in parts]
+    return f"{design.name}-r{batch.start}-{batch.stop - 1}", units, names
 
 
 def arrange(

@@ -74,7 +74,7 @@ def _batch(args: argparse.Namespace, design: Any) -> Any:
     from fabpore.solid import Solid
 
     with slab_executor(args) as ex:
-        name, units = realization_batch(
+        name, units, _ = realization_batch(
             design,
             args.realizations,
             realization=args.realization,

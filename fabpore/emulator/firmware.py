@@ -572,8 +572,7 @@ class Firmware:
         self.jerk = list(cfg.jerk)  # M205 X Y Z E
         self.max_accel = list(cfg.max_acceleration)  # M201 X Y Z E
         self.max_feed = list(cfg.max_feedrate)  # M203 X Y Z E
-        # at or below it no axis's limit but Z's can bite
-        self._accel_floor = min(self.max_accel[0], self.max_accel[1], self.max_accel[3])
+        self._accel_floor = self._floor()
         self.rel = [False, False, False, False]
         self.fan = 0
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
@@ -1734,23 +1733,30 @@ class Firmware:
             self._retimer()
         return t + self._ct
 
-    def _m201(self, args: str, t: float) -> float:
-        """Each axis's maximum acceleration (``X Y Z E``, mm/s²): a block's acceleration is
-        held so that no axis exceeds its own; ``F``/``S`` (XY frequency limit) not modelled."""
+    def _floor(self) -> float:
+        """The block acceleration at or below which no axis's maximum but Z's can bite."""
+        ma = self.max_accel
+        return min(ma[0], ma[1], ma[3])
+
+    @staticmethod
+    def _set_axes(args: str, values: list[float]) -> None:
+        """*values* (X, Y, Z, E) set from the positive ``X Y Z E`` of *args*; others kept."""
         p = dict(_PARAMS.findall(args))
         for k, axis in enumerate("XYZE"):
             if p.get(axis) and float(p[axis]) > 0:
-                self.max_accel[k] = float(p[axis])
-        self._accel_floor = min(self.max_accel[0], self.max_accel[1], self.max_accel[3])
+                values[k] = float(p[axis])
+
+    def _m201(self, args: str, t: float) -> float:
+        """Each axis's maximum acceleration (``X Y Z E``, mm/s²): a block's acceleration is
+        held so that no axis exceeds its own; ``F``/``S`` (XY frequency limit) not modelled."""
+        self._set_axes(args, self.max_accel)
+        self._accel_floor = self._floor()
         return t + self._ct
 
     def _m203(self, args: str, t: float) -> float:
         """Each axis's maximum feed rate (``X Y Z E``, mm/s): a move is slowed so that no
         axis runs faster than its own."""
-        p = dict(_PARAMS.findall(args))
-        for k, axis in enumerate("XYZE"):
-            if p.get(axis) and float(p[axis]) > 0:
-                self.max_feed[k] = float(p[axis])
+        self._set_axes(args, self.max_feed)
         return t + self._ct
 
     def _m204(self, args: str, t: float) -> float:
