@@ -92,6 +92,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="at most N lines in flight (1 = ping-pong; default: as the buffers allow)",
     )
+    p.add_argument(
+        "--cancel-object",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="do not print this object of a batch (repeatable): its moves are not sent, as "
+        "OctoPrint's Cancel Objects does; a --realizations batch names its objects "
+        "DESIGN-rT or PART-rT; files labelled by PrusaSlicer, CuraEngine (;MESH:) or with "
+        "M486 S<index> work too",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.add_argument(
         "-q",
@@ -120,17 +130,52 @@ def _gcode_job(args: argparse.Namespace):
     # nothing, or the one error line)
     if not args.quiet and sys.stderr.isatty():
         print(f"print-now: checking {args.design} against {printer.name}", file=sys.stderr)
-    _prescan(args.design, printer, limits)
-    job = open_gcode(args.design, check=CommandChecker(limits).check, limits=limits)
+    objects = _prescan(args.design, printer, limits)
+    check_cancelled(args.cancel_object, objects, args.design)
+    job = open_gcode(
+        args.design, check=CommandChecker(limits).check, limits=limits, cancel=args.cancel_object
+    )
     return job, printer
 
 
-def _prescan(path: str, printer: Any, limits: Any) -> None:
+def check_cancelled(names: list[str], objects: Any, where: str) -> None:
+    """Refuse ``--cancel-object`` names the job has no object of (*objects*: its labels, in
+    order), before the port is opened.
+
+    Raises
+    ------
+    InputError
+        Exit code 2, listing the job's objects.
+    """
+    from fabpore.errors import InputError
+    from fabpore.host.objects import name_forms
+
+    if not names:
+        return
+    known = {form for label in objects for form in name_forms(label)}
+    for name in names:
+        if name in known:
+            continue
+        if not objects:
+            raise InputError(
+                f"--cancel-object {name}",
+                f"{where} labels no objects (fabpore gcode --realizations A:B labels each "
+                "realization; so do PrusaSlicer's label objects, CuraEngine and M486)",
+            )
+        shown = list(objects)[:12]
+        more = f", … ({len(objects)} in all)" if len(objects) > len(shown) else ""
+        raise InputError(
+            f"--cancel-object {name}",
+            f"{where} has no object of that name (its objects: {', '.join(shown)}{more})",
+        )
+
+
+def _prescan(path: str, printer: Any, limits: Any) -> list[str]:
     """Check every line of the file *path* against *printer* before the port is opened: a move
     outside the build volume (arcs included, in the printer's coordinates whatever G92
     shifted) or a heater target over the limits is refused (exit 2) before the printer has
     heated or moved, not hours into the print. The error says which printer the file's header
-    was written for when it is another one."""
+    was written for when it is another one. Returns the file's objects (their labels)."""
     from fabpore.errors import SafetyError
     from fabpore.host.job import open_gcode
     from fabpore.safety import CommandChecker
@@ -139,6 +184,7 @@ def _prescan(path: str, printer: Any, limits: Any) -> None:
     try:
         while scan.next_command() is not None:
             pass
+        return list(scan.objects)
     except SafetyError as e:
         made_for = _header_printer(path)
         if made_for and made_for != printer.name:
@@ -187,6 +233,8 @@ def _design_job(args: argparse.Namespace):
             "or one at a time with --part K",
         )
     g = jobs[0]
+    objects = [o[0] for o in g.gcode_settings.objects] if len(g.gcode_settings.objects) > 1 else []
+    check_cancelled(args.cancel_object, objects, g.name)
     limits = Limits.from_printer(g.printer)
     job = Job(
         g.lines,
@@ -194,6 +242,7 @@ def _design_job(args: argparse.Namespace):
         limits=limits,
         name=g.name,
         layers=g.layers,
+        cancel=args.cancel_object,
     )
     return job, g.printer
 
@@ -235,7 +284,10 @@ def run(args: argparse.Namespace) -> int:
         if reporter is not None:
             reporter.close()
     if args.json:
-        print(json.dumps(summary.as_json()))
+        doc = summary.as_json()
+        doc["cancelled_objects"] = sorted(set(args.cancel_object))
+        doc["skipped_lines"] = job.skipped
+        print(json.dumps(doc))
     _report_warnings(job.name, summary)
     if not args.quiet:
         print(
@@ -245,6 +297,12 @@ def run(args: argparse.Namespace) -> int:
             + (
                 f"; paused {summary.pauses}× on the printer for {hms(summary.paused_s)}"
                 if summary.pauses
+                else ""
+            )
+            + (
+                f"; cancelled {', '.join(sorted(set(args.cancel_object)))} "
+                f"({job.skipped} moves not sent)"
+                if args.cancel_object
                 else ""
             ),
             file=sys.stderr,

@@ -14,6 +14,7 @@ import bisect
 import itertools
 import math
 import os
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from functools import reduce
 from operator import xor
@@ -21,7 +22,15 @@ from pathlib import Path
 
 from fabpore.constants import HOST_LINE_FRAMING, HOST_MAX_LINE
 from fabpore.errors import InputError, SafetyError
-from fabpore.machine import Limits, MachineState, command_code, strip_command
+from fabpore.host.objects import MOTION_CODES, Resync, comment_label, m486_label, name_forms
+from fabpore.machine import (
+    Limits,
+    MachineState,
+    command_code,
+    parameters,
+    split_command,
+    strip_command,
+)
 
 __all__ = [  # with the machine model's names, where the host's modules found them
     "HEAT_WAIT_CODES",
@@ -82,6 +91,10 @@ LONG_CODES = frozenset(
 HEAT_WAIT_CODES = frozenset({"M109", "M190", "M191", "M116"})
 
 
+#: Comments that may be object labels (:func:`~fabpore.host.objects.comment_label`).
+_LABEL_STARTS = ("; printing object ", "; stop printing object ", ";MESH:")
+_LABEL_STARTS += tuple(";" + t[2:] for t in _LABEL_STARTS[:2])
+
 #: Header comments that give a file's time estimate: fabpore's (seconds) and Cura's.
 _ESTIMATE_KEYS = ("; estimated printing time [s] =", ";TIME:")
 
@@ -114,6 +127,10 @@ class Job:
         Size of the source in bytes, for the progress fraction of a file.
     layers
         Number of layers, when known (``;LAYER:`` comments count them as they pass).
+    cancel
+        Names of objects whose moves are not sent (:mod:`fabpore.host.objects`): the
+        commands still count, so line numbers (``--resume-from-line``) are the file's
+        whatever is cancelled.
 
     Attributes
     ----------
@@ -121,6 +138,10 @@ class Job:
         Commands handed out so far; the last one handed out is command ``number``.
     state : MachineState
         The state after command ``number``.
+    objects : dict of str to None
+        The objects labelled so far, in order (a dict as an ordered set).
+    skipped : int
+        Commands of cancelled objects not sent.
     """
 
     def __init__(
@@ -132,6 +153,7 @@ class Job:
         name: str = "job",
         total_bytes: int | None = None,
         layers: int | None = None,
+        cancel: Iterable[str] = (),
     ) -> None:
         self._lines: Iterator[str] = iter(lines)
         self.name = name
@@ -155,6 +177,12 @@ class Job:
         self.estimate: float | None = None
         self._mark_at: list[int] = []
         self._mark_t: list[float] = []
+        self.cancel = frozenset(cancel)
+        self.objects: dict[str, None] = {}
+        self.skipped = 0
+        self._skipping = False  # a cancelled object is active
+        self._resync: Resync | None = None  # where the file would be, since moves were held
+        self._queue: deque[tuple[str, bool]] = deque()  # (command, a line of the file's)
 
     def next_command(self) -> str | None:
         """The next command (stripped), or ``None`` at the end of the job.
@@ -166,6 +194,8 @@ class Job:
         InputError
             When the command cannot be sent to Marlin (non-ASCII, too long).
         """
+        if self._queue:
+            return self._hand_out(*self._queue.popleft())
         if self.exhausted:
             return None
         state = self.state
@@ -176,6 +206,7 @@ class Job:
             if i >= 0:
                 if raw.startswith(";LAYER:", i):
                     state.layer += 1
+                    self._skipping = False  # a layer starts outside every object
                     word = raw[i + 7 :].split(maxsplit=1)
                     try:
                         self.layer_names.append(int(word[0]) if word else None)
@@ -192,29 +223,82 @@ class Job:
                     digits = raw[i + 13 :].strip()
                     if digits.isdigit():
                         self.layers = int(digits)
+                elif raw.startswith(_LABEL_STARTS, i):
+                    label = comment_label(raw[i + 1 :])
+                    if label is not None:
+                        self._label(*label)
                 raw = raw[:i]
             command = raw.strip()
             if not command:
                 continue
-            number = self.number + 1
-            if not command.isascii():
-                raise InputError(self._where(number), f"{command!r} is not ASCII")
-            if len(command) + len(str(number)) + HOST_LINE_FRAMING > HOST_MAX_LINE:
-                raise InputError(
-                    self._where(number),
-                    f"{command!r} is too long for Marlin (at most {HOST_MAX_LINE} characters "
-                    "a line with its number and checksum)",
-                )
-            if self.check is not None:
-                try:
-                    self.check(command)
-                except SafetyError as e:
-                    raise SafetyError(self._where(number), e.what) from e
-            state.apply(command)
-            self.number = number
-            return command
+            if command.startswith(("M486", "m486")):
+                label = m486_label(command)
+                if label is not None:
+                    self._label(*label)
+            if self._skipping or self._resync is not None:
+                out = self._held(command)
+                if out is None:
+                    continue
+                return out
+            return self._hand_out(command, True)
         self.exhausted = True
         return None
+
+    def _hand_out(self, command: str, of_file: bool) -> str:
+        """Check *command*, follow it and hand it out; a line *of_file* counts in
+        :attr:`number` (a command put in to resynchronise does not)."""
+        number = self.number + 1 if of_file else self.number
+        if not command.isascii():
+            raise InputError(self._where(number), f"{command!r} is not ASCII")
+        if len(command) + len(str(number)) + HOST_LINE_FRAMING > HOST_MAX_LINE:
+            raise InputError(
+                self._where(number),
+                f"{command!r} is too long for Marlin (at most {HOST_MAX_LINE} characters "
+                "a line with its number and checksum)",
+            )
+        if self.check is not None:
+            try:
+                self.check(command)
+            except SafetyError as e:
+                raise SafetyError(self._where(number), e.what) from e
+        self.state.apply(command)
+        if self._resync is not None:
+            self._resync.file.apply(command)
+        self.number = number
+        return command
+
+    def _label(self, starts: bool, name: str | None) -> None:
+        """An object label: *name* starts (*starts*), or the objects end."""
+        if not starts or name is None:
+            self._skipping = False
+            return
+        self.objects.setdefault(name, None)
+        self._skipping = bool(self.cancel) and not self.cancel.isdisjoint(name_forms(name))
+        if self._skipping and self._resync is None:
+            self._resync = Resync(self.state)
+
+    def _held(self, command: str) -> str | None:
+        """*command* while a cancelled object is active, or after one, before the printer is
+        back where the file has it: the command to hand out now (resynchronising ones queued
+        before it), or None when it is not sent (a cancelled object's move)."""
+        resync = self._resync
+        assert resync is not None
+        code, sub, rest = split_command(command)
+        moves = code in MOTION_CODES
+        if self._skipping and moves:
+            resync.file.apply(command)
+            self.number += 1
+            self.skipped += 1
+            return None
+        positional = code == "G92" and sub is None and any(k in "XYZ" for k, _ in parameters(rest))
+        if not (moves or positional):
+            return self._hand_out(command, True)  # followed in both states
+        fix = resync.fixups(self.state, code, rest)
+        if not self._skipping:
+            self._resync = None  # in step again once these are sent
+        self._queue.extend((c, False) for c in fix)
+        self._queue.append((command, True))
+        return self._hand_out(*self._queue.popleft())
 
     def _where(self, number: int) -> str:
         """The job, the command (its number, as ``--resume-from-line`` counts) and, for a
@@ -290,6 +374,8 @@ class Job:
 
     def _has_more(self) -> bool:
         """Whether a command is left, without taking it (the raw lines read are put back)."""
+        if self._queue:
+            return True
         if self.exhausted:
             return False
         seen: list[str] = []
@@ -331,6 +417,7 @@ def open_gcode(
     *,
     check: Callable[[str], None] | None = None,
     limits: Limits | None = None,
+    cancel: Iterable[str] = (),
 ) -> Job:
     """A :class:`Job` streaming a ``.gcode`` file from disk.
 
@@ -345,7 +432,13 @@ def open_gcode(
     except OSError as e:
         raise InputError(str(p), f"cannot read the G-code file: {e.strerror or e}") from e
     job = Job(
-        file_lines(p), check=check, limits=limits, name=p.name, total_bytes=size, layers=layers
+        file_lines(p),
+        check=check,
+        limits=limits,
+        name=p.name,
+        total_bytes=size,
+        layers=layers,
+        cancel=cancel,
     )
     job.from_file = True
     return job

@@ -143,7 +143,7 @@ class Stats:
     resent_lines: int = 0  #: lines sent again because of them
     timeouts: int = 0  #: pokes after a silence
     probes: int = 0  #: end-of-job probes for the firmware's word that it has the last line
-    acked: int = 0  #: number of the last numbered line acknowledged
+    acked: int = 0  #: the job's number of the last of its lines acknowledged (as the file counts)
     acked_layer: int = 0  #: its layer
     acked_z: float = 0.0  #: its z (mm)
     started: float | None = None  #: ``now`` when the first job line was sent
@@ -229,7 +229,7 @@ class Protocol:
         self._bytes = 0  # total size of the FIFO
         self._long = 0  # long commands in the FIFO
         self._m110 = 0  # M110 lines in the FIFO
-        self._history: OrderedDict[int, tuple[bytes, int, int, float]] = OrderedDict()
+        self._history: OrderedDict[int, tuple[bytes, int, int, float, int]] = OrderedDict()
         self._resend_queue: deque[int] = deque()
         self._urgent: deque[str] = deque()  # bare commands that jump the queue
         self._out: list[bytes] = []  # committed to the FIFO, not yet returned by poll()
@@ -620,10 +620,11 @@ class Protocol:
         if number >= 0:
             s = self.stats
             if flags & _JOB:
-                s.acked = number
                 meta = self._history.get(number)
-                if meta is not None:
-                    s.acked_layer, s.acked_z = meta[2], meta[3]
+                if meta is not None:  # the job's own number: the file's, whatever was skipped
+                    s.acked, s.acked_layer, s.acked_z = meta[4], meta[2], meta[3]
+                else:
+                    s.acked = number
             if self._resend_n is not None and number >= self._resend_n:
                 # the re-sent line went through: the resend episode is over
                 self._resend_n = None
@@ -747,7 +748,7 @@ class Protocol:
         if self._hs_step == "M110":
             data = numbered(0, "M110 N0")
             self._history.clear()
-            self._history[0] = (data, 0, 0, 0.0)
+            self._history[0] = (data, 0, 0, 0.0, 0)
             return data
         if self._hs_step == "M115":
             return b"M115\n"
@@ -886,7 +887,7 @@ class Protocol:
             data = numbered(number, command)
         h = self._history
         state = self.job.state
-        h[number] = (data, flags, state.layer, state.z)
+        h[number] = (data, flags, state.layer, state.z, self.job.number)
         if len(h) > self.options.history:
             h.popitem(last=False)
         self._last = number
@@ -943,7 +944,7 @@ class Protocol:
                 break
             if self._resend_queue:
                 number = self._resend_queue[0]
-                data, flags, _, _ = self._history[number]
+                data, flags = self._history[number][:2]
                 if not self._fits(len(data)):
                     break
                 self._resend_queue.popleft()

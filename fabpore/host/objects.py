@@ -1,0 +1,133 @@
+"""A job's objects (a batch's realizations, a plate's parts) and skipping the cancelled ones.
+
+OctoPrint's Cancel Objects plugin does this on the host: it finds the labels slicers put
+around each object's lines and does not send the moves of the objects cancelled. fabpore's
+``print-now --cancel-object NAME`` does the same, with any firmware, for the labels of
+
+* fabpore, PrusaSlicer and OctoPrint: ``; printing object NAME`` … ``; stop printing object
+  NAME`` (PrusaSlicer writes ``NAME id:K copy C``: the name before `` id:`` is taken too);
+* CuraEngine: ``;MESH:NAME`` before each object's lines (``;MESH:NONMESH``: none);
+* Marlin's ``CANCEL_OBJECTS``: ``M486 S<index>`` (the object named by its index; ``S-1``:
+  none), the command itself still sent.
+
+While a cancelled object is active, its moves (``G0``–``G3``, ``G5``) are not sent; every
+other command is (temperatures, fan, modes, ``G92``). Marlin's own cancel keeps the head
+where it is and sets E to each move's target without extruding; the host, not sending the
+moves, leaves the printer where the last sent move took it and follows where the file
+would be (:class:`Resync`). Before the next move sent it puts back what that move relies on:
+the feed rate (``G1 F…``), an absolute E (``G92 E…``) and the axes the move does not give
+(``G0`` to them), so the rest of the file runs as written.
+"""
+
+from __future__ import annotations
+
+from fabpore.machine import MachineState, parameters, split_command
+
+__all__ = ["MOTION_CODES", "Resync", "comment_label", "m486_label", "name_forms"]
+
+#: Moves a cancelled object's lines lose (Marlin's G0–G3 and its Bézier G5).
+MOTION_CODES = frozenset({"G0", "G1", "G2", "G3", "G5"})
+
+_START = "printing object "
+_STOP = "stop printing object "
+#: mm (and mm/min): what the printer and the file may differ by and still be taken as equal.
+_SAME = 1e-9
+
+
+def comment_label(comment: str) -> tuple[bool, str | None] | None:
+    """An object label in a comment's text (after its ``;``): ``(starts, name)``.
+
+    ``starts`` is True where an object starts (*name*), False where objects end (*name* the
+    one ending, or None); None for a comment that is no label.
+
+    >>> comment_label(" printing object fig3a-r1")
+    (True, 'fig3a-r1')
+    >>> comment_label(" stop printing object fig3a-r1")
+    (False, 'fig3a-r1')
+    >>> comment_label("MESH:NONMESH")
+    (False, None)
+    """
+    text = comment.strip()
+    if text.startswith(_START):
+        name = text[len(_START) :].strip()
+        return (True, name) if name else None
+    if text.startswith(_STOP):
+        return False, text[len(_STOP) :].strip() or None
+    if text.startswith("MESH:"):
+        name = text[5:].strip()
+        if not name:
+            return None
+        return (False, None) if name == "NONMESH" else (True, name)
+    return None
+
+
+def m486_label(command: str) -> tuple[bool, str | None] | None:
+    """The object an ``M486 S<index>`` starts (:func:`comment_label`'s form; ``S-1``: none);
+    None for any other command, and for ``M486`` without ``S``."""
+    code, sub, rest = split_command(command)
+    if code != "M486" or sub is not None:
+        return None
+    for k, v in parameters(rest):
+        if k == "S":
+            index = int(v)
+            return (True, str(index)) if index >= 0 else (False, None)
+    return None
+
+
+def name_forms(name: str) -> tuple[str, ...]:
+    """The names an object label answers to: itself, and PrusaSlicer's name before
+    `` id:K copy C``."""
+    short = name.split(" id:", 1)[0].strip()
+    return (name, short) if short and short != name else (name,)
+
+
+class Resync:
+    """Where the file would have the printer, while its moves are not sent, and what puts the
+    printer back there before the next move that is.
+
+    Parameters
+    ----------
+    printer : MachineState
+        The state the commands sent set up (the job's); copied, as the file's, at the start.
+    """
+
+    __slots__ = ("file",)
+
+    def __init__(self, printer: MachineState) -> None:
+        f = MachineState()
+        for name in MachineState.__slots__:
+            value = getattr(printer, name)
+            setattr(f, name, list(value) if isinstance(value, list) else value)
+        self.file = f
+
+    def fixups(self, printer: MachineState, code: str, rest: str) -> list[str]:
+        """The commands to send before *code* (*rest* its parameters) so that it runs as in
+        the file: the feed rate, an absolute E, and the axes it relies on (those an absolute
+        ``G0``/``G1`` does not give; every axis before an arc, a ``G5``, a relative move or
+        a ``G92`` of an axis, which all start from the position)."""
+        f = self.file
+        out = []
+        params = dict(parameters(rest)) if code in MOTION_CODES else {}
+        feed = params.get("F")  # the command's own feed rate: the one the file goes on at
+        if feed is None and f.f > 0 and abs(f.f - printer.f) > _SAME:
+            out.append(f"G1 F{_num(f.f)}")
+        if not f.e_relative and not printer.e_relative and abs(f.e - printer.e) > _SAME:
+            out.append(f"G92 E{_num(f.e)}")
+        partial = code in ("G0", "G1") and printer.absolute
+        want, have = f.physical, printer.physical
+        words = []
+        for i, axis in enumerate("XYZ"):
+            if abs(want[i] - have[i]) <= _SAME or (partial and axis in params):
+                continue
+            target = want[i] - printer.offset[i]  # in the printer's logical coordinates
+            logical = printer.logical[i]
+            words.append(f"{axis}{_num(target if printer.absolute else target - logical)}")
+        if words:
+            out.append("G0 " + " ".join(words) + (f" F{_num(feed)}" if feed is not None else ""))
+        return out
+
+
+def _num(v: float) -> str:
+    """A value for a command, to 1e-5 (an absolute E of metres keeps its last digits)."""
+    text = f"{v:.5f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
