@@ -170,7 +170,9 @@ class GcodeSettings:
         The job's objects when it prints several (``--realizations``): each one's name and XY
         footprint ``(xmin, ymin, xmax, ymax)`` on the bed. Each layer's beads of an object are
         labelled as PrusaSlicer labels them for OctoPrint's Cancel Objects (``; printing
-        object NAME`` before, ``; stop printing object NAME`` after); none: no labels.
+        object NAME`` before, ``; stop printing object NAME`` after); none: no labels. With
+        the printer's ``cancel_objects`` (Marlin's ``CANCEL_OBJECTS``) the firmware is told
+        too (see :attr:`firmware_labels`).
     """
 
     printer: PrinterProfile
@@ -188,6 +190,15 @@ class GcodeSettings:
     min_print_speed: float = MIN_PRINT_SPEED
     elephant_foot: float = 0.0
     objects: tuple[tuple[str, float, float, float, float], ...] = ()
+
+    @property
+    def firmware_labels(self) -> bool:
+        """Whether the objects are labelled for the firmware as well (Marlin's ``M486``):
+        several objects and a printer built with ``CANCEL_OBJECTS``. Then the start G-code
+        ends with ``M486 T<count>``, each label ``; printing object NAME`` comes after
+        ``M486 S<its index in objects>`` and each ``; stop printing object NAME`` before
+        ``M486 S-1`` (a non-object: travels, the skirt and brim, the end G-code)."""
+        return len(self.objects) > 1 and self.printer.cancel_objects
 
     @property
     def retraction(self) -> Retraction:
@@ -593,12 +604,48 @@ def fixed_time(
 
 def start_lines(settings: GcodeSettings) -> list[str]:
     """:func:`motion_lines`, the printer's start G-code, rendered, then G90, the E mode and
-    ``G92 E0``."""
+    ``G92 E0``; and ``M486 T<objects>`` when the firmware is told the objects
+    (:attr:`GcodeSettings.firmware_labels`)."""
     p = settings.printer
     lines = render_template(
         p.start_gcode, settings.template_env(), where=f"{p.path}: [gcode] start"
     )
-    return [*motion_lines(p), *lines, "G90", "M83" if p.relative_e else "M82", "G92 E0"]
+    out = [*motion_lines(p), *lines, "G90", "M83" if p.relative_e else "M82", "G92 E0"]
+    if settings.firmware_labels:
+        out.append(f"M486 T{len(settings.objects)}")
+    return out
+
+
+def object_label_events(
+    settings: GcodeSettings, which: np.ndarray, first_line: np.ndarray, last_line: np.ndarray
+) -> list[tuple[np.ndarray, int, list[str]]]:
+    """A layer's object labels, as :func:`spliced` events.
+
+    Parameters
+    ----------
+    settings : GcodeSettings
+        Its ``objects`` (names, in index order) and :attr:`~GcodeSettings.firmware_labels`.
+    which : (r,) int
+        Each run's object (an index into ``settings.objects``), in print order.
+    first_line, last_line : (r,) int
+        Each run's first and last line in the layer's lines.
+
+    Returns
+    -------
+    list of (positions, priority, lines)
+        ``; printing object NAME`` before each run's first line (priority 2), ``; stop
+        printing object NAME`` after its last (priority 1); with firmware labels ``M486 S<i>``
+        just before the first and ``M486 S-1`` just after the second (the same priorities,
+        later in the list or earlier, so that :func:`spliced` keeps each pair together).
+    """
+    names = [settings.objects[i][0] for i in which.tolist()]
+    starts = (first_line, 2, [f"; printing object {n}" for n in names])
+    stops = (last_line + 1, 1, [f"; stop printing object {n}" for n in names])
+    if not settings.firmware_labels:
+        return [starts, stops]
+    begin = (first_line, 2, [f"M486 S{i}" for i in which.tolist()])
+    end = (last_line + 1, 1, ["M486 S-1"] * len(names))
+    return [begin, starts, stops, end]
 
 
 def end_lines(settings: GcodeSettings) -> list[str]:
@@ -639,6 +686,8 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         out.append(f"; slicer = {settings.slicer}")
     if settings.travel != "straight":
         out.append(f"; travel = {settings.travel}")
+    if settings.firmware_labels:
+        out.append("; label_objects = firmware")
     if settings.overhang_speed is not None:
         out.append(f"; overhang_speed = {fmt(settings.overhang_speed)}")
     if m.overhang_fan is not None:
@@ -1266,12 +1315,7 @@ def body_blocks(
         if v_over is not None or fan_over:
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
         if object_runs:
-            which, first_line, last_line = object_runs[0]
-            label = [objects[i][0] for i in which.tolist()]
-            events += [
-                (first_line, 2, [f"; printing object {n}" for n in label]),
-                (last_line + 1, 1, [f"; stop printing object {n}" for n in label]),
-            ]
+            events += object_label_events(settings, *object_runs[0])
         if fan_at >= 0:
             duty = m.fan
             if ramp:  # by the layer's time before any cooling slowdown

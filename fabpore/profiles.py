@@ -117,6 +117,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "relative_e": _Key("bool"),
         "baud": _Key("choice", choices=BAUD_RATES),
         "progress": _Key("bool", required=False),
+        "cancel_objects": _Key("bool", required=False),
     },
     "defaults": {
         "layer_height": _f(0.02, 1.5),
@@ -332,6 +333,12 @@ class PrinterProfile:
         The firmware shows ``M73 P<percent> R<minutes left>`` on its display (Prusa's, or
         Marlin's ``LCD_SET_PROGRESS_MANUALLY``): written G-code files carry one before each
         layer. Optional, default false.
+    cancel_objects : bool
+        The firmware was built with Marlin's ``CANCEL_OBJECTS`` (``[printer] cancel_objects``,
+        optional, default false as in Marlin's default build): a job of several objects
+        (``--realizations``) also says each object's start and end with ``M486 T<count>``,
+        ``M486 S<index>`` and ``M486 S-1``, so that the printer's own menu can cancel one (the
+        OctoPrint comments stay). A firmware without it answers M486 as an unknown command.
     defaults : dict
         Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
         infill_angle, top_layers, bottom_layers, seam; and, where the profile sets them, skirt,
@@ -381,6 +388,7 @@ class PrinterProfile:
     start_gcode: str
     end_gcode: str
     progress: bool = False
+    cancel_objects: bool = False
     emit_motion: bool = True
     retract_accel: float = 0.0  # 0: not given (``accel``; see :attr:`retraction_accel`)
     z_accel: float = MARLIN_Z_ACCEL
@@ -505,6 +513,7 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
         start_gcode=t["gcode"]["start"],
         end_gcode=t["gcode"]["end"],
         progress=bool(p.get("progress", False)),
+        cancel_objects=bool(p.get("cancel_objects", False)),
         emit_motion=bool(t["motion"].get("emit", True)),
         retract_accel=t["motion"].get("retract_accel", 0.0),
         z_accel=t["motion"].get("z_accel", MARLIN_Z_ACCEL),

@@ -50,6 +50,7 @@ def test_known_profile_values() -> None:
     mk3s = load_printer("prusa-mk3s")
     assert mk3s.relative_e and mk3s.build_volume == (250.0, 210.0, 210.0)
     assert not load_printer("generic-marlin").relative_e
+    assert not any(load_printer(name).cancel_objects for name in PRINTERS)  # Marlin's default
     r = effective_retraction(load_printer("creality-ender3"), load_material("petg"))
     assert r.length == 5.0 and r.speed == 30.0  # PETG overrides only the speed
 
@@ -68,6 +69,10 @@ def _copy(tmp_path: Path, name: str, kind: str = "printers") -> tuple[Path, str]
         (lambda t: t.replace('seam = "aligned"', 'seam = "left"'), "[defaults] seam"),
         (lambda t: t.replace("perimeters = 2", "perimeters = 2.5"), "[defaults] perimeters"),
         (lambda t: t.replace("relative_e = false", 'relative_e = "no"'), "relative_e"),
+        (
+            lambda t: t.replace("baud = 115200", "baud = 115200\ncancel_objects = 1"),
+            "[printer] cancel_objects: expected true",
+        ),
         (lambda t: t.replace("[motion]", "[motoin]"), "[motoin]"),
         (lambda t: t.replace("G28\n", "G28 {bed_temperature}\n"), "[gcode] start"),
         (lambda t: t.replace("G28\n", "G28 {__import__('os')}\n"), "[gcode] start"),
