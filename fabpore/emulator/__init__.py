@@ -46,6 +46,11 @@ Options (URL query, e.g. ``marlinsim://?baud=0&noise_in=0.01&seed=3``; the same 
                      checksum stripped (written when the port closes)
     boot             seconds from open to "start"; bytes arriving earlier are lost    0
     cmd_time         firmware time to parse and plan one command, seconds             0.0002
+    junction_deviation  mm (M205 J); 0 = a CLASSIC_JERK build                         0.013
+    arcs             1 = ARC_SUPPORT (G2/G3); 0 = G2/G3 are unknown commands          1
+    progress         1 = SET_PROGRESS_MANUALLY (M73 taken); 0 = M73 is unknown        0
+    cancel_objects   1 = CANCEL_OBJECTS (M486 T/S/C/P/U; a cancelled object's moves   0
+                     hold X, Y, Z and set E without extruding); 0 = M486 is unknown
 
 Unknown options and bad values are refused, naming the option.
 """

@@ -33,6 +33,10 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   the planner's hints (the junctions inside an arc at ``√(a·r)``; a segment last in the queue
   may end at the speed that still stops by the arc's end); ``Error:G2/G3 bad parameters``
   without a centre. ``ARC_P_CIRCLES`` and the other planes (``G18``/``G19``) are off.
+* Cancel objects (``CANCEL_OBJECTS``, off in Marlin's default configuration, where ``M486``
+  is an unknown command; ``cancel_objects = 1`` turns it on): ``M486 T``/``S``/``C``/``P``/
+  ``U``; while the active object is cancelled, ``G0``–``G3`` hold X, Y and Z, take ``F`` and
+  set the E position to their target without extruding (no block, no time but parsing).
 * ``ok`` when a command has been executed; ``ADVANCED_OK`` ``ok N<n> P<free> B<free>``.
 * Heaters: first order (full power towards a ceiling while heating, exponential cooling),
   ``M104/M109/M140/M190`` (1 s reports with ``W:``, residency 10 s), ``M105``, ``M155``.
@@ -170,6 +174,7 @@ class MarlinConfig:
     junction_deviation: float = 0.013
     arcs: bool = True
     progress: bool = False
+    cancel_objects: bool = False
     max_acceleration: tuple[float, float, float, float] = (3000.0, 3000.0, 100.0, 10000.0)
     default_feedrate: float = 50.0
     homing_feedrate: tuple[float, float, float] = (50.0, 50.0, 4.0)
@@ -380,6 +385,16 @@ def stored_line(raw: bytes, max_cmd_size: int = 96) -> bytes:
     return bytes(buf)
 
 
+#: Marlin's CANCEL_OBJECTS keeps the cancelled objects in 32 bits: objects 0..31.
+MAX_OBJECTS = 32
+
+
+def _int_value(text: str, default: int = 0) -> int:
+    """A G-code letter's number as Marlin's ``value_int`` reads it (the fraction dropped;
+    *default* when the letter has none)."""
+    return int(float(text)) if text else default
+
+
 def checksum(data: bytes) -> int:
     """XOR of all bytes (the Marlin/RepRap line checksum)."""
     return reduce(xor, data, 0)
@@ -575,6 +590,13 @@ class Firmware:
         self._accel_floor = self._floor()
         self.rel = [False, False, False, False]
         self.fan = 0
+        # CANCEL_OBJECTS (M486): the object count, the active object (-1: none, as for a
+        # skirt), the cancelled ones (bit i: object i, 0..31) and whether moves are skipped
+        self.object_count = 0
+        self.active_object = -1
+        self.cancelled_objects = 0
+        self.skipping = False
+        self._move_handlers: dict[tuple[str, int], Handler] = {}
         self.hotend = Heater(cfg.ambient, *cfg.hotend)
         self.bed = Heater(cfg.ambient, *cfg.bed)
         # the planner's blocks, oldest first (a list: at most `planner` of them, indexed often)
@@ -1119,7 +1141,9 @@ class Firmware:
                 here = [s + (e - s) * f for s, e in zip(start, end, strict=True)]
             else:
                 here = list(start)
-            self.extruded += here[3] - self.pos[3]
+            # the E the blocks not run would have fed (from the last block's end: a G92 or a
+            # cancelled object's move may have moved the E position since)
+            self.extruded += here[3] - bl[-1][5]
             self.pos = here
             bl.clear()
         if self._cur is not None and self._t_exec > t:
@@ -1224,10 +1248,14 @@ class Firmware:
             table[("G", 3)] = self._g3
         if self.cfg.progress:  # SET_PROGRESS_MANUALLY (off by default): M73 P… R… taken
             table[("M", 73)] = self._nop
+        if self.cfg.cancel_objects:  # CANCEL_OBJECTS (off by default): M486 taken
+            table[("M", 486)] = self._m486
         for code in (17, 18, 84, 75, 76, 77, 92, 221, 999):
             table[("M", code)] = self._nop
         self._codes = table
         self._fast = {f"{letter}{code}": h for (letter, code), h in table.items()}
+        # the moves a cancelled object's skipping replaces (see _set_skipping)
+        self._move_handlers = {k: h for k, h in table.items() if k[0] == "G" and k[1] <= 3}
 
     def _resolve(self, text: str) -> tuple[Handler, str]:
         """Marlin's parser for anything the fast path does not know: letter, code, arguments."""
@@ -1804,6 +1832,75 @@ class Firmware:
         self._quickstop(t)
         return t + self._ct
 
+    # ------------------------------------------------------------------ CANCEL_OBJECTS
+
+    def _m486(self, args: str, t: float) -> float:
+        """``M486`` as Marlin 2.1's ``CANCEL_OBJECTS`` takes it, its letters in this order:
+        ``T<count>`` resets (nothing cancelled, no active object, no skipping) and sets the
+        object count (``T`` alone: 1); ``S<index>`` starts object *index* (0..31; any other,
+        such as ``S-1``, is a non-object: a skirt, a purge, never skipped); ``C`` cancels
+        the active object; ``P<index>`` cancels object *index*; ``U<index>`` un-cancels it.
+        Cancelling or un-cancelling the active object starts or stops the skipping at once.
+        A letter without a number reads 0, as Marlin's parser reads it."""
+        p = dict(_PARAMS.findall(args))
+        if "T" in p:
+            self.cancelled_objects = 0
+            self.active_object = -1
+            self._set_skipping(False)
+            self.object_count = _int_value(p["T"], 1)
+        if "S" in p:
+            self._set_active_object(_int_value(p["S"]))
+        if "C" in p:
+            self._cancel_object(self.active_object, True)
+        if "P" in p:
+            self._cancel_object(_int_value(p["P"]), True)
+        if "U" in p:
+            self._cancel_object(_int_value(p["U"]), False)
+        return t + self._ct
+
+    def _set_active_object(self, index: int) -> None:
+        """Marlin's ``set_active_object``: skipping while *index* is a cancelled object."""
+        self.active_object = index
+        if 0 <= index < MAX_OBJECTS:
+            self.object_count = max(self.object_count, index + 1)
+            self._set_skipping(bool(self.cancelled_objects >> index & 1))
+        else:
+            self._set_skipping(False)
+
+    def _cancel_object(self, index: int, cancel: bool) -> None:
+        """Cancel (or un-cancel) object *index* (0..31; others are ignored); the active one
+        starts (stops) skipping at once."""
+        if not 0 <= index < MAX_OBJECTS:
+            return
+        if cancel:
+            self.cancelled_objects |= 1 << index
+        else:
+            self.cancelled_objects &= ~(1 << index)
+        if index == self.active_object:
+            self._set_skipping(cancel)
+
+    def _set_skipping(self, on: bool) -> None:
+        """Start or stop skipping: ``G0``–``G3`` go to :meth:`_skipped_move` or back. The
+        handler tables are swapped, so that a move costs nothing more while nothing is
+        skipped (the emulator's hot path)."""
+        if on == self.skipping:
+            return
+        self.skipping = on
+        for (letter, code), h in self._move_handlers.items():
+            h = self._skipped_move if on else h
+            self._codes[(letter, code)] = h
+            self._fast[f"{letter}{code}"] = h
+
+    def _skipped_move(self, args: str, t: float) -> float:
+        """A ``G0``–``G3`` of a cancelled object: X, Y and Z stay where they are, ``F`` is
+        taken, and the E position is set to the move's target (absolute or relative, as for
+        any move) without extruding: nothing is planned, no filament is fed, and the command
+        takes only its parsing time, so a file's absolute E stays consistent without a G92.
+        An arc is held likewise, its centre unread; Marlin itself would plan a full circle
+        round the arc's offsets from the held position, which is not modelled."""
+        self.pos[3] = self._g1_params(args)[3]
+        return t + self._ct
+
     # ------------------------------------------------------------------ report
 
     def report(self, t: float | None = None) -> dict[str, Any]:
@@ -1825,5 +1922,8 @@ class Firmware:
             "last_line": self.last_n,
             "lines_received": self.lines_received,
             "motion_end": max(self._planner_end(), 0.0),
+            "active_object": self.active_object,
+            "cancelled_objects": [i for i in range(MAX_OBJECTS) if self.cancelled_objects >> i & 1],
+            "skipping": self.skipping,
             **self.stats,
         }

@@ -85,6 +85,7 @@ class EmulatorOptions:
     junction_deviation: float = 0.013
     arcs: bool = True
     progress: bool = False
+    cancel_objects: bool = False
 
 
 #: option name → (kind, help). Kinds: int>=0, int>=1, int>=2, float>=0, prob, bool, clock,
@@ -130,6 +131,11 @@ OPTIONS: dict[str, tuple[str, str]] = {
         "bool",
         "1 = SET_PROGRESS_MANUALLY (M73 P… R… taken, as Prusa's firmware does); 0 = Marlin 2.1's "
         "default (M73 is an unknown command)",
+    ),
+    "cancel_objects": (
+        "bool",
+        "1 = CANCEL_OBJECTS (M486 T/S/C/P/U taken; a cancelled object's moves move nothing "
+        "and extrude nothing); 0 = Marlin 2.1's default (M486 is an unknown command)",
     ),
 }
 
