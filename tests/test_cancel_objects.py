@@ -149,7 +149,8 @@ def test_prusaslicer_names_and_m486_indices() -> None:
     ]
     job, out = handed_out(lines, cancel=["cube.stl", "1"])
     sent = [c for _, c in out]
-    assert sent == ["M83", "M486 S1", "M486 S-1", "G1 F3000", "G1 X40 Y40 E1"]
+    # the first move sent extrudes: it starts where the file's does (X30 Y30)
+    assert sent == ["M83", "M486 S1", "M486 S-1", "G1 F3000", "G0 X30 Y30", "G1 X40 Y40 E1"]
     assert list(job.objects) == ["cube.stl id:0 copy 0", "1"]
 
 
@@ -324,3 +325,160 @@ def test_resume_after_a_disconnect_counts_the_file_s_lines(batch) -> None:
         port2.close()
     assert resume > 3000  # later in the file than on the wire: moves were skipped before
     assert tail == expected
+
+
+def _plate_program(rnd) -> tuple[list[str], list[str]]:
+    """A random plate: objects side by side, moves that give only some axes, absolute or
+    relative E, retractions, Cura-style layer changes inside the first object, G91 runs."""
+    relative_e = rnd.random() < 0.5
+    names = [f"O{i}" for i in range(rnd.randint(2, 4))]
+    lines = ["G90", "M83" if relative_e else "M82", "G92 E0", "G1 Z0.3 F600"]
+    e = 0.0
+
+    def extrude(de: float) -> str:
+        nonlocal e
+        e += de
+        return f"E{de:.5f}" if relative_e else f"E{e:.5f}"
+
+    for k in range(rnd.randint(1, 3)):
+        z = 0.3 + 0.2 * k
+        lines.append(f";LAYER:{k}")
+        cura = rnd.random() < 0.3
+        if not cura:
+            lines.append(f"G1 Z{z:.2f} F600")
+        order = rnd.sample(range(len(names)), len(names))
+        for j, i in enumerate(order):
+            x0 = 10 + 50 * i
+            lines.append(f";MESH:{names[i]}" if cura else f"; printing object {names[i]}")
+            zword = f" Z{z:.2f}" if cura and j == 0 else ""
+            lines.append(
+                f"G0 X{x0 + rnd.uniform(0, 30):.3f} Y{rnd.uniform(10, 60):.3f}{zword} F9000"
+            )
+            if rnd.random() < 0.5:
+                lines.append(f"G1 {extrude(0.8)} F2400")  # unretract
+            for _ in range(rnd.randint(1, 6)):
+                r = rnd.random()
+                x, y = x0 + rnd.uniform(0, 30), rnd.uniform(10, 60)
+                f = f" F{rnd.choice([1200, 1500, 1800])}" if rnd.random() < 0.4 else ""
+                if r < 0.5:
+                    lines.append(f"G1 X{x:.3f} Y{y:.3f} {extrude(rnd.uniform(0.01, 0.5))}{f}")
+                elif r < 0.7:
+                    lines.append(f"G1 X{x:.3f} {extrude(rnd.uniform(0.01, 0.5))}{f}")
+                elif r < 0.85:
+                    lines.append(f"G1 Y{y:.3f} {extrude(rnd.uniform(0.01, 0.5))}{f}")
+                else:  # a short relative run
+                    de = rnd.uniform(0.01, 0.2)
+                    lines += [
+                        "G91",
+                        f"G1 X{rnd.uniform(-2, 2):.3f} Y{rnd.uniform(-2, 2):.3f} E{de:.5f}",
+                    ]
+                    lines += ["G90", "M83" if relative_e else "M82"]
+                    e += de
+            if rnd.random() < 0.5:
+                lines.append(f"G1 {extrude(-0.8)} F3600")  # retract
+            r = rnd.random()
+            if cura:
+                lines.append(";MESH:NONMESH" if r < 0.7 else ";TYPE:SKIN")
+            elif r < 0.8:
+                lines.append(f"; stop printing object {names[i]}")
+            if not relative_e and rnd.random() < 0.15:
+                lines.append("G92 E0")
+                e = 0.0
+        lines.append(f";TIME_ELAPSED:{10 * (k + 1)}")
+    lines += ["G1 Z10 F600", "G0 X5 Y5 F9000"] if rnd.random() < 0.5 else ["G28 X Y"]
+    cancel = rnd.sample(names, rnd.randint(1, len(names)))
+    return lines, cancel
+
+
+def _extrusions(commands: list[str], objects: list[str | None] | None = None):
+    """Each extruding XY move of *commands* replayed: (x0, y0, z, x1, y1, de) rounded; and, with
+    *objects* (the object each command is in), the object of each."""
+    from fabpore.machine import MachineState
+
+    st = MachineState()
+    out = []
+    for k, c in enumerate(commands):
+        x0, y0, e0 = st.x, st.y, st.e
+        fil = st.filament
+        st.apply(c)
+        de = st.filament - fil
+        if de > 1e-9 and (st.x, st.y) != (x0, y0):
+            seg = (round(x0, 4), round(y0, 4), round(st.z, 4), round(st.x, 4), round(st.y, 4))
+            out.append((*seg, round(de, 5), None if objects is None else objects[k]))
+        del e0
+    return out, st
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_random_plates_print_what_is_not_cancelled_and_nothing_else(seed) -> None:
+    import random
+    from collections import Counter
+
+    lines, cancel = _plate_program(random.Random(seed))
+    # the file's own reading: every command with the object it is in
+    commands, objects, active = [], [], None
+    for raw in lines:
+        text, _, comment = raw.partition(";")
+        if raw.startswith(";"):
+            label = comment_label(comment)
+            if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
+                active = None
+            elif label is not None:
+                active = label[1] if label[0] else None
+        if text.strip():
+            commands.append(text.strip())
+            objects.append(active)
+    wanted, end = _extrusions(commands, objects)
+    job, out = handed_out(lines, cancel=cancel)
+    sent, at = _extrusions([c for _, c in out])
+    keep = Counter(s[:-1] for s in wanted if s[-1] not in cancel)
+    assert Counter(s[:-1] for s in sent) == keep
+    assert at.physical == pytest.approx(end.physical)
+    assert job.number == len(commands)
+
+
+def test_cura_s_last_mesh_does_not_swallow_the_end_gcode() -> None:
+    # CuraEngine labels a layer's meshes with ;MESH: and may end the file in the last one:
+    # its end G-code (lift, park) is no object's, and the G28 starts from the file's place
+    lines = [
+        "G90", "M82", "G92 E0", ";LAYER:0", ";MESH:a.stl", "G0 F9000 X10 Y10 Z0.3",
+        "G1 F1200 X20 Y10 E1", ";MESH:b.stl", "G0 F9000 X60 Y60", "G1 F1200 X70 Y60 E2",
+        ";TIME_ELAPSED:12.5", "G91", "G1 E-2 F2700", "G1 Z10", "G90", "G28 X0 Y0", "M84",
+    ]  # fmt: skip
+    _, out = handed_out(lines, cancel=["b.stl"])
+    sent = [c for _, c in out]
+    assert "G1 X70 Y60 E2" not in sent and "G1 F1200 X70 Y60 E2" not in sent
+    # the end G-code whole; E put back before the homing, which needs no travel first
+    assert sent[-7:] == ["G91", "G1 E-2 F2700", "G1 Z10", "G90", "G92 E0", "G28 X0 Y0", "M84"]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_plates_on_the_emulator(seed) -> None:
+    # the firmware model, not the host's own reading, extrudes exactly what is not cancelled
+    # (retractions and all) and ends where the file does
+    import random
+
+    from fabpore.machine import MachineState
+
+    lines, cancel = _plate_program(random.Random(seed))
+    state, expected, active = MachineState(), 0.0, None
+    for raw in lines:
+        text, _, comment = raw.partition(";")
+        if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
+            active = None
+        elif raw.startswith(";") and (label := comment_label(comment)) is not None:
+            active = label[1] if label[0] else None
+        if text.strip():
+            before = state.filament
+            state.apply(text.strip())
+            if active not in cancel:
+                expected += state.filament - before
+    port = serial.serial_for_url("marlinsim://", timeout=0.05)
+    try:
+        job = Job(lines, check=CommandChecker(LIMITS).check, limits=LIMITS, cancel=cancel)
+        stream(job, port=port)
+        report = port.report()
+    finally:
+        port.close()
+    assert report["e"] == pytest.approx(expected, abs=1e-4)
+    assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)

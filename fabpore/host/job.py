@@ -213,6 +213,7 @@ class Job:
                     except ValueError:
                         self.layer_names.append(None)
                 elif raw.startswith(";TIME_ELAPSED:", i):
+                    self._skipping = False  # a layer's end (fabpore's, Cura's): no object
                     t = _seconds(raw[i + 14 :])
                     if t is not None:
                         self._mark_at.append(self.number)
@@ -290,11 +291,15 @@ class Job:
             self.number += 1
             self.skipped += 1
             return None
-        positional = code == "G92" and sub is None and any(k in "XYZ" for k, _ in parameters(rest))
+        # commands that start from the position: G92 of an axis (the offsets), G28 (its path)
+        positional = (code == "G92" and any(k in "XYZ" for k, _ in parameters(rest))) or (
+            code == "G28"
+        )
+        positional = positional and sub is None
         if not (moves or positional):
             return self._hand_out(command, True)  # followed in both states
-        fix = resync.fixups(self.state, code, rest)
-        if not self._skipping:
+        fix, in_step = resync.fixups(self.state, code, rest)
+        if in_step and not self._skipping:
             self._resync = None  # in step again once these are sent
         self._queue.extend((c, False) for c in fix)
         self._queue.append((command, True))

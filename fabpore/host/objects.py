@@ -10,13 +10,17 @@ around each object's lines and does not send the moves of the objects cancelled.
 * Marlin's ``CANCEL_OBJECTS``: ``M486 S<index>`` (the object named by its index; ``S-1``:
   none), the command itself still sent.
 
-While a cancelled object is active, its moves (``G0``–``G3``, ``G5``) are not sent; every
-other command is (temperatures, fan, modes, ``G92``). Marlin's own cancel keeps the head
-where it is and sets E to each move's target without extruding; the host, not sending the
-moves, leaves the printer where the last sent move took it and follows where the file
-would be (:class:`Resync`). Before the next move sent it puts back what that move relies on:
-the feed rate (``G1 F…``), an absolute E (``G92 E…``) and the axes the move does not give
-(``G0`` to them), so the rest of the file runs as written.
+An object ends at its stop label, at the next object's label and at a layer's start or end
+(``;LAYER:``, ``;TIME_ELAPSED:``): a file's end G-code is no object's, even where the last
+object has no stop label (CuraEngine's). While a cancelled object is active, its moves
+(``G0``–``G3``, ``G5``) are not sent; every other command is (temperatures, fan, modes,
+``G92``). Marlin's own cancel keeps the head where it is and sets E to each move's target
+without extruding; the host, not sending the moves, leaves the printer where the last sent
+move took it and follows where the file would be (:class:`Resync`). Before the next command
+sent that depends on the position it puts back what that command relies on: the feed rate
+(``G1 F…``), an absolute E (``G92 E…``) and the position (all of it before an extruding
+move, an arc or a ``G28``; the axes a travel does not give; none for a retraction), so the
+rest of the file runs as written.
 """
 
 from __future__ import annotations
@@ -100,11 +104,17 @@ class Resync:
             setattr(f, name, list(value) if isinstance(value, list) else value)
         self.file = f
 
-    def fixups(self, printer: MachineState, code: str, rest: str) -> list[str]:
+    def fixups(self, printer: MachineState, code: str, rest: str) -> tuple[list[str], bool]:
         """The commands to send before *code* (*rest* its parameters) so that it runs as in
-        the file: the feed rate, an absolute E, and the axes it relies on (those an absolute
-        ``G0``/``G1`` does not give; every axis before an arc, a ``G5``, a relative move or
-        a ``G92`` of an axis, which all start from the position)."""
+        the file, and whether the printer is then in step with the file.
+
+        The feed rate (unless the command gives its own) and an absolute E, always; then the
+        axes the command relies on: every axis before a move that extrudes (it must start
+        where the file's does), an arc or a ``G5``; the axes an absolute travel does not
+        give; those a relative travel or a ``G92`` gives; those a ``G28`` does not home;
+        none before a move of E alone (a retraction). The other axes wait for a later
+        command that needs them.
+        """
         f = self.file
         out = []
         params = dict(parameters(rest)) if code in MOTION_CODES else {}
@@ -113,18 +123,39 @@ class Resync:
             out.append(f"G1 F{_num(f.f)}")
         if not f.e_relative and not printer.e_relative and abs(f.e - printer.e) > _SAME:
             out.append(f"G92 E{_num(f.e)}")
-        partial = code in ("G0", "G1") and printer.absolute
         want, have = f.physical, printer.physical
+        off = {axis for i, axis in enumerate("XYZ") if abs(want[i] - have[i]) > _SAME}
+        if code == "G28":
+            named = {k for k in "XYZ" if k in rest.upper()} or set("XYZ")
+            sync, settled = off - named, off  # the homed ones agree after it
+        elif code == "G92":
+            sync = settled = off & {k for k, _ in parameters(rest)}
+        elif code in ("G0", "G1"):
+            given = {k for k in "XYZ" if k in params}
+            e = params.get("E")
+            extrudes = (
+                bool(given)
+                and e is not None
+                and (e > _SAME if printer.e_relative else e > f.e + _SAME)
+            )
+            if extrudes:
+                sync = settled = off
+            elif printer.absolute:
+                sync, settled = off - given, (off if given else set())
+            else:
+                sync = settled = off & given
+        else:  # an arc, a G5
+            sync = settled = off
         words = []
         for i, axis in enumerate("XYZ"):
-            if abs(want[i] - have[i]) <= _SAME or (partial and axis in params):
+            if axis not in sync:
                 continue
             target = want[i] - printer.offset[i]  # in the printer's logical coordinates
             logical = printer.logical[i]
             words.append(f"{axis}{_num(target if printer.absolute else target - logical)}")
         if words:
             out.append("G0 " + " ".join(words) + (f" F{_num(feed)}" if feed is not None else ""))
-        return out
+        return out, off <= settled
 
 
 def _num(v: float) -> str:
