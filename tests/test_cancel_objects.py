@@ -482,3 +482,90 @@ def test_random_plates_on_the_emulator(seed) -> None:
         port.close()
     assert report["e"] == pytest.approx(expected, abs=1e-4)
     assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)
+
+
+def test_the_console_cancels_lists_and_refuses() -> None:
+    import io
+
+    from fabpore.host.console import Console
+
+    job = Job(PLATE)
+    console = Console(job, ["A", "B", "C"], stream=io.StringIO(), tty=False)
+    assert console.handle("   ") is None
+    assert console.handle("objects") == "objects: A, B, C"
+    assert console.handle("cancel D").startswith("no object D; objects: A, B, C")
+    assert console.handle("cancel").startswith("cancel what?")
+    assert console.handle("frobnicate") == "unknown command 'frobnicate'; " + console.handle("help")
+    assert console.handle("c B").startswith("cancelling B")
+    while job.next_command() is not None:
+        pass
+    assert job.cancel == {"B"} and job.skipped == 7
+    assert console.handle("cancel B") == "B is cancelled already"
+    assert console.handle("ls") == "objects: A, B (cancelled), C"
+    console.say("hello")
+    assert console.stream.getvalue() == "print-now: hello\n"
+
+
+def test_an_object_cancelled_in_mid_print(batch) -> None:
+    # the cancel takes effect at the next line handed out: the printer extrudes everything
+    # of the file but that object's moves after that line, and ends where the file does
+    _, lines = batch
+    port = serial.serial_for_url("marlinsim://", timeout=0.05)
+    job = Job(lines, check=CommandChecker(LIMITS).check, limits=LIMITS)
+    at: list[int] = []
+
+    def hook(protocol, now) -> None:
+        if not at and protocol.stats.acked > 4000:
+            at.append(job.number)
+            job.request_cancel("fig5-r2")
+
+    try:
+        stream(job, port=port, progress=hook)
+        report = port.report()
+    finally:
+        port.close()
+    assert at and job.skipped > 0
+    # the file's own reading: the E of every command but fig5-r2's moves after line at[0]
+    from fabpore.machine import MachineState
+
+    state, expected, active, number = MachineState(), 0.0, None, 0
+    for raw in lines:
+        text, _, comment = raw.partition(";")
+        if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
+            active = None
+        elif raw.startswith(";") and (label := comment_label(comment)) is not None:
+            active = label[1] if label[0] else None
+        if text.strip():
+            number += 1
+            before = state.filament
+            state.apply(text.strip())
+            if not (active == "fig5-r2" and number > at[0]):
+                expected += state.filament - before
+    assert report["e"] == pytest.approx(expected, abs=1e-3)
+    assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)
+
+
+def test_print_now_reads_cancel_from_its_terminal(batch) -> None:
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    path, _ = batch
+    master, slave = pty.openpty()
+    try:
+        os.write(master, b"cancel fig5-r1\n")  # typed before the print starts: read at once
+        proc = subprocess.run(
+            [sys.executable, "-m", "fabpore", "print-now", path, "--json", "-q"],
+            stdin=slave,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(slave)
+        os.close(master)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["cancelled_objects"] == ["fig5-r1"] and doc["skipped_lines"] > 0
+    assert "print-now: cancelling fig5-r1" in proc.stderr

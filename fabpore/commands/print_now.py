@@ -100,7 +100,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="do not print this object of a batch (repeatable): its moves are not sent, as "
         "OctoPrint's Cancel Objects does; a --realizations batch names its objects "
         "DESIGN-rT or PART-rT; files labelled by PrusaSlicer, CuraEngine (;MESH:) or with "
-        "M486 S<index> work too",
+        "M486 S<index> work too. While printing from a terminal, type 'cancel NAME'",
     )
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.add_argument(
@@ -135,7 +135,7 @@ def _gcode_job(args: argparse.Namespace):
     job = open_gcode(
         args.design, check=CommandChecker(limits).check, limits=limits, cancel=args.cancel_object
     )
-    return job, printer
+    return job, printer, objects
 
 
 def check_cancelled(names: list[str], objects: Any, where: str) -> None:
@@ -244,12 +244,13 @@ def _design_job(args: argparse.Namespace):
         layers=g.layers,
         cancel=args.cancel_object,
     )
-    return job, g.printer
+    return job, g.printer, objects
 
 
 def run(args: argparse.Namespace) -> int:
     from fabpore.errors import InputError
     from fabpore.host import HostOptions, stream
+    from fabpore.host.console import Console, stdin_is_terminal
     from fabpore.host.progress import Reporter, hms
 
     if not (0 < args.timeout <= TIMEOUT_MAX):  # NaN too
@@ -261,9 +262,9 @@ def run(args: argparse.Namespace) -> int:
     if args.window is not None and args.window < 1:
         raise InputError("--window", f"must be ≥ 1, not {args.window}")
     if str(args.design).lower().endswith(_GCODE_SUFFIXES):
-        job, printer = _gcode_job(args)
+        job, printer, objects = _gcode_job(args)
     else:
-        job, printer = _design_job(args)
+        job, printer, objects = _design_job(args)
     baud = args.baud
     if baud is None and not str(args.port).startswith("marlinsim:"):
         baud = printer.baud  # a real port: the profile's speed; the emulator takes its URL's
@@ -271,6 +272,11 @@ def run(args: argparse.Namespace) -> int:
     reporter = None
     if not args.quiet:
         reporter = Reporter(sys.stderr, tty=sys.stderr.isatty())
+    if stdin_is_terminal():  # someone at the terminal may type "cancel NAME" meanwhile
+        console = Console(job, objects, stream=sys.stderr, tty=sys.stderr.isatty())
+        if objects and not args.quiet:
+            console.say(f"type 'cancel NAME' to stop printing an object ({len(objects)} in all)")
+        console.start()
     try:
         summary = stream(
             job,
@@ -285,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
             reporter.close()
     if args.json:
         doc = summary.as_json()
-        doc["cancelled_objects"] = sorted(set(args.cancel_object))
+        doc["cancelled_objects"] = sorted(job.cancel)
         doc["skipped_lines"] = job.skipped
         print(json.dumps(doc))
     _report_warnings(job.name, summary)
@@ -300,9 +306,8 @@ def run(args: argparse.Namespace) -> int:
                 else ""
             )
             + (
-                f"; cancelled {', '.join(sorted(set(args.cancel_object)))} "
-                f"({job.skipped} moves not sent)"
-                if args.cancel_object
+                f"; cancelled {', '.join(sorted(job.cancel))} ({job.skipped} moves not sent)"
+                if job.cancel
                 else ""
             ),
             file=sys.stderr,

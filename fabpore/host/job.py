@@ -14,6 +14,7 @@ import bisect
 import itertools
 import math
 import os
+import queue
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from functools import reduce
@@ -177,7 +178,9 @@ class Job:
         self.estimate: float | None = None
         self._mark_at: list[int] = []
         self._mark_t: list[float] = []
-        self.cancel = frozenset(cancel)
+        self.cancel = set(cancel)
+        self._requests: queue.SimpleQueue[str] = queue.SimpleQueue()  # from other threads
+        self._active: str | None = None  # the object being printed (its label), if any
         self.objects: dict[str, None] = {}
         self.skipped = 0
         self._skipping = False  # a cancelled object is active
@@ -194,6 +197,8 @@ class Job:
         InputError
             When the command cannot be sent to Marlin (non-ASCII, too long).
         """
+        if not self._requests.empty():
+            self._take_requests()
         if self._queue:
             return self._hand_out(*self._queue.popleft())
         if self.exhausted:
@@ -206,14 +211,14 @@ class Job:
             if i >= 0:
                 if raw.startswith(";LAYER:", i):
                     state.layer += 1
-                    self._skipping = False  # a layer starts outside every object
+                    self._skipping, self._active = False, None  # no object's
                     word = raw[i + 7 :].split(maxsplit=1)
                     try:
                         self.layer_names.append(int(word[0]) if word else None)
                     except ValueError:
                         self.layer_names.append(None)
                 elif raw.startswith(";TIME_ELAPSED:", i):
-                    self._skipping = False  # a layer's end (fabpore's, Cura's): no object
+                    self._skipping, self._active = False, None  # a layer's end: no object's
                     t = _seconds(raw[i + 14 :])
                     if t is not None:
                         self._mark_at.append(self.number)
@@ -268,11 +273,25 @@ class Job:
         self.number = number
         return command
 
+    def request_cancel(self, name: str) -> None:
+        """Cancel object *name* from now on (from any thread: a print's console): the next
+        command handed out is no longer one of its moves. Lines already handed out (the
+        send-ahead window) still print."""
+        self._requests.put(name)
+
+    def _take_requests(self) -> None:
+        while not self._requests.empty():
+            self.cancel.add(self._requests.get())
+        if self._active is not None:
+            self._label(True, self._active)  # the object printing now, if it is one of them
+
     def _label(self, starts: bool, name: str | None) -> None:
         """An object label: *name* starts (*starts*), or the objects end."""
         if not starts or name is None:
             self._skipping = False
+            self._active = None
             return
+        self._active = name
         self.objects.setdefault(name, None)
         self._skipping = bool(self.cancel) and not self.cancel.isdisjoint(name_forms(name))
         if self._skipping and self._resync is None:

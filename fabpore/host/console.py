@@ -1,0 +1,117 @@
+"""Commands typed at the terminal while a print runs: cancel an object as OctoPrint's button does.
+
+``print-now`` reads its standard input when it is a terminal: ``cancel NAME`` (or
+``c NAME``) stops sending that object's moves from the next line on
+(:meth:`fabpore.host.job.Job.request_cancel`: the lines already in the send-ahead window
+still print), ``objects`` lists the job's objects and which are cancelled, ``help`` says so.
+The reader is a daemon thread on the raw file descriptor (no lock of Python's ``sys.stdin``
+held at exit), and every reply starts on a clean line under the progress line.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any, TextIO
+
+from fabpore.host.objects import name_forms
+
+__all__ = ["Console"]
+
+HELP = "commands: cancel NAME (or c NAME), objects, help"
+
+
+class Console:
+    """Reads commands from file descriptor *fd* and acts on *job*.
+
+    Parameters
+    ----------
+    job : fabpore.host.job.Job
+    objects : sequence of str
+        The job's objects (their labels) as known before it starts; the ones the job has
+        seen so far are added.
+    stream
+        Where replies go (the progress line's stream).
+    tty
+        Whether *stream* shows a rewritten progress line (replies clear it first).
+    """
+
+    def __init__(
+        self, job: Any, objects: Sequence[str], *, stream: TextIO, tty: bool, fd: int = 0
+    ) -> None:
+        self.job = job
+        self.objects = list(objects)
+        self.stream = stream
+        self.tty = tty
+        self.fd = fd
+
+    def known(self) -> list[str]:
+        """The job's objects: those known up front, then those its labels named since."""
+        return list(dict.fromkeys([*self.objects, *self.job.objects]))
+
+    def handle(self, line: str) -> str | None:
+        """The reply to one typed *line* (None for a blank one), having acted on it."""
+        words = line.strip().split(None, 1)
+        if not words:
+            return None
+        verb = words[0].lower()
+        if verb in ("cancel", "c"):
+            if len(words) < 2:
+                return "cancel what? " + self._listing()
+            name = words[1].strip()
+            if not any(name in name_forms(label) for label in self.known()):
+                return f"no object {name}; " + self._listing()
+            if name in self.job.cancel:
+                return f"{name} is cancelled already"
+            self.job.request_cancel(name)
+            return f"cancelling {name}: its moves are not sent from the next line on"
+        if verb in ("objects", "list", "ls"):
+            return self._listing()
+        if verb in ("help", "?", "h"):
+            return HELP
+        return f"unknown command {verb!r}; {HELP}"
+
+    def _listing(self) -> str:
+        known = self.known()
+        if not known:
+            return "the job labels no objects (so far)"
+        cancelled = self.job.cancel
+        shown = [f"{n} (cancelled)" if set(name_forms(n)) & cancelled else n for n in known]
+        return "objects: " + ", ".join(shown)
+
+    def say(self, text: str) -> None:
+        """Write *text* on a line of its own (clearing a progress line first)."""
+        self.stream.write(("\r\x1b[K" if self.tty else "") + f"print-now: {text}\n")
+        self.stream.flush()
+
+    def start(self) -> threading.Thread:
+        """Read and answer lines on a daemon thread until end of input."""
+        t = threading.Thread(target=self._run, name="fabpore-console", daemon=True)
+        t.start()
+        return t
+
+    def _run(self) -> None:
+        buf = b""
+        while True:
+            try:
+                data = os.read(self.fd, 1024)
+            except OSError:
+                return
+            if not data:
+                return
+            buf += data
+            while b"\n" in buf:
+                raw, buf = buf.split(b"\n", 1)
+                reply = self.handle(raw.decode("utf-8", "replace"))
+                if reply is not None:
+                    self.say(reply)
+
+
+def stdin_is_terminal() -> bool:
+    """Whether standard input is a terminal (where a person may type)."""
+    try:
+        return sys.stdin is not None and os.isatty(sys.stdin.fileno())
+    except (OSError, ValueError):
+        return False
