@@ -100,3 +100,23 @@ def test_a_single_part_has_no_labels(tmp_path: Path) -> None:
     out = tmp_path / "a.gcode"
     job.write(out, workers=1)
     assert "printing object" not in out.read_text()
+
+
+def test_gcode_json_lists_a_batch_s_objects(tmp_path: Path, capsys) -> None:
+    import json
+
+    from fabpore.cli import main
+
+    rc = main(["gcode", "fig1a", "--realizations", "0:2", "-o", str(tmp_path / "b.gcode")])
+    assert rc == 0
+    capsys.readouterr()
+    assert main(["gcode", "fig1a", "--realizations", "0:2", "-o", str(tmp_path / "b.gcode"),
+                 "--json", "-q"]) == 0  # fmt: skip
+    (part,) = json.loads(capsys.readouterr().out)["parts"]
+    job = gcode_jobs(load_design("fig1a"), SliceOptions(realizations="0:2"))[0]
+    assert part["objects"] == [
+        {"name": n, "footprint": [round(v, 3) for v in box]}
+        for n, *box in job.gcode_settings.objects
+    ]
+    assert main(["gcode", "fig1a", "-o", str(tmp_path / "a.gcode"), "--json", "-q"]) == 0
+    assert json.loads(capsys.readouterr().out)["parts"][0]["objects"] == []

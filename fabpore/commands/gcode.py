@@ -127,6 +127,14 @@ def summary(job: Any, path: Any, stats: Any) -> dict[str, Any]:
         "slowed_s": round(stats.slowed_s, 3),
         "fan_layers": stats.fan_layers,
         "overhang_fan_runs": stats.overhang_fan_runs,
+        # a batch's objects (its realizations), for print-now --cancel-object: name and XY
+        # footprint (mm, the beads' extent), in the order of their M486 index
+        "objects": [
+            {"name": o[0], "footprint": [round(v, 3) for v in o[1:]]}
+            for o in job.gcode_settings.objects
+        ]
+        if len(job.gcode_settings.objects) > 1
+        else [],
         "printer": job.printer.name,
         "material": job.material.name,
     }
