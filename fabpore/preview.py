@@ -35,6 +35,7 @@ from __future__ import annotations
 import io
 import itertools
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -527,6 +528,9 @@ class LayerPicture:
     open_travel : (t,) bool or None
         The travels across open space: for a plan, those the section does not cover; for a
         G-code file, those that retracted. None: not known.
+    objects : tuple of (str, float, float, float, float)
+        A batch's objects (the names ``print-now --cancel-object`` takes) and their XY
+        footprints (mm), drawn as dashed boxes with their names; empty for one object.
     """
 
     title: str
@@ -537,6 +541,7 @@ class LayerPicture:
     dropped: Any = None
     dropped_area: float = 0.0
     open_travel: np.ndarray | None = None
+    objects: tuple[tuple[str, float, float, float, float], ...] = ()
 
     @property
     def bounds(self) -> np.ndarray | None:
@@ -546,6 +551,8 @@ class LayerPicture:
             chunks.append(self.travels.reshape(-1, 2))
         if self.region is not None and not self.region.is_empty:
             x0, y0, x1, y1 = self.region.bounds
+            chunks.append(np.array([[x0, y0], [x1, y1]]))
+        for _, x0, y0, x1, y1 in self.objects:
             chunks.append(np.array([[x0, y0], [x1, y1]]))
         if not chunks:
             return None
@@ -648,7 +655,13 @@ def _polygons_of(geom: Any) -> list[Any]:
     return [p for g in getattr(geom, "geoms", []) for p in _polygons_of(g)]
 
 
-def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None) -> LayerPicture:
+def plan_picture(
+    plan: Any,
+    *,
+    title: str = "",
+    line_width: float | None = None,
+    objects: Sequence[tuple[str, float, float, float, float]] = (),
+) -> LayerPicture:
     """The picture of a :class:`~fabpore.paths.LayerPlan`.
 
     Parameters
@@ -658,6 +671,8 @@ def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None)
     line_width : float, optional
         The job's line width (mm), to locate the dropped area when the plan reports some
         (see :func:`dropped_geometry`); default: the widest bead of the plan.
+    objects : sequence of (name, x0, y0, x1, y1)
+        A batch's objects (:attr:`fabpore.gcode.GcodeSettings.objects`), drawn named.
     """
     from fabpore.constants import TOOLPATH_MIN_FEATURE_FRACTION
 
@@ -693,6 +708,7 @@ def plan_picture(plan: Any, *, title: str = "", line_width: float | None = None)
         dropped=dropped,
         dropped_area=dropped_area,
         open_travel=_open_space(plan.region, travels),
+        objects=tuple(objects) if len(objects) > 1 else (),
     )
 
 
@@ -803,6 +819,7 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
                 )
             )
             handles.append(Line2D([], [], color=COLOURS[key], lw=1, ls=ls, label=label))
+    _draw_objects(ax, pic.objects)
     if legend and handles:
         ax.legend(
             handles=handles,
@@ -814,6 +831,34 @@ def draw_layer(ax: Any, pic: LayerPicture, *, legend: bool = True) -> list[Any]:
             borderaxespad=0.0,
         )
     return handles
+
+
+def _draw_objects(ax: Any, objects: Sequence[tuple[str, float, float, float, float]]) -> None:
+    """A batch's objects: each footprint a dashed box, its name above it (the names
+    ``print-now --cancel-object`` and its console take)."""
+    from matplotlib.patches import Rectangle
+
+    for name, x0, y0, x1, y1 in objects:
+        ax.add_patch(
+            Rectangle(
+                (x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", lw=0.7, ec=OBJECT_EDGE, zorder=6
+            )
+        )
+        ax.text(
+            0.5 * (x0 + x1),
+            y1,
+            name,
+            ha="center",
+            va="bottom",
+            fontsize="small",
+            color=OBJECT_EDGE,
+            zorder=7,
+            clip_on=True,
+        )
+
+
+#: Colour of the objects' boxes and names.
+OBJECT_EDGE = "#444444"
 
 
 def _axes_px(ax: Any) -> tuple[float, float]:
@@ -899,11 +944,15 @@ class GcodeLayers:
         Only layers that extrude, in file order, layers at the same height merged.
     width : float
         Width used where the file does not tell (median of the inferred widths), mm.
+    objects : tuple of (name, x0, y0, x1, y1)
+        The objects its labels name (:func:`fabpore.labels.object_footprints`), when more
+        than one.
     """
 
     source: str
     layers: list[Any]
     width: float
+    objects: tuple[tuple[str, float, float, float, float], ...] = ()
 
     @property
     def tops(self) -> np.ndarray:
@@ -948,7 +997,17 @@ def read_gcode_layers(path: str | Path) -> GcodeLayers:
     ws = np.concatenate([np.asarray(pth.width, dtype=float) for lay in merged for pth in lay.paths])
     ws = ws[np.isfinite(ws) & (ws > 0.05) & (ws < 5.0)]
     width = float(np.median(ws)) if len(ws) else _FALLBACK_WIDTH
-    return GcodeLayers(str(p), merged, width)
+    objects: tuple[tuple[str, float, float, float, float], ...] = ()
+    if any(_LABEL_HINT.search(line) for line in lines):
+        from fabpore.labels import object_footprints
+
+        found = object_footprints(lines)
+        objects = tuple(found) if len(found) > 1 else ()
+    return GcodeLayers(str(p), merged, width, objects)
+
+
+#: Lines that may label an object (a quick test before :func:`~fabpore.labels.object_footprints`).
+_LABEL_HINT = re.compile(r"^\s*(;\s*printing object |;MESH:|M486 S)", re.IGNORECASE)
 
 
 def gcode_picture(g: GcodeLayers, k: int) -> LayerPicture:
@@ -967,7 +1026,12 @@ def gcode_picture(g: GcodeLayers, k: int) -> LayerPicture:
     else:
         travels = _travels_between(strokes)
     return LayerPicture(
-        title=title, z=float(layer.z), strokes=strokes, travels=travels, open_travel=open_travel
+        title=title,
+        z=float(layer.z),
+        strokes=strokes,
+        travels=travels,
+        open_travel=open_travel,
+        objects=g.objects,
     )
 
 
@@ -1090,7 +1154,14 @@ def design_figure(
             k = pick_layer(job.tops, layer=layer, z=z, where=job.name)
             plan = plan_of_layer(job, k)
             title = f"{job.name}: layer {k} / {job.layers - 1}, z = {job.tops[k]:.3g} mm (bed)"
-            pics.append(plan_picture(plan, title=title, line_width=job.settings.line_width))
+            pics.append(
+                plan_picture(
+                    plan,
+                    title=title,
+                    line_width=job.settings.line_width,
+                    objects=job.gcode_settings.objects,
+                )
+            )
     if need_solids:
         from fabpore.model import build_solids
 

@@ -479,3 +479,40 @@ def test_cli_subprocess_error_is_one_line(tmp_path):
     proc = run_cli("preview", "fig3a", "-o", str(tmp_path / "x.png"), "--view", "nope")
     assert_clean_error(proc)
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_batch_s_objects_are_boxed_and_named(tmp_path: Path) -> None:
+    # the names print-now --cancel-object takes, where their specimens are on the bed
+    from fabpore import load_design
+    from fabpore.labels import object_footprints
+    from fabpore.pipeline import SliceOptions
+
+    path = tmp_path / "b.gcode"
+    assert main(["gcode", "fig5", "--realizations", "0:3", "-o", str(path), "-q"]) == 0
+    boxes = object_footprints(path.read_text().splitlines())
+    assert sorted(b[0] for b in boxes) == ["fig5-r0", "fig5-r1", "fig5-r2"]  # in print order
+    fig = pv.gcode_figure(path, layer=10, width_px=900, height_px=800)
+    ax = fig.axes[0]
+    assert sorted(t.get_text() for t in ax.texts) == ["fig5-r0", "fig5-r1", "fig5-r2"]
+    rects = [p for p in ax.patches if type(p).__name__ == "Rectangle" and p.get_linestyle() == "--"]
+    got = sorted((round(r.get_x(), 3), round(r.get_y(), 3)) for r in rects)
+    assert got == sorted((round(b[1], 3), round(b[2], 3)) for b in boxes)
+    # every extruding move of the layer lies in its object's box (the reader's paths)
+    g = pv.read_gcode_layers(path)
+    xy = np.concatenate([p.xy for p in g.layers[10].paths])
+    inside = np.zeros(len(xy), dtype=bool)
+    for _, x0, y0, x1, y1 in boxes:
+        inside |= (
+            (xy[:, 0] >= x0 - 1e-9)
+            & (xy[:, 0] <= x1 + 1e-9)
+            & (xy[:, 1] >= y0 - 1e-9)
+            & (xy[:, 1] <= y1 + 1e-9)
+        )
+    assert inside.all()
+    # a design's batch is named from its job; one object is not
+    fig = pv.design_figure(
+        load_design("fig5"), view="layers", options=SliceOptions(realizations="0:2")
+    )
+    assert sorted(t.get_text() for t in fig.axes[0].texts) == ["fig5-r0", "fig5-r1"]
+    fig = pv.design_figure(load_design("fig5"), view="layers")
+    assert len(fig.axes[0].texts) == 0

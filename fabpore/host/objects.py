@@ -25,64 +25,16 @@ rest of the file runs as written.
 
 from __future__ import annotations
 
-from fabpore.machine import MachineState, parameters, split_command
+from fabpore.labels import comment_label, m486_label, name_forms
+from fabpore.machine import MachineState, parameters
 
 __all__ = ["MOTION_CODES", "Resync", "comment_label", "m486_label", "name_forms"]
 
 #: Moves a cancelled object's lines lose (Marlin's G0–G3 and its Bézier G5).
 MOTION_CODES = frozenset({"G0", "G1", "G2", "G3", "G5"})
 
-_START = "printing object "
-_STOP = "stop printing object "
 #: mm (and mm/min): what the printer and the file may differ by and still be taken as equal.
 _SAME = 1e-9
-
-
-def comment_label(comment: str) -> tuple[bool, str | None] | None:
-    """An object label in a comment's text (after its ``;``): ``(starts, name)``.
-
-    ``starts`` is True where an object starts (*name*), False where objects end (*name* the
-    one ending, or None); None for a comment that is no label.
-
-    >>> comment_label(" printing object fig3a-r1")
-    (True, 'fig3a-r1')
-    >>> comment_label(" stop printing object fig3a-r1")
-    (False, 'fig3a-r1')
-    >>> comment_label("MESH:NONMESH")
-    (False, None)
-    """
-    text = comment.strip()
-    if text.startswith(_START):
-        name = text[len(_START) :].strip()
-        return (True, name) if name else None
-    if text.startswith(_STOP):
-        return False, text[len(_STOP) :].strip() or None
-    if text.startswith("MESH:"):
-        name = text[5:].strip()
-        if not name:
-            return None
-        return (False, None) if name == "NONMESH" else (True, name)
-    return None
-
-
-def m486_label(command: str) -> tuple[bool, str | None] | None:
-    """The object an ``M486 S<index>`` starts (:func:`comment_label`'s form; ``S-1``: none);
-    None for any other command, and for ``M486`` without ``S``."""
-    code, sub, rest = split_command(command)
-    if code != "M486" or sub is not None:
-        return None
-    for k, v in parameters(rest):
-        if k == "S":
-            index = int(v)
-            return (True, str(index)) if index >= 0 else (False, None)
-    return None
-
-
-def name_forms(name: str) -> tuple[str, ...]:
-    """The names an object label answers to: itself, and PrusaSlicer's name before
-    `` id:K copy C``."""
-    short = name.split(" id:", 1)[0].strip()
-    return (name, short) if short and short != name else (name,)
 
 
 class Resync:
