@@ -18,6 +18,7 @@ from fabpore.cli import main
 from fabpore.errors import DisconnectError
 from fabpore.host import Job, Limits, stream
 from fabpore.host.objects import comment_label, m486_label, name_forms
+from fabpore.machine import MachineState
 from fabpore.safety import CommandChecker
 
 LIMITS = Limits((220.0, 220.0, 250.0), 275.0, 110.0)
@@ -62,6 +63,23 @@ def handed_out(lines: list[str], cancel=()) -> tuple[Job, list[tuple[int, str]]]
     while (c := job.next_command()) is not None:
         out.append((job.number, c))
     return job, out
+
+
+def _file_reading(lines: list[str]) -> tuple[list[tuple[str, str | None, float]], MachineState]:
+    """The file's own reading, independent of the host's: each command, the object it is in
+    and the filament it feeds (mm); and the state at the end."""
+    state, out, active = MachineState(), [], None
+    for raw in lines:
+        text, _, comment = raw.partition(";")
+        if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
+            active = None
+        elif raw.startswith(";") and (label := comment_label(comment)) is not None:
+            active = label[1] if label[0] else None
+        if text.strip():
+            before = state.filament
+            state.apply(text.strip())
+            out.append((text.strip(), active, state.filament - before))
+    return out, state
 
 
 def test_labels() -> None:
@@ -416,18 +434,8 @@ def test_random_plates_print_what_is_not_cancelled_and_nothing_else(seed) -> Non
 
     lines, cancel = _plate_program(random.Random(seed))
     # the file's own reading: every command with the object it is in
-    commands, objects, active = [], [], None
-    for raw in lines:
-        text, _, comment = raw.partition(";")
-        if raw.startswith(";"):
-            label = comment_label(comment)
-            if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
-                active = None
-            elif label is not None:
-                active = label[1] if label[0] else None
-        if text.strip():
-            commands.append(text.strip())
-            objects.append(active)
+    reading, _ = _file_reading(lines)
+    commands, objects = [c for c, _, _ in reading], [o for _, o, _ in reading]
     wanted, end = _extrusions(commands, objects)
     job, out = handed_out(lines, cancel=cancel)
     sent, at = _extrusions([c for _, c in out])
@@ -458,21 +466,9 @@ def test_random_plates_on_the_emulator(seed) -> None:
     # (retractions and all) and ends where the file does
     import random
 
-    from fabpore.machine import MachineState
-
     lines, cancel = _plate_program(random.Random(seed))
-    state, expected, active = MachineState(), 0.0, None
-    for raw in lines:
-        text, _, comment = raw.partition(";")
-        if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
-            active = None
-        elif raw.startswith(";") and (label := comment_label(comment)) is not None:
-            active = label[1] if label[0] else None
-        if text.strip():
-            before = state.filament
-            state.apply(text.strip())
-            if active not in cancel:
-                expected += state.filament - before
+    reading, state = _file_reading(lines)
+    expected = sum(fed for _, obj, fed in reading if obj not in cancel)
     port = serial.serial_for_url("marlinsim://", timeout=0.05)
     try:
         job = Job(lines, check=CommandChecker(LIMITS).check, limits=LIMITS, cancel=cancel)
@@ -526,21 +522,10 @@ def test_an_object_cancelled_in_mid_print(batch) -> None:
         port.close()
     assert at and job.skipped > 0
     # the file's own reading: the E of every command but fig5-r2's moves after line at[0]
-    from fabpore.machine import MachineState
-
-    state, expected, active, number = MachineState(), 0.0, None, 0
-    for raw in lines:
-        text, _, comment = raw.partition(";")
-        if raw.startswith((";LAYER:", ";TIME_ELAPSED:")):
-            active = None
-        elif raw.startswith(";") and (label := comment_label(comment)) is not None:
-            active = label[1] if label[0] else None
-        if text.strip():
-            number += 1
-            before = state.filament
-            state.apply(text.strip())
-            if not (active == "fig5-r2" and number > at[0]):
-                expected += state.filament - before
+    reading, state = _file_reading(lines)
+    expected = sum(
+        fed for n, (_, obj, fed) in enumerate(reading, 1) if not (obj == "fig5-r2" and n > at[0])
+    )
     assert report["e"] == pytest.approx(expected, abs=1e-3)
     assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)
 

@@ -10,10 +10,11 @@ from pathlib import Path
 
 import pytest
 import serial
+from test_emulator import booted
 
 from fabpore import load_design, resources
 from fabpore.cli import main
-from fabpore.emulator.firmware import BOOT_LINES, Firmware, MarlinConfig
+from fabpore.emulator.firmware import Firmware
 from fabpore.emulator.options import EmulatorOptions, from_url, to_query
 from fabpore.gcodeio import parse_words, read_gcode
 from fabpore.host import stream
@@ -130,14 +131,6 @@ def test_a_bad_profile_value_is_exit_2(tmp_path: Path, capsys) -> None:
 
 
 # ---------------------------------------------------------------- the emulator
-
-
-def booted(**cfg) -> Firmware:
-    fw = Firmware(MarlinConfig(**cfg))
-    fw.run_until(0.0)
-    assert [line for _, line in fw.out] == [b + b"\n" for b in BOOT_LINES]
-    fw.out.clear()
-    return fw
 
 
 def run(fw: Firmware, text: str, settle: float = 60.0) -> list[bytes]:
