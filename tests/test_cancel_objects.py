@@ -65,9 +65,12 @@ def handed_out(lines: list[str], cancel=()) -> tuple[Job, list[tuple[int, str]]]
     return job, out
 
 
-def _file_reading(lines: list[str]) -> tuple[list[tuple[str, str | None, float]], MachineState]:
-    """The file's own reading, independent of the host's: each command, the object it is in
-    and the filament it feeds (mm); and the state at the end."""
+def _file_reading(
+    lines: list[str],
+) -> tuple[list[tuple[str, str | None, float, bool]], MachineState]:
+    """The file's own reading, independent of the host's: each command, the object it is in,
+    the filament it feeds (mm) and whether that is a deposit (fed while X or Y moves); and
+    the state at the end."""
     state, out, active = MachineState(), [], None
     for raw in lines:
         text, _, comment = raw.partition(";")
@@ -76,10 +79,42 @@ def _file_reading(lines: list[str]) -> tuple[list[tuple[str, str | None, float]]
         elif raw.startswith(";") and (label := comment_label(comment)) is not None:
             active = label[1] if label[0] else None
         if text.strip():
-            before = state.filament
+            before, x, y = state.filament, state.x, state.y
             state.apply(text.strip())
-            out.append((text.strip(), active, state.filament - before))
+            fed = state.filament - before
+            out.append((text.strip(), active, fed, fed > 0 and (state.x, state.y) != (x, y)))
     return out, state
+
+
+def _levels(reading, cancel=()) -> tuple[list[float], float]:
+    """What the printer must have fed before each deposit it makes (mm), and in all at the
+    end: the file's filament, less the cancelled objects' deposits; their retractions and
+    primes made up before the next deposit sent (and still owed at the end)."""
+    fed_file = gone = owed = 0.0
+    before = []
+    for _, obj, fed, deposit in reading:
+        if obj in cancel and fed:
+            if deposit:
+                gone += fed
+            else:
+                owed += fed
+        elif deposit:
+            owed = 0.0
+            before.append(fed_file - gone)
+        fed_file += fed
+    return before, fed_file - gone - owed
+
+
+def _printed_levels(commands: list[str]) -> tuple[list[float], float]:
+    """The same of the commands a printer ran (:func:`_levels` with nothing cancelled)."""
+    reading = []
+    state = MachineState()
+    for c in commands:
+        before, x, y = state.filament, state.x, state.y
+        state.apply(c)
+        fed = state.filament - before
+        reading.append((c, None, fed, fed > 0 and (state.x, state.y) != (x, y)))
+    return _levels(reading)
 
 
 def test_labels() -> None:
@@ -114,12 +149,17 @@ def test_a_cancelled_object_is_left_out_and_the_printer_put_back_in_step() -> No
     for c in ("G1 X50 Y50 E1.5 F9000", "G1 E3 F2400", "G1 X60 E4 F1500", "G1 Y60 E5"):
         assert c not in sent
     assert "G1 X65 E7 F1500" not in sent and "G1 Z0.6" not in sent
-    # after B: E is where the file has it, before C's first move (which sets its own F)
+    # after B: E's coordinate where the file has it before C's travel (it sets its own F);
+    # before C's first deposit, the filament B's wipe and prime would have left in the nozzle
+    # (-0.5 + 1.5 mm, its deposits left out) fed at the prime's speed
     i = sent.index("G1 X100 Y100 F9000")
     assert sent[i - 1] == "G92 E5"
-    # layer 1: A's "G0 X11" leaves out Y and Z; both come from where B left them in the file
+    k = sent.index("G1 X110 E6 F1800")
+    assert sent[i + 1 : k] == ["G92 E4", "G1 E5 F2400"]
+    # layer 1: A's "G0 X11" leaves out Y and Z: both from where B left them in the file,
+    # then the file's feed rate for it
     j = sent.index("G0 X11")
-    assert sent[j - 3 : j] == ["G1 F1500", "G92 E7", "G0 Y55 Z0.6"]
+    assert sent[j - 3 : j] == ["G92 E7", "G0 Y55 Z0.6", "G1 F1500"]
     # numbering: the file's lines, whatever was skipped; the inserted ones count as nothing
     assert job.number == full_job.number
     assert job.skipped == 7
@@ -131,7 +171,7 @@ def test_a_cancelled_object_is_left_out_and_the_printer_put_back_in_step() -> No
     assert job.state.f == full_job.state.f
 
 
-def test_relative_e_needs_no_g92_and_relative_moves_are_resynchronised() -> None:
+def test_relative_e_and_relative_moves_are_resynchronised() -> None:
     lines = [
         "G90",
         "M83",
@@ -145,13 +185,14 @@ def test_relative_e_needs_no_g92_and_relative_moves_are_resynchronised() -> None
     ]
     job, out = handed_out(lines, cancel=["A"])
     sent = [c for _, c in out]
-    assert not any(c.startswith("G92") for c in sent)
-    # relative mode: the head first goes the file's way (relative words), then the move
+    # relative mode: E's coordinate as the file's (for a later M82), the head the file's way
+    # (relative words), the feed rate, then the move
     k = sent.index("G1 X5 E0.5")
-    assert sent[k - 2 : k] == ["G1 F3000", "G0 X20 Y10"]
+    assert sent[k - 3 : k] == ["G92 E1", "G0 X20 Y10", "G1 F3000"]
     full_job, _ = handed_out(lines)
     assert job.state.logical == full_job.state.logical
     assert job.state.filament == pytest.approx(full_job.state.filament - 1.0)
+    assert job.state.e == full_job.state.e
 
 
 def test_prusaslicer_names_and_m486_indices() -> None:
@@ -168,7 +209,9 @@ def test_prusaslicer_names_and_m486_indices() -> None:
     job, out = handed_out(lines, cancel=["cube.stl", "1"])
     sent = [c for _, c in out]
     # the first move sent extrudes: it starts where the file's does (X30 Y30)
-    assert sent == ["M83", "M486 S1", "M486 S-1", "G1 F3000", "G0 X30 Y30", "G1 X40 Y40 E1"]
+    assert sent == [
+        "M83", "M486 S1", "M486 S-1", "G92 E2", "G0 X30 Y30", "G1 F3000", "G1 X40 Y40 E1"
+    ]  # fmt: skip
     assert list(job.objects) == ["cube.stl id:0 copy 0", "1"]
 
 
@@ -435,12 +478,15 @@ def test_random_plates_print_what_is_not_cancelled_and_nothing_else(seed) -> Non
     lines, cancel = _plate_program(random.Random(seed))
     # the file's own reading: every command with the object it is in
     reading, _ = _file_reading(lines)
-    commands, objects = [c for c, _, _ in reading], [o for _, o, _ in reading]
+    commands, objects = [c for c, _, _, _ in reading], [o for _, o, _, _ in reading]
     wanted, end = _extrusions(commands, objects)
     job, out = handed_out(lines, cancel=cancel)
     sent, at = _extrusions([c for _, c in out])
     keep = Counter(s[:-1] for s in wanted if s[-1] not in cancel)
     assert Counter(s[:-1] for s in sent) == keep
+    # and the filament where the file has it at every deposit (retractions made up)
+    before, _ = _levels(reading, cancel)
+    assert _printed_levels([c for _, c in out])[0] == pytest.approx(before, abs=1e-6)
     assert at.physical == pytest.approx(end.physical)
     assert job.number == len(commands)
 
@@ -457,7 +503,7 @@ def test_cura_s_last_mesh_does_not_swallow_the_end_gcode() -> None:
     sent = [c for _, c in out]
     assert "G1 X70 Y60 E2" not in sent and "G1 F1200 X70 Y60 E2" not in sent
     # the end G-code whole; E put back before the homing, which needs no travel first
-    assert sent[-7:] == ["G91", "G1 E-2 F2700", "G1 Z10", "G90", "G92 E0", "G28 X0 Y0", "M84"]
+    assert sent[-7:] == ["G91", "G92 E2", "G1 E-2 F2700", "G1 Z10", "G90", "G28 X0 Y0", "M84"]
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -468,15 +514,20 @@ def test_random_plates_on_the_emulator(seed) -> None:
 
     lines, cancel = _plate_program(random.Random(seed))
     reading, state = _file_reading(lines)
-    expected = sum(fed for _, obj, fed in reading if obj not in cancel)
+    before, total = _levels(reading, cancel)
     port = serial.serial_for_url("marlinsim://", timeout=0.05)
     try:
         job = Job(lines, check=CommandChecker(LIMITS).check, limits=LIMITS, cancel=cancel)
         stream(job, port=port)
         report = port.report()
+        executed = [c for n, c in port.executed if n is not None and n >= 1]
     finally:
         port.close()
-    assert report["e"] == pytest.approx(expected, abs=1e-4)
+    # the firmware fed what the file does but the cancelled deposits, and had the filament
+    # where the file has it at every deposit it made
+    assert report["e"] == pytest.approx(total, abs=1e-4)
+    got, _ = _printed_levels(executed)
+    assert got == pytest.approx(before, abs=1e-4)
     assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)
 
 
@@ -524,7 +575,7 @@ def test_an_object_cancelled_in_mid_print(batch) -> None:
     # the file's own reading: the E of every command but fig5-r2's moves after line at[0]
     reading, state = _file_reading(lines)
     expected = sum(
-        fed for n, (_, obj, fed) in enumerate(reading, 1) if not (obj == "fig5-r2" and n > at[0])
+        fed for n, (_, obj, fed, _) in enumerate(reading, 1) if not (obj == "fig5-r2" and n > at[0])
     )
     assert report["e"] == pytest.approx(expected, abs=1e-3)
     assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)
@@ -554,3 +605,32 @@ def test_print_now_reads_cancel_from_its_terminal(batch) -> None:
     doc = json.loads(proc.stdout)
     assert doc["cancelled_objects"] == ["fig5-r1"] and doc["skipped_lines"] > 0
     assert "print-now: cancelling fig5-r1" in proc.stderr
+
+
+@pytest.mark.parametrize("printer", ["creality-ender3", "prusa-mk3s"])
+def test_the_layer_change_s_retraction_is_made_up(tmp_path, printer) -> None:
+    # these profiles retract on the layer change, outside every object, and prime in the
+    # layer's first object: with that object cancelled the printer would fall a retraction
+    # behind each layer (74 mm of filament drawn back over fig5's 25 layers on the Ender-3)
+    from fabpore.profiles import load_printer
+
+    path = tmp_path / "b.gcode"
+    args = ["gcode", "fig5", "--realizations", "0:3", "--printer", printer, "-o", str(path)]
+    assert main([*args, "--material", "petg", "-q"]) == 0
+    lines = path.read_text().splitlines()
+    limits = Limits.from_printer(load_printer(printer))
+    reading, state = _file_reading(lines)
+    for cancel in (["fig5-r1", "fig5-r2"], ["fig5-r0"]):
+        before, total = _levels(reading, cancel)
+        port = serial.serial_for_url("marlinsim://", timeout=0.05)
+        try:
+            job = Job(lines, check=CommandChecker(limits).check, limits=limits, cancel=cancel)
+            stream(job, port=port)
+            report = port.report()
+            executed = [c for n, c in port.executed if n is not None and n >= 1]
+        finally:
+            port.close()
+        assert total > 0
+        assert report["e"] == pytest.approx(total, abs=1e-3)
+        assert _printed_levels(executed)[0] == pytest.approx(before, abs=1e-3)
+        assert report["position"] == pytest.approx(list(state.physical), abs=1e-3)

@@ -306,7 +306,7 @@ class Job:
         code, sub, rest = split_command(command)
         moves = code in MOTION_CODES
         if self._skipping and moves:
-            resync.file.apply(command)
+            resync.hold(command)
             self.number += 1
             self.skipped += 1
             return None
