@@ -812,6 +812,7 @@ def body_blocks(
     boxes = np.array([o[1:] for o in objects], dtype=np.float64).reshape(-1, 4)
     adhesion = np.array([BEAD_KINDS.index(k) for k in ("skirt", "brim")])
     object_runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # object, first, last
+    first_object = [-1]  # the object of the layer's first bead (-1: none, or a skirt)
     t_min, v_min = settings.min_layer_time, settings.min_print_speed
     layer_t0 = [0.0]  # stats.time_s when the current layer began
     ramp = m.fan_below_layer_time > 0 and m.short_layer_fan > m.fan
@@ -1262,6 +1263,7 @@ def body_blocks(
             run_last = np.r_[cut[1:], len(obj)] - 1
             keep = obj[cut] >= 0
             object_runs.append((obj[cut][keep], block_first[cut][keep], block_last[run_last][keep]))
+            first_object[0] = int(obj[0])
         if hang is not None:
             first_seg, last_seg = overhang_runs(hang, lengths, GCODE_FAN_JOIN)
             fan_runs.append((at[first_seg], at[last_seg]))
@@ -1280,6 +1282,7 @@ def body_blocks(
         layer_t0[0] = stats.time_s
         fan_runs.clear()
         object_runs.clear()
+        first_object[0] = -1
         stats.layers += 1
         stats.section_area += float(plan.section_area)
         if plan.dropped_area > 0:
@@ -1298,8 +1301,10 @@ def body_blocks(
         # lines to put in once the layer is assembled: (positions, priority, lines)
         events: list[tuple[np.ndarray, int, list[str]]] = []
         slowed_before = stats.slowed_s
+        change_at = len(out)
         if r.on_layer_change and not math.isnan(head.z):
             retract(out)
+        change_end = len(out)  # the layer change's retraction, if any: lines change_at…
         if not math.isnan(head.z):
             stats.time_s += float(stop_to_stop_time(np.array([abs(plan.z - head.z)]), z_v, z_a)[0])
         head.z = float(plan.z)
@@ -1316,6 +1321,14 @@ def body_blocks(
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
         if object_runs:
             events += object_label_events(settings, *object_runs[0])
+            if settings.firmware_labels and change_end > change_at and first_object[0] >= 0:
+                # the layer change's retraction in the scope of the object that primes after
+                # it (the layer's first): Marlin skips a cancelled object's moves, the prime
+                # with them, and would otherwise still retract, a retraction a layer behind
+                events += [
+                    (np.array([change_at]), 2, [f"M486 S{first_object[0]}"]),
+                    (np.array([change_end]), 1, ["M486 S-1"]),
+                ]
         if fan_at >= 0:
             duty = m.fan
             if ramp:  # by the layer's time before any cooling slowdown

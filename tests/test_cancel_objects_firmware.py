@@ -17,7 +17,7 @@ from fabpore.cli import main
 from fabpore.emulator.firmware import Firmware
 from fabpore.emulator.options import EmulatorOptions, from_url, to_query
 from fabpore.gcodeio import parse_words, read_gcode
-from fabpore.host import stream
+from fabpore.host import Job, stream
 from fabpore.host.job import Limits, open_gcode
 from fabpore.pipeline import GcodeJob, SliceOptions, gcode_jobs
 from fabpore.profiles import load_printer
@@ -325,3 +325,48 @@ def test_a_print_with_an_object_cancelled_skips_its_share(files, tmp_path: Path,
     rep_plain, _ = _print(cut, "baud=0")
     assert rep_plain["e"] == pytest.approx(rep_full["e"], abs=1e-6)
     assert rep_plain["unknown_commands"] == sum(ln.startswith("M486") for ln in lines) + 1
+
+
+def test_the_layer_change_s_retraction_goes_with_the_object_that_primes(tmp_path: Path) -> None:
+    # the Ender-3 retracts on the layer change, outside every object, and primes in the
+    # layer's first: Marlin skips a cancelled object's moves, its prime with them, so the
+    # retraction is put in that object's M486 scope too (the Z move outside it), and a
+    # firmware cancel feeds exactly what the file does less that object's deposits
+    text = (resources.profiles_root() / "printers" / "creality-ender3.toml").read_text()
+    assert "# cancel_objects = false " in text
+    profile = tmp_path / "creality-ender3.toml"
+    profile.write_text(text.replace("# cancel_objects = false ", "cancel_objects = true  "))
+    path = tmp_path / "e.gcode"
+    args = ["gcode", "fig5", "--realizations", "0:3", "--printer", str(profile)]
+    assert main([*args, "--material", "petg", "-o", str(path), "-q"]) == 0
+    lines = path.read_text().splitlines()
+    changes = 0
+    for k, line in enumerate(lines):
+        if line.startswith("G1 Z") and lines[k - 2].startswith("G1 E-"):
+            first = lines[k - 3]
+            assert first.startswith("M486 S") and first != "M486 S-1" and lines[k - 1] == "M486 S-1"
+            assert lines[k + 1] == first  # the object's own scope goes on after the Z move
+            changes += 1
+    assert changes >= 20  # fig5's layers but the first
+    t = lines.index("M486 T3")
+    cut = [*lines[: t + 1], "M486 P1", *lines[t + 1 :]]
+    limits = Limits.from_printer(load_printer(str(profile)))
+    results = []
+    for program in (lines, cut):
+        port = serial.serial_for_url("marlinsim://?baud=0&cancel_objects=1", timeout=0.05)
+        try:
+            stream(Job(program, check=CommandChecker(limits).check, limits=limits), port=port)
+            results.append(port.report()["e"])
+        finally:
+            port.close()
+    # relative E: object 1's deposits are its E moves that move X or Y
+    deposits, name, inside = 0.0, "fig5-r1", False
+    for line in lines:
+        if line == f"; printing object {name}":
+            inside = True
+        elif line.startswith(("; stop printing object", ";LAYER:")):
+            inside = False
+        elif (inside and line.startswith("G1 X")) or (inside and line.startswith("G1 Y")):
+            m = _E.search(line)
+            deposits += float(m.group(1)) if m and float(m.group(1)) > 0 else 0.0
+    assert results[0] - results[1] == pytest.approx(deposits, abs=1e-3)
