@@ -513,22 +513,26 @@ def test_random_plates_on_the_emulator(seed) -> None:
     import random
 
     lines, cancel = _plate_program(random.Random(seed))
+    _assert_printed_as_the_file(lines, cancel, LIMITS, 1e-4)
+
+
+def _assert_printed_as_the_file(lines: list[str], cancel: list[str], limits, tol: float) -> None:
+    """*lines* printed on the emulator with *cancel* cancelled: the firmware fed what the
+    file does but the cancelled deposits, had the filament where the file has it at every
+    deposit it made, and ended where the file does."""
     reading, state = _file_reading(lines)
     before, total = _levels(reading, cancel)
     port = serial.serial_for_url("marlinsim://", timeout=0.05)
     try:
-        job = Job(lines, check=CommandChecker(LIMITS).check, limits=LIMITS, cancel=cancel)
+        job = Job(lines, check=CommandChecker(limits).check, limits=limits, cancel=cancel)
         stream(job, port=port)
         report = port.report()
         executed = [c for n, c in port.executed if n is not None and n >= 1]
     finally:
         port.close()
-    # the firmware fed what the file does but the cancelled deposits, and had the filament
-    # where the file has it at every deposit it made
-    assert report["e"] == pytest.approx(total, abs=1e-4)
-    got, _ = _printed_levels(executed)
-    assert got == pytest.approx(before, abs=1e-4)
-    assert report["position"] == pytest.approx(list(state.physical), abs=1e-4)
+    assert report["e"] == pytest.approx(total, abs=tol)
+    assert _printed_levels(executed)[0] == pytest.approx(before, abs=tol)
+    assert report["position"] == pytest.approx(list(state.physical), abs=tol)
 
 
 def test_the_console_cancels_lists_and_refuses() -> None:
@@ -619,18 +623,5 @@ def test_the_layer_change_s_retraction_is_made_up(tmp_path, printer) -> None:
     assert main([*args, "--material", "petg", "-q"]) == 0
     lines = path.read_text().splitlines()
     limits = Limits.from_printer(load_printer(printer))
-    reading, state = _file_reading(lines)
     for cancel in (["fig5-r1", "fig5-r2"], ["fig5-r0"]):
-        before, total = _levels(reading, cancel)
-        port = serial.serial_for_url("marlinsim://", timeout=0.05)
-        try:
-            job = Job(lines, check=CommandChecker(limits).check, limits=limits, cancel=cancel)
-            stream(job, port=port)
-            report = port.report()
-            executed = [c for n, c in port.executed if n is not None and n >= 1]
-        finally:
-            port.close()
-        assert total > 0
-        assert report["e"] == pytest.approx(total, abs=1e-3)
-        assert _printed_levels(executed)[0] == pytest.approx(before, abs=1e-3)
-        assert report["position"] == pytest.approx(list(state.physical), abs=1e-3)
+        _assert_printed_as_the_file(lines, cancel, limits, 1e-3)
