@@ -77,7 +77,7 @@ class Console:
         known = self.known()
         if not known:
             return "the job labels no objects (so far)"
-        cancelled = self.job.cancel
+        cancelled = set(self.job.cancel)  # a copy: the print's thread adds to it
         shown = [f"{n} (cancelled)" if set(name_forms(n)) & cancelled else n for n in known]
         return "objects: " + ", ".join(shown)
 
