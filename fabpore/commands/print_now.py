@@ -272,11 +272,18 @@ def run(args: argparse.Namespace) -> int:
     reporter = None
     if not args.quiet:
         reporter = Reporter(sys.stderr, tty=sys.stderr.isatty())
+    progress = reporter
     if stdin_is_terminal():  # someone at the terminal may type "cancel NAME" meanwhile
         console = Console(job, objects, stream=sys.stderr, tty=sys.stderr.isatty())
         if objects and not args.quiet:
             console.say(f"type 'cancel NAME' to stop printing an object ({len(objects)} in all)")
         console.start()
+
+        def progress(protocol: Any, now: float) -> None:
+            console.protocol = protocol
+            if reporter is not None:
+                reporter(protocol, now)
+
     try:
         summary = stream(
             job,
@@ -284,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
             baud=baud,
             options=options,
             resume_from=args.resume_from_line,
-            progress=reporter,
+            progress=progress,
         )
     finally:
         if reporter is not None:

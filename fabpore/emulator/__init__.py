@@ -51,6 +51,9 @@ Options (URL query, e.g. ``marlinsim://?baud=0&noise_in=0.01&seed=3``; the same 
     progress         1 = SET_PROGRESS_MANUALLY (M73 taken); 0 = M73 is unknown        0
     cancel_objects   1 = CANCEL_OBJECTS (M486 T/S/C/P/U; a cancelled object's moves   0
                      hold X, Y, Z and set E without extruding); 0 = M486 is unknown
+    prompts          1 = HOST_PROMPT_SUPPORT (M0/M1 ask the host: prompt_begin …)     0
+    user_continue    seconds after an M0/M1 starts waiting that its user presses      0
+                     Continue; 0 = nobody (M108 or the command's S/P ends it)
 
 Unknown options and bad values are refused, naming the option.
 """

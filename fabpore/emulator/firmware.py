@@ -37,6 +37,9 @@ What is modelled, after Marlin 2.1 ``src/gcode/queue.cpp``, ``gcode/parser.cpp``
   is an unknown command; ``cancel_objects = 1`` turns it on): ``M486 T``/``S``/``C``/``P``/
   ``U``; while the active object is cancelled, ``G0``–``G3`` hold X, Y and Z, take ``F`` and
   set the E position to their target without extruding (no block, no time but parsing).
+* ``M0``/``M1``: once the moves have run out, a wait for the user (``echo:busy: paused for
+  user``) that the emergency parser's ``M108``, ``S``/``P`` or ``user_continue`` ends;
+  ``prompts = 1`` (``HOST_PROMPT_SUPPORT``) asks the host as it begins.
 * ``ok`` when a command has been executed; ``ADVANCED_OK`` ``ok N<n> P<free> B<free>``.
 * Heaters: first order (full power towards a ceiling while heating, exponential cooling),
   ``M104/M109/M140/M190`` (1 s reports with ``W:``, residency 10 s), ``M105``, ``M155``.
@@ -81,6 +84,7 @@ STR_ERR_CHECKSUM_MISMATCH = b"checksum mismatch, Last Line: "
 STR_ERR_NO_CHECKSUM = b"No Checksum with line number, Last Line: "
 STR_ERR_KILLED = b"Printer halted. kill() called!"
 STR_BUSY_PROCESSING = b"busy: processing"
+STR_BUSY_PAUSED = b"busy: paused for user"
 STR_UNKNOWN_COMMAND = b'Unknown command: "'
 STR_ERR_ARC_ARGS = b"G2/G3 bad parameters"
 #: Marlin's ACTION_ON_PAUSE, ACTION_ON_RESUME, ACTION_ON_CANCEL (host_actions.h)
@@ -175,6 +179,8 @@ class MarlinConfig:
     arcs: bool = True
     progress: bool = False
     cancel_objects: bool = False
+    prompts: bool = False
+    user_continue: float = 0.0
     max_acceleration: tuple[float, float, float, float] = (3000.0, 3000.0, 100.0, 10000.0)
     default_feedrate: float = 50.0
     homing_feedrate: tuple[float, float, float] = (50.0, 50.0, 4.0)
@@ -536,7 +542,7 @@ def _jd_speed(
 
 
 _OK = object()  # reply marker: the normal ok (plain or ADVANCED_OK)
-_KIND_OTHER, _KIND_MOVE, _KIND_SYNC, _KIND_HEAT = range(4)
+_KIND_OTHER, _KIND_MOVE, _KIND_SYNC, _KIND_HEAT, _KIND_USER = range(5)
 
 Handler = Callable[[str, float], float]
 
@@ -619,6 +625,9 @@ class Firmware:
         self._frozen_until = -INF
         self._unfreeze_at = INF
         self._action_at = INF  # a pause fault's resume
+        self._user_from = INF  # when an M0/M1's wait for its user began
+        self._prompt_at = INF  # when to ask the host (HOST_PROMPT_SUPPORT): the wait's start
+        self._prompt_code = 0
         self._busy_next = INF
         self._report_next = INF
         self._auto_next = INF
@@ -1126,6 +1135,14 @@ class Firmware:
             if cmd == "M108":
                 if self._cur is not None and self._kind == _KIND_HEAT and self._t_exec > t:
                     self._t_exec = t
+                elif (
+                    self._cur is not None
+                    and self._kind == _KIND_USER
+                    and self._t_exec > t >= self._user_from
+                ):
+                    # wait_for_user = false; an M108 before M0's wait begins (its moves still
+                    # running) is lost: the wait sets it true again
+                    self._t_exec = t
             elif cmd == "M410":
                 self._quickstop(t)
         self._t_ep = ev[0][0] if ev else INF
@@ -1162,6 +1179,7 @@ class Firmware:
             self._report_next,
             self._auto_next,
             self._action_at,
+            self._prompt_at,
         )
 
     def _timers(self, t: float) -> None:
@@ -1176,12 +1194,20 @@ class Firmware:
         if self._action_at <= t:  # the user pressed Resume
             self._action_at = INF
             self._emit(t, b"//action:" + ACTION_RESUME + b"\n")
+        if self._prompt_at <= t:
+            self._prompt_at = INF
+            if self._cur is not None and self._kind == _KIND_USER:
+                code = self._prompt_code
+                for line in (b"end", b"begin M%d Stop" % code, b"button Continue", b"show"):
+                    self._emit(t, b"//action:prompt_" + line + b"\n")
         frozen = t < self._frozen_until
         if self._busy_next <= t:
             if frozen:
                 self._busy_next = self._frozen_until
             elif self._cur is not None and t < self._t_exec:
-                self._emit(t, b"echo:" + STR_BUSY_PROCESSING + b"\n")
+                user = self._kind == _KIND_USER and t >= self._user_from
+                busy = STR_BUSY_PAUSED if user else STR_BUSY_PROCESSING
+                self._emit(t, b"echo:" + busy + b"\n")
                 self._busy_next = t + self._keepalive if self._keepalive > 0 else INF
             else:
                 self._busy_next = INF
@@ -1242,6 +1268,8 @@ class Firmware:
             ("M", 220): self._m220,
             ("M", 400): self._m400,
             ("M", 410): self._m410,
+            ("M", 0): self._m0,
+            ("M", 1): self._m1,
         }
         if self.cfg.arcs:  # ARC_SUPPORT (Marlin 2.1's default); without it G2/G3 are unknown
             table[("G", 2)] = self._g2
@@ -1824,6 +1852,35 @@ class Firmware:
         if p.get("S") and float(p["S"]) > 0:
             self.feed_percent = float(p["S"])
         return t + self._ct
+
+    def _m0(self, args: str, t: float) -> float:
+        return self._user_wait(0, args, t)
+
+    def _m1(self, args: str, t: float) -> float:
+        return self._user_wait(1, args, t)
+
+    def _user_wait(self, code: int, args: str, t: float) -> float:
+        """``M0``/``M1`` (*code*): the moves run out, then the printer waits for its user's Continue
+        (``echo:busy: paused for user`` every ``M113`` seconds): the ``M108`` of the emergency
+        parser, ``P<ms>``/``S<s>`` elapsing (0: no limit), or the emulated user
+        (``user_continue`` seconds after the wait begins; 0: nobody). With ``prompts``
+        (``HOST_PROMPT_SUPPORT``) the host is asked as the wait begins:
+        ``//action:prompt_begin M0 Stop``, its ``Continue`` button, ``prompt_show``."""
+        p = dict(_PARAMS.findall(args))
+        wait = 0.0
+        if p.get("P"):
+            wait = float(p["P"]) / 1000.0
+        if p.get("S"):
+            wait = float(p["S"])
+        wait = INF if wait <= 0 else wait
+        if self.cfg.user_continue > 0:
+            wait = min(wait, self.cfg.user_continue)
+        self._kind = _KIND_USER
+        self._user_from = max(t + self._ct, self._planner_end())
+        if self.cfg.prompts:  # asked once the moves have run out, as the wait begins
+            self._prompt_at, self._prompt_code = self._user_from, code
+            self._t_timer = min(self._t_timer, self._prompt_at)
+        return self._user_from + wait
 
     def _m400(self, args: str, t: float) -> float:
         return self._sync(t, 0.0)

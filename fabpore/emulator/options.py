@@ -86,6 +86,8 @@ class EmulatorOptions:
     arcs: bool = True
     progress: bool = False
     cancel_objects: bool = False
+    prompts: bool = False
+    user_continue: float = 0.0
 
 
 #: option name → (kind, help). Kinds: int>=0, int>=1, int>=2, float>=0, prob, bool, clock,
@@ -136,6 +138,16 @@ OPTIONS: dict[str, tuple[str, str]] = {
         "bool",
         "1 = CANCEL_OBJECTS (M486 T/S/C/P/U taken; a cancelled object's moves move nothing "
         "and extrude nothing); 0 = Marlin 2.1's default (M486 is an unknown command)",
+    ),
+    "prompts": (
+        "bool",
+        "1 = HOST_PROMPT_SUPPORT (M0/M1 ask the host: //action:prompt_begin M0 Stop, a "
+        "Continue button, prompt_show); 0 = Marlin 2.1's default",
+    ),
+    "user_continue": (
+        "float>=0",
+        "seconds after an M0/M1 starts waiting that the printer's user presses Continue; "
+        "0 = nobody (M108, or the command's own S/P, ends the wait)",
     ),
 }
 

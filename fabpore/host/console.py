@@ -3,7 +3,9 @@
 ``print-now`` reads its standard input when it is a terminal: ``cancel NAME`` (or
 ``c NAME``) stops sending that object's moves from the next line on
 (:meth:`fabpore.host.job.Job.request_cancel`: the lines already in the send-ahead window
-still print), ``objects`` lists the job's objects and which are cancelled, ``help`` says so.
+still print), ``objects`` lists the job's objects and which are cancelled, ``continue``
+answers a printer that waits for its user (an ``M0``: a bare ``M108``, which Marlin's
+emergency parser takes), ``help`` says so.
 The reader is a daemon thread on the raw file descriptor (no lock of Python's ``sys.stdin``
 held at exit), and every reply starts on a clean line under the progress line.
 """
@@ -20,7 +22,7 @@ from fabpore.host.objects import name_forms
 
 __all__ = ["Console"]
 
-HELP = "commands: cancel NAME (or c NAME), objects, help"
+HELP = "commands: cancel NAME (or c NAME), objects, continue, help"
 
 
 class Console:
@@ -46,6 +48,8 @@ class Console:
         self.stream = stream
         self.tty = tty
         self.fd = fd
+        #: the print's protocol, once it runs (set by the progress hook): for ``continue``
+        self.protocol: Any = None
 
     def known(self) -> list[str]:
         """The job's objects: those known up front, then those its labels named since."""
@@ -69,6 +73,14 @@ class Console:
             return f"cancelling {name}: its moves are not sent from the next line on"
         if verb in ("objects", "list", "ls"):
             return self._listing()
+        if verb in ("continue", "resume", "go"):
+            protocol = self.protocol
+            if protocol is None:
+                return "the print has not started"
+            protocol.press_continue()
+            waiting = getattr(protocol, "waiting_for_user", None)
+            note = "" if waiting is not None else " (the printer was not waiting for you)"
+            return "sent M108: the printer goes on once it takes it" + note
         if verb in ("help", "?", "h"):
             return HELP
         return f"unknown command {verb!r}; {HELP}"

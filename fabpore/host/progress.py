@@ -49,6 +49,10 @@ def status_line(protocol: Protocol, now: float) -> str:
         parts.append(protocol.state.value)
     if protocol.paused:
         parts.append("paused on the printer")
+    waiting = getattr(protocol, "waiting_for_user", None)
+    if waiting is not None:
+        what = f" ({waiting})" if waiting else ""
+        parts.append(f"the printer waits for you{what}: press its button or type 'continue'")
     temps = " ".join(t for t in (_temp("hotend", s.hotend), _temp("bed", s.bed)) if t)
     if temps:
         parts.append(temps)

@@ -232,6 +232,10 @@ class Protocol:
         self._history: OrderedDict[int, tuple[bytes, int, int, float, int]] = OrderedDict()
         self._resend_queue: deque[int] = deque()
         self._urgent: deque[str] = deque()  # bare commands that jump the queue
+        #: what the printer waits for its user on (``busy: paused for user``: an M0/M1, a
+        #: filament change): its prompt (``//action:prompt_begin``) or ``""``; None when not
+        self.waiting_for_user: str | None = None
+        self._prompt = ""
         self._out: list[bytes] = []  # committed to the FIFO, not yet returned by poll()
         self._control: deque[str] = deque(resume or ())  # numbered commands before the job
         self._resume_at = job.number + 1 if resume else None
@@ -294,6 +298,12 @@ class Protocol:
     def in_flight(self) -> int:
         """Lines sent and not yet acknowledged (as far as the host can tell)."""
         return len(self._fifo)
+
+    def press_continue(self) -> None:
+        """The user's Continue for a printer waiting on them (:attr:`waiting_for_user`): a
+        bare ``M108`` ahead of every queued line, which Marlin's emergency parser takes while
+        its queue is blocked (safe to call from another thread)."""
+        self._urgent.append("M108")
 
     @property
     def waiting_for_heat(self) -> bool:
@@ -364,6 +374,7 @@ class Protocol:
                 # 2.1 resend's own ok is a plain one). A lost ok looks the same once in a while.
                 self._resend_ok_votes = max(self._resend_ok_votes - 1, -10)
         if kind is Kind.OK:
+            self.waiting_for_user = None
             self._on_ok(r, now)
         elif kind is Kind.TEMPS:
             self._temps(r)
@@ -372,6 +383,8 @@ class Protocol:
                 self._heating_at = now
         elif kind is Kind.BUSY:
             self._progress = now
+            if "paused for user" in r.text and self.waiting_for_user is None:
+                self.waiting_for_user = self._prompt
         elif kind is Kind.LINE_ERROR:
             self._progress = now
             self._error_hint = None if r.number is None else r.number + 1
@@ -472,6 +485,12 @@ class Protocol:
         words = text.split(":", 1)[1].split()
         name = words[0] if words else ""
         s = self.stats
+        if name == "prompt_begin":  # HOST_PROMPT_SUPPORT: what the printer will wait on
+            self._prompt = " ".join(words[1:])
+        elif name == "prompt_show" and self._prompt:
+            self.waiting_for_user = self._prompt
+        elif name == "prompt_end":
+            self._prompt = ""
         if name in ("pause", "paused"):
             if self.state is State.PRINTING and s.paused_since is None:
                 s.pauses += 1
