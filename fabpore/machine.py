@@ -9,6 +9,7 @@ Marlin's workspace offset, E, modes, temperatures, fan, layer) and what the prin
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Iterable
@@ -183,6 +184,12 @@ class MachineState:
         self.fan = 0
         self.filament = 0.0
         self.layer = 0
+
+    def copy(self) -> MachineState:
+        """An independent copy (the workspace offset too)."""
+        other = copy.copy(self)
+        other.offset = list(self.offset)
+        return other
 
     @property
     def logical(self) -> tuple[float, float, float]:

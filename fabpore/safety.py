@@ -53,7 +53,6 @@ Both raise :class:`~fabpore.errors.SafetyError` naming the layer or line and by 
 
 from __future__ import annotations
 
-import copy
 import math
 import re
 from collections.abc import Callable, Iterable, Sequence
@@ -416,8 +415,7 @@ class CommandChecker:
         """After a ``G28`` that homes Z: the state where X and Y are at the bed's centre."""
         if "Z" not in rest and any(k in rest for k in "XY"):
             return  # X and/or Y alone: homed where they are homed anyway
-        alt = copy.copy(self.state)
-        alt.offset = list(self.state.offset)
+        alt = self.state.copy()
         cx, cy = self._safe_point()
         alt.x, alt.y = cx - alt.offset[0], cy - alt.offset[1]
         self.safe_homed = alt

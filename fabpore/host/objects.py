@@ -69,11 +69,7 @@ class Resync:
     __slots__ = ("feed", "file", "level")
 
     def __init__(self, printer: MachineState) -> None:
-        f = MachineState()
-        for name in MachineState.__slots__:
-            value = getattr(printer, name)
-            setattr(f, name, list(value) if isinstance(value, list) else value)
-        self.file = f
+        self.file = printer.copy()
         self.level = 0.0
         self.feed = 0.0
 
