@@ -401,6 +401,18 @@ def _int_value(text: str, default: int = 0) -> int:
     return int(float(text)) if text else default
 
 
+def _p_or_s_seconds(args: str) -> float:
+    """The time a ``G4``/``M0``/``M1`` names: ``P`` milliseconds or ``S`` seconds (``S`` wins
+    when both are given, as in Marlin); 0 when neither."""
+    p = dict(_PARAMS.findall(args))
+    seconds = 0.0
+    if p.get("P"):
+        seconds = float(p["P"]) / 1000.0
+    if p.get("S"):
+        seconds = float(p["S"])
+    return seconds
+
+
 def checksum(data: bytes) -> int:
     """XOR of all bytes (the Marlin/RepRap line checksum)."""
     return reduce(xor, data, 0)
@@ -1617,19 +1629,18 @@ class Firmware:
                 hint = radius
         return self._buffer_line(x1, y1, z1, e1, t_ready)  # the last lands on the end exactly
 
+    def _drained(self, t: float) -> float:
+        """When a command read at *t* that waits for the moves (``planner.synchronize()``)
+        goes on."""
+        return max(t + self._ct, self._planner_end())
+
     def _sync(self, t: float, own: float) -> float:
         self._kind = _KIND_SYNC
         self._own = own
-        return max(t + self._ct, self._planner_end()) + own
+        return self._drained(t) + own
 
     def _g4(self, args: str, t: float) -> float:
-        p = dict(_PARAMS.findall(args))
-        dwell = 0.0
-        if p.get("P"):
-            dwell = float(p["P"]) / 1000.0
-        if p.get("S"):
-            dwell = float(p["S"])
-        return self._sync(t, max(dwell, 0.0))
+        return self._sync(t, max(_p_or_s_seconds(args), 0.0))
 
     def _g28(self, args: str, t: float) -> float:
         p = dict(_PARAMS.findall(args))
@@ -1866,17 +1877,12 @@ class Firmware:
         (``user_continue`` seconds after the wait begins; 0: nobody). With ``prompts``
         (``HOST_PROMPT_SUPPORT``) the host is asked as the wait begins:
         ``//action:prompt_begin M0 Stop``, its ``Continue`` button, ``prompt_show``."""
-        p = dict(_PARAMS.findall(args))
-        wait = 0.0
-        if p.get("P"):
-            wait = float(p["P"]) / 1000.0
-        if p.get("S"):
-            wait = float(p["S"])
+        wait = _p_or_s_seconds(args)
         wait = INF if wait <= 0 else wait
         if self.cfg.user_continue > 0:
             wait = min(wait, self.cfg.user_continue)
         self._kind = _KIND_USER
-        self._user_from = max(t + self._ct, self._planner_end())
+        self._user_from = self._drained(t)
         if self.cfg.prompts:  # asked once the moves have run out, as the wait begins
             self._prompt_at, self._prompt_code = self._user_from, code
             self._t_timer = min(self._t_timer, self._prompt_at)
