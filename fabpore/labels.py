@@ -19,13 +19,24 @@ from collections.abc import Iterable
 
 from fabpore.machine import MachineState, parameters, split_command, strip_command
 
-__all__ = ["LAYER_BOUNDARIES", "comment_label", "m486_label", "name_forms", "object_footprints"]
+__all__ = [
+    "LABEL_COMMENTS",
+    "LAYER_BOUNDARIES",
+    "answers",
+    "comment_label",
+    "m486_label",
+    "name_forms",
+    "object_footprints",
+]
 
 #: Comments at which no object is active any more (a layer's start, its end).
 LAYER_BOUNDARIES = (";LAYER:", ";TIME_ELAPSED:")
 
 _START = "printing object "
 _STOP = "stop printing object "
+
+#: How the comments :func:`comment_label` reads begin (a quick test before it).
+LABEL_COMMENTS = ("; " + _START, "; " + _STOP, ";" + _START, ";" + _STOP, ";MESH:")
 
 
 def comment_label(comment: str) -> tuple[bool, str | None] | None:
@@ -73,6 +84,11 @@ def name_forms(name: str) -> tuple[str, ...]:
     `` id:K copy C``."""
     short = name.split(" id:", 1)[0].strip()
     return (name, short) if short and short != name else (name,)
+
+
+def answers(label: str, names: set[str] | frozenset[str]) -> bool:
+    """Whether the object labelled *label* is one of *names* (:func:`name_forms`)."""
+    return not names.isdisjoint(name_forms(label))
 
 
 def object_footprints(lines: Iterable[str]) -> list[tuple[str, float, float, float, float]]:

@@ -17,7 +17,7 @@ import fabpore  # noqa: F401  (registers marlinsim://)
 from fabpore.cli import main
 from fabpore.errors import DisconnectError
 from fabpore.host import Job, Limits, stream
-from fabpore.host.objects import comment_label, m486_label, name_forms
+from fabpore.labels import comment_label, m486_label, name_forms
 from fabpore.machine import MachineState
 from fabpore.safety import CommandChecker
 

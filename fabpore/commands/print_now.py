@@ -148,13 +148,12 @@ def check_cancelled(names: list[str], objects: Any, where: str) -> None:
         Exit code 2, listing the job's objects.
     """
     from fabpore.errors import InputError
-    from fabpore.host.objects import name_forms
+    from fabpore.labels import answers
 
     if not names:
         return
-    known = {form for label in objects for form in name_forms(label)}
     for name in names:
-        if name in known:
+        if any(answers(label, {name}) for label in objects):
             continue
         if not objects:
             raise InputError(

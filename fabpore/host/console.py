@@ -18,7 +18,7 @@ import threading
 from collections.abc import Sequence
 from typing import Any, TextIO
 
-from fabpore.host.objects import name_forms
+from fabpore.labels import answers
 
 __all__ = ["Console"]
 
@@ -65,7 +65,7 @@ class Console:
             if len(words) < 2:
                 return "cancel what? " + self._listing()
             name = words[1].strip()
-            if not any(name in name_forms(label) for label in self.known()):
+            if not any(answers(label, {name}) for label in self.known()):
                 return f"no object {name}; " + self._listing()
             if name in self.job.cancel:
                 return f"{name} is cancelled already"
@@ -90,7 +90,7 @@ class Console:
         if not known:
             return "the job labels no objects (so far)"
         cancelled = set(self.job.cancel)  # a copy: the print's thread adds to it
-        shown = [f"{n} (cancelled)" if set(name_forms(n)) & cancelled else n for n in known]
+        shown = [f"{n} (cancelled)" if answers(n, cancelled) else n for n in known]
         return "objects: " + ", ".join(shown)
 
     def say(self, text: str) -> None:

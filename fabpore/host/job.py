@@ -23,7 +23,8 @@ from pathlib import Path
 
 from fabpore.constants import HOST_LINE_FRAMING, HOST_MAX_LINE
 from fabpore.errors import InputError, SafetyError
-from fabpore.host.objects import MOTION_CODES, Resync, comment_label, m486_label, name_forms
+from fabpore.host.objects import MOTION_CODES, Resync
+from fabpore.labels import LABEL_COMMENTS, answers, comment_label, m486_label
 from fabpore.machine import (
     Limits,
     MachineState,
@@ -91,10 +92,6 @@ LONG_CODES = frozenset(
 #: Commands that wait for a temperature (cancel sends M108 to break the wait).
 HEAT_WAIT_CODES = frozenset({"M109", "M190", "M191", "M116"})
 
-
-#: Comments that may be object labels (:func:`~fabpore.host.objects.comment_label`).
-_LABEL_STARTS = ("; printing object ", "; stop printing object ", ";MESH:")
-_LABEL_STARTS += tuple(";" + t[2:] for t in _LABEL_STARTS[:2])
 
 #: Header comments that give a file's time estimate: fabpore's (seconds) and Cura's.
 _ESTIMATE_KEYS = ("; estimated printing time [s] =", ";TIME:")
@@ -229,7 +226,7 @@ class Job:
                     digits = raw[i + 13 :].strip()
                     if digits.isdigit():
                         self.layers = int(digits)
-                elif raw.startswith(_LABEL_STARTS, i):
+                elif raw.startswith(LABEL_COMMENTS, i):
                     label = comment_label(raw[i + 1 :])
                     if label is not None:
                         self._label(*label)
@@ -293,7 +290,7 @@ class Job:
             return
         self._active = name
         self.objects.setdefault(name, None)
-        self._skipping = bool(self.cancel) and not self.cancel.isdisjoint(name_forms(name))
+        self._skipping = bool(self.cancel) and answers(name, self.cancel)
         if self._skipping and self._resync is None:
             self._resync = Resync(self.state)
 

@@ -27,10 +27,9 @@ the feed rate, so that the rest of the file runs as written.
 
 from __future__ import annotations
 
-from fabpore.labels import comment_label, m486_label, name_forms
 from fabpore.machine import MachineState, parameters
 
-__all__ = ["MOTION_CODES", "Resync", "comment_label", "m486_label", "name_forms"]
+__all__ = ["MOTION_CODES", "Resync"]
 
 #: Moves a cancelled object's lines lose (Marlin's G0–G3 and its Bézier G5).
 MOTION_CODES = frozenset({"G0", "G1", "G2", "G3", "G5"})
