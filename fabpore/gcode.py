@@ -811,8 +811,9 @@ def body_blocks(
     objects = settings.objects
     boxes = np.array([o[1:] for o in objects], dtype=np.float64).reshape(-1, 4)
     adhesion = np.array([BEAD_KINDS.index(k) for k in ("skirt", "brim")])
-    object_runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # object, first, last
-    first_object = [-1]  # the object of the layer's first bead (-1: none, or a skirt)
+    # the layer's runs of one object: objects, first lines, last lines, and the object of the
+    # layer's first bead (-1: none, or a skirt)
+    object_runs: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
     t_min, v_min = settings.min_layer_time, settings.min_print_speed
     layer_t0 = [0.0]  # stats.time_s when the current layer began
     ramp = m.fan_below_layer_time > 0 and m.short_layer_fan > m.fan
@@ -1262,8 +1263,8 @@ def body_blocks(
             cut = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
             run_last = np.r_[cut[1:], len(obj)] - 1
             keep = obj[cut] >= 0
-            object_runs.append((obj[cut][keep], block_first[cut][keep], block_last[run_last][keep]))
-            first_object[0] = int(obj[0])
+            runs = (obj[cut][keep], block_first[cut][keep], block_last[run_last][keep])
+            object_runs.append((*runs, int(obj[0])))
         if hang is not None:
             first_seg, last_seg = overhang_runs(hang, lengths, GCODE_FAN_JOIN)
             fan_runs.append((at[first_seg], at[last_seg]))
@@ -1282,7 +1283,6 @@ def body_blocks(
         layer_t0[0] = stats.time_s
         fan_runs.clear()
         object_runs.clear()
-        first_object[0] = -1
         stats.layers += 1
         stats.section_area += float(plan.section_area)
         if plan.dropped_area > 0:
@@ -1320,13 +1320,14 @@ def body_blocks(
         if v_over is not None or fan_over:
             below[0] = region  # prepared (or None: an empty section, nothing holds the next)
         if object_runs:
-            events += object_label_events(settings, *object_runs[0])
-            if settings.firmware_labels and change_end > change_at and first_object[0] >= 0:
+            *runs, first_object = object_runs[0]
+            events += object_label_events(settings, *runs)
+            if settings.firmware_labels and change_end > change_at and first_object >= 0:
                 # the layer change's retraction in the scope of the object that primes after
                 # it (the layer's first): Marlin skips a cancelled object's moves, the prime
                 # with them, and would otherwise still retract, a retraction a layer behind
                 events += [
-                    (np.array([change_at]), 2, [f"M486 S{first_object[0]}"]),
+                    (np.array([change_at]), 2, [f"M486 S{first_object}"]),
                     (np.array([change_end]), 1, ["M486 S-1"]),
                 ]
         if fan_at >= 0:
