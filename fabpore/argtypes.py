@@ -89,3 +89,20 @@ def elephant_mm(text: str) -> float:
     from fabpore.printspec import ELEPHANT_FOOT_MAX_MM
 
     return _zero_to(text, ELEPHANT_FOOT_MAX_MM, "mm")
+
+
+def pause_at(text: str) -> object:
+    """``Z`` or ``Z:MESSAGE``: a :class:`~fabpore.printspec.Pause` at Z mm (> 0)."""
+    from fabpore.printspec import Pause, pause_message_problem
+
+    z_text, _, message = text.partition(":")
+    try:
+        z = float(z_text)
+    except ValueError:
+        z = math.nan
+    if not (z > 0 and math.isfinite(z)):
+        raise argparse.ArgumentTypeError(f"must be Z or Z:MESSAGE with Z > 0 in mm, got {text!r}")
+    problem = pause_message_problem(message)
+    if problem:
+        raise argparse.ArgumentTypeError(f"the message must be {problem}")
+    return Pause(z, message.strip())

@@ -9,6 +9,11 @@ GCODE_MIN_SEGMENT = 1e-6
 #: G-code: runs over air printed with the overhang fan less than this far apart (mm of
 #: extrusion, a few hundredths of a second) are one run: the fan is not switched back for it.
 GCODE_FAN_JOIN = 2.0
+#: A pause (``--pause-at``) lifts the nozzle to this height over the bed before it parks, mm,
+#: and at least :data:`PAUSE_Z_RAISE_MIN` above the last layer (never above the build volume):
+#: Marlin's default ``NOZZLE_PARK_POINT`` Z and ``NOZZLE_PARK_Z_RAISE_MIN``.
+PAUSE_PARK_Z = 20.0
+PAUSE_Z_RAISE_MIN = 2.0
 
 #: Safety envelope: slack allowed beyond the build volume for rounding, mm.
 SAFETY_SLACK = 1e-3

@@ -37,7 +37,9 @@ from fabpore.printspec import (
     SKIRT_MAX_LOOPS,
     SLICERS,
     TRAVELS,
+    Pause,
     PrintSpec,
+    pause_message_problem,
 )
 from fabpore.process import Constant, Process, Value
 
@@ -596,7 +598,29 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
         out["min_print_speed"] = r.number(
             v["min_print_speed"], "print.min_print_speed", gt=0.0, le=1000.0
         )
+    if "pause_at" in v:
+        out["pause_at"] = _parse_pauses(r, v["pause_at"])
     return PrintSpec(**out)
+
+
+def _parse_pauses(r: _Reader, v: Any) -> tuple[Pause, ...]:
+    """``[print] pause_at``: a list of heights (mm) or of ``{z = …, message = "…"}`` tables."""
+    if not isinstance(v, list):
+        raise r.fail("print.pause_at", f"must be a list of heights or tables, got {_show(v)}")
+    out = []
+    for k, item in enumerate(v):
+        key = f"print.pause_at.{k}"
+        if isinstance(item, dict):
+            r.table(item, key, {"z", "message"}, {"z"})
+            z = r.number(item["z"], f"{key}.z", gt=0.0)
+            message = r.string(item.get("message", ""), f"{key}.message")
+            problem = pause_message_problem(message)
+            if problem:
+                raise r.fail(f"{key}.message", f"must be {problem}")
+            out.append(Pause(z, message.strip()))
+        else:
+            out.append(Pause(r.number(item, key, gt=0.0)))
+    return tuple(out)
 
 
 def design_from_mapping(raw: dict[str, Any], source: str, default_name: str = "design") -> Design:

@@ -39,9 +39,9 @@ import numpy as np
 import shapely
 
 from fabpore._version import __version__
-from fabpore.constants import GCODE_FAN_JOIN, GCODE_MIN_SEGMENT
+from fabpore.constants import GCODE_FAN_JOIN, GCODE_MIN_SEGMENT, PAUSE_PARK_Z, PAUSE_Z_RAISE_MIN
 from fabpore.paths import BEAD_KINDS, FlatBeads, LayerPlan, flat_beads
-from fabpore.printspec import MIN_PRINT_SPEED
+from fabpore.printspec import MIN_PRINT_SPEED, Pause
 from fabpore.profiles import (
     MaterialProfile,
     PrinterProfile,
@@ -173,6 +173,9 @@ class GcodeSettings:
         object NAME`` before, ``; stop printing object NAME`` after); none: no labels. With
         the printer's ``cancel_objects`` (Marlin's ``CANCEL_OBJECTS``) the firmware is told
         too (see :attr:`firmware_labels`).
+    pauses : tuple of (int, Pause)
+        Pauses for the printer's user (``--pause-at``), each before the layer of that index
+        (:func:`fabpore.pipeline.pause_layers`): see :func:`body_blocks`.
     """
 
     printer: PrinterProfile
@@ -190,6 +193,7 @@ class GcodeSettings:
     min_print_speed: float = MIN_PRINT_SPEED
     elephant_foot: float = 0.0
     objects: tuple[tuple[str, float, float, float, float], ...] = ()
+    pauses: tuple[tuple[int, Pause], ...] = ()
 
     @property
     def firmware_labels(self) -> bool:
@@ -258,6 +262,8 @@ class GcodeStats:
         Runs of extrusion over air printed with the material's ``overhang_fan``.
     lines : int
         Body lines written.
+    pauses : int
+        Pauses written (``--pause-at``).
     section_area, dropped_area : float
         Sums over layers, mm².
     dropped_per_layer : list of (int, float)
@@ -277,6 +283,7 @@ class GcodeStats:
     fan_layers: int = 0
     overhang_fan_runs: int = 0
     lines: int = 0
+    pauses: int = 0
     section_area: float = 0.0
     dropped_area: float = 0.0
     dropped_per_layer: list[tuple[int, float]] = field(default_factory=list)
@@ -700,6 +707,9 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
     if m.fan_below_layer_time > 0:
         out.append(f"; fan_below_layer_time = {fmt(m.fan_below_layer_time)}")
         out.append(f"; fan_max = {fmt(m.short_layer_fan, 3)}")
+    if settings.pauses:  # heights asked for, and the layer each comes before
+        where = ", ".join(f"{q.z:g} (layer {k})" for k, q in settings.pauses)
+        out.append(f"; pause_at = {where}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
     else:
@@ -1277,6 +1287,47 @@ def body_blocks(
         stats.filament_mm += float(de.sum())
         stats.extrusion_length_mm += float(lengths.sum())
 
+    pauses = dict(settings.pauses)
+    park_x, park_y = p.park_xy
+    park_xy = f"X{fmt(park_x)} Y{fmt(park_y)}"
+
+    def z_time(dz: float) -> float:
+        return float(stop_to_stop_time(np.array([abs(dz)]), z_v, z_a)[0])
+
+    def travel_time(x0: float, y0: float, x1: float, y1: float) -> float:
+        d = math.hypot(x1 - x0, y1 - y0)
+        return float(stop_to_stop_time(np.array([d]), travel_v, p.travel_accel)[0])
+
+    def pause_lines(out: list[str], k: int, pause: Pause) -> None:
+        """A pause before layer *k*, where the last one ended: retract (unless retracted),
+        lift, park, show the message, wait for the user (``M0``, which lets the moves run out
+        first), and travel back over the last layer's end, still lifted and retracted: the
+        layer change then comes down, and the layer's first bead primes, as after any
+        retracted travel. Where the firmware cancels objects (``M486``), whose skipping would
+        take that priming with a cancelled first object, the pause comes down and primes
+        itself. Its moves count in the estimate, the wait does not."""
+        z0 = head.z
+        if math.isnan(z0):  # no layer yet: nothing to pause after (pause_layers refuses it)
+            return
+        stats.pauses += 1
+        out += [";PAUSE_PRINT", f"; pause before layer {k}, above Z{pause.z:g}"]
+        was = head.retracted
+        retract(out)
+        # Marlin's nozzle park: up to the park height, at least NOZZLE_PARK_Z_RAISE_MIN up
+        zp = min(max(z0 + PAUSE_Z_RAISE_MIN, PAUSE_PARK_Z), p.build_volume[2])
+        out.append(f"G1 Z{fmt(zp)} F{z_f}")
+        stats.time_s += z_time(zp - z0)
+        out += [f"G0 {park_xy} F{travel_f}", f"M117 {pause.shown}", "M0"]
+        if not (math.isnan(head.x) or math.isnan(head.y)):
+            stats.time_s += 2 * travel_time(head.x, head.y, park_x, park_y)
+            out.append(f"G0 X{fmt(head.x)} Y{fmt(head.y)} F{travel_f}")
+        head.z = zp
+        if settings.firmware_labels and not was:
+            out.append(f"G1 Z{fmt(z0)} F{z_f}")
+            stats.time_s += z_time(zp - z0)
+            head.z = z0
+            deretract(out)
+
     def layer_lines(plan: LayerPlan) -> list[str]:
         out: list[str] = []
         k = plan.index
@@ -1291,6 +1342,8 @@ def body_blocks(
         out += [f";LAYER:{k}", f";Z:{fmt(plan.z)}"]
         if plan.dropped_area >= 1e-4:  # thin features below the printable width: say so
             out.append(f";DROPPED:{fmt(plan.dropped_area, 4)} mm2")
+        if k in pauses:
+            pause_lines(out, k, pauses[k])
         if stats.layers == 2:  # back to the normal temperatures after the first layer
             if m.hotend_temp != m.first_layer_hotend_temp:
                 out.append(f"M104 S{fmt(m.hotend_temp, 0)}")

@@ -39,6 +39,7 @@ from fabpore.argtypes import (
     fraction,
     layer_time,
     nonneg_int,
+    pause_at,
     positive_float,
     print_speed,
     skirt_loops,
@@ -53,6 +54,7 @@ from fabpore.printspec import (
     SLICERS,
     SOLID_LAYERS_MAX,
     TRAVELS,
+    Pause,
     PrintSpec,
 )
 
@@ -216,6 +218,16 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         f"(default: the material's, else {MIN_PRINT_SPEED:g})",
     )
     g.add_argument(
+        "--pause-at",
+        type=pause_at,
+        action="append",
+        metavar="Z[:MESSAGE]",
+        help="pause the print before the first layer above Z mm (repeatable): the head "
+        "retracts, lifts and parks, the display shows MESSAGE (M117), the printer waits for "
+        "its button (M0; print-now: type 'continue'), then it goes back and primes. To put "
+        "a nut or a sensor into a pore, change the filament by hand, look at a layer",
+    )
+    g.add_argument(
         "--nested",
         action="store_true",
         help="print all parts of a cascade in place, concentric, in one job",
@@ -240,6 +252,8 @@ def slice_options_from_args(args: argparse.Namespace) -> SliceOptions:
     """The :class:`SliceOptions` of parsed arguments (absent attributes are None)."""
     names = [f for f in SliceOptions.__dataclass_fields__ if f != "nested"]
     values = {n: getattr(args, n, None) for n in names}
+    if values.get("pause_at") is not None:  # argparse's list, repeated --pause-at
+        values["pause_at"] = tuple(values["pause_at"])
     return SliceOptions(**values, nested=bool(getattr(args, "nested", False)))
 
 
@@ -280,6 +294,10 @@ class SliceSettings:
     elephant_foot : float
         The first layer's section is shrunk by this where it is wide, mm
         (:func:`fabpore.offset.elephant_foot`; 0: not).
+    pauses : tuple of fabpore.printspec.Pause
+        Where the print pauses for its user (:func:`pause_layers`).
+    pauses_from : str
+        Where they were given (``--pause-at``, the design's ``[print] pause_at``), for errors.
     """
 
     printer: PrinterProfile
@@ -305,6 +323,8 @@ class SliceSettings:
     min_layer_time: float = 0.0
     min_print_speed: float = MIN_PRINT_SPEED
     elephant_foot: float = 0.0
+    pauses: tuple[Pause, ...] = ()
+    pauses_from: str = "--pause-at"
 
     def adhesion(self) -> Any:
         """The skirt and brim as a :class:`fabpore.toolpath.Adhesion` (None: neither)."""
@@ -336,6 +356,7 @@ _FLAG = {
     "min_layer_time": "--min-layer-time",
     "min_print_speed": "--min-print-speed",
     "elephant_foot": "--elephant-foot",
+    "pause_at": "--pause-at",
 }
 
 
@@ -441,9 +462,12 @@ def resolve_settings(
                      ("bottom_layers", SOLID_LAYERS_MAX)):  # fmt: skip
         if values[key] > top:
             raise InputError(where[key], f"{values[key]} is more than the {top} allowed")
+    pauses, pauses_from = pick("pause_at")
     return SliceSettings(
         printer=printer,
         material=material,
+        pauses=tuple(pauses or ()),
+        pauses_from=pauses_from or "--pause-at",
         placement=placement or "center",
         nested=options.nested,
         slicer=slicer or "solid",
@@ -1259,6 +1283,7 @@ def make_jobs(
     together = settings.nested or one_job
     groups: list[list[Any]] = [list(solids)] if together else [[s] for s in solids]
     jobs = []
+    reached: set[Pause] = set()  # the pauses some job's layers pass
     lift = effective_retraction(settings.printer, settings.material).lift
     for group in groups:
         b = np.array([s.bounds for s in group])
@@ -1283,6 +1308,8 @@ def make_jobs(
             job_name = name
         else:
             job_name = group[0].name if len(group) == 1 else (title or group[0].name)
+        pauses = pause_layers(tops, settings.pauses, where=settings.pauses_from)
+        reached.update(p for _, p in pauses)
         footprints = []
         if one_job and len(objects) > 1:
             at = 0
@@ -1308,6 +1335,7 @@ def make_jobs(
             min_print_speed=settings.min_print_speed,
             elephant_foot=settings.elephant_foot,
             objects=tuple(footprints),
+            pauses=pauses,
         )
         pts = np.concatenate(
             [np.asarray(s.points)[used_vertices(len(s.points), s.tets)] for s in placed]
@@ -1338,7 +1366,65 @@ def make_jobs(
                 planner=planner,
             )
         )
+    for pause in settings.pauses:
+        if pause not in reached:
+            top = max(float(j.tops[-1]) for j in jobs) if jobs else 0.0
+            raise InputError(
+                settings.pauses_from,
+                f"{pause.z:g} mm is at or above the top of the print ({top:g} mm): "
+                "no layer follows it",
+            )
     return jobs
+
+
+def pause_layers(
+    tops: np.ndarray, pauses: Sequence[Pause], *, where: str = "--pause-at"
+) -> tuple[tuple[int, Pause], ...]:
+    """The layer each pause comes before: the first whose top is above its height.
+
+    Parameters
+    ----------
+    tops : (L,) float64
+        Each layer's top (the nozzle's height), mm over the bed.
+    pauses : sequence of Pause
+
+    Returns
+    -------
+    tuple of (int, Pause)
+        In layer order; pauses at or above the last layer's top are left out (a shorter part
+        of a cascade: :func:`make_jobs` refuses a pause no part reaches).
+
+    Raises
+    ------
+    InputError
+        A pause below the first layer's top (nothing is printed yet), or two before one layer.
+    """
+    import numpy as np
+
+    out: dict[int, Pause] = {}
+    for pause in pauses:
+        k = int(np.searchsorted(tops, pause.z + LAYER_Z_TOL, side="left"))
+        if k == 0:
+            raise InputError(
+                where,
+                f"{pause.z:g} mm is below the first layer's top ({float(tops[0]):g} mm): "
+                "nothing is printed before it",
+            )
+        if k >= len(tops):
+            continue
+        if k in out:
+            raise InputError(
+                where,
+                f"{out[k].z:g} mm and {pause.z:g} mm both pause before layer {k} (its top at "
+                f"{float(tops[k]):g} mm): give one",
+            )
+        out[k] = pause
+    return tuple(sorted(out.items()))
+
+
+#: Heights within this of a layer's top count as that top (mm): ``--pause-at 10`` with layers
+#: at 9.8, 10.0, 10.2 pauses after the layer at 10.0, whatever the rounding of the tops.
+LAYER_Z_TOL = 1e-6
 
 
 def _check_adhesion(

@@ -18,13 +18,16 @@ __all__ = [
     "MIN_LAYER_TIME",
     "MIN_LAYER_TIME_MAX",
     "MIN_PRINT_SPEED",
+    "PAUSE_MESSAGE_MAX",
     "PERIMETERS_MAX",
     "SKIRT_DISTANCE",
     "SKIRT_MAX_LOOPS",
     "SLICERS",
     "SOLID_LAYERS_MAX",
     "TRAVELS",
+    "Pause",
     "PrintSpec",
+    "pause_message_problem",
 ]
 
 #: ``[print] slicer``: ``"solid"`` (the default: exact sections of the 3D solid) or ``"layers"``
@@ -77,6 +80,41 @@ SOLID_LAYERS_MAX = 1000
 FAN_BELOW_LAYER_TIME_MAX = 3600.0
 
 
+#: A pause's message: at most this many characters. Marlin holds a command line in 96 bytes
+#: (``MAX_CMD_SIZE``), with the line number and checksum print-now adds and ``M117 ``.
+PAUSE_MESSAGE_MAX = 60
+
+
+def pause_message_problem(text: str) -> str | None:
+    """What is wrong with *text* as a pause's message (shown by ``M117``), or None.
+
+    Printable ASCII only (a printer's display has no other characters), at most
+    :data:`PAUSE_MESSAGE_MAX` of them, and neither ``;`` (a G-code comment would cut it) nor
+    ``*`` (the start of a line's checksum to Marlin).
+    """
+    if len(text) > PAUSE_MESSAGE_MAX:
+        return f"at most {PAUSE_MESSAGE_MAX} characters, got {len(text)}"
+    bad = sorted({c for c in text if not " " <= c <= "~" or c in ";*"})
+    if bad:
+        return f"printable ASCII without ';' or '*' only, got {''.join(bad)!r}"
+    return None
+
+
+@dataclass(frozen=True)
+class Pause:
+    """A pause of the print (``[print] pause_at``, ``--pause-at``): before the first layer whose
+    top is above *z* (mm over the bed), the head parks and the printer waits for its user
+    (``M0``), showing *message* (``M117``; empty: a default naming the height)."""
+
+    z: float
+    message: str = ""
+
+    @property
+    def shown(self) -> str:
+        """The text the printer's display shows: the message, or one naming the height."""
+        return self.message or f"Paused above Z{self.z:g}: press to resume"
+
+
 @dataclass(frozen=True)
 class PrintSpec:
     """``[print]``: overrides of the printer/material profiles (``None`` = from the profile)."""
@@ -103,3 +141,4 @@ class PrintSpec:
     min_layer_time: float | None = None
     min_print_speed: float | None = None
     elephant_foot: float | None = None
+    pause_at: tuple[Pause, ...] | None = None

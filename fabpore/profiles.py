@@ -118,6 +118,7 @@ _PRINTER_SCHEMA: dict[str, dict[str, _Key]] = {
         "baud": _Key("choice", choices=BAUD_RATES),
         "progress": _Key("bool", required=False),
         "cancel_objects": _Key("bool", required=False),
+        "park": _Key("vec2", -100.0, 2000.0, required=False),
     },
     "defaults": {
         "layer_height": _f(0.02, 1.5),
@@ -339,6 +340,9 @@ class PrinterProfile:
         (``--realizations``) also says each object's start and end with ``M486 T<count>``,
         ``M486 S<index>`` and ``M486 S-1``, so that the printer's own menu can cancel one (the
         OctoPrint comments stay). A firmware without it answers M486 as an unknown command.
+    park : (2,) tuple of float or None
+        Where the head waits during a pause (``--pause-at``), mm: ``[printer] park``,
+        optional, inside the reachable area; None: :attr:`park_xy`'s default.
     defaults : dict
         Slicing defaults: layer_height, first_layer_height, line_width, perimeters, infill,
         infill_angle, top_layers, bottom_layers, seam; and, where the profile sets them, skirt,
@@ -392,11 +396,20 @@ class PrinterProfile:
     emit_motion: bool = True
     retract_accel: float = 0.0  # 0: not given (``accel``; see :attr:`retraction_accel`)
     z_accel: float = MARLIN_Z_ACCEL
+    park: tuple[float, float] | None = None
 
     @property
     def retraction_accel(self) -> float:
         """mm/s² of a retraction or priming: ``retract_accel``, else ``accel``."""
         return self.retract_accel or self.accel
+
+    @property
+    def park_xy(self) -> tuple[float, float]:
+        """Where the head parks for a pause: ``park``, else Marlin's default
+        ``NOZZLE_PARK_POINT`` (10 mm in from the minimum X and the maximum Y)."""
+        if self.park is not None:
+            return self.park
+        return (10.0, self.build_volume[1] - 10.0)
 
 
 @dataclass(frozen=True)
@@ -490,6 +503,15 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
                 f"{path}: [defaults] {key}",
                 f"{_num(d[key])} mm exceeds the line width {_num(d['line_width'])} mm",
             )
+    if "park" in p:
+        for k, (v, lo, hi) in enumerate(
+            zip(p["park"], p["min_xy"], p["build_volume"][:2], strict=False)
+        ):
+            if not lo <= v <= hi:
+                raise ProfileError(
+                    f"{path}: [printer] park",
+                    f"{'xy'[k]} = {_num(v)} mm is outside the reachable {_num(lo)}..{_num(hi)} mm",
+                )
     for which in ("start", "end"):
         check_template(t["gcode"][which], f"{path}: [gcode] {which}")
     r = t["retraction"]
@@ -517,6 +539,7 @@ def load_printer(name_or_path: str | Path) -> PrinterProfile:
         emit_motion=bool(t["motion"].get("emit", True)),
         retract_accel=t["motion"].get("retract_accel", 0.0),
         z_accel=t["motion"].get("z_accel", MARLIN_Z_ACCEL),
+        park=p.get("park"),
     )
 
 

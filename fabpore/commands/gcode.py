@@ -135,6 +135,17 @@ def summary(job: Any, path: Any, stats: Any) -> dict[str, Any]:
         ]
         if len(job.gcode_settings.objects) > 1
         else [],
+        # the pauses for the user (--pause-at): the height asked, the layer it comes before
+        # (0-based, as ;LAYER:) and that layer's top, mm; the message the display shows
+        "pauses": [
+            {
+                "z": q.z,
+                "layer": k,
+                "layer_top": round(float(job.tops[k]), 6),
+                "message": q.shown,
+            }
+            for k, q in job.gcode_settings.pauses
+        ],
         "printer": job.printer.name,
         "material": job.material.name,
     }
@@ -193,6 +204,9 @@ def _write_all(
                 slowed += f", {stats.fan_layers} layers with more fan"
             if stats.overhang_fan_runs:
                 slowed += f", {stats.overhang_fan_runs} overhangs with more fan"
+            if stats.pauses:
+                at = ", ".join(f"{q.z:g} mm" for _, q in job.gcode_settings.pauses)
+                slowed += f", {stats.pauses} pause{'s' * (stats.pauses > 1)} (above {at})"
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "

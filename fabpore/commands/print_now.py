@@ -312,6 +312,11 @@ def run(args: argparse.Namespace) -> int:
                 else ""
             )
             + (
+                f"; waited {summary.user_waits}× for you ({hms(summary.user_wait_s)})"
+                if summary.user_waits
+                else ""
+            )
+            + (
                 f"; cancelled {', '.join(sorted(job.cancel))} ({job.skipped} moves not sent)"
                 if job.cancel
                 else ""

@@ -51,7 +51,9 @@ def status_line(protocol: Protocol, now: float) -> str:
         parts.append("paused on the printer")
     waiting = getattr(protocol, "waiting_for_user", None)
     if waiting is not None:
-        what = f" ({waiting})" if waiting else ""
+        # the prompt (HOST_PROMPT_SUPPORT), and what the job last put on the display (M117)
+        said = "; ".join(t for t in (waiting, s.display) if t)
+        what = f" ({said})" if said else ""
         parts.append(f"the printer waits for you{what}: press its button or type 'continue'")
     temps = " ".join(t for t in (_temp("hotend", s.hotend), _temp("bed", s.bed)) if t)
     if temps:

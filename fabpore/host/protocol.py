@@ -162,6 +162,12 @@ class Stats:
     pauses: int = 0  #: times the printer asked to pause (``//action:pause``)
     paused_s: float = 0.0  #: time spent paused, resumes done
     paused_since: float | None = None  #: ``now`` when the pause under way began
+    #: times the printer waited for its user (an ``M0``/``M1``: ``busy: paused for user``, or
+    #: a host prompt shown), and the time it waited, from the first sign of each wait
+    user_waits: int = 0
+    user_wait_s: float = 0.0
+    user_waiting_since: float | None = None
+    display: str = ""  #: the text of the last ``M117`` the job sent (the printer's display)
 
 
 # flags of a line in flight
@@ -299,6 +305,17 @@ class Protocol:
         """Lines sent and not yet acknowledged (as far as the host can tell)."""
         return len(self._fifo)
 
+    def _user_wait(self, prompt: str | None, now: float) -> None:
+        """The printer waits for its user on *prompt* (None: no longer), counted in stats."""
+        s = self.stats
+        if prompt is not None and s.user_waiting_since is None:
+            s.user_waits += 1
+            s.user_waiting_since = now
+        elif prompt is None and s.user_waiting_since is not None:
+            s.user_wait_s += now - s.user_waiting_since
+            s.user_waiting_since = None
+        self.waiting_for_user = prompt
+
     def press_continue(self) -> None:
         """The user's Continue for a printer waiting on them (:attr:`waiting_for_user`): a
         bare ``M108`` ahead of every queued line, which Marlin's emergency parser takes while
@@ -374,7 +391,8 @@ class Protocol:
                 # 2.1 resend's own ok is a plain one). A lost ok looks the same once in a while.
                 self._resend_ok_votes = max(self._resend_ok_votes - 1, -10)
         if kind is Kind.OK:
-            self.waiting_for_user = None
+            if self.waiting_for_user is not None:
+                self._user_wait(None, now)
             self._on_ok(r, now)
         elif kind is Kind.TEMPS:
             self._temps(r)
@@ -384,7 +402,7 @@ class Protocol:
         elif kind is Kind.BUSY:
             self._progress = now
             if "paused for user" in r.text and self.waiting_for_user is None:
-                self.waiting_for_user = self._prompt
+                self._user_wait(self._prompt, now)
         elif kind is Kind.LINE_ERROR:
             self._progress = now
             self._error_hint = None if r.number is None else r.number + 1
@@ -488,7 +506,7 @@ class Protocol:
         if name == "prompt_begin":  # HOST_PROMPT_SUPPORT: what the printer will wait on
             self._prompt = " ".join(words[1:])
         elif name == "prompt_show" and self._prompt:
-            self.waiting_for_user = self._prompt
+            self._user_wait(self._prompt, now)
         elif name == "prompt_end":
             self._prompt = ""
         if name in ("pause", "paused"):
@@ -1015,6 +1033,8 @@ class Protocol:
             if self.stats.started is None:
                 self.stats.started = now
             self.stats.lines += 1
+            if job_command.startswith("M117"):
+                self.stats.display = job_command[4:].strip()
             self._numbered(job_command, self._flags(job_command) | _JOB, out, pending[1])
         if (
             not out

@@ -55,6 +55,10 @@ class Summary:
     pauses, paused_s
         Times the printer asked to pause (its own Pause button: ``//action:pause``), and the
         time spent paused (within *seconds*).
+    user_waits, user_wait_s
+        Times the printer waited for its user (an ``M0``/``M1`` of the file, a
+        ``--pause-at``), and the time it waited (within *seconds*), from the first sign of each
+        wait (its ``busy: paused for user``, every ``M113`` seconds, or its host prompt).
     """
 
     lines: int
@@ -67,6 +71,8 @@ class Summary:
     warning_count: int = 0
     pauses: int = 0
     paused_s: float = 0.0
+    user_waits: int = 0
+    user_wait_s: float = 0.0
 
     def as_json(self) -> dict[str, Any]:
         """The DESIGN.md ``print-now --json`` keys."""
@@ -79,6 +85,8 @@ class Summary:
             "port": self.port,
             "pauses": self.pauses,
             "paused_seconds": round(self.paused_s, 6),
+            "user_waits": self.user_waits,
+            "user_wait_seconds": round(self.user_wait_s, 6),
             "warning_count": self.warning_count,
             "warnings": [
                 {"layer": layer, "command": command, "message": message}
@@ -261,6 +269,8 @@ def stream(
         warning_count=s.warning_count,
         pauses=s.pauses,
         paused_s=s.paused_s,
+        user_waits=s.user_waits,
+        user_wait_s=s.user_wait_s,
     )
 
 
