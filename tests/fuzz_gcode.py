@@ -8,8 +8,9 @@ to the slicer or the toolpath stage::
 Each case ``i`` draws (from ``random.Random(i)``, so a failure is reproducible by its number) a
 circle or polygon cloud — deterministic or stochastic radii and offsets, 3–12 layers 0.5–5 mm
 apart, sometimes jittered heights and a two-part cascade — a convex or concave hull (α auto or
-scaled), and slicing options (layer height, line width, perimeters, infill, solid layers,
-seam, slicer, nested, 1 or 2 workers); builds the jobs, writes the G-code and reads it back.
+scaled), and slicing options (printer, layer height, line width, perimeters, infill, solid
+layers, seam, slicer, nested, pauses, 1 or 2 workers); builds the jobs, writes the G-code,
+reads it back and checks every line as ``print-now`` does before it streams a file.
 A fabpore error (a refused design) is fine; anything else is printed with its design and
 counted. Prints one line per case and the number of failures (the exit code).
 """
@@ -26,7 +27,10 @@ from pathlib import Path
 from fabpore.design import load_design
 from fabpore.errors import FabporeError
 from fabpore.gcodeio import read_gcode
+from fabpore.host.job import Limits, open_gcode
 from fabpore.pipeline import SliceOptions, gcode_jobs
+from fabpore.printspec import Pause
+from fabpore.safety import CommandChecker
 
 
 def design_text(rng: random.Random) -> str:
@@ -84,9 +88,16 @@ def design_text(rng: random.Random) -> str:
     return "\n".join(t) + "\n"
 
 
-def options(rng: random.Random) -> SliceOptions:
-    """Random slicing options."""
+def options(rng: random.Random, height: float) -> SliceOptions:
+    """Random slicing options (pauses up to just below *height*, the cloud's top)."""
+    pauses = None
+    if rng.random() < 0.3:
+        pauses = tuple(
+            Pause(round(rng.uniform(0.3, 0.95 * height), 2)) for _ in range(rng.choice([1, 2]))
+        )
     return SliceOptions(
+        printer=rng.choice(["generic-marlin", "creality-ender3", "prusa-mk3s"]),
+        pause_at=pauses,
         layer_height=rng.choice([0.1, 0.2, 0.3]),
         line_width=rng.choice([0.4, 0.45, 0.6]),
         perimeters=rng.choice([1, 2, 3, 5]),
@@ -105,7 +116,11 @@ def main(start: int, count: int) -> int:
     fails = 0
     for i in range(start, start + count):
         rng = random.Random(i)
-        text, opts = design_text(rng), options(rng)
+        text = design_text(rng)
+        top = float(text.split("start = ")[1].split(",")[0]) * int(
+            text.split("count = ")[1].split(" ")[0]
+        )
+        opts = options(rng, top)
         path = out / f"d{i}.toml"
         path.write_text(text)
         t = time.perf_counter()
@@ -116,6 +131,11 @@ def main(start: int, count: int) -> int:
                 g = read_gcode(gcode)
                 if g.bad_lines or len(g.layers) != stats.layers:
                     raise AssertionError(f"{gcode} does not read back: {g.bad_lines[:3]}")
+                if stats.pauses != len(job.gcode_settings.pauses):
+                    raise AssertionError(f"{gcode}: {stats.pauses} pauses written")
+                # every line as print-now checks it before it streams the file
+                limits = Limits.from_printer(job.printer)
+                open_gcode(gcode, check=CommandChecker(limits).check, limits=limits)
             status = "ok"
         except FabporeError as e:
             status = f"refused: {e}"

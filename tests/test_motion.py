@@ -98,10 +98,14 @@ def test_a_profile_sets_zs_acceleration(tmp_path: Path) -> None:
     def body(p: Path) -> list[str]:
         return [ln for ln in p.read_text().splitlines() if not ln.startswith(";")]
 
-    # the same moves; 225 layer changes of 0.2 mm: 2√(0.2/a) each
+    def change(d: float, v: float, a: float) -> float:  # stop to stop: triangle or trapezoid
+        return 2 * np.sqrt(d / a) if d < v * v / a else d / v + v / a
+
+    # the same moves; 225 layer changes of 0.2 mm at Z's 5 mm/s
     assert body(out["slow"]) == body(out["stiff"])
     gain = total(out["slow"]) - total(out["stiff"])
-    assert gain == pytest.approx(224 * 2 * (np.sqrt(0.2 / 100) - np.sqrt(0.2 / 400)), abs=1.5)
+    v = load_printer("generic-marlin").speeds["z"]
+    assert gain == pytest.approx(224 * (change(0.2, v, 100) - change(0.2, v, 400)), abs=1.5)
     path.write_text(text.replace("[motion]\n", "[motion]\nz_accel = 0\n"))
     proc = run_cli("gcode", "fig1a", "--printer", str(path), "-o", str(tmp_path / "x.gcode"))
     assert proc.returncode == 2 and "[motion] z_accel" in proc.stderr
