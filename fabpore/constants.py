@@ -23,6 +23,13 @@ SAFETY_SLACK = 1e-3
 MARLIN_Z_ACCEL = 100.0
 
 # --- host (print-now) -----------------------------------------------------------------------
+#: The user's pause (print-now's ``pause``): the retraction, mm, and the feed rates, mm/min,
+#: of Marlin's ``PAUSE_PARK_RETRACT_LENGTH``, its E maximum (25 mm/s), ``NOZZLE_PARK_Z_FEEDRATE``
+#: and ``NOZZLE_PARK_XY_FEEDRATE``.
+HOST_PAUSE_RETRACT = 2.0
+HOST_PAUSE_E_FEED = 1500.0
+HOST_PAUSE_Z_FEED = 300.0
+HOST_PAUSE_XY_FEED = 6000.0
 #: Seconds without progress (an ``ok``, a resend, a busy or heating report) before an M105 poke.
 HOST_POKE_AFTER = 3.0
 #: Seconds without progress before the printer is given up as dead (``--timeout``).

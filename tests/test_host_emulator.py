@@ -250,8 +250,8 @@ def test_cli_gcode_file_json(tmp_path, capsys) -> None:
     # DESIGN.md's keys, and what the printer reported (line noise is not the job's: none)
     assert set(out) == {
         "lines", "resends", "timeouts", "seconds", "filament_mm", "port",
-        "pauses", "paused_seconds", "user_waits", "user_wait_seconds", "warning_count",
-        "warnings", "cancelled_objects", "skipped_lines",
+        "pauses", "paused_seconds", "user_waits", "user_wait_seconds", "host_pauses",
+        "warning_count", "warnings", "cancelled_objects", "skipped_lines",
     }  # fmt: skip
     assert out["lines"] == len(COMMANDS) and out["seconds"] > 0
     assert out["filament_mm"] == pytest.approx(4 * 150 * 0.05, rel=1e-6)

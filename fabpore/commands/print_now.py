@@ -316,6 +316,7 @@ def run(args: argparse.Namespace) -> int:
                 if summary.user_waits
                 else ""
             )
+            + (f"; paused {summary.host_pauses}× by you" if summary.host_pauses else "")
             + (
                 f"; cancelled {', '.join(sorted(job.cancel))} ({job.skipped} moves not sent)"
                 if job.cancel

@@ -3,9 +3,11 @@
 ``print-now`` reads its standard input when it is a terminal: ``cancel NAME`` (or
 ``c NAME``) stops sending that object's moves from the next line on
 (:meth:`fabpore.host.job.Job.request_cancel`: the lines already in the send-ahead window
-still print), ``objects`` lists the job's objects and which are cancelled, ``continue``
-answers a printer that waits for its user (an ``M0``: a bare ``M108``, which Marlin's
-emergency parser takes), ``help`` says so.
+still print), ``objects`` lists the job's objects and which are cancelled, ``pause`` parks
+the head once the lines already sent have printed and holds the rest
+(:meth:`fabpore.host.job.Job.request_pause`), ``resume`` (or ``continue``) brings it back and
+goes on, or answers a printer that waits for its user (an ``M0``: a bare ``M108``, which
+Marlin's emergency parser takes), ``help`` says so.
 The reader is a daemon thread on the raw file descriptor (no lock of Python's ``sys.stdin``
 held at exit), and every reply starts on a clean line under the progress line.
 """
@@ -22,7 +24,7 @@ from fabpore.labels import answers
 
 __all__ = ["Console"]
 
-HELP = "commands: cancel NAME (or c NAME), objects, continue, help"
+HELP = "commands: cancel NAME (or c NAME), objects, pause, resume, continue, help"
 
 
 class Console:
@@ -73,10 +75,25 @@ class Console:
             return f"cancelling {name}: its moves are not sent from the next line on"
         if verb in ("objects", "list", "ls"):
             return self._listing()
+        if verb in ("pause", "p"):
+            if self.protocol is None:
+                return "the print has not started"
+            if self.job.pause_wanted:
+                return "paused already: 'resume' goes on"
+            if self.job.exhausted:
+                return "every line has been sent: nothing left to pause"
+            self.job.request_pause()
+            return (
+                "pausing: once the lines already sent have printed, the head retracts, lifts "
+                "and parks; 'resume' brings it back and goes on"
+            )
         if verb in ("continue", "resume", "go"):
             protocol = self.protocol
             if protocol is None:
                 return "the print has not started"
+            if self.job.pause_wanted:
+                self.job.request_resume()
+                return "resuming: the head goes back, primes and the print goes on"
             protocol.press_continue()
             waiting = getattr(protocol, "waiting_for_user", None)
             note = "" if waiting is not None else " (the printer was not waiting for you)"

@@ -21,7 +21,16 @@ from functools import reduce
 from operator import xor
 from pathlib import Path
 
-from fabpore.constants import HOST_LINE_FRAMING, HOST_MAX_LINE
+from fabpore.constants import (
+    HOST_LINE_FRAMING,
+    HOST_MAX_LINE,
+    HOST_PAUSE_E_FEED,
+    HOST_PAUSE_RETRACT,
+    HOST_PAUSE_XY_FEED,
+    HOST_PAUSE_Z_FEED,
+    PAUSE_PARK_Z,
+    PAUSE_Z_RAISE_MIN,
+)
 from fabpore.errors import InputError, SafetyError
 from fabpore.host.objects import MOTION_CODES, Resync
 from fabpore.labels import LABEL_COMMENTS, answers, comment_label, m486_label
@@ -183,6 +192,16 @@ class Job:
         self._skipping = False  # a cancelled object is active
         self._resync: Resync | None = None  # where the file would be, since moves were held
         self._queue: deque[tuple[str, bool]] = deque()  # (command, a line of the file's)
+        # the user's pause (print-now's console): "pause" / "resume" from other threads
+        self._controls: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._holding = False  # parked: no command handed out until a resume
+        self._pause_wanted = False  # asked for: the park goes once the queue is handed out
+        self._parking = False  # the park is in the queue: hold once it is handed out
+        self._back: list[str] = []  # the commands that undo the park
+        #: the user's pauses so far (:meth:`request_pause`)
+        self.pauses = 0
+        #: the last the user asked: a pause (True) or a resume (False; set by the asking thread)
+        self.pause_wanted = False
 
     def next_command(self) -> str | None:
         """The next command (stripped), or ``None`` at the end of the job.
@@ -196,6 +215,10 @@ class Job:
         """
         if not self._requests.empty():
             self._take_requests()
+        if not self._controls.empty():
+            self._take_controls()
+        if (self._pause_wanted or self._parking or self._holding) and self._pause_step():
+            return None  # held: a caller asks :attr:`holding` first
         if self._queue:
             return self._hand_out(*self._queue.popleft())
         if self.exhausted:
@@ -269,6 +292,58 @@ class Job:
             self._resync.file.apply(command)
         self.number = number
         return command
+
+    def request_pause(self) -> None:
+        """Pause from now on (from any thread: print-now's console), as OctoPrint's Pause
+        button with a park script: the commands already handed out print, then the head
+        retracts, lifts and parks (:func:`park_commands`) and nothing more is handed out
+        (:attr:`holding`) until :meth:`request_resume`, which brings it back, primes and goes
+        on where it left off."""
+        self.pause_wanted = True
+        self._controls.put("pause")
+
+    def request_resume(self) -> None:
+        """End the pause (from any thread)."""
+        self.pause_wanted = False
+        self._controls.put("resume")
+
+    @property
+    def holding(self) -> bool:
+        """Paused by the user, parked: the next command waits for :meth:`request_resume`."""
+        if not self._controls.empty():
+            self._take_controls()
+        if self._parking and not self._queue:
+            self._pause_step()
+        return self._holding
+
+    @property
+    def pausing(self) -> bool:
+        """A pause taken and not over (the print's thread): to park, parking, or parked."""
+        return self._holding or self._parking or self._pause_wanted
+
+    def _take_controls(self) -> None:
+        while not self._controls.empty():
+            what = self._controls.get()
+            if what == "pause" and not self.pausing and not self.exhausted:
+                self._pause_wanted = True
+                self.pauses += 1
+            elif what == "resume" and self._pause_wanted:
+                self._pause_wanted = False  # not parked yet: nothing to undo
+            elif what == "resume" and self._holding:
+                self._holding = False
+                self._queue.extend((c, False) for c in self._back)
+                self._back = []
+
+    def _pause_step(self) -> bool:
+        """Park once what was queued before the pause is handed out; True while holding."""
+        if self._pause_wanted and not self._queue:
+            # from the state the commands handed out leave: the park, and its undoing
+            park, self._back = park_commands(self.state, self.limits)
+            self._queue.extend((c, False) for c in park)
+            self._pause_wanted, self._parking = False, True
+        elif self._parking and not self._queue:
+            self._parking, self._holding = False, True
+        return self._holding
 
     def request_cancel(self, name: str) -> None:
         """Cancel object *name* from now on (from any thread: a print's console): the next
@@ -468,6 +543,55 @@ def open_gcode(
 def _num(v: float) -> str:
     """A coordinate for a command, ``%g`` style (``-0`` written as ``0``)."""
     return f"{v + 0.0:g}"
+
+
+def _exact(v: float) -> str:
+    """A coordinate to the micron and below (an absolute E as slicers write it)."""
+    text = f"{v + 0.0:.6f}".rstrip("0").rstrip(".")
+    return "0" if text in ("", "-0") else text
+
+
+def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str], list[str]]:
+    """The user's pause from *state* (the printer's once the commands handed out have run):
+    the commands that park the head, and those that bring it back.
+
+    A retraction of ``HOST_PAUSE_RETRACT`` mm, a lift to the park height (Marlin's nozzle
+    park: ``PAUSE_PARK_Z``, at least ``PAUSE_Z_RAISE_MIN`` up, within the build height), a
+    travel to Marlin's ``NOZZLE_PARK_POINT`` (10 mm in from the minimum X and the maximum Y;
+    physical: whatever ``G92`` shifted); back: the travel to where the head was, down, the
+    priming and the feed rate. In the modes in force (``G91``, ``M83``), so that the state
+    after both is *state* again: the file goes on as written. Without *limits* (no printer
+    known), only the retraction and a lift of ``PAUSE_Z_RAISE_MIN``.
+    """
+    x, y, z = state.logical
+    ox, oy, oz = state.offset
+    if limits is not None:
+        top = limits.build_volume[2] - oz
+        zp = max(min(max(z + PAUSE_Z_RAISE_MIN, PAUSE_PARK_Z - oz), top), z)
+        px, py = 10.0 - ox, limits.build_volume[1] - 10.0 - oy
+    else:
+        zp, px, py = z + PAUSE_Z_RAISE_MIN, None, None
+    e, r = state.e, HOST_PAUSE_RETRACT
+
+    def e_to(target: float, step: float) -> str:
+        return f"G1 E{_exact(step) if state.e_relative else _exact(target)} F{HOST_PAUSE_E_FEED:g}"
+
+    def move(code: str, feed: float, **axes: tuple[float, float]) -> str:
+        """*axes*: (from, to) each; relative or absolute as the file's mode is."""
+        words = " ".join(
+            f"{k}{_exact(b if state.absolute else b - a)}" for k, (a, b) in axes.items()
+        )
+        return f"{code} {words} F{feed:g}"
+
+    park = [e_to(e - r, -r), move("G1", HOST_PAUSE_Z_FEED, Z=(z, zp))]
+    back = []
+    if px is not None:
+        park.append(move("G0", HOST_PAUSE_XY_FEED, X=(x, px), Y=(y, py)))
+        back.append(move("G0", HOST_PAUSE_XY_FEED, X=(px, x), Y=(py, y)))
+    back += [move("G1", HOST_PAUSE_Z_FEED, Z=(zp, z)), e_to(e, r)]
+    if state.f > 0:
+        back.append(f"G1 F{_exact(state.f)}")  # the file's feed rate, as it was
+    return park, back
 
 
 def resume_commands(state: MachineState, limits: Limits | None) -> list[str]:

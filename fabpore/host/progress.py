@@ -49,6 +49,12 @@ def status_line(protocol: Protocol, now: float) -> str:
         parts.append(protocol.state.value)
     if protocol.paused:
         parts.append("paused on the printer")
+    job = getattr(protocol, "job", None)
+    if getattr(job, "pausing", False):
+        parked = job.holding
+        parts.append(
+            "paused by you, parked: type 'resume'" if parked else "pausing: the head will park"
+        )
     waiting = getattr(protocol, "waiting_for_user", None)
     if waiting is not None:
         # the prompt (HOST_PROMPT_SUPPORT), and what the job last put on the display (M117)

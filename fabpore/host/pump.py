@@ -59,6 +59,8 @@ class Summary:
         Times the printer waited for its user (an ``M0``/``M1`` of the file, a
         ``--pause-at``), and the time it waited (within *seconds*), from the first sign of each
         wait (its ``busy: paused for user``, every ``M113`` seconds, or its host prompt).
+    host_pauses
+        Times the user paused the print at print-now's console (``pause``: parked, held).
     """
 
     lines: int
@@ -73,6 +75,7 @@ class Summary:
     paused_s: float = 0.0
     user_waits: int = 0
     user_wait_s: float = 0.0
+    host_pauses: int = 0
 
     def as_json(self) -> dict[str, Any]:
         """The DESIGN.md ``print-now --json`` keys."""
@@ -87,6 +90,7 @@ class Summary:
             "paused_seconds": round(self.paused_s, 6),
             "user_waits": self.user_waits,
             "user_wait_seconds": round(self.user_wait_s, 6),
+            "host_pauses": self.host_pauses,
             "warning_count": self.warning_count,
             "warnings": [
                 {"layer": layer, "command": command, "message": message}
@@ -271,6 +275,7 @@ def stream(
         paused_s=s.paused_s,
         user_waits=s.user_waits,
         user_wait_s=s.user_wait_s,
+        host_pauses=getattr(job, "pauses", 0),
     )
 
 

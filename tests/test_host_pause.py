@@ -1,0 +1,182 @@
+"""The user's pause at print-now's console (``pause``, ``resume``): OctoPrint's Pause button
+with a park script.
+
+Once the lines already sent have printed, the head retracts, lifts and parks (Marlin's nozzle
+park) and nothing more is sent; ``resume`` brings it back, primes and goes on: every line of
+the file is sent once, in order, and the printer ends where it would have without the pause.
+"""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+import serial
+
+import fabpore  # noqa: F401  (registers marlinsim://)
+from fabpore.host import Job, stream
+from fabpore.host.console import Console
+from fabpore.host.job import Limits, park_commands
+from fabpore.host.progress import status_line
+from fabpore.machine import MachineState
+from fabpore.profiles import load_printer
+from fabpore.safety import CommandChecker
+
+LIMITS = Limits.from_printer(load_printer("generic-marlin"))  # 220 × 220 × 250
+
+
+def _state(*commands: str) -> MachineState:
+    st = MachineState()
+    for c in commands:
+        st.apply(c)
+    return st
+
+
+def _same(a: MachineState, b: MachineState) -> None:
+    assert (a.x, a.y, a.z, a.e, a.f) == pytest.approx((b.x, b.y, b.z, b.e, b.f), abs=1e-9)
+    assert (a.absolute, a.e_relative, a.offset) == (b.absolute, b.e_relative, b.offset)
+    assert a.filament == pytest.approx(b.filament, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "setup",
+    [
+        ("G28", "M82", "G1 Z0.3 F600", "G1 X50 Y60 E12.34567 F1800"),  # absolute E
+        ("G28", "M83", "G1 Z4.2 F600", "G1 X80 Y90 E0.4 F2400"),  # relative E
+        ("G28", "G1 X30 Y40 Z2 F3000", "G91", "G1 X5 Y5 E0.2 F1200"),  # G91: all relative
+        ("G28", "G1 X100 Y100 Z1 F3000", "G92 X0 Y0", "M83", "G1 X5 E0.1 F900"),  # shifted
+        ("G28", "M83", "G1 Z249 F600", "G1 X10 E0.1 F900"),  # near the top
+    ],
+)
+def test_park_and_back_leave_the_state_as_it_was(setup) -> None:
+    st = _state(*setup)
+    park, back = park_commands(st, LIMITS)
+    after = st.copy()
+    for c in park:
+        after.apply(c)
+    # parked: retracted 2 mm, at Marlin's park point (physical), lifted within the volume
+    x, y, z = after.physical
+    assert (x, y) == pytest.approx((10.0, 210.0))
+    z0 = st.physical[2]
+    assert z == pytest.approx(min(max(z0 + 2.0, 20.0), 250.0))
+    assert after.filament == pytest.approx(st.filament - 2.0)
+    for c in back:
+        after.apply(c)
+    _same(after, st)
+    # every command within the printer's envelope, as print-now's check takes them
+    checker = CommandChecker(LIMITS)
+    for c in (*setup, *park, *back):
+        checker.check(c)
+
+
+def test_without_a_printer_it_only_retracts_and_lifts() -> None:
+    st = _state("M83", "G1 X5 Y5 Z1 F600")
+    park, back = park_commands(st, None)
+    assert park == ["G1 E-2 F1500", "G1 Z3 F300"]
+    assert back == ["G1 Z1 F300", "G1 E2 F1500", "G1 F600"]
+
+
+PROGRAM = (
+    ["G28", "G90", "M82", "G92 E0", "G1 Z0.3 F600"]
+    + [f"G1 X{50 + i % 2 * 40} Y{50 + i} E{i * 0.5:.5f} F1800" for i in range(1, 60)]
+    + ["M400"]
+)
+
+
+def test_the_job_parks_holds_and_goes_on_where_it_was() -> None:
+    job = Job(PROGRAM, check=CommandChecker(LIMITS).check, limits=LIMITS)
+    out = [job.next_command() for _ in range(20)]
+    assert out == PROGRAM[:20] and job.number == 20
+    job.request_pause()
+    assert job.pause_wanted and not job.holding
+    park, back = park_commands(job.state, LIMITS)
+    out += [job.next_command() for _ in range(len(park))]
+    assert out[20:] == park and job.holding and job.number == 20  # not the file's lines
+    assert job.next_command() is None and job.holding  # held
+    job.request_resume()
+    assert not job.holding
+    rest = []
+    while (c := job.next_command()) is not None:
+        rest.append(c)
+    assert rest == back + PROGRAM[20:] and job.number == len(PROGRAM) and job.pauses == 1
+
+
+def test_a_resume_before_the_park_cancels_the_pause() -> None:
+    job = Job(PROGRAM, limits=LIMITS)
+    for _ in range(10):
+        job.next_command()
+    job.request_pause()
+    job.request_resume()
+    rest = []
+    while (c := job.next_command()) is not None:
+        rest.append(c)
+    assert rest == PROGRAM[10:] and not job.pausing
+
+
+def _run(pause_after: int | None) -> tuple[dict, list[str], dict]:
+    job = Job(PROGRAM, check=CommandChecker(LIMITS).check, limits=LIMITS)
+    port = serial.serial_for_url("marlinsim://?baud=0", timeout=0.05)
+    seen: dict = {}
+
+    def hook(protocol, now) -> None:
+        if pause_after is not None and protocol.stats.acked >= pause_after and not seen:
+            job.request_pause()
+            seen["asked"] = now
+        if job.holding and "held" not in seen:
+            seen["held"], seen["line"] = now, status_line(protocol, now)
+        if "held" in seen and "resumed" not in seen and now - seen["held"] > 30.0:
+            # the moves queued before the park (~20 s of them) and the park (~6 s) are done
+            seen["parked"] = port.report()
+            job.request_resume()
+            seen["resumed"] = now
+
+    try:
+        summary = stream(job, port=port, progress=hook)
+        report = port.report()
+        executed = [c for n, c in port.executed if n is not None]
+    finally:
+        port.close()
+    seen["summary"] = summary
+    return report, executed, seen
+
+
+def test_on_the_printer_the_head_parks_and_the_print_ends_as_without() -> None:
+    plain, plain_executed, seen_plain = _run(None)
+    report, executed, seen = _run(30)
+    parked = seen["parked"]
+    assert parked["position"] == [10.0, 210.0, 20.0]  # Marlin's park point, 20 mm up
+    assert parked["motion_end"] <= parked["seconds"]  # and there: every move has run
+    assert "paused by you, parked: type 'resume'" in seen["line"]
+    # every line of the file once, in order; the park and its undoing put in between
+    of_file = set(PROGRAM)
+    assert [c for c in executed if c in of_file] == PROGRAM
+    assert [c for c in plain_executed if c in of_file] == PROGRAM
+    inserted = [c for c in executed if c not in of_file and not c.startswith("M110")]
+    assert inserted == [
+        "G1 E13 F1500",  # 2 mm back from E 15 (absolute E)
+        "G1 Z20 F300",
+        "G0 X10 Y210 F6000",
+        "G0 X50 Y80 F6000",  # back where the last line sent before the park ended
+        "G1 Z0.3 F300",
+        "G1 E15 F1500",
+        "G1 F1800",  # the file's feed rate
+    ]
+    assert report["position"] == plain["position"]
+    assert report["e_position"] == pytest.approx(plain["e_position"], abs=1e-9)
+    assert report["e"] == pytest.approx(plain["e"], abs=1e-9)  # retracted, primed back
+    summary = seen["summary"]
+    assert summary.host_pauses == 1 and summary.lines == len(PROGRAM) + len(inserted)
+    assert summary.filament_mm == pytest.approx(seen_plain["summary"].filament_mm, abs=1e-9)
+    # the queued moves printed first (about 20 s of them), then it waited parked
+    assert summary.seconds > 5.0 + seen_plain["summary"].seconds
+
+
+def test_the_console_pauses_and_resumes() -> None:
+    job = Job(PROGRAM, limits=LIMITS)
+    console = Console(job, [], stream=io.StringIO(), tty=False)
+    assert console.handle("pause") == "the print has not started"
+    console.protocol = object()  # the print runs
+    assert console.handle("pause").startswith("pausing: once the lines already sent")
+    assert console.handle("pause") == "paused already: 'resume' goes on"
+    assert console.handle("resume").startswith("resuming")
+    assert "pause, resume" in console.handle("help")
