@@ -180,3 +180,42 @@ def test_the_console_pauses_and_resumes() -> None:
     assert console.handle("pause") == "paused already: 'resume' goes on"
     assert console.handle("resume").startswith("resuming")
     assert "pause, resume" in console.handle("help")
+
+
+PLATE = [
+    "G28", "G90", "M82", "G92 E0", "G1 Z0.3 F600",
+    "; printing object A", "G1 X10 Y10 F3000", "G1 X20 Y10 E1 F1200", "; stop printing object A",
+    "; printing object B", "G0 X100 Y100 F3000", "G1 X110 Y100 E2 F1200", "M106 S255",
+    "G1 E1.5 F2400", "; stop printing object B",  # B retracts: held, its level counts
+    "; printing object A", "G0 X30 Y30 F3000", "G1 E2 F2400", "G1 X40 Y30 E3 F1200",
+    "; stop printing object A",
+    "M400",
+]  # fmt: skip
+
+
+def _hand_all(job: Job, pause_at: str | None) -> list[str]:
+    out: list[str] = []
+    while True:
+        c = job.next_command()
+        if c is None and job.holding:
+            job.request_resume()
+            continue
+        if c is None:
+            return out
+        out.append(c)
+        if c == pause_at:
+            job.request_pause()
+
+
+def test_a_pause_among_cancelled_objects_changes_nothing_of_the_rest() -> None:
+    # paused while object B, cancelled, is being held back: the park and its undoing are the
+    # printer's alone; the file's state the resynchronisation follows is not moved by them
+    plain = Job(PLATE, limits=LIMITS, cancel={"B"})
+    paused = Job(PLATE, limits=LIMITS, cancel={"B"})
+    a, b = _hand_all(plain, None), _hand_all(paused, "M106 S255")
+    park = b[b.index("M106 S255") + 1 : b.index("M106 S255") + 8]
+    assert park[:3] == ["G1 E-1 F1500", "G1 Z20 F300", "G0 X10 Y210 F6000"]  # from E 1
+    assert [c for c in b if c not in park] == a
+    assert "G1 X110 Y100 E2 F1200" not in a  # B's moves were held back
+    _same(paused.state, plain.state)
+    assert paused.number == plain.number == len([ln for ln in PLATE if not ln.startswith(";")])

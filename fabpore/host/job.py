@@ -191,7 +191,9 @@ class Job:
         self.skipped = 0
         self._skipping = False  # a cancelled object is active
         self._resync: Resync | None = None  # where the file would be, since moves were held
-        self._queue: deque[tuple[str, bool]] = deque()  # (command, a line of the file's)
+        # (command, a line of the file's: True, False for a resynchronising one, None for the
+        # user's pause's)
+        self._queue: deque[tuple[str, bool | None]] = deque()
         # the user's pause (print-now's console): "pause" / "resume" from other threads
         self._controls: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._holding = False  # parked: no command handed out until a resume
@@ -270,9 +272,10 @@ class Job:
         self.exhausted = True
         return None
 
-    def _hand_out(self, command: str, of_file: bool) -> str:
+    def _hand_out(self, command: str, of_file: bool | None) -> str:
         """Check *command*, follow it and hand it out; a line *of_file* counts in
-        :attr:`number` (a command put in to resynchronise does not)."""
+        :attr:`number` (a command put in to resynchronise does not; None: one of the user's
+        pause, which the file's state, while objects are cancelled, does not follow)."""
         number = self.number + 1 if of_file else self.number
         if not command.isascii():
             raise InputError(self._where(number), f"{command!r} is not ASCII")
@@ -288,7 +291,7 @@ class Job:
             except SafetyError as e:
                 raise SafetyError(self._where(number), e.what) from e
         self.state.apply(command)
-        if self._resync is not None:
+        if self._resync is not None and of_file is not None:
             self._resync.file.apply(command)
         self.number = number
         return command
@@ -331,7 +334,7 @@ class Job:
                 self._pause_wanted = False  # not parked yet: nothing to undo
             elif what == "resume" and self._holding:
                 self._holding = False
-                self._queue.extend((c, False) for c in self._back)
+                self._queue.extend((c, None) for c in self._back)
                 self._back = []
 
     def _pause_step(self) -> bool:
@@ -339,7 +342,7 @@ class Job:
         if self._pause_wanted and not self._queue:
             # from the state the commands handed out leave: the park, and its undoing
             park, self._back = park_commands(self.state, self.limits)
-            self._queue.extend((c, False) for c in park)
+            self._queue.extend((c, None) for c in park)  # the printer's alone: see _hand_out
             self._pause_wanted, self._parking = False, True
         elif self._parking and not self._queue:
             self._parking, self._holding = False, True
