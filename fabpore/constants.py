@@ -30,6 +30,9 @@ HOST_PAUSE_RETRACT = 2.0
 HOST_PAUSE_E_FEED = 1500.0
 HOST_PAUSE_Z_FEED = 300.0
 HOST_PAUSE_XY_FEED = 6000.0
+#: Marlin's ``EXTRUDE_MINTEMP`` (°C): below this hotend target the pause does not retract (the
+#: firmware would refuse the cold extrusion).
+EXTRUDE_MINTEMP = 170.0
 #: Seconds without progress (an ``ok``, a resend, a busy or heating report) before an M105 poke.
 HOST_POKE_AFTER = 3.0
 #: Seconds without progress before the printer is given up as dead (``--timeout``).

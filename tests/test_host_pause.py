@@ -41,11 +41,11 @@ def _same(a: MachineState, b: MachineState) -> None:
 @pytest.mark.parametrize(
     "setup",
     [
-        ("G28", "M82", "G1 Z0.3 F600", "G1 X50 Y60 E12.34567 F1800"),  # absolute E
-        ("G28", "M83", "G1 Z4.2 F600", "G1 X80 Y90 E0.4 F2400"),  # relative E
-        ("G28", "G1 X30 Y40 Z2 F3000", "G91", "G1 X5 Y5 E0.2 F1200"),  # G91: all relative
-        ("G28", "G1 X100 Y100 Z1 F3000", "G92 X0 Y0", "M83", "G1 X5 E0.1 F900"),  # shifted
-        ("G28", "M83", "G1 Z249 F600", "G1 X10 E0.1 F900"),  # near the top
+        ("M104 S210", "G28", "M82", "G1 Z0.3 F600", "G1 X50 Y60 E12.34567 F1800"),  # abs. E
+        ("M104 S210", "G28", "M83", "G1 Z4.2 F600", "G1 X80 Y90 E0.4 F2400"),  # relative E
+        ("M104 S210", "G28", "G1 X30 Y40 Z2 F3000", "G91", "G1 X5 Y5 E0.2 F1200"),  # G91
+        ("M104 S210", "G28", "G1 X100 Y100 Z1 F3000", "G92 X0 Y0", "M83", "G1 X5 E0.1 F900"),
+        ("M104 S210", "G28", "M83", "G1 Z249 F600", "G1 X10 E0.1 F900"),  # near the top
     ],
 )
 def test_park_and_back_leave_the_state_as_it_was(setup) -> None:
@@ -70,14 +70,22 @@ def test_park_and_back_leave_the_state_as_it_was(setup) -> None:
 
 
 def test_without_a_printer_it_only_retracts_and_lifts() -> None:
-    st = _state("M83", "G1 X5 Y5 Z1 F600")
+    st = _state("M104 S200", "M83", "G1 X5 Y5 Z1 F600")
     park, back = park_commands(st, None)
     assert park == ["G1 E-2 F1500", "G1 Z3 F300"]
     assert back == ["G1 Z1 F300", "G1 E2 F1500", "G1 F600"]
 
 
+def test_a_cold_hotend_is_not_retracted() -> None:
+    # Marlin refuses an extrusion below EXTRUDE_MINTEMP (170 °C): the park only moves
+    st = _state("M104 S150", "G28", "M83", "G1 X5 Y5 Z1 F600")
+    park, back = park_commands(st, LIMITS)
+    assert park == ["G1 Z20 F300", "G0 X10 Y210 F6000"]
+    assert back == ["G0 X5 Y5 F6000", "G1 Z1 F300", "G1 F600"]
+
+
 PROGRAM = (
-    ["G28", "G90", "M82", "G92 E0", "G1 Z0.3 F600"]
+    ["M104 S200", "G28", "G90", "M82", "G92 E0", "G1 Z0.3 F600"]
     + [f"G1 X{50 + i % 2 * 40} Y{50 + i} E{i * 0.5:.5f} F1800" for i in range(1, 60)]
     + ["M400"]
 )
@@ -153,12 +161,12 @@ def test_on_the_printer_the_head_parks_and_the_print_ends_as_without() -> None:
     assert [c for c in plain_executed if c in of_file] == PROGRAM
     inserted = [c for c in executed if c not in of_file and not c.startswith("M110")]
     assert inserted == [
-        "G1 E13 F1500",  # 2 mm back from E 15 (absolute E)
+        "G1 E12.5 F1500",  # 2 mm back from E 14.5 (absolute E)
         "G1 Z20 F300",
         "G0 X10 Y210 F6000",
-        "G0 X50 Y80 F6000",  # back where the last line sent before the park ended
+        "G0 X90 Y79 F6000",  # back where the last line sent before the park ended
         "G1 Z0.3 F300",
-        "G1 E15 F1500",
+        "G1 E14.5 F1500",
         "G1 F1800",  # the file's feed rate
     ]
     assert report["position"] == plain["position"]
@@ -176,6 +184,8 @@ def test_the_console_pauses_and_resumes() -> None:
     console = Console(job, [], stream=io.StringIO(), tty=False)
     assert console.handle("pause") == "the print has not started"
     console.protocol = object()  # the print runs
+    assert console.handle("pause").startswith("the printer has not homed yet")
+    job.next_command(), job.next_command()  # M104, G28
     assert console.handle("pause").startswith("pausing: once the lines already sent")
     assert console.handle("pause") == "paused already: 'resume' goes on"
     assert console.handle("resume").startswith("resuming")
@@ -183,7 +193,7 @@ def test_the_console_pauses_and_resumes() -> None:
 
 
 PLATE = [
-    "G28", "G90", "M82", "G92 E0", "G1 Z0.3 F600",
+    "M104 S200", "G28", "G90", "M82", "G92 E0", "G1 Z0.3 F600",
     "; printing object A", "G1 X10 Y10 F3000", "G1 X20 Y10 E1 F1200", "; stop printing object A",
     "; printing object B", "G0 X100 Y100 F3000", "G1 X110 Y100 E2 F1200", "M106 S255",
     "G1 E1.5 F2400", "; stop printing object B",  # B retracts: held, its level counts

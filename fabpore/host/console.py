@@ -82,6 +82,8 @@ class Console:
                 return "paused already: 'resume' goes on"
             if self.job.exhausted:
                 return "every line has been sent: nothing left to pause"
+            if not self.job.homed:
+                return "the printer has not homed yet (no G28 sent): nothing to park from"
             self.job.request_pause()
             return (
                 "pausing: once the lines already sent have printed, the head retracts, lifts "

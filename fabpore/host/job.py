@@ -22,6 +22,7 @@ from operator import xor
 from pathlib import Path
 
 from fabpore.constants import (
+    EXTRUDE_MINTEMP,
     HOST_LINE_FRAMING,
     HOST_MAX_LINE,
     HOST_PAUSE_E_FEED,
@@ -204,6 +205,8 @@ class Job:
         self.pauses = 0
         #: the last the user asked: a pause (True) or a resume (False; set by the asking thread)
         self.pause_wanted = False
+        #: a ``G28`` has been handed out: the position is the printer's (a pause may park)
+        self.homed = False
 
     def next_command(self) -> str | None:
         """The next command (stripped), or ``None`` at the end of the job.
@@ -291,6 +294,8 @@ class Job:
             except SafetyError as e:
                 raise SafetyError(self._where(number), e.what) from e
         self.state.apply(command)
+        if not self.homed and command[:3] in ("G28", "g28"):
+            self.homed = True
         if self._resync is not None and of_file is not None:
             self._resync.file.apply(command)
         self.number = number
@@ -562,7 +567,8 @@ def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str]
     park: ``PAUSE_PARK_Z``, at least ``PAUSE_Z_RAISE_MIN`` up, within the build height), a
     travel to Marlin's ``NOZZLE_PARK_POINT`` (10 mm in from the minimum X and the maximum Y;
     physical: whatever ``G92`` shifted); back: the travel to where the head was, down, the
-    priming and the feed rate. In the modes in force (``G91``, ``M83``), so that the state
+    priming and the feed rate (no retraction nor priming while the hotend's target is below
+    ``EXTRUDE_MINTEMP``). In the modes in force (``G91``, ``M83``), so that the state
     after both is *state* again: the file goes on as written. Without *limits* (no printer
     known), only the retraction and a lift of ``PAUSE_Z_RAISE_MIN``.
     """
@@ -586,12 +592,16 @@ def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str]
         )
         return f"{code} {words} F{feed:g}"
 
-    park = [e_to(e - r, -r), move("G1", HOST_PAUSE_Z_FEED, Z=(z, zp))]
+    hot = state.hotend >= EXTRUDE_MINTEMP  # else Marlin refuses the cold extrusion
+    park = [e_to(e - r, -r)] if hot else []
+    park.append(move("G1", HOST_PAUSE_Z_FEED, Z=(z, zp)))
     back = []
     if px is not None:
         park.append(move("G0", HOST_PAUSE_XY_FEED, X=(x, px), Y=(y, py)))
         back.append(move("G0", HOST_PAUSE_XY_FEED, X=(px, x), Y=(py, y)))
-    back += [move("G1", HOST_PAUSE_Z_FEED, Z=(zp, z)), e_to(e, r)]
+    back.append(move("G1", HOST_PAUSE_Z_FEED, Z=(zp, z)))
+    if hot:
+        back.append(e_to(e, r))
     if state.f > 0:
         back.append(f"G1 F{_exact(state.f)}")  # the file's feed rate, as it was
     return park, back
