@@ -197,6 +197,9 @@ class Job:
         self._queue: deque[tuple[str, bool | None]] = deque()
         # the user's pause (print-now's console): "pause" / "resume" from other threads
         self._controls: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._control_asked = False  # set after a put: one attribute to test a line
+        #: a pause under way (to park, parking or parked): one attribute to test a line
+        self.pause_active = False
         self._holding = False  # parked: no command handed out until a resume
         self._pause_wanted = False  # asked for: the park goes once the queue is handed out
         self._parking = False  # the park is in the queue: hold once it is handed out
@@ -220,9 +223,9 @@ class Job:
         """
         if not self._requests.empty():
             self._take_requests()
-        if not self._controls.empty():
+        if self._control_asked:
             self._take_controls()
-        if (self._pause_wanted or self._parking or self._holding) and self._pause_step():
+        if self.pause_active and self._pause_step():
             return None  # held: a caller asks :attr:`holding` first
         if self._queue:
             return self._hand_out(*self._queue.popleft())
@@ -309,16 +312,18 @@ class Job:
         on where it left off."""
         self.pause_wanted = True
         self._controls.put("pause")
+        self._control_asked = True
 
     def request_resume(self) -> None:
         """End the pause (from any thread)."""
         self.pause_wanted = False
         self._controls.put("resume")
+        self._control_asked = True
 
     @property
     def holding(self) -> bool:
         """Paused by the user, parked: the next command waits for :meth:`request_resume`."""
-        if not self._controls.empty():
+        if self._control_asked:
             self._take_controls()
         if self._parking and not self._queue:
             self._pause_step()
@@ -330,6 +335,7 @@ class Job:
         return self._holding or self._parking or self._pause_wanted
 
     def _take_controls(self) -> None:
+        self._control_asked = False  # before the queue is read: a later put sets it again
         while not self._controls.empty():
             what = self._controls.get()
             if what == "pause" and not self.pausing and not self.exhausted:
@@ -341,6 +347,7 @@ class Job:
                 self._holding = False
                 self._queue.extend((c, None) for c in self._back)
                 self._back = []
+        self.pause_active = self.pausing
 
     def _pause_step(self) -> bool:
         """Park once what was queued before the pause is handed out; True while holding."""
@@ -351,6 +358,7 @@ class Job:
             self._pause_wanted, self._parking = False, True
         elif self._parking and not self._queue:
             self._parking, self._holding = False, True
+        self.pause_active = self.pausing
         return self._holding
 
     def request_cancel(self, name: str) -> None:

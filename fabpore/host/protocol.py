@@ -1004,7 +1004,7 @@ class Protocol:
             if self.state is not State.PRINTING or self.stats.paused_since is not None:
                 break  # (paused: no job line until the printer asks to resume)
             job_command = self._pending
-            if job_command is None and self.job.holding:
+            if job_command is None and self.job.pause_active and self.job.holding:
                 if not fifo:  # waiting for the user, not the printer: no silence to time
                     self._progress = now
                 break  # the user's pause: parked until they resume
