@@ -61,6 +61,9 @@ class Limits:
         this is 0: a chamber may only be switched off (``M141 S0``).
     name : str
         The printer's name, for messages.
+    park : (2,) float or None
+        Where the head waits in a pause (the profile's ``[printer] park``); None: Marlin's
+        ``NOZZLE_PARK_POINT``.
     """
 
     build_volume: tuple[float, float, float]
@@ -69,6 +72,7 @@ class Limits:
     min_xy: tuple[float, float] = (0.0, 0.0)
     max_chamber: float = 0.0
     name: str = ""
+    park: tuple[float, float] | None = None
 
     @classmethod
     def from_printer(cls, printer: object) -> Limits:
@@ -81,6 +85,7 @@ class Limits:
             max_bed=float(printer.max_bed_temp),  # type: ignore[attr-defined]
             min_xy=(lo[0], lo[1]),
             name=str(printer.name),  # type: ignore[attr-defined]
+            park=getattr(printer, "park", None),
         )
 
 

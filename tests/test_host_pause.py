@@ -229,3 +229,10 @@ def test_a_pause_among_cancelled_objects_changes_nothing_of_the_rest() -> None:
     assert "G1 X110 Y100 E2 F1200" not in a  # B's moves were held back
     _same(paused.state, plain.state)
     assert paused.number == plain.number == len([ln for ln in PLATE if not ln.startswith(";")])
+
+
+def test_the_printer_s_own_park_point() -> None:
+    limits = Limits.from_printer(load_printer("prusa-mk3s"))  # [printer] park = [50, 190]
+    st = _state("M104 S215", "G28", "M83", "G1 X100 Y100 Z1 F3000")
+    park, _ = park_commands(st, limits)
+    assert park[-1] == "G0 X50 Y190 F6000"

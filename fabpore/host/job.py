@@ -573,19 +573,21 @@ def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str]
 
     A retraction of ``HOST_PAUSE_RETRACT`` mm, a lift to the park height (Marlin's nozzle
     park: ``PAUSE_PARK_Z``, at least ``PAUSE_Z_RAISE_MIN`` up, within the build height), a
-    travel to Marlin's ``NOZZLE_PARK_POINT`` (10 mm in from the minimum X and the maximum Y;
-    physical: whatever ``G92`` shifted); back: the travel to where the head was, down, the
-    priming and the feed rate (no retraction nor priming while the hotend's target is below
-    ``EXTRUDE_MINTEMP``). In the modes in force (``G91``, ``M83``), so that the state
-    after both is *state* again: the file goes on as written. Without *limits* (no printer
-    known), only the retraction and a lift of ``PAUSE_Z_RAISE_MIN``.
+    travel to the printer's park (``Limits.park``, else Marlin's ``NOZZLE_PARK_POINT``: 10 mm
+    in from the minimum X and the maximum Y; physical: whatever ``G92`` shifted); back: the
+    travel to where the head was, down, the priming and the feed rate (no retraction nor
+    priming while the hotend's target is below ``EXTRUDE_MINTEMP``). In the modes in force
+    (``G91``, ``M83``), so that the state after both is *state* again: the file goes on as
+    written. Without *limits* (no printer known), only the retraction and a lift of
+    ``PAUSE_Z_RAISE_MIN``.
     """
     x, y, z = state.logical
     ox, oy, oz = state.offset
     if limits is not None:
         top = limits.build_volume[2] - oz
         zp = max(min(max(z + PAUSE_Z_RAISE_MIN, PAUSE_PARK_Z - oz), top), z)
-        px, py = 10.0 - ox, limits.build_volume[1] - 10.0 - oy
+        park = limits.park or (10.0, limits.build_volume[1] - 10.0)
+        px, py = park[0] - ox, park[1] - oy
     else:
         zp, px, py = z + PAUSE_Z_RAISE_MIN, None, None
     e, r = state.e, HOST_PAUSE_RETRACT
