@@ -236,3 +236,62 @@ def test_the_printer_s_own_park_point() -> None:
     st = _state("M104 S215", "G28", "M83", "G1 X100 Y100 Z1 F3000")
     park, _ = park_commands(st, limits)
     assert park[-1] == "G0 X50 Y190 F6000"
+
+
+def test_print_now_pauses_and_resumes_from_its_terminal(tmp_path) -> None:
+    # the whole path: the terminal's reader thread, the console, the job, the protocol, a
+    # printer on a real clock (the print takes about ten seconds of motion)
+    import json
+    import os
+    import pty
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    program = ["M104 S200", "G28", "G90", "M83", "G1 Z0.3 F600"]
+    program += [f"G1 X{50 + i % 2} Y{50 + i * 0.01:.2f} E0.05 F6000" for i in range(300)]
+    path = tmp_path / "job.gcode"
+    path.write_text("\n".join(program) + "\n")
+    log = tmp_path / "exec.log"
+    port = f"marlinsim://?clock=real&baud=0&log={log}"
+    master, slave = pty.openpty()
+    args = [sys.executable, "-m", "fabpore", "print-now", str(path), "--json", "--port", port]
+    proc = subprocess.Popen(args, stdin=slave, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    err: list[str] = []
+    started = threading.Event()
+
+    def read_err() -> None:
+        for raw in proc.stderr:  # type: ignore[union-attr]
+            line = raw.decode("utf-8", "replace")
+            err.append(line)
+            if "layer" in line or "line " in line:
+                started.set()
+
+    reader = threading.Thread(target=read_err, daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not started.wait(0.2) and proc.poll() is None and time.monotonic() < deadline:
+            pass
+        assert started.is_set(), "".join(err)
+        time.sleep(1.0)
+        os.write(master, b"pause\n")
+        time.sleep(3.0)
+        os.write(master, b"resume\n")
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(slave)
+        os.close(master)
+    reader.join(5)
+    text = "".join(err)
+    assert proc.returncode == 0, text
+    assert "print-now: pausing: once the lines already sent" in text
+    assert "print-now: resuming" in text
+    assert json.loads(out)["host_pauses"] == 1
+    executed = log.read_text().splitlines()
+    assert [c for c in executed if c in set(program)] == program
+    k = executed.index("G0 X10 Y210 F6000")  # parked in between, and back
+    assert executed[k - 1] == "G1 Z20 F300" and executed[k + 1].startswith("G0 X")
