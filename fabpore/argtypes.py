@@ -92,17 +92,25 @@ def elephant_mm(text: str) -> float:
 
 
 def pause_at(text: str) -> object:
-    """``Z`` or ``Z:MESSAGE``: a :class:`~fabpore.printspec.Pause` at Z mm (> 0)."""
+    """``Z``, ``LK`` or either with ``:MESSAGE``: a :class:`~fabpore.printspec.Pause` above Z mm
+    (> 0), or before layer K (≥ 1, as ``;LAYER:`` counts)."""
     from fabpore.printspec import Pause, pause_message_problem
 
-    z_text, _, message = text.partition(":")
+    where, _, message = text.partition(":")
+    z = layer = None
     try:
-        z = float(z_text)
+        if where[:1] in ("L", "l"):
+            layer = int(where[1:])
+        else:
+            z = float(where)
     except ValueError:
-        z = math.nan
-    if not (z > 0 and math.isfinite(z)):
-        raise argparse.ArgumentTypeError(f"must be Z or Z:MESSAGE with Z > 0 in mm, got {text!r}")
+        pass
+    if not ((z is not None and z > 0 and math.isfinite(z)) or (layer is not None and layer >= 1)):
+        raise argparse.ArgumentTypeError(
+            "must be Z or LK, and :MESSAGE if need be (Z > 0 in mm, or K ≥ 1 a layer's number "
+            f"as ;LAYER: counts), got {text!r}"
+        )
     problem = pause_message_problem(message)
     if problem:
         raise argparse.ArgumentTypeError(f"the message must be {problem}")
-    return Pause(z, message.strip())
+    return Pause(z, message.strip(), layer)

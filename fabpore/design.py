@@ -604,20 +604,24 @@ def _parse_print(r: _Reader, v: Any) -> PrintSpec:
 
 
 def _parse_pauses(r: _Reader, v: Any) -> tuple[Pause, ...]:
-    """``[print] pause_at``: a list of heights (mm) or of ``{z = …, message = "…"}`` tables."""
+    """``[print] pause_at``: a list of heights (mm) or of ``{z = …, message = "…"}`` or
+    ``{layer = …, message = "…"}`` tables."""
     if not isinstance(v, list):
         raise r.fail("print.pause_at", f"must be a list of heights or tables, got {_show(v)}")
     out = []
     for k, item in enumerate(v):
         key = f"print.pause_at.{k}"
         if isinstance(item, dict):
-            r.table(item, key, {"z", "message"}, {"z"})
-            z = r.number(item["z"], f"{key}.z", gt=0.0)
+            r.table(item, key, {"z", "layer", "message"})
+            if ("z" in item) == ("layer" in item):
+                raise r.fail(key, "needs z (mm) or layer (a layer's number), one of them")
+            z = r.number(item["z"], f"{key}.z", gt=0.0) if "z" in item else None
+            layer = r.integer(item["layer"], f"{key}.layer", ge=1) if "layer" in item else None
             message = r.string(item.get("message", ""), f"{key}.message")
             problem = pause_message_problem(message)
             if problem:
                 raise r.fail(f"{key}.message", f"must be {problem}")
-            out.append(Pause(z, message.strip()))
+            out.append(Pause(z, message.strip(), layer))
         else:
             out.append(Pause(r.number(item, key, gt=0.0)))
     return tuple(out)

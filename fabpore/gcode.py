@@ -708,7 +708,9 @@ def header_lines(settings: GcodeSettings, stats: GcodeStats | None) -> list[str]
         out.append(f"; fan_below_layer_time = {fmt(m.fan_below_layer_time)}")
         out.append(f"; fan_max = {fmt(m.short_layer_fan, 3)}")
     if settings.pauses:  # heights asked for, and the layer each comes before
-        where = ", ".join(f"{q.z:g} (layer {k})" for k, q in settings.pauses)
+        where = ", ".join(
+            f"layer {k}" if q.z is None else f"{q.z:g} (layer {k})" for k, q in settings.pauses
+        )
         out.append(f"; pause_at = {where}")
     if stats is None:
         out.append("; totals (time, filament, dropped area) = at the end of the file (streamed)")
@@ -1310,7 +1312,8 @@ def body_blocks(
         if math.isnan(z0):  # no layer yet: nothing to pause after (pause_layers refuses it)
             return
         stats.pauses += 1
-        out += [";PAUSE_PRINT", f"; pause before layer {k}, above Z{pause.z:g}"]
+        above = "" if pause.z is None else f", above Z{pause.z:g}"
+        out += [";PAUSE_PRINT", f"; pause before layer {k}{above}"]
         was = head.retracted
         retract(out)
         # Marlin's nozzle park: up to the park height, at least NOZZLE_PARK_Z_RAISE_MIN up

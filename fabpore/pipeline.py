@@ -221,8 +221,9 @@ def add_slicing_arguments(parser: argparse.ArgumentParser) -> None:
         "--pause-at",
         type=pause_at,
         action="append",
-        metavar="Z[:MESSAGE]",
-        help="pause the print before the first layer above Z mm (repeatable): the head "
+        metavar="Z|LK[:MESSAGE]",
+        help="pause the print before the first layer above Z mm, or before layer K (as "
+        ";LAYER: and preview --layer number them) (repeatable): the head "
         "retracts, lifts and parks, the display shows MESSAGE (M117), the printer waits for "
         "its button (M0; print-now: type 'continue'), then it goes back and primes. To put "
         "a nut or a sensor into a pore, change the filament by hand, look at a layer",
@@ -1369,11 +1370,13 @@ def make_jobs(
     for pause in settings.pauses:
         if pause not in reached:
             top = max(float(j.tops[-1]) for j in jobs) if jobs else 0.0
-            raise InputError(
-                settings.pauses_from,
-                f"{pause.z:g} mm is at or above the top of the print ({top:g} mm): "
-                "no layer follows it",
+            last = max(len(j.tops) for j in jobs) - 1 if jobs else 0
+            what = (
+                f"layer {pause.layer} is past the last layer ({last})"
+                if pause.z is None
+                else f"{pause.z:g} mm is at or above the top of the print ({top:g} mm)"
             )
+            raise InputError(settings.pauses_from, f"{what}: no layer follows it")
     return jobs
 
 
@@ -1403,11 +1406,14 @@ def pause_layers(
 
     out: dict[int, Pause] = {}
     for pause in pauses:
-        k = int(np.searchsorted(tops, pause.z + LAYER_Z_TOL, side="left"))
+        if pause.z is None:  # before a layer by its number (≥ 1: the parser's)
+            k = int(pause.layer or 0)
+        else:
+            k = int(np.searchsorted(tops, pause.z + LAYER_Z_TOL, side="left"))
         if k == 0:
             raise InputError(
                 where,
-                f"{pause.z:g} mm is below the first layer's top ({float(tops[0]):g} mm): "
+                f"{pause.label} is below the first layer's top ({float(tops[0]):g} mm): "
                 "nothing is printed before it",
             )
         if k >= len(tops):
@@ -1415,7 +1421,7 @@ def pause_layers(
         if k in out:
             raise InputError(
                 where,
-                f"{out[k].z:g} mm and {pause.z:g} mm both pause before layer {k} (its top at "
+                f"{out[k].label} and {pause.label} both pause before layer {k} (its top at "
                 f"{float(tops[k]):g} mm): give one",
             )
         out[k] = pause

@@ -103,16 +103,26 @@ def pause_message_problem(text: str) -> str | None:
 @dataclass(frozen=True)
 class Pause:
     """A pause of the print (``[print] pause_at``, ``--pause-at``): before the first layer whose
-    top is above *z* (mm over the bed), the head parks and the printer waits for its user
-    (``M0``), showing *message* (``M117``; empty: a default naming the height)."""
+    top is above *z* (mm over the bed), or before layer *layer* (its number as ``;LAYER:`` and
+    ``preview --layer`` count them, from 0), the head parks and the printer waits for its user
+    (``M0``), showing *message* (``M117``; empty: a default naming where)."""
 
-    z: float
+    z: float | None = None
     message: str = ""
+    layer: int | None = None
+
+    @property
+    def label(self) -> str:
+        """Where, for messages: ``2 mm`` or ``layer 10``."""
+        return f"layer {self.layer}" if self.z is None else f"{self.z:g} mm"
 
     @property
     def shown(self) -> str:
-        """The text the printer's display shows: the message, or one naming the height."""
-        return self.message or f"Paused above Z{self.z:g}: press to resume"
+        """The text the printer's display shows: the message, or one naming where."""
+        if self.message:
+            return self.message
+        where = f"before layer {self.layer}" if self.z is None else f"above Z{self.z:g}"
+        return f"Paused {where}: press to resume"
 
 
 @dataclass(frozen=True)

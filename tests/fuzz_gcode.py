@@ -93,7 +93,10 @@ def options(rng: random.Random, height: float) -> SliceOptions:
     pauses = None
     if rng.random() < 0.3:
         pauses = tuple(
-            Pause(round(rng.uniform(0.3, 0.95 * height), 2)) for _ in range(rng.choice([1, 2]))
+            Pause(round(rng.uniform(0.3, 0.95 * height), 2))
+            if rng.random() < 0.7
+            else Pause(None, "", rng.randrange(1, max(2, int(height / 0.3))))
+            for _ in range(rng.choice([1, 2]))
         )
     return SliceOptions(
         printer=rng.choice(["generic-marlin", "creality-ender3", "prusa-mk3s"]),

@@ -264,8 +264,11 @@ def _code(argv: list[str]) -> int:
     [
         ("0.1", "--pause-at: 0.1 mm is below the first layer's top (0.2 mm)"),
         ("5", "--pause-at: 5 mm is at or above the top of the print (5 mm): no layer follows it"),
-        ("-1", "must be Z or Z:MESSAGE with Z > 0 in mm, got '-1'"),
-        ("abc", "must be Z or Z:MESSAGE with Z > 0 in mm, got 'abc'"),
+        ("-1", "must be Z or LK, and :MESSAGE if need be (Z > 0 in mm, or K ≥ 1 a layer's"),
+        ("abc", "as ;LAYER: counts), got 'abc'"),
+        ("L0", "got 'L0'"),
+        ("L2.5", "got 'L2.5'"),
+        ("L25", "--pause-at: layer 25 is past the last layer (24): no layer follows it"),
         ("2:a;b", "the message must be printable ASCII without ';' or '*' only, got ';'"),
         ("2:a*b", "got '*'"),
         ("2:" + "x" * 61, "the message must be at most 60 characters, got 61"),
@@ -279,6 +282,23 @@ def test_bad_pauses_are_exit_2(tmp_path: Path, capsys, value, message) -> None:
     assert code == 2 and message in err and err.count("\n") == 1
     assert err.startswith("fabpore: error: ")
     assert not out.exists()
+
+
+def test_a_pause_before_a_layer_by_its_number(files, tmp_path: Path, capsys) -> None:
+    # L10: before ;LAYER:10, as preview --layer 10 numbers it: the block of --pause-at 2
+    path = tmp_path / "l.gcode"
+    args = ["gcode", DESIGN, "--pause-at", "L10:insert the M3 nut", "-o", str(path), "--json"]
+    assert main(args) == 0
+    part = json.loads(capsys.readouterr().out)["parts"][0]
+    assert part["pauses"] == [
+        {"z": None, "layer": 10, "layer_top": 2.2, "message": "insert the M3 nut"}
+    ]
+    block, _, _ = _block(path)
+    by_height, _, _ = _block(files["generic-marlin", "paused"][0])
+    assert block[1] == "; pause before layer 10" and block[2:] == by_height[2:]
+    assert read_gcode(path, paths=False).header["pause_at"] == "layer 10"
+    code = _code(["gcode", DESIGN, "--pause-at", "L10", "--pause-at", "2", "-o", str(path)])
+    assert code == 2 and "layer 10 and 2 mm both pause before layer 10" in capsys.readouterr().err
 
 
 def test_two_pauses_in_one_layer_are_refused(tmp_path: Path, capsys) -> None:
@@ -300,12 +320,18 @@ def _design(tmp_path: Path, pause_at: str) -> Path:
 
 
 def test_the_design_file_takes_pauses(tmp_path: Path, capsys) -> None:
-    path = _design(tmp_path, '[1.0, { z = 2.0, message = "nut" }]')
+    path = _design(tmp_path, '[1.0, { z = 2.0, message = "nut" }, { layer = 20 }]')
     assert main(["gcode", str(path), "-o", str(tmp_path / "d.gcode"), "--json"]) == 0
     part = json.loads(capsys.readouterr().out)["parts"][0]
     assert part["pauses"] == [
         {"z": 1.0, "layer": 5, "layer_top": 1.2, "message": "Paused above Z1: press to resume"},
         {"z": 2.0, "layer": 10, "layer_top": 2.2, "message": "nut"},
+        {
+            "z": None,
+            "layer": 20,
+            "layer_top": 4.2,
+            "message": "Paused before layer 20: press to resume",
+        },
     ]
     # the command line's replace the design's
     assert (
@@ -322,7 +348,9 @@ def test_the_design_file_takes_pauses(tmp_path: Path, capsys) -> None:
         ("2.0", "print.pause_at: must be a list of heights or tables"),
         ("[-1.0]", "print.pause_at.0: must be > 0"),
         ('[{ z = 2.0, text = "x" }]', "print.pause_at.0.text: unknown key"),
-        ('[{ message = "x" }]', "print.pause_at.0.z: missing"),
+        ('[{ message = "x" }]', "print.pause_at.0: needs z (mm) or layer (a layer's number)"),
+        ("[{ z = 2.0, layer = 10 }]", "print.pause_at.0: needs z (mm) or layer"),
+        ("[{ layer = 0 }]", "print.pause_at.0.layer: must be ≥ 1"),
         ('[{ z = 2.0, message = "a;b" }]', "print.pause_at.0.message: must be printable ASCII"),
         ("[0.1]", "[print] pause_at: 0.1 mm is below the first layer's top"),
     ],

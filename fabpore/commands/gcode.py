@@ -205,8 +205,8 @@ def _write_all(
             if stats.overhang_fan_runs:
                 slowed += f", {stats.overhang_fan_runs} overhangs with more fan"
             if stats.pauses:
-                at = ", ".join(f"{q.z:g} mm" for _, q in job.gcode_settings.pauses)
-                slowed += f", {stats.pauses} pause{'s' * (stats.pauses > 1)} (above {at})"
+                at = ", ".join(f"before layer {k}" for k, _ in job.gcode_settings.pauses)
+                slowed += f", {stats.pauses} pause{'s' * (stats.pauses > 1)} ({at})"
             print(
                 f"{path}: {stats.layers} layers, {format_hms(stats.time_s)}, "
                 f"{stats.filament_mm / 1000:.2f} m filament "
