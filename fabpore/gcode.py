@@ -39,7 +39,8 @@ import numpy as np
 import shapely
 
 from fabpore._version import __version__
-from fabpore.constants import GCODE_FAN_JOIN, GCODE_MIN_SEGMENT, PAUSE_PARK_Z, PAUSE_Z_RAISE_MIN
+from fabpore.constants import GCODE_FAN_JOIN, GCODE_MIN_SEGMENT
+from fabpore.machine import nozzle_park_z
 from fabpore.paths import BEAD_KINDS, FlatBeads, LayerPlan, flat_beads
 from fabpore.printspec import MIN_PRINT_SPEED, Pause
 from fabpore.profiles import (
@@ -1317,7 +1318,7 @@ def body_blocks(
         was = head.retracted
         retract(out)
         # Marlin's nozzle park: up to the park height, at least NOZZLE_PARK_Z_RAISE_MIN up
-        zp = min(max(z0 + PAUSE_Z_RAISE_MIN, PAUSE_PARK_Z), p.build_volume[2])
+        zp = nozzle_park_z(z0, p.build_volume[2])
         out.append(f"G1 Z{fmt(zp)} F{z_f}")
         stats.time_s += z_time(zp - z0)
         out += [f"G0 {park_xy} F{travel_f}", f"M117 {pause.shown}", "M0"]

@@ -15,6 +15,8 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from fabpore.constants import PAUSE_PARK_Z, PAUSE_Z_RAISE_MIN
+
 __all__ = [
     "ARC_MIN_TURN",
     "ARC_SAME_POINT",
@@ -25,11 +27,25 @@ __all__ = [
     "arc_centre",
     "arc_turn",
     "command_code",
+    "nozzle_park_xy",
+    "nozzle_park_z",
     "parameters",
     "radius_centre",
     "split_command",
     "strip_command",
 ]
+
+
+def nozzle_park_xy(build_volume: tuple[float, ...]) -> tuple[float, float]:
+    """Marlin's default ``NOZZLE_PARK_POINT`` in X and Y: 10 mm in from the minimum X and the
+    maximum Y of *build_volume* (mm)."""
+    return (10.0, build_volume[1] - 10.0)
+
+
+def nozzle_park_z(z: float, top: float) -> float:
+    """The height Marlin's nozzle park lifts to from *z* (mm): :data:`PAUSE_PARK_Z`, at least
+    :data:`PAUSE_Z_RAISE_MIN` up, never above *top* (the build height), nor below *z*."""
+    return max(min(max(z + PAUSE_Z_RAISE_MIN, PAUSE_PARK_Z), top), z)
 
 
 def strip_command(line: str) -> str:

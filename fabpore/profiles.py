@@ -52,6 +52,7 @@ from fabpore.constants import (
     MARLIN_Z_ACCEL,
 )
 from fabpore.errors import InputError, ProfileError
+from fabpore.machine import nozzle_park_xy
 from fabpore.printspec import (
     ADHESION_MAX_MM,
     ELEPHANT_FOOT_MAX_MM,
@@ -407,9 +408,7 @@ class PrinterProfile:
     def park_xy(self) -> tuple[float, float]:
         """Where the head parks for a pause: ``park``, else Marlin's default
         ``NOZZLE_PARK_POINT`` (10 mm in from the minimum X and the maximum Y)."""
-        if self.park is not None:
-            return self.park
-        return (10.0, self.build_volume[1] - 10.0)
+        return self.park if self.park is not None else nozzle_park_xy(self.build_volume)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,6 @@ from fabpore.constants import (
     HOST_PAUSE_RETRACT,
     HOST_PAUSE_XY_FEED,
     HOST_PAUSE_Z_FEED,
-    PAUSE_PARK_Z,
     PAUSE_Z_RAISE_MIN,
 )
 from fabpore.errors import InputError, SafetyError
@@ -39,6 +38,8 @@ from fabpore.machine import (
     Limits,
     MachineState,
     command_code,
+    nozzle_park_xy,
+    nozzle_park_z,
     parameters,
     split_command,
     strip_command,
@@ -325,9 +326,7 @@ class Job:
         """Paused by the user, parked: the next command waits for :meth:`request_resume`."""
         if self._control_asked:
             self._take_controls()
-        if self._parking and not self._queue:
-            self._pause_step()
-        return self._holding
+        return self.pause_active and self._pause_step()
 
     @property
     def pausing(self) -> bool:
@@ -584,9 +583,8 @@ def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str]
     x, y, z = state.logical
     ox, oy, oz = state.offset
     if limits is not None:
-        top = limits.build_volume[2] - oz
-        zp = max(min(max(z + PAUSE_Z_RAISE_MIN, PAUSE_PARK_Z - oz), top), z)
-        park = limits.park or (10.0, limits.build_volume[1] - 10.0)
+        zp = nozzle_park_z(z + oz, limits.build_volume[2]) - oz  # physical heights
+        park = limits.park or nozzle_park_xy(limits.build_volume)
         px, py = park[0] - ox, park[1] - oy
     else:
         zp, px, py = z + PAUSE_Z_RAISE_MIN, None, None
