@@ -9,6 +9,7 @@ the file is sent once, in order, and the printer ends where it would have withou
 from __future__ import annotations
 
 import io
+import re
 
 import pytest
 import serial
@@ -256,28 +257,43 @@ def test_print_now_pauses_and_resumes_from_its_terminal(tmp_path) -> None:
     log = tmp_path / "exec.log"
     port = f"marlinsim://?clock=real&baud=0&log={log}"
     master, slave = pty.openpty()
+    # stderr a terminal too: the progress line is rewritten there and says when it is parked
+    err_master, err_slave = pty.openpty()
     args = [sys.executable, "-m", "fabpore", "print-now", str(path), "--json", "--port", port]
-    proc = subprocess.Popen(args, stdin=slave, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(args, stdin=slave, stdout=subprocess.PIPE, stderr=err_slave)
     err: list[str] = []
-    started = threading.Event()
+    started, parked = threading.Event(), threading.Event()
 
     def read_err() -> None:
-        for raw in proc.stderr:  # type: ignore[union-attr]
-            line = raw.decode("utf-8", "replace")
-            err.append(line)
-            if "layer" in line or "line " in line:
+        while True:
+            try:
+                data = os.read(err_master, 4096)
+            except OSError:  # the child is gone
+                return
+            if not data:
+                return
+            err.append(data.decode("utf-8", "replace"))
+            text = "".join(err[-3:])
+            # a tenth of the job sent: past the start (the homing takes seconds of real time)
+            if any(float(p) >= 10.0 for p in re.findall(r"([0-9]+\.[0-9])%", text)):
                 started.set()
+            if "paused by you, parked" in text:
+                parked.set()
 
     reader = threading.Thread(target=read_err, daemon=True)
     reader.start()
-    try:
+
+    def wait(event: threading.Event) -> None:
         deadline = time.monotonic() + 60
-        while not started.wait(0.2) and proc.poll() is None and time.monotonic() < deadline:
+        while not event.wait(0.2) and proc.poll() is None and time.monotonic() < deadline:
             pass
-        assert started.is_set(), "".join(err)
-        time.sleep(1.0)
+        assert event.is_set(), "".join(err)
+
+    try:
+        wait(started)
         os.write(master, b"pause\n")
-        time.sleep(3.0)
+        wait(parked)  # every park line handed out
+        time.sleep(1.0)
         os.write(master, b"resume\n")
         out, _ = proc.communicate(timeout=120)
     finally:
@@ -285,7 +301,9 @@ def test_print_now_pauses_and_resumes_from_its_terminal(tmp_path) -> None:
             proc.kill()
         os.close(slave)
         os.close(master)
+        os.close(err_slave)
     reader.join(5)
+    os.close(err_master)
     text = "".join(err)
     assert proc.returncode == 0, text
     assert "print-now: pausing: once the lines already sent" in text
