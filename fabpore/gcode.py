@@ -966,7 +966,12 @@ def body_blocks(
     # a hop up and down, and the layer change: Z alone, at the travel's acceleration held
     # within Z's maximum (the firmware's M201 Z)
     z_v, z_a = p.speeds["z"], min(p.travel_accel, p.z_accel)
-    ht = 2 * float(stop_to_stop_time(np.array([r.lift]), z_v, z_a)[0])
+
+    def z_time(dz: float) -> float:
+        """A move of Z alone by *dz* mm, from a stop to a stop."""
+        return float(stop_to_stop_time(np.array([abs(dz)]), z_v, z_a)[0])
+
+    ht = 2 * z_time(r.lift)
 
     def prefix(
         dist: np.ndarray,
@@ -1294,9 +1299,6 @@ def body_blocks(
     park_x, park_y = p.park_xy
     park_xy = f"X{fmt(park_x)} Y{fmt(park_y)}"
 
-    def z_time(dz: float) -> float:
-        return float(stop_to_stop_time(np.array([abs(dz)]), z_v, z_a)[0])
-
     def travel_time(x0: float, y0: float, x1: float, y1: float) -> float:
         d = math.hypot(x1 - x0, y1 - y0)
         return float(stop_to_stop_time(np.array([d]), travel_v, p.travel_accel)[0])
@@ -1363,7 +1365,7 @@ def body_blocks(
             retract(out)
         change_end = len(out)  # the layer change's retraction, if any: lines change_at…
         if not math.isnan(head.z):
-            stats.time_s += float(stop_to_stop_time(np.array([abs(plan.z - head.z)]), z_v, z_a)[0])
+            stats.time_s += z_time(plan.z - head.z)
         head.z = float(plan.z)
         out.append(f"G1 Z{fmt(plan.z)} F{fmt(z_feed, 0)}")
         region = plan.region
