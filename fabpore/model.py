@@ -115,16 +115,19 @@ def design_info(
     detailed: bool = False,
     line_width: float | None = None,
     executor: Executor | None = None,
+    solids: list[Solid] | None = None,
 ) -> dict:
     """The ``info --json`` document of a design (keys as DESIGN.md lists them).
 
-    ``detailed`` adds each part's voxel figures under ``"detailed"``
-    (:func:`fabpore.metrics.detailed_metrics`); ``line_width`` defaults to the design's
-    ``[print] line_width``, else its printer profile's (``generic-marlin`` if none is named).
+    *solids*: the design's, if built already (else built here). ``detailed`` adds each
+    part's voxel figures under ``"detailed"`` (:func:`fabpore.metrics.detailed_metrics`);
+    ``line_width`` defaults to the design's ``[print] line_width``, else its printer
+    profile's (``generic-marlin`` if none is named).
     """
     from fabpore.metrics import detailed_metrics, part_metrics
 
-    solids = build_solids(design, realization=realization, seed=seed, executor=executor)
+    if solids is None:
+        solids = build_solids(design, realization=realization, seed=seed, executor=executor)
     parts = []
     lw = line_width or getattr(design.print, "line_width", None)
     if detailed and lw is None:

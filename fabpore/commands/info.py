@@ -1,4 +1,5 @@
-"""``fabpore info DESIGN [--json] [--detailed]``: metrics of the solid(s)."""
+"""``fabpore info DESIGN [--json] [--detailed] [--gcode FILE.gcode …]``: metrics of the
+solid(s), and how faithfully a G-code file (any slicer's) prints them."""
 
 from __future__ import annotations
 
@@ -25,6 +26,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="MM",
         help="line width for the thin-wall share (default: the design's, else its printer's)",
     )
+    p.add_argument(
+        "--gcode",
+        action="append",
+        default=None,
+        metavar="FILE.gcode",
+        help="compare a G-code file (fabpore's, PrusaSlicer's, Cura's) with the design: per "
+        "layer, the area its beads cover against the exact section (IoU) and the pores left "
+        "open; one file for all the parts (a nested print), or one per part, in order",
+    )
+    p.add_argument(
+        "--filament-diameter",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="the --gcode files' filament, for their beads' widths (default: the file's "
+        "header, else 1.75)",
+    )
     add_executor_arguments(p)
     p.set_defaults(handler=run)
 
@@ -40,12 +58,19 @@ def _fmt(v: object) -> str:
 def run(args: argparse.Namespace) -> int:
     from fabpore.design import load_design
     from fabpore.errors import InputError
-    from fabpore.model import design_info
+    from fabpore.model import build_solids, design_info
 
     if args.line_width is not None and not args.line_width > 0:
         raise InputError("--line-width", f"must be > 0, got {args.line_width}")
+    fd = args.filament_diameter
+    if fd is not None and not (fd > 0 and fd < 10):
+        raise InputError("--filament-diameter", f"must be in (0, 10) mm, got {fd}")
     design = load_design(args.design)
+    files = list(args.gcode or [])
+    for path in files:
+        _check_readable(path)
     with slab_executor(args) as ex:
+        solids = build_solids(design, realization=args.realization, seed=args.seed, executor=ex)
         doc = design_info(
             design,
             realization=args.realization,
@@ -53,7 +78,11 @@ def run(args: argparse.Namespace) -> int:
             detailed=args.detailed,
             line_width=args.line_width,
             executor=ex,
+            solids=solids,
         )
+    compared = _compare(files, solids, fd, args.workers) if files else []
+    if compared:
+        doc["gcode"] = [entry for entry, _ in compared]
     if args.json:
         print(json.dumps(doc))
         return 0
@@ -68,4 +97,64 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {k:<14} {_fmt(v)}")
     if "clearance" in doc:
         print(f"clearance: {_fmt(doc['clearance'])} mm (declared {doc['declared_clearance']})")
+    from fabpore.fidelity import describe
+
+    for entry, fid in compared:
+        for line in describe(fid, entry["file"], ", ".join(entry["parts"])):
+            print(line)
     return 0
+
+
+def _check_readable(path: str) -> None:
+    """A ``--gcode`` file that can be read, else exit 2 naming it (before any solid is built)."""
+    import os
+
+    from fabpore.errors import InputError
+
+    if not os.path.exists(path):
+        raise InputError(path, "no such file")
+    if os.path.isdir(path):
+        raise InputError(path, "is a directory, not a G-code file")
+    if not os.access(path, os.R_OK):
+        raise InputError(path, "cannot be read (permission denied)")
+
+
+def _compare(
+    files: list[str], solids: list, filament_diameter: float | None, workers: int | None
+) -> list[tuple]:
+    """Each ``--gcode`` file against its part(s): ``(its info --json entry, Fidelity)``."""
+    from fabpore.errors import InputError
+    from fabpore.fidelity import compare
+    from fabpore.gcodeio import read_gcode
+
+    if len(files) == 1:
+        pairs = [(files[0], list(solids))]
+    elif len(files) == len(solids):
+        pairs = [(f, [s]) for f, s in zip(files, solids, strict=True)]
+    else:
+        raise InputError(
+            "--gcode",
+            f"{len(files)} files for {len(solids)} part{'s' if len(solids) > 1 else ''}: give "
+            "one file for all the parts (a nested print) or one per part, in the design's order",
+        )
+    out = []
+    for path, parts in pairs:
+        try:
+            read = read_gcode(path, paths=True, filament_diameter=filament_diameter)
+        except OSError as exc:
+            raise InputError(path, exc.strerror or str(exc)) from None
+        if not read.layers:
+            raise InputError(
+                path,
+                "has no ;LAYER: or ;LAYER_CHANGE comments: which layer a move belongs to is "
+                "unknown (fabpore, PrusaSlicer and Cura write them)",
+            )
+        fid = compare(parts, read, where=path, workers=workers)
+        entry = {
+            "file": path,
+            "parts": [s.name for s in parts],
+            **fid.summary(),
+            "per_layer": [lay.as_dict() for lay in fid.layers],
+        }
+        out.append((entry, fid))
+    return out

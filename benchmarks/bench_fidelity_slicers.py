@@ -1,0 +1,118 @@
+"""How faithfully fabpore, PrusaSlicer and CuraEngine print the built-in designs, from their
+G-code files: ``fabpore info DESIGN --gcode FILE`` on each slicer's output.
+
+Run: ``python benchmarks/bench_fidelity_slicers.py [--designs fig3a,fig5] [--keep DIR]``
+
+Same settings for all three (those of ``bench_slicing.py``): 0.2 mm layers, 2 perimeters, no
+solid top/bottom layers, no skirt; the designs whose walls are thick (fig1a, fig1c, fig3a,
+fig3b) with 100 % rectilinear infill, the thin-walled ones (fig5, fig6) without. fabpore
+slices the design directly; PrusaSlicer and CuraEngine slice ``fabpore model``'s STL (one per
+part for the cascade fig6, each part compared with its own file). The figures
+(:mod:`fabpore.fidelity`): per layer the beads' area (each segment buffered by the half width
+its E implies) against the exact section, the share of the section's edges the beads reach,
+and the section's pores left open. A measurement of output: no timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_slicing import PRUSA, cura_command, find_cura_defs
+
+DESIGNS = ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6")
+INFILL = {"fig1a": 1.0, "fig1c": 1.0, "fig3a": 1.0, "fig3b": 1.0}
+PARTS = {"fig6": 3}
+
+
+def run(cmd: list[str]) -> str:
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd[:3])} failed: {proc.stderr[-1500:]}")
+    return proc.stdout
+
+
+def files(base: Path, n: int, suffix: str) -> list[Path]:
+    stem = base.with_suffix("")
+    return [base] if n == 1 else [Path(f"{stem}-{k}{suffix}") for k in range(1, n + 1)]
+
+
+def slice_all(design: str, work: Path, defs: Path | None) -> dict[str, list[Path]]:
+    """Each slicer's G-code files of *design* (one per part)."""
+    py = [sys.executable, "-m", "fabpore"]
+    infill = INFILL.get(design, 0.0)
+    n = PARTS.get(design, 1)
+    out: dict[str, list[Path]] = {}
+    fab = work / f"{design}-fabpore.gcode"
+    run([*py, "gcode", design, "-o", str(fab), "-q", "--layer-height", "0.2", "--perimeters",
+         "2", "--infill", str(infill), "--top-layers", "0", "--bottom-layers", "0"])  # fmt: skip
+    out["fabpore"] = files(fab, n, ".gcode")
+    stl = work / f"{design}.stl"
+    run([*py, "model", design, "-o", str(stl), "-q"])
+    stls = files(stl, n, ".stl")
+    prusa, cura = [], []
+    for k, part in enumerate(stls, 1):
+        p = work / f"{design}-{k}-prusa.gcode"
+        run(_prusa(part, p, infill))
+        prusa.append(p)
+        if defs is not None:
+            c = work / f"{design}-{k}-cura.gcode"
+            run(cura_command(part, c, defs, infill=infill))
+            cura.append(c)
+    out["PrusaSlicer"] = prusa
+    if cura:
+        out["CuraEngine"] = cura
+    return out
+
+
+def _prusa(stl: Path, out: Path, infill: float) -> list[str]:
+    cmd = list(PRUSA)
+    i = cmd.index("--fill-density")
+    cmd[i + 1] = f"{100 * infill:g}%"
+    if infill > 0:
+        cmd += ["--fill-pattern", "rectilinear"]
+    return [*cmd, "-o", str(out), str(stl)]
+
+
+def measure(design: str, gcode: list[Path]) -> list[dict]:
+    args = [sys.executable, "-m", "fabpore", "info", design, "--json"]
+    for g in gcode:
+        args += ["--gcode", str(g)]
+    return json.loads(run(args))["gcode"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--designs", default=",".join(DESIGNS))
+    ap.add_argument("--keep", type=Path, default=None, help="keep the files in this folder")
+    a = ap.parse_args()
+    defs = find_cura_defs()
+    work = a.keep or Path(tempfile.mkdtemp(prefix="bench_fidelity_slicers."))
+    work.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for design in a.designs.split(","):
+        for tool, gcode in slice_all(design, work, defs).items():
+            for entry in measure(design, gcode):
+                rows.append((design, tool, entry))
+            print(f"{design} {tool} done", file=sys.stderr)
+    print(f"outputs in {work}; infill 1 on {', '.join(sorted(INFILL))}, none on the others\n")
+    print("| design | slicer | part | IoU mean (min) | covered % | outside % | walls' edges "
+          "reached % | pores open | filament m |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for design, tool, e in rows:
+        pores = f"{e['pores_open']:,} / {e['pores']:,}" if e["pores"] else "–"
+        print(
+            f"| {design} | {tool} | {', '.join(e['parts'])} | {e['iou_mean']:.3f} "
+            f"({e['iou_min']:.3f}) | {100 * e['covered_share']:.1f} | "
+            f"{100 * e['outside_share']:.1f} | {100 * e['outline_share']:.1f} | {pores} | "
+            f"{e['extruded_mm'] / 1000:.2f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,568 @@
+"""How faithfully a G-code file prints a design: its beads against the solid's exact sections.
+
+Any slicer's file (fabpore's, PrusaSlicer's, CuraEngine's: what :mod:`fabpore.gcodeio`
+reads) is compared layer by layer with the design it claims to print:
+
+- each layer's **deposit** is the area its beads cover: every extruding segment buffered by
+  half the width its E implies (the flow model of :mod:`fabpore.gcodeio`), round caps, as a
+  bead leaves it; skirts, brims, supports, wipe and prime towers and custom (purge) moves are
+  left out (:data:`EXCLUDED_KINDS`);
+- the **section** is the solid's exact cross-section at the layer's mid-height (the part's
+  base on the bed at z = 0), moved in XY by one shift for the whole file: the one that puts
+  the middle of the sections' extent on the middle of the deposits' (slicers place a part
+  where they like; fabpore at the bed's centre);
+- per layer: the intersection over union of the two (**IoU**), the share of the section
+  covered, the share of the deposit outside it, and the section's **pores** (its holes of at
+  least :data:`MIN_PORE_AREA`): a pore is **open** when at least half its area is left
+  uncovered (:data:`PORE_OPEN_SHARE`). A through-pore that survives slicing is open in every
+  layer it crosses; one filled by solid layers or dropped walls is not.
+
+The issue's acceptance measures fidelity from the toolpaths (IoU ≥ 0.9 on fig3a and fig3b);
+this module measures it from the file a printer receives, for any slicer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+
+from fabpore import offset
+from fabpore.errors import InputError
+from fabpore.gcodeio import GcodeRead, ReadPath
+
+__all__ = [
+    "EXCLUDED_KINDS",
+    "MIN_PORE_AREA",
+    "PORE_OPEN_SHARE",
+    "Fidelity",
+    "LayerFidelity",
+    "compare",
+    "deposit",
+    "deposit_region",
+    "describe",
+    "excluded",
+    "holes",
+]
+
+#: ``;TYPE:`` words (lower case, as part of the kind) whose moves are not the part: skirt and
+#: brim (fabpore ``skirt``/``brim``, PrusaSlicer ``Skirt/Brim``, Cura ``SKIRT``), support
+#: (``Support material``, ``SUPPORT-INTERFACE``), wipe and prime towers, and custom G-code
+#: (PrusaSlicer's ``Custom``: the purge line).
+EXCLUDED_KINDS = ("skirt", "brim", "support", "wipe", "prime", "purge", "custom")
+
+#: Smallest hole of a section counted as a pore, mm² (a disc of about 0.11 mm diameter).
+MIN_PORE_AREA = 0.01
+
+#: A pore is open in a layer when at least this share of its area is left uncovered.
+PORE_OPEN_SHARE = 0.5
+
+#: A section's edge counts as reached where the point this far inside it lies in a bead, mm.
+OUTLINE_TOL = 0.05
+
+#: The edges are looked at in pieces of at most this length, mm.
+OUTLINE_STEP = 0.05
+
+#: Widths within this of a run's first (mm) are buffered as one line (see :func:`deposit`).
+WIDTH_TOL = 0.01
+
+#: Layers the alignment (:func:`_best_shift`) looks at, and its first and last step, mm.
+ALIGN_LAYERS = 5
+ALIGN_STEP = 0.25
+ALIGN_TOL = 0.004
+
+#: Most a file's deposit may overhang the design's extent (each side, mm) before it is
+#: refused as a print of something else (another design, several parts or objects).
+EXTENT_SLACK = 5.0
+
+
+def excluded(kind: str) -> bool:
+    """Whether moves of the ``;TYPE:`` *kind* are left out of the part (see EXCLUDED_KINDS)."""
+    k = kind.lower()
+    return any(word in k for word in EXCLUDED_KINDS)
+
+
+def deposit(paths: Sequence[ReadPath]) -> Any:
+    """The area the beads of *paths* cover, as shapely polygons (see :func:`deposit_region`).
+
+    Parameters
+    ----------
+    paths : sequence of ReadPath
+
+    Returns
+    -------
+    shapely.MultiPolygon
+    """
+    return shapely.multipolygons(list(offset.polygons(deposit_region(paths))[0]))
+
+
+def deposit_region(paths: Sequence[ReadPath]) -> Any:
+    """The area the beads of *paths* cover: each segment buffered by half its width, round
+    caps and joins, unioned; a region (:mod:`fabpore.offset`), empty when there are none.
+
+    Consecutive segments of a path whose widths stay within :data:`WIDTH_TOL` of the first
+    are buffered as one line by their mean half width (a loop or a line of one width is one
+    piece, its self-overlaps resolved by the buffer): 20-30 × fewer pieces than one a
+    segment, for what E's five decimals make a width noise of microns anyway. The pieces
+    are merged by Clipper (non-zero winding), 5-10 × faster than GEOS's union of the
+    overlapping lines of solid infill.
+
+    Parameters
+    ----------
+    paths : sequence of ReadPath
+        Runs of extruding moves; ``xy`` (k, 2) and ``width`` (k − 1,) each.
+
+    Returns
+    -------
+    CrossSection
+    """
+    coords: list[np.ndarray] = []
+    half: list[float] = []
+    for p in paths:
+        w = p.width
+        ok = np.isfinite(w) & (w > 0)  # a bead of unknown width is left out
+        start, n = 0, len(w)
+        while start < n:
+            if not ok[start]:
+                start += 1
+                continue
+            ref = w[start]
+            stop = start + 1
+            while stop < n and ok[stop] and abs(w[stop] - ref) <= WIDTH_TOL:
+                stop += 1
+            coords.append(p.xy[start : stop + 1])
+            half.append(0.5 * float(w[start:stop].mean()))
+            start = stop
+    if not coords:
+        return offset.empty()
+    lines = shapely.linestrings(
+        np.concatenate(coords), indices=np.repeat(np.arange(len(coords)), [len(c) for c in coords])
+    )
+    pieces = shapely.orient_polygons(shapely.buffer(lines, np.array(half), quad_segs=3))
+    return offset.union_paths(_ring_paths(pieces))
+
+
+def _ring_paths(polys: np.ndarray) -> list[np.ndarray]:
+    """Every ring of the polygons *polys* as a closed path without its repeated last vertex,
+    in its own orientation."""
+    rings = shapely.get_rings(shapely.get_parts(polys))
+    xy = shapely.get_coordinates(rings)
+    n = shapely.get_num_coordinates(rings)
+    ends = np.cumsum(n)
+    return [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
+
+
+def holes(section: Any, min_area: float = MIN_PORE_AREA) -> np.ndarray:
+    """The holes of *section*'s polygons as polygons, (k,) object array, each at least
+    *min_area* mm²."""
+    parts = shapely.get_parts(section)
+    rings = [r for p in parts if isinstance(p, shapely.Polygon) for r in p.interiors]
+    if not rings:
+        return np.empty(0, dtype=object)
+    polys = shapely.polygons(rings)
+    return polys[shapely.area(polys) >= min_area]
+
+
+@dataclass(frozen=True)
+class LayerFidelity:
+    """One layer of a file against the design.
+
+    Attributes
+    ----------
+    index : int
+        The file's layer (``;LAYER:`` as read).
+    z, height : float
+        Its extrusions' height and thickness, mm.
+    section_area, deposit_area, covered_area : float
+        The section's area, the deposit's, and their intersection's, mm².
+    pores, pores_open : int
+        The section's pores, and those left open.
+    pore_area, pore_area_open : float
+        Their area, and the part of it left uncovered, mm².
+    outline, outline_covered : float
+        The length of the section's edges (outer and the holes'), and of the part of them
+        within :data:`OUTLINE_TOL` of the deposit, mm: where the walls are, with or without
+        infill.
+    """
+
+    index: int
+    z: float
+    height: float
+    section_area: float
+    deposit_area: float
+    covered_area: float
+    pores: int
+    pores_open: int
+    pore_area: float
+    pore_area_open: float
+    outline: float
+    outline_covered: float
+
+    @property
+    def iou(self) -> float:
+        """Intersection over union of section and deposit (1 when both are empty)."""
+        union = self.section_area + self.deposit_area - self.covered_area
+        return self.covered_area / union if union > 0 else 1.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The ``info --json`` entry of the layer (areas in mm², rounded)."""
+        return {
+            "layer": self.index,
+            "z": round(self.z, 4),
+            "iou": round(self.iou, 5),
+            "section_area": round(self.section_area, 4),
+            "deposit_area": round(self.deposit_area, 4),
+            "covered_area": round(self.covered_area, 4),
+            "pores": self.pores,
+            "pores_open": self.pores_open,
+            "outline_share": round(self.outline_covered / self.outline, 5) if self.outline else 1.0,
+        }
+
+
+@dataclass(frozen=True)
+class Fidelity:
+    """A whole file against the design.
+
+    Attributes
+    ----------
+    layers : list of LayerFidelity
+        The file's layers that extrude, in order.
+    shift : (2,) float64
+        What was added to the design's XY to put it where the file prints it, mm.
+    height : float
+        The design's height (its solids' base to top), mm.
+    excluded_mm : float
+        Filament of the moves left out (EXCLUDED_KINDS), mm.
+    extruded_mm : float
+        Filament of the moves compared, mm.
+    """
+
+    layers: list[LayerFidelity]
+    shift: np.ndarray
+    height: float
+    excluded_mm: float
+    extruded_mm: float
+
+    @property
+    def printed_height(self) -> float:
+        """The top of the file's last extruding layer, mm."""
+        return max((lay.z for lay in self.layers), default=0.0)
+
+    @property
+    def iou_mean(self) -> float:
+        """Mean of the layers' IoU."""
+        return float(np.mean([lay.iou for lay in self.layers])) if self.layers else 0.0
+
+    @property
+    def iou_min(self) -> tuple[float, int]:
+        """The lowest layer IoU and its layer."""
+        if not self.layers:
+            return 0.0, -1
+        worst = min(self.layers, key=lambda lay: lay.iou)
+        return worst.iou, worst.index
+
+    def _sum(self, name: str, weighted: bool = True) -> float:
+        return float(
+            sum(getattr(lay, name) * (lay.height if weighted else 1.0) for lay in self.layers)
+        )
+
+    @property
+    def iou_volume(self) -> float:
+        """IoU of the volumes: layer areas weighted by their thickness."""
+        union = self._sum("section_area") + self._sum("deposit_area") - self._sum("covered_area")
+        return self._sum("covered_area") / union if union > 0 else 1.0
+
+    @property
+    def covered_share(self) -> float:
+        """The share of the design's volume (over the layers printed) the beads cover."""
+        sec = self._sum("section_area")
+        return self._sum("covered_area") / sec if sec > 0 else 0.0
+
+    @property
+    def outside_share(self) -> float:
+        """The share of the deposited volume outside the design."""
+        dep = self._sum("deposit_area")
+        return (dep - self._sum("covered_area")) / dep if dep > 0 else 0.0
+
+    @property
+    def outline_share(self) -> float:
+        """The share of the design's walls (edge length × layer thickness) the beads reach."""
+        total = self._sum("outline")
+        return self._sum("outline_covered") / total if total > 0 else 0.0
+
+    @property
+    def pores(self) -> int:
+        """Pores over all layers."""
+        return int(self._sum("pores", weighted=False))
+
+    @property
+    def pores_open(self) -> int:
+        """Of which left open."""
+        return int(self._sum("pores_open", weighted=False))
+
+    @property
+    def pore_volume_open_share(self) -> float:
+        """The share of the pores' volume left uncovered (1 when there are no pores)."""
+        total = self._sum("pore_area")
+        return self._sum("pore_area_open") / total if total > 0 else 1.0
+
+    def summary(self) -> dict[str, Any]:
+        """The ``info --json`` figures of the file (without its per-layer list)."""
+        worst, at = self.iou_min
+        return {
+            "layers": len(self.layers),
+            "height": round(self.height, 4),
+            "printed_height": round(self.printed_height, 4),
+            "shift": [round(float(v), 4) for v in self.shift],
+            "iou_mean": round(self.iou_mean, 5),
+            "iou_min": round(worst, 5),
+            "iou_min_layer": at,
+            "iou_volume": round(self.iou_volume, 5),
+            "covered_share": round(self.covered_share, 5),
+            "outside_share": round(self.outside_share, 5),
+            "outline_share": round(self.outline_share, 5),
+            "pores": self.pores,
+            "pores_open": self.pores_open,
+            "pore_volume_open_share": round(self.pore_volume_open_share, 5),
+            "extruded_mm": round(self.extruded_mm, 3),
+            "excluded_mm": round(self.excluded_mm, 3),
+        }
+
+
+def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> LayerFidelity:
+    """One layer's figures: *section* (shapely, moved into place) against the deposit *dep*
+    (a region)."""
+    sec = offset.region(section)
+    sec_area, dep_area = float(sec.area()), float(dep.area())
+    covered = float((sec ^ dep).area()) if sec_area > 0 and dep_area > 0 else 0.0
+    h = holes(section)
+    n_open, pore_area, open_area = 0, 0.0, 0.0
+    if len(h):
+        areas = shapely.area(h)
+        pore_area = float(areas.sum())
+        filled = np.zeros(len(h))
+        if dep_area > 0:
+            # one boolean for all the holes, its pieces given back to the holes they lie in
+            inside, _ = offset.polygons(offset.region(h) ^ dep)
+            if len(inside):
+                reps = shapely.point_on_surface(inside)
+                piece, hole_of = shapely.STRtree(h).query(reps, predicate="within")
+                np.add.at(filled, hole_of, shapely.area(inside)[piece])
+        left = np.clip(areas - filled, 0.0, None)
+        n_open = int(np.count_nonzero(left >= PORE_OPEN_SHARE * areas))
+        open_area = float(left.sum())
+    # the edges' pieces whose point OUTLINE_TOL inside the section (to the left of a ring
+    # oriented with its material on the left) lies in a bead: the walls are there
+    edge = shapely.segmentize(shapely.boundary(shapely.orient_polygons(section)), OUTLINE_STEP)
+    outline = float(shapely.length(edge))
+    reached = 0.0
+    if outline > 0 and dep_area > 0:
+        line = shapely.get_parts(edge)
+        xy = shapely.get_coordinates(line)
+        starts = np.ones(len(xy), dtype=bool)
+        starts[np.cumsum(shapely.get_num_coordinates(line)) - 1] = False  # a part's last vertex
+        i = np.flatnonzero(starts)
+        d = xy[i + 1] - xy[i]
+        length = np.hypot(d[:, 0], d[:, 1])
+        ok = length > 0
+        i, d, length = i[ok], d[ok], length[ok]
+        probe = xy[i] + 0.5 * d + OUTLINE_TOL * np.c_[-d[:, 1], d[:, 0]] / length[:, None]
+        beads = shapely.multipolygons(list(offset.polygons(dep)[0]))
+        shapely.prepare(beads)
+        reached = float(length[shapely.contains_xy(beads, probe[:, 0], probe[:, 1])].sum())
+    return LayerFidelity(
+        index, z, height, sec_area, dep_area, covered, len(h), n_open, pore_area, open_area,
+        outline, reached,
+    )  # fmt: skip
+
+
+def compare(
+    solids: Sequence[Any], read: GcodeRead, *, where: str, workers: int | None = None
+) -> Fidelity:
+    """The file *read* (paths kept) against the union of *solids* (design coordinates).
+
+    Parameters
+    ----------
+    solids : sequence of Solid
+        The part(s) the file prints, together (one part, or a cascade's parts nested).
+    read : GcodeRead
+        :func:`fabpore.gcodeio.read_gcode` of the file, with ``paths=True``.
+    where : str
+        The file, for error messages.
+    workers : int, optional
+        Processes measuring the layers (forked; default: the cores, 1: in this process).
+        The figures do not depend on it.
+
+    Returns
+    -------
+    Fidelity
+
+    Raises
+    ------
+    InputError
+        The file extrudes nothing of a part, or its deposit spans more than the design by
+        over :data:`EXTENT_SLACK` mm a side (exit code 2).
+    """
+    from fabpore.pipeline import sections_at
+
+    kept: list[tuple[Any, list[ReadPath]]] = []
+    excluded_mm = extruded_mm = 0.0
+    for lay in read.layers:
+        if math.isnan(lay.z) or not lay.paths:
+            continue
+        if not lay.height > 0:
+            raise InputError(where, f"layer {lay.index} at Z{lay.z:g} is not above the one before")
+        mine = []
+        for p in lay.paths:
+            if excluded(p.kind):
+                excluded_mm += float(p.e.sum())
+            else:
+                mine.append(p)
+                extruded_mm += float(p.e.sum())
+        if mine:
+            kept.append((lay, mine))
+    if not kept:
+        raise InputError(where, "extrudes nothing of a part inside its layers")
+    tets = [s.points[np.unique(s.tets)] for s in solids if len(s.tets)]
+    if not tets:
+        raise InputError(where, "the design has no solid to compare with")
+    pts = np.concatenate(tets)
+    z0, z1 = float(pts[:, 2].min()), float(pts[:, 2].max())
+    mids = np.array([z0 + lay.z - 0.5 * lay.height for lay, _ in kept])
+    sections = list(sections_at(list(solids), mids))
+    lo_s, hi_s = _extent(sections)
+    if lo_s is None:
+        raise InputError(
+            where, "its layers and the design's do not meet (no section at its heights)"
+        )
+    lo_d, hi_d = _path_extent([paths for _, paths in kept])
+    span_s, span_d = hi_s - lo_s, hi_d - lo_d
+    if np.any(span_d > span_s + 2 * EXTENT_SLACK):
+        raise InputError(
+            where,
+            f"its extrusions span {span_d[0]:.1f} × {span_d[1]:.1f} mm, the design "
+            f"{span_s[0]:.1f} × {span_s[1]:.1f} mm: not a print of this design alone "
+            "(another design, or several parts or objects in one file?)",
+        )
+    n = len(kept)
+    pick = np.unique(np.linspace(0.1 * n, 0.9 * n, min(ALIGN_LAYERS, n)).astype(int).clip(0, n - 1))
+    shift = _best_shift(
+        [sections[i] for i in pick.tolist()],
+        [deposit_region(kept[i][1]) for i in pick.tolist()],
+        0.5 * (lo_d + hi_d) - 0.5 * (lo_s + hi_s),
+    )
+    moved = shapely.transform(np.asarray(sections, dtype=object), lambda c: c + shift)
+    tasks = [
+        (lay.index, lay.z, lay.height, sec, paths)
+        for (lay, paths), sec in zip(kept, moved.tolist(), strict=True)
+    ]
+    return Fidelity(_measure(tasks, workers), shift, z1 - z0, excluded_mm, extruded_mm)
+
+
+#: Layers a worker measures at a time (:func:`_measure`).
+MEASURE_CHUNK = 8
+
+
+def _measure_one(task: tuple[Any, ...]) -> LayerFidelity:
+    index, z, height, section, paths = task
+    return _layer(index, z, height, section, deposit_region(paths))
+
+
+def _measure(tasks: list[tuple[Any, ...]], workers: int | None) -> list[LayerFidelity]:
+    """:func:`_layer` of each task ``(index, z, height, section, paths)``, in order: in this
+    process, or by *workers* forked processes (default: the cores) when there are enough."""
+    import os
+
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    n = min(n, -(-len(tasks) // MEASURE_CHUNK))
+    if n <= 1:
+        return [_measure_one(t) for t in tasks]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(_measure_one, tasks, chunksize=MEASURE_CHUNK))
+
+
+def _path_extent(groups: Sequence[Sequence[ReadPath]]) -> tuple[np.ndarray, np.ndarray]:
+    """XY min and max (2,) each of the beads of *groups*: their vertices ± half their width."""
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for paths in groups:
+        for p in paths:
+            half = 0.5 * float(np.nanmax(p.width)) if np.isfinite(p.width).any() else 0.0
+            lo = np.minimum(lo, p.xy.min(axis=0) - half)
+            hi = np.maximum(hi, p.xy.max(axis=0) + half)
+    return lo, hi
+
+
+def _best_shift(sections: Sequence[Any], deps: Sequence[Any], start: np.ndarray) -> np.ndarray:
+    """The XY shift of *sections* (shapely) that covers the most of *deps* (regions), so the
+    highest IoU, from *start* (the extents' centres); :func:`compare` gives it
+    :data:`ALIGN_LAYERS` layers spread over the part.
+
+    A pattern search: the eight neighbours a step away, the best taken while it gains, the
+    step halved otherwise, from :data:`ALIGN_STEP` down to :data:`ALIGN_TOL` (mm). The
+    extents' centres alone can be off by tenths of a millimetre: a slicer's beads do not
+    reach a section's sharp tips, more of them on one side than the other.
+    """
+    pairs = [(offset.region(a), b) for a, b in zip(sections, deps, strict=True)]
+    pairs = [(a, b) for a, b in pairs if not (a.is_empty() or b.is_empty())]
+    if not pairs:
+        return start
+
+    def covered(s: np.ndarray) -> float:
+        t = (float(s[0]), float(s[1]))
+        return float(sum((a.translate(t) ^ b).area() for a, b in pairs))
+
+    best, value, step = np.asarray(start, dtype=np.float64), covered(start), ALIGN_STEP
+    ring = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1) if i or j], dtype=np.float64)
+    while step >= ALIGN_TOL:
+        top, k = max((covered(best + step * d), k) for k, d in enumerate(ring))
+        if top > value:
+            best, value = best + step * ring[k], top
+        else:
+            step /= 2
+    return best
+
+
+def _extent(geoms: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    """XY min and max over the non-empty *geoms* (shapely or regions), (2,) each; (None,
+    None) if all are empty."""
+    rows = [
+        g.bounds() if hasattr(g, "to_polygons") else shapely.bounds(g)
+        for g in geoms
+        if not (g.is_empty() if hasattr(g, "to_polygons") else g.is_empty)
+    ]
+    if not rows:
+        return None, None
+    b = np.asarray(rows, dtype=np.float64)
+    return b[:, :2].min(axis=0), b[:, 2:].max(axis=0)
+
+
+def describe(f: Fidelity, name: str, parts: str) -> list[str]:
+    """Lines for ``info``'s text output about file *name* printing *parts*."""
+    s = f.summary()
+    worst, at = f.iou_min
+    dx, dy = s["shift"]
+    pores = (
+        f"pores open {f.pores_open:,} of {f.pores:,} in all layers "
+        f"({100 * f.pores_open / f.pores:.1f} %; {100 * f.pore_volume_open_share:.1f} % of "
+        "their volume uncovered)"
+        if f.pores
+        else "no pores in its layers"
+    )
+    return [
+        f"gcode {name} ({parts}): {len(f.layers)} layers, {f.printed_height:.2f} of "
+        f"{f.height:.2f} mm printed, the design moved by X{dx:+.3f} Y{dy:+.3f}",
+        f"  IoU {f.iou_mean:.4f} mean, {worst:.4f} lowest (layer {at}), {f.iou_volume:.4f} "
+        f"by volume; {100 * f.covered_share:.2f} % of the design covered, "
+        f"{100 * f.outside_share:.2f} % of the deposit outside it, "
+        f"{100 * f.outline_share:.2f} % of its walls' edges reached",
+        f"  {pores}",
+        f"  filament {f.extruded_mm / 1000:.3f} m compared, {f.excluded_mm / 1000:.3f} m left "
+        "out (skirt, brim, support, purge)",
+    ]
