@@ -100,9 +100,15 @@ def cura_command(
         settings.update(
             top_layers=str(solid), bottom_layers=str(solid), initial_bottom_layers=str(solid)
         )
-    if infill > 0:  # Cura derives the line distance from the density (lines, as fabpore's)
-        del settings["infill_line_distance"]
-        settings.update(infill_sparse_density=f"{100 * infill:g}", infill_pattern="lines")
+    if infill > 0:  # lines, as fabpore's; the distance given: CuraEngine alone does not
+        # evaluate the definitions' formulas (Cura's front end does), so it would keep the
+        # default 2 mm whatever the density
+        width = float(CURA_EXTRUDER["machine_nozzle_size"])  # Cura's default line width
+        settings.update(
+            infill_sparse_density=f"{100 * infill:g}",
+            infill_pattern="lines",
+            infill_line_distance=f"{width / infill:g}",
+        )
     settings.update(extra or {})
     for k, v in settings.items():
         cmd += ["-s", f"{k}={v}"]

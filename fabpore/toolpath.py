@@ -912,7 +912,10 @@ def _plan_island(
         if solid is not None:
             inner_solid = offset.offset(loops[-1], -s / 2)
         if density > 0 and solid != "all":
-            inner_region = offset.offset(loops[-1], -s)
+            # full density is solid infill by another name (PrusaSlicer's 100 %): it ends
+            # where solid lines do, or a strip a half spacing wide inside the last loop stays
+            # bare (fig3a at --infill 1: 0.9 % of every section)
+            inner_region = offset.offset(loops[-1], -s / 2 if density >= 1 else -s)
     solid_part = offset.empty()
     if solid == "all":
         solid_part = inner_solid

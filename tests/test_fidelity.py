@@ -64,9 +64,10 @@ def test_fabpores_full_infill_print_is_faithful_and_keeps_every_pore(ring: Path)
     doc = _info(str(ring / "ring.toml"), "--gcode", str(g))
     entry = doc["gcode"][0]
     assert entry["parts"] == ["ring"] and entry["layers"] == 50 == len(entry["per_layer"])
-    # the acceptance from the file a printer gets: IoU ≥ 0.9 on every layer
-    assert entry["iou_min"] >= 0.9 and entry["iou_mean"] >= 0.97
-    assert entry["covered_share"] >= 0.97 and entry["outside_share"] <= 0.01
+    # the acceptance from the file a printer gets: IoU ≥ 0.9 on every layer; and no
+    # bare strip inside the last loop (full infill ending a spacing inside it: 0.988)
+    assert entry["iou_min"] >= 0.99 and entry["iou_mean"] >= 0.995
+    assert entry["covered_share"] >= 0.995 and entry["outside_share"] <= 0.005
     assert entry["outline_share"] >= 0.98
     assert entry["pores"] > 0 and entry["pores_open"] == entry["pores"]
     assert entry["printed_height"] == pytest.approx(10.0) and entry["height"] == pytest.approx(10)
