@@ -8,14 +8,15 @@ reads) is compared layer by layer with the design it claims to print:
   bead leaves it; skirts, brims, supports, wipe and prime towers and custom (purge) moves are
   left out (:data:`EXCLUDED_KINDS`);
 - the **section** is the solid's exact cross-section at the layer's mid-height (the part's
-  base on the bed at z = 0), moved in XY by one shift for the whole file: the one that puts
-  the middle of the sections' extent on the middle of the deposits' (slicers place a part
-  where they like; fabpore at the bed's centre);
+  base on the bed at z = 0), moved in XY by one shift for the whole file: the one of most
+  overlap (:func:`_best_shift`, from the middle of the two extents; slicers place a part
+  where they like, fabpore at the bed's centre);
 - per layer: the intersection over union of the two (**IoU**), the share of the section
-  covered, the share of the deposit outside it, and the section's **pores** (its holes of at
-  least :data:`MIN_PORE_AREA`): a pore is **open** when at least half its area is left
-  uncovered (:data:`PORE_OPEN_SHARE`). A through-pore that survives slicing is open in every
-  layer it crosses; one filled by solid layers or dropped walls is not.
+  covered, the share of the deposit outside it, the share of the section's edges (outer and
+  the holes') the beads reach (**outline**: where the walls are, with or without infill), and
+  the section's **pores** (its holes of at least :data:`MIN_PORE_AREA`): a pore is **open**
+  when at least half its area is left uncovered (:data:`PORE_OPEN_SHARE`). A through-pore
+  that survives slicing is open in every layer it crosses; one a slicer fills is not.
 
 The issue's acceptance measures fidelity from the toolpaths (IoU ≥ 0.9 on fig3a and fig3b);
 this module measures it from the file a printer receives, for any slicer.

@@ -38,6 +38,9 @@ _NUMBER = re.compile(NUMBER)
 #: printer goes there, and a picture of it has no scale.
 READ_COORD_LIMIT = 1e6
 _HEADER = re.compile(r"^;\s*([^=;]+?)\s*=\s*(.*?)\s*$")
+_number = _NUMBER.fullmatch
+#: Command words seen (``"G1"``, ``"g01"`` …) and how they are normalised (``"G1"``).
+_HEADS: dict[str, str] = {}
 
 
 @dataclass
@@ -197,16 +200,21 @@ def parse_words(line: str) -> tuple[str, dict[str, float]]:
             return "", {}
     tokens = code.split()
     head = tokens[0]
-    # the common case: space-separated words, each a letter and a plain number
-    if (
-        len(head) > 1
-        and head[0] in "GMTgmt"
-        and head[1:].isdigit()
-        and all(t[0].isalpha() and _NUMBER.fullmatch(t, 1) for t in tokens[1:])
-    ):
-        params = {t[0].upper(): float(t[1:]) for t in tokens[1:]}
-        if all(map(math.isfinite, params.values())):
-            return head[0].upper() + str(int(head[1:])), params
+    # the common case: space-separated words, each a letter and a plain number (one pass)
+    cmd = _HEADS.get(head)
+    if cmd is None and len(head) > 1 and head[0] in "GMTgmt" and head[1:].isdigit():
+        cmd = head[0].upper() + str(int(head[1:]))
+        if len(_HEADS) < 4096:
+            _HEADS[head] = cmd
+    if cmd is not None:
+        params: dict[str, float] = {}
+        for t in tokens[1:]:
+            if not (t[0].isalpha() and _number(t, 1)):
+                break
+            params[t[0].upper()] = float(t[1:])
+        else:
+            if all(map(math.isfinite, params.values())):
+                return cmd, params
     words = _WORD.findall(code)
     if not words:
         raise ValueError(code)
@@ -340,16 +348,19 @@ def parse_gcode(
         if layer is not None and len(run_xy) >= 2 and paths:
             xy = np.array(run_xy)
             e = np.array(run_e)
-            seg = np.hypot(*np.diff(xy, axis=0).T)
+            d = xy[1:] - xy[:-1]
+            seg = np.hypot(d[:, 0], d[:, 1])  # > 0: a run's moves move (GCODE_MIN_SEGMENT)
             h = layer.height
-            with np.errstate(divide="ignore", invalid="ignore"):
-                area = e * area_f / seg
-                width = area / h + h * (1 - math.pi / 4) if h > 0 else np.full(len(e), np.nan)
+            if h > 0:
+                width = e * area_f / seg / h + h * (1 - math.pi / 4)
+            else:
+                width = np.full(len(e), np.nan)
             layer.paths.append(ReadPath(run_kind, run_z, xy, e, width))
         run_xy, run_e = [], []
 
+    number = moves = retractions = 0  # counted in locals, set on *out* at the end
+    extruded = 0.0
     for number, raw in enumerate(lines, 1):
-        out.lines += 1
         line = raw.strip()
         if line.startswith(";"):
             c = line[1:].strip()
@@ -394,37 +405,64 @@ def parse_gcode(
         else:
             chords = [p] if cmd in ("G0", "G1") else []
         for p in chords:  # a G1 is its own only chord
-            if any(abs(p.get(k, 0.0)) > READ_COORD_LIMIT for k in "XYZ"):
+            px, py, pz, pe = p.get("X"), p.get("Y"), p.get("Z"), p.get("E")
+            if (
+                (px is not None and abs(px) > READ_COORD_LIMIT)
+                or (py is not None and abs(py) > READ_COORD_LIMIT)
+                or (pz is not None and abs(pz) > READ_COORD_LIMIT)
+            ):
                 out.bad_lines.append((number, line))  # a kilometre off: no printer's move
                 break
-            out.moves += 1
+            moves += 1
             x0, y0, z0 = pos
-            x1 = (x0 if x0 == x0 else 0.0) + p["X"] if rel_xyz and "X" in p else p.get("X", x0)
-            y1 = (y0 if y0 == y0 else 0.0) + p["Y"] if rel_xyz and "Y" in p else p.get("Y", y0)
-            z1 = (z0 if z0 == z0 else 0.0) + p["Z"] if rel_xyz and "Z" in p else p.get("Z", z0)
+            x1 = x0 if px is None else ((x0 if x0 == x0 else 0.0) + px if rel_xyz else px)
+            y1 = y0 if py is None else ((y0 if y0 == y0 else 0.0) + py if rel_xyz else py)
+            z1 = z0 if pz is None else ((z0 if z0 == z0 else 0.0) + pz if rel_xyz else pz)
             de = 0.0
-            if "E" in p:
-                de = p["E"] if rel_e else p["E"] - e_abs
-                e_abs = e_abs + p["E"] if rel_e else p["E"]
+            if pe is not None:
+                de = pe if rel_e else pe - e_abs
+                e_abs = e_abs + pe if rel_e else pe
             moved_xy = (x1 != x0 or y1 != y0) and (
                 abs(x1 - x0) > GCODE_MIN_SEGMENT or abs(y1 - y0) > GCODE_MIN_SEGMENT
             )  # NaN compares unequal, so a first move counts as moved; E needs a known start
             known = x0 == x0 and y0 == y0
-            for i, v in enumerate((x1, y1, z1)):
-                if v == v:
-                    if not v >= lo[i]:
-                        lo[i] = v
-                    if not v <= hi[i]:
-                        hi[i] = v
+            # the bounds of every position (NaN: an axis not known yet), compared inline
+            if x1 == x1:
+                if not x1 >= lo[0]:
+                    lo[0] = x1
+                if not x1 <= hi[0]:
+                    hi[0] = x1
+            if y1 == y1:
+                if not y1 >= lo[1]:
+                    lo[1] = y1
+                if not y1 <= hi[1]:
+                    hi[1] = y1
+            if z1 == z1:
+                if not z1 >= lo[2]:
+                    lo[2] = z1
+                if not z1 <= hi[2]:
+                    hi[2] = z1
             if de > 0 and moved_xy and known:
                 if paths:
                     arrive()
                 pulled = False
-                out.extruded += de
+                extruded += de
                 if layer is not None:
-                    for i, (a, b) in enumerate(((x0, x1), (y0, y1), (z0, z1))):
-                        elo[i] = min(elo[i], a, b)
-                        ehi[i] = max(ehi[i], a, b)
+                    # min(e, a, b) and max(e, a, b) of each axis, as Python's min and max
+                    # compare (a NaN z0 is passed over), inline
+                    for i, a, b in ((0, x0, x1), (1, y0, y1), (2, z0, z1)):
+                        m = elo[i]
+                        if a < m:
+                            m = a
+                        if b < m:
+                            m = b
+                        elo[i] = m
+                        m = ehi[i]
+                        if a > m:
+                            m = a
+                        if b > m:
+                            m = b
+                        ehi[i] = m
                     layer.extruded += de
                     if math.isnan(layer.z):
                         layer.z = float(z1)
@@ -439,7 +477,7 @@ def parse_gcode(
                         run_e.append(de)
             elif moved_xy or de < 0 or z1 != z0:
                 if de < 0 and not moved_xy:
-                    out.retractions += 1
+                    retractions += 1
                     pulled = True
                 if paths and moved_xy and layer is not None:
                     if not trip:
@@ -448,6 +486,8 @@ def parse_gcode(
                     trip.append((x1, y1))
                 flush()
             pos = [x1, y1, z1]
+        if cmd == "G1" or cmd == "G0":
+            continue
         if cmd == "G90":
             rel_xyz = False
         elif cmd == "G91":
@@ -468,6 +508,7 @@ def parse_gcode(
                 pos[i] = 0.0
         elif cmd in ("M104", "M109", "M140", "M190") and ("S" in p or "R" in p):
             out.temperatures.append((cmd, p.get("S", p.get("R", 0.0))))
+    out.lines, out.moves, out.retractions, out.extruded = number, moves, retractions, extruded
     flush()
     if paths:
         arrive()

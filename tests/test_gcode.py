@@ -215,3 +215,44 @@ def test_vectorised_numbers_match_fmt() -> None:
     for d in (3, 5):
         got = numbers(np.round(v, d), d)
         assert got == [fmt(x, d) for x in np.round(v, d)]
+
+
+def test_the_reader_follows_relative_moves_resets_and_unknown_axes() -> None:
+    from fabpore.gcodeio import parse_gcode
+
+    g = parse_gcode(
+        [
+            "G1 X5 Y5 E1",  # E before a known start: not counted, no path
+            ";LAYER:0",
+            "G1 X10 Y10",  # Z never given: the layer's z stays unknown (NaN)
+            "G1 X20 Y10 E1.5",  # absolute E: 0.5 fed
+            "G91",
+            "G1 X0 Y5 E1.75",  # relative XYZ, absolute E still: 0.25 fed
+            "G90",
+            "G92 E0",
+            "G1 X30 Y15 E0.5",  # 0.5 fed
+            "G1 X1000001 Y0",  # a kilometre off: a bad line, no move
+            "M83",
+            "G1 E-1",  # a retraction
+            "G1 Z0.2",
+            ";LAYER:1",
+            "G1 X40 Y15 E0.4",  # relative E: 0.4 fed
+        ]
+    )
+    assert g.lines == 15 and g.moves == 8 and g.retractions == 1
+    assert [n for n, _ in g.bad_lines] == [10]
+    assert g.extruded == pytest.approx(0.5 + 0.25 + 0.5 + 0.4)
+    lay0, lay1 = g.layers
+    assert math.isnan(lay0.z) and lay0.extruded == pytest.approx(1.25)
+    # at an unknown z each segment is a path of its own, of unknown width
+    assert [p.xy.tolist() for p in lay0.paths] == [
+        [[10, 10], [20, 10]],
+        [[20, 10], [20, 15]],
+        [[20, 15], [30, 15]],
+    ]
+    assert all(np.isnan(p.width).all() for p in lay0.paths)
+    assert lay1.z == pytest.approx(0.2) and lay1.paths[0].xy.tolist() == [[30, 15], [40, 15]]
+    assert g.bounds[:, :2].tolist() == [[5, 5], [40, 15]] and g.bounds[:, 2].tolist() == [0.2] * 2
+    # the extrusions' bounds: layers' moves only, an unknown z passed over
+    assert g.extrusion_bounds[:, :2].tolist() == [[10, 10], [40, 15]]
+    assert g.extrusion_bounds[:, 2].tolist() == [0.2, 0.2]
