@@ -40,14 +40,17 @@ __all__ = [
     "EXCLUDED_KINDS",
     "MIN_PORE_AREA",
     "PORE_OPEN_SHARE",
+    "Aligned",
     "Fidelity",
     "LayerFidelity",
+    "align",
     "compare",
     "deposit",
     "deposit_region",
     "describe",
     "excluded",
     "holes",
+    "measure_layer",
 ]
 
 #: ``;TYPE:`` words (lower case, as part of the kind) whose moves are not the part: skirt and
@@ -381,26 +384,35 @@ def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> Layer
     )  # fmt: skip
 
 
-def compare(
-    solids: Sequence[Any], read: GcodeRead, *, where: str, workers: int | None = None
-) -> Fidelity:
-    """The file *read* (paths kept) against the union of *solids* (design coordinates).
+@dataclass(frozen=True)
+class Aligned:
+    """A file's part layers with the design's sections moved onto them (:func:`align`).
 
-    Parameters
+    Attributes
     ----------
-    solids : sequence of Solid
-        The part(s) the file prints, together (one part, or a cascade's parts nested).
-    read : GcodeRead
-        :func:`fabpore.gcodeio.read_gcode` of the file, with ``paths=True``.
-    where : str
-        The file, for error messages.
-    workers : int, optional
-        Processes measuring the layers (forked; default: the cores, 1: in this process).
-        The figures do not depend on it.
+    layers : list of (ReadLayer, list of ReadPath)
+        The file's layers that extrude part of the design, each with those paths.
+    sections : list of shapely geometry
+        The design's section at each of those layers' mid-heights, moved by *shift*.
+    shift : (2,) float64
+        What was added to the design's XY, mm.
+    height : float
+        The design's height, mm.
+    excluded_mm, extruded_mm : float
+        Filament left out (:data:`EXCLUDED_KINDS`) and compared, mm.
+    """
 
-    Returns
-    -------
-    Fidelity
+    layers: list[tuple[Any, list[ReadPath]]]
+    sections: list[Any]
+    shift: np.ndarray
+    height: float
+    excluded_mm: float
+    extruded_mm: float
+
+
+def align(solids: Sequence[Any], read: GcodeRead, *, where: str) -> Aligned:
+    """The layers of the file *read* (paths kept) and the union of *solids* (design
+    coordinates) sliced at their mid-heights and moved onto them by the shift of most overlap.
 
     Raises
     ------
@@ -457,11 +469,50 @@ def compare(
         0.5 * (lo_d + hi_d) - 0.5 * (lo_s + hi_s),
     )
     moved = shapely.transform(np.asarray(sections, dtype=object), lambda c: c + shift)
+    return Aligned(kept, moved.tolist(), shift, z1 - z0, excluded_mm, extruded_mm)
+
+
+def compare(
+    solids: Sequence[Any], read: GcodeRead, *, where: str, workers: int | None = None
+) -> Fidelity:
+    """The file *read* (paths kept) against the union of *solids* (design coordinates).
+
+    Parameters
+    ----------
+    solids : sequence of Solid
+        The part(s) the file prints, together (one part, or a cascade's parts nested).
+    read : GcodeRead
+        :func:`fabpore.gcodeio.read_gcode` of the file, with ``paths=True``.
+    where : str
+        The file, for error messages.
+    workers : int, optional
+        Processes measuring the layers (forked; default: the cores, 1: in this process).
+        The figures do not depend on it.
+
+    Returns
+    -------
+    Fidelity
+
+    Raises
+    ------
+    InputError
+        As :func:`align`.
+    """
+    a = align(solids, read, where=where)
     tasks = [
         (lay.index, lay.z, lay.height, sec, paths)
-        for (lay, paths), sec in zip(kept, moved.tolist(), strict=True)
+        for (lay, paths), sec in zip(a.layers, a.sections, strict=True)
     ]
-    return Fidelity(_measure(tasks, workers), shift, z1 - z0, excluded_mm, extruded_mm)
+    return Fidelity(_measure(tasks, workers), a.shift, a.height, a.excluded_mm, a.extruded_mm)
+
+
+def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:
+    """The figures of *a*'s layer *k* (an index into ``a.layers``) and its deposit (shapely
+    polygons), for a picture."""
+    lay, paths = a.layers[k]
+    dep = deposit_region(paths)
+    fig = _layer(lay.index, lay.z, lay.height, a.sections[k], dep)
+    return fig, shapely.multipolygons(list(offset.polygons(dep)[0]))
 
 
 #: Layers a worker measures at a time (:func:`_measure`).

@@ -54,6 +54,24 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -
         raise
 
 
+def check_readable(path: str | os.PathLike[str]) -> Path:
+    """*path* as a Path if it names a file that can be read; checked before any work.
+
+    Raises
+    ------
+    InputError
+        No such file, a directory, or no permission to read it (exit code 2).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputError(str(path), "no such file")
+    if p.is_dir():
+        raise InputError(str(path), "is a directory, not a file")
+    if not os.access(p, os.R_OK):
+        raise InputError(str(path), "cannot be read (permission denied)")
+    return p
+
+
 def check_writable(path: str | os.PathLike[str]) -> Path:
     """Where an output file given as *path* is written, if it can be; checked before any work.
 

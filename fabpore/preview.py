@@ -1292,6 +1292,126 @@ def gcode_figure(
     return fig
 
 
+#: Colours of the fidelity picture (``preview DESIGN --gcode FILE``).
+FIDELITY_COLOURS = {
+    "covered": "#66bb6a",  # green: the design, where beads cover it
+    "missing": "#ffa726",  # orange: the design, bare
+    "outside": "#e53935",  # red: beads outside the design
+    "edge": "#202020",
+}
+
+#: Default size of the fidelity picture, px.
+FIDELITY_SIZE = (1200, 1000)
+
+
+def fidelity_figure(
+    design: Any,
+    path: str | Path,
+    *,
+    layer: int | None = None,
+    z: float | None = None,
+    realization: int | None = None,
+    seed: int | None = None,
+    width_px: int | None = None,
+    height_px: int | None = None,
+    dpi: float = PREVIEW_DPI,
+) -> Any:
+    """One layer of a G-code file over the design's exact section there
+    (:mod:`fabpore.fidelity`): the section where beads cover it, where it is bare, the beads
+    outside it, the section's edges, and the layer's figures in the title.
+
+    Parameters
+    ----------
+    design : Design
+        A single part, or a cascade printed nested (all its parts in the one file).
+    path : path
+        The G-code file, any slicer's.
+    layer : int, optional
+        The file's layer (its ``;LAYER:`` number as read; default: the middle one).
+    z : float, optional
+        Or the layer printing at height Z, mm.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read or compared (see :func:`fabpore.fidelity.align`), no such
+        layer, bad size.
+    """
+    from matplotlib.patches import Patch, PathPatch
+
+    from fabpore import fidelity
+    from fabpore.fileio import check_readable
+    from fabpore.gcodeio import read_gcode
+    from fabpore.model import build_solids
+
+    w, h = width_px or FIDELITY_SIZE[0], height_px or FIDELITY_SIZE[1]
+    check_size(w, h, dpi)
+    check_readable(path)
+    solids = build_solids(design, realization=realization, seed=seed)
+    read = read_gcode(path)
+    if not read.layers:
+        raise InputError(str(path), "has no ;LAYER: or ;LAYER_CHANGE comments")
+    a = fidelity.align(solids, read, where=str(path))
+    numbers = [lay.index for lay, _ in a.layers]
+    if layer is not None:
+        if layer not in numbers:
+            raise InputError(
+                "--layer",
+                f"{path} prints the design in layers {numbers[0]}..{numbers[-1]}, not {layer}",
+            )
+        k = numbers.index(layer)
+    else:
+        k = pick_layer(np.array([lay.z for lay, _ in a.layers]), layer=None, z=z, where=str(path))
+    figs, dep = fidelity.measure_layer(a, k)
+    section = a.sections[k]
+    import shapely
+
+    fig = new_figure(w, h, dpi)
+    ax = fig.add_subplot(fig.add_gridspec(1, 1, left=0.07, right=0.95, top=0.88, bottom=0.12)[0])
+    pieces = {
+        "covered": shapely.intersection(section, dep),
+        "missing": shapely.difference(section, dep),
+        "outside": shapely.difference(dep, section),
+    }
+    for name, geom in pieces.items():
+        mp = _polygon_path(geom)
+        if mp is not None:
+            ax.add_patch(PathPatch(mp, facecolor=FIDELITY_COLOURS[name], edgecolor="none"))
+    for line in shapely.get_parts(shapely.boundary(section)):
+        xy = np.asarray(line.coords)
+        ax.plot(xy[:, 0], xy[:, 1], color=FIDELITY_COLOURS["edge"], lw=0.6)
+    b = np.asarray(shapely.bounds(shapely.union(section, dep)), dtype=float)
+    pad = 0.04 * max(b[2] - b[0], b[3] - b[1], 1.0)
+    ax.set_xlim(b[0] - pad, b[2] + pad)
+    ax.set_ylim(b[1] - pad, b[3] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    lay = a.layers[k][0]
+    outline = 100 * figs.outline_covered / figs.outline if figs.outline else 100.0
+    pores = f", pores open {figs.pores_open} of {figs.pores}" if figs.pores else ""
+    ax.set_title(
+        f"{Path(path).name}, layer {lay.index} (z {lay.z:.2f} mm) over {design.name}'s section\n"
+        f"IoU {figs.iou:.4f}: {100 * figs.covered_area / max(figs.section_area, 1e-12):.1f} % "
+        f"of the section covered, "
+        f"{100 * (figs.deposit_area - figs.covered_area) / max(figs.deposit_area, 1e-12):.1f} % "
+        f"of the beads outside it, {outline:.1f} % of its edges reached{pores}",
+        fontsize=10,
+    )
+    ax.legend(
+        handles=[
+            Patch(color=FIDELITY_COLOURS["covered"], label="design, covered by beads"),
+            Patch(color=FIDELITY_COLOURS["missing"], label="design, bare"),
+            Patch(color=FIDELITY_COLOURS["outside"], label="beads outside the design"),
+        ],
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.07),
+        ncol=3,
+        frameon=False,
+    )
+    return fig
+
+
 def render_design(design: Any, **kwargs: Any) -> bytes:
     """PNG bytes of a design's preview.
 

@@ -242,3 +242,27 @@ def test_excluded_kinds() -> None:
         assert fidelity.excluded(kind), kind
     for kind in ("", "WALL-OUTER", "External perimeter", "outer", "thin", "Gap fill", "FILL"):
         assert not fidelity.excluded(kind), kind
+
+
+def test_preview_draws_a_layer_of_the_file_over_the_section(ring: Path, tmp_path: Path) -> None:
+    from PIL import Image
+
+    g = _gcode(ring, "walls")
+    png = tmp_path / "f.png"
+    design = str(ring / "ring.toml")
+    proc = run_cli("preview", design, "--gcode", str(g), "--layer", "7", "-o", str(png))
+    assert proc.returncode == 0, proc.stderr
+    with Image.open(png) as im:
+        assert im.size == (1200, 1000)
+        colours = {c for _, c in im.convert("RGB").getcolors(1 << 20)}
+    # the section covered (green) and bare inside the walls (orange): both drawn
+    assert (0x66, 0xBB, 0x6A) in colours and (0xFF, 0xA7, 0x26) in colours
+    for args, words in (
+        (["--layer", "50"], "prints the design in layers 0..49, not 50"),
+        (["--view", "model"], "draws a view of its own"),
+    ):
+        proc = run_cli("preview", design, "--gcode", str(g), "-o", str(png), *args)
+        assert proc.returncode == 2 and words in proc.stderr, proc.stderr
+    proc = run_cli("preview", str(g), "--gcode", str(g), "-o", str(tmp_path / "x.png"))
+    assert proc.returncode == 2 and "DESIGN is one" in proc.stderr
+    assert not (tmp_path / "x.png").exists()

@@ -58,6 +58,7 @@ def _fmt(v: object) -> str:
 def run(args: argparse.Namespace) -> int:
     from fabpore.design import load_design
     from fabpore.errors import InputError
+    from fabpore.fileio import check_readable
     from fabpore.model import build_solids, design_info
 
     if args.line_width is not None and not args.line_width > 0:
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     design = load_design(args.design)
     files = list(args.gcode or [])
     for path in files:
-        _check_readable(path)
+        check_readable(path)
     with slab_executor(args) as ex:
         solids = build_solids(design, realization=args.realization, seed=args.seed, executor=ex)
         doc = design_info(
@@ -103,20 +104,6 @@ def run(args: argparse.Namespace) -> int:
         for line in describe(fid, entry["file"], ", ".join(entry["parts"])):
             print(line)
     return 0
-
-
-def _check_readable(path: str) -> None:
-    """A ``--gcode`` file that can be read, else exit 2 naming it (before any solid is built)."""
-    import os
-
-    from fabpore.errors import InputError
-
-    if not os.path.exists(path):
-        raise InputError(path, "no such file")
-    if os.path.isdir(path):
-        raise InputError(path, "is a directory, not a G-code file")
-    if not os.access(path, os.R_OK):
-        raise InputError(path, "cannot be read (permission denied)")
 
 
 def _compare(

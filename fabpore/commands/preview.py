@@ -71,6 +71,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="model view: shade in orange the boundary that faces down more than 45° from the "
         "vertical (what would need bridging or support) and give its share",
     )
+    p.add_argument(
+        "--gcode",
+        default=None,
+        metavar="FILE.gcode",
+        help="draw how a G-code file (any slicer's) prints the design: one of its layers "
+        "over the exact section, covered, bare and outside (--layer: the file's layer "
+        "number; the figures of info --gcode)",
+    )
     from fabpore.pipeline import add_slicing_arguments
 
     add_slicing_arguments(p)
@@ -95,7 +103,23 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     from fabpore import preview
 
-    if preview.is_gcode_path(args.design):
+    if args.gcode is not None:
+        from fabpore.design import load_design
+
+        if preview.is_gcode_path(args.design):
+            raise InputError("--gcode", "compares a G-code file with a design: DESIGN is one")
+        if args.view is not None:
+            raise InputError("--gcode", f"draws a view of its own, not --view {args.view}")
+        design = load_design(args.design)
+        fig = preview.fidelity_figure(
+            design,
+            args.gcode,
+            realization=args.realization,
+            seed=args.seed,
+            **common,
+        )
+        what = f"layer of {Path(args.gcode).name} over {design.name}"
+    elif preview.is_gcode_path(args.design):
         fig = preview.gcode_figure(args.design, view=args.view or "layers", **common)
         what = f"{args.view or 'layers'} view of {Path(args.design).name}"
     else:
