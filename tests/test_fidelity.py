@@ -234,6 +234,8 @@ def test_the_text_output_says_the_figures(ring: Path) -> None:
     text = proc.stdout
     assert f"gcode {g} (ring): 50 layers, 10.00 of 10.00 mm printed" in text
     assert "IoU" in text and "pores open" in text and "walls' edges reached" in text
+    quiet = run_cli("info", str(ring / "ring.toml"), "--gcode", str(g), "-q")
+    assert quiet.returncode == 0 and quiet.stdout == "" and quiet.stderr == ""
 
 
 def test_excluded_kinds() -> None:

@@ -87,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(doc))
         return 0
+    if args.quiet:  # -q: the checks ran (exit 2 on bad input), nothing to say
+        return 0
     print(f"design: {doc['design']}")
     for part in doc["parts"]:
         print(f"part {part['name']}:")
