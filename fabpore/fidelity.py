@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -191,6 +191,10 @@ class LayerFidelity:
         The length of the section's edges (outer and the holes'), and of the part of them
         within :data:`OUTLINE_TOL` of the deposit, mm: where the walls are, with or without
         infill.
+    pore_shapes : (pores,) object
+        The pores (shapely polygons, moved into place), for :meth:`Fidelity.columns`.
+    pore_open : (pores,) bool
+        Which of them are open.
     """
 
     index: int
@@ -205,6 +209,12 @@ class LayerFidelity:
     pore_area_open: float
     outline: float
     outline_covered: float
+    pore_shapes: np.ndarray = field(
+        default_factory=lambda: np.empty(0, dtype=object), repr=False, compare=False
+    )
+    pore_open: np.ndarray = field(
+        default_factory=lambda: np.empty(0, dtype=bool), repr=False, compare=False
+    )
 
     @property
     def iou(self) -> float:
@@ -314,9 +324,59 @@ class Fidelity:
         total = self._sum("pore_area")
         return self._sum("pore_area_open") / total if total > 0 else 1.0
 
+    def columns(self) -> tuple[int, int, int, int]:
+        """The pores as columns through the layers: ``(columns, open in every layer they
+        cross, columns from the first layer to the last, of which open all the way)``.
+
+        A pore of one layer and one of the next belong to one column when they overlap
+        (their intersection has area); a column is its pores linked that way, so a channel
+        that splits or merges is one column. A column from the file's first part layer to
+        its last is a vertical through-pore of the print (a ring's bore among them), open
+        only if no layer fills it.
+        """
+        owner: list[int] = []  # union-find over every pore of every layer
+        base = []
+        for lay in self.layers:
+            base.append(len(owner))
+            owner.extend(range(len(owner), len(owner) + lay.pores))
+
+        def find(i: int) -> int:
+            while owner[i] != i:
+                owner[i] = owner[owner[i]]
+                i = owner[i]
+            return i
+
+        for k in range(len(self.layers) - 1):
+            a, b = self.layers[k], self.layers[k + 1]
+            if not (a.pores and b.pores):
+                continue
+            i, j = shapely.STRtree(b.pore_shapes).query(a.pore_shapes, predicate="intersects")
+            if len(i):
+                area = shapely.area(shapely.intersection(a.pore_shapes[i], b.pore_shapes[j]))
+                for x, y in zip(i[area > 0].tolist(), j[area > 0].tolist(), strict=True):
+                    ra, rb = find(base[k] + x), find(base[k + 1] + y)
+                    if ra != rb:
+                        owner[max(ra, rb)] = min(ra, rb)
+        if not owner:
+            return 0, 0, 0, 0
+        roots = np.array([find(i) for i in range(len(owner))])
+        shut = np.concatenate([~lay.pore_open for lay in self.layers if lay.pores])
+        layer_of = np.concatenate(
+            [np.full(lay.pores, k) for k, lay in enumerate(self.layers) if lay.pores]
+        )
+        cols, inverse = np.unique(roots, return_inverse=True)
+        closed = np.bincount(inverse, weights=shut, minlength=len(cols)) > 0
+        first = np.full(len(cols), len(self.layers))
+        last = np.full(len(cols), -1)
+        np.minimum.at(first, inverse, layer_of)
+        np.maximum.at(last, inverse, layer_of)
+        through = (first == 0) & (last == len(self.layers) - 1)
+        return len(cols), int((~closed).sum()), int(through.sum()), int((through & ~closed).sum())
+
     def summary(self) -> dict[str, Any]:
         """The ``info --json`` figures of the file (without its per-layer list)."""
         worst, at = self.iou_min
+        cols, cols_open, through, through_open = self.columns()
         return {
             "layers": len(self.layers),
             "height": round(self.height, 4),
@@ -332,6 +392,10 @@ class Fidelity:
             "pores": self.pores,
             "pores_open": self.pores_open,
             "pore_volume_open_share": round(self.pore_volume_open_share, 5),
+            "pore_columns": cols,
+            "pore_columns_open": cols_open,
+            "through_columns": through,
+            "through_columns_open": through_open,
             "extruded_mm": round(self.extruded_mm, 3),
             "excluded_mm": round(self.excluded_mm, 3),
         }
@@ -345,6 +409,7 @@ def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> Layer
     covered = float((sec ^ dep).area()) if sec_area > 0 and dep_area > 0 else 0.0
     h = holes(section)
     n_open, pore_area, open_area = 0, 0.0, 0.0
+    is_open = np.zeros(len(h), dtype=bool)
     if len(h):
         areas = shapely.area(h)
         pore_area = float(areas.sum())
@@ -357,7 +422,8 @@ def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> Layer
                 piece, hole_of = shapely.STRtree(h).query(reps, predicate="within")
                 np.add.at(filled, hole_of, shapely.area(inside)[piece])
         left = np.clip(areas - filled, 0.0, None)
-        n_open = int(np.count_nonzero(left >= PORE_OPEN_SHARE * areas))
+        is_open = left >= PORE_OPEN_SHARE * areas
+        n_open = int(np.count_nonzero(is_open))
         open_area = float(left.sum())
     # the edges' pieces whose point OUTLINE_TOL inside the section (to the left of a ring
     # oriented with its material on the left) lies in a bead: the walls are there
@@ -380,7 +446,7 @@ def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> Layer
         reached = float(length[shapely.contains_xy(beads, probe[:, 0], probe[:, 1])].sum())
     return LayerFidelity(
         index, z, height, sec_area, dep_area, covered, len(h), n_open, pore_area, open_area,
-        outline, reached,
+        outline, reached, h, is_open,
     )  # fmt: skip
 
 
@@ -603,7 +669,9 @@ def describe(f: Fidelity, name: str, parts: str) -> list[str]:
     pores = (
         f"pores open {f.pores_open:,} of {f.pores:,} in all layers "
         f"({100 * f.pores_open / f.pores:.1f} %; {100 * f.pore_volume_open_share:.1f} % of "
-        "their volume uncovered)"
+        f"their volume uncovered); {s['pore_columns']} pore columns, "
+        f"{s['pore_columns_open']} open in every layer; {s['through_columns']} through the "
+        f"print from its first layer to its last, {s['through_columns_open']} open"
         if f.pores
         else "no pores in its layers"
     )

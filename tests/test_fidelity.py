@@ -70,6 +70,8 @@ def test_fabpores_full_infill_print_is_faithful_and_keeps_every_pore(ring: Path)
     assert entry["covered_share"] >= 0.995 and entry["outside_share"] <= 0.005
     assert entry["outline_share"] >= 0.98
     assert entry["pores"] > 0 and entry["pores_open"] == entry["pores"]
+    assert entry["through_columns"] == entry["through_columns_open"] == 1  # the bore
+    assert entry["pore_columns"] == entry["pore_columns_open"] >= 1
     assert entry["printed_height"] == pytest.approx(10.0) and entry["height"] == pytest.approx(10)
     # the alignment found fabpore's own placement: the part's middle on the bed's (110, 110)
     (lo, hi) = np.asarray(doc["parts"][0]["bounds"])[:, :2]
@@ -116,6 +118,11 @@ def test_pores_a_slicer_fills_show_as_closed(ring: Path) -> None:
         else:  # the same to the alignment's tolerance (the fill moved its starting point)
             assert b.iou == pytest.approx(a.iou, abs=0.005) and b.pores_open == a.pores_open
     assert f.pores_open < faithful.pores_open == faithful.pores > 0
+    # as columns: the ring's bore runs through every layer, open in the faithful print and
+    # shut by the three filled layers; every column crossing them is shut too
+    cols, cols_open, through, through_open = faithful.columns()
+    assert through == through_open == 1 and cols == cols_open >= 1
+    assert f.columns()[0] == cols and f.columns()[2:] == (1, 0) and f.columns()[1] < cols
     assert f.pore_volume_open_share < faithful.pore_volume_open_share - 0.01
 
 
