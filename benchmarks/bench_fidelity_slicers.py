@@ -102,15 +102,21 @@ def main() -> None:
             print(f"{design} {tool} done", file=sys.stderr)
     print(f"outputs in {work}; infill 1 on {', '.join(sorted(INFILL))}, none on the others\n")
     print("| design | slicer | part | IoU mean (min) | covered % | outside % | walls' edges "
-          "reached % | pores open | filament m |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+          "reached % | pores open | pore columns open | filament m |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for design, tool, e in rows:
         pores = f"{e['pores_open']:,} / {e['pores']:,}" if e["pores"] else "–"
+        cols = (
+            f"{e['pore_columns_open']} / {e['pore_columns']} (through "
+            f"{e['through_columns_open']} / {e['through_columns']})"
+            if e["pores"]
+            else "–"
+        )
         print(
             f"| {design} | {tool} | {', '.join(e['parts'])} | {e['iou_mean']:.3f} "
             f"({e['iou_min']:.3f}) | {100 * e['covered_share']:.1f} | "
             f"{100 * e['outside_share']:.1f} | {100 * e['outline_share']:.1f} | {pores} | "
-            f"{e['extruded_mm'] / 1000:.2f} |"
+            f"{cols} | {e['extruded_mm'] / 1000:.2f} |"
         )
 
 

@@ -325,53 +325,64 @@ class Fidelity:
         return self._sum("pore_area_open") / total if total > 0 else 1.0
 
     def columns(self) -> tuple[int, int, int, int]:
-        """The pores as columns through the layers: ``(columns, open in every layer they
-        cross, columns from the first layer to the last, of which open all the way)``.
+        """The pores as columns through the layers: ``(columns, columns open in every layer
+        they cross, columns from the file's first part layer to its last, open paths from
+        the first layer to the last)``.
 
         A pore of one layer and one of the next belong to one column when they overlap
         (their intersection has area); a column is its pores linked that way, so a channel
-        that splits or merges is one column. A column from the file's first part layer to
-        its last is a vertical through-pore of the print (a ring's bore among them), open
-        only if no layer fills it.
+        that splits or merges is one column. A column from the first layer to the last is a
+        vertical through-pore of the print (a ring's bore among them); it stays open when
+        its open pores alone still link the first layer to the last (a closed cell beside it
+        that a slicer fills does not shut it; a layer that fills the channel does).
         """
-        owner: list[int] = []  # union-find over every pore of every layer
-        base = []
-        for lay in self.layers:
-            base.append(len(owner))
-            owner.extend(range(len(owner), len(owner) + lay.pores))
-
-        def find(i: int) -> int:
-            while owner[i] != i:
-                owner[i] = owner[owner[i]]
-                i = owner[i]
-            return i
-
+        pores = [lay.pores for lay in self.layers]
+        if not sum(pores):
+            return 0, 0, 0, 0
+        base = np.cumsum([0, *pores])
+        pairs = []  # overlapping pores of consecutive layers, as global indices
         for k in range(len(self.layers) - 1):
             a, b = self.layers[k], self.layers[k + 1]
             if not (a.pores and b.pores):
                 continue
             i, j = shapely.STRtree(b.pore_shapes).query(a.pore_shapes, predicate="intersects")
             if len(i):
-                area = shapely.area(shapely.intersection(a.pore_shapes[i], b.pore_shapes[j]))
-                for x, y in zip(i[area > 0].tolist(), j[area > 0].tolist(), strict=True):
-                    ra, rb = find(base[k] + x), find(base[k + 1] + y)
-                    if ra != rb:
-                        owner[max(ra, rb)] = min(ra, rb)
-        if not owner:
-            return 0, 0, 0, 0
-        roots = np.array([find(i) for i in range(len(owner))])
-        shut = np.concatenate([~lay.pore_open for lay in self.layers if lay.pores])
-        layer_of = np.concatenate(
-            [np.full(lay.pores, k) for k, lay in enumerate(self.layers) if lay.pores]
-        )
-        cols, inverse = np.unique(roots, return_inverse=True)
-        closed = np.bincount(inverse, weights=shut, minlength=len(cols)) > 0
-        first = np.full(len(cols), len(self.layers))
-        last = np.full(len(cols), -1)
-        np.minimum.at(first, inverse, layer_of)
-        np.maximum.at(last, inverse, layer_of)
-        through = (first == 0) & (last == len(self.layers) - 1)
-        return len(cols), int((~closed).sum()), int(through.sum()), int((through & ~closed).sum())
+                ok = shapely.area(shapely.intersection(a.pore_shapes[i], b.pore_shapes[j])) > 0
+                here, there = (base[k] + i[ok]).tolist(), (base[k + 1] + j[ok]).tolist()
+                pairs += list(zip(here, there, strict=True))
+        is_open = np.concatenate([lay.pore_open for lay in self.layers if lay.pores])
+        layer_of = np.repeat(np.arange(len(self.layers)), pores)
+        last = len(self.layers) - 1
+
+        def components(keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """Each kept pore's column label, and each column's first and last layer."""
+            owner = list(range(len(keep)))
+
+            def find(x: int) -> int:
+                while owner[x] != x:
+                    owner[x] = owner[owner[x]]
+                    x = owner[x]
+                return x
+
+            for x, y in pairs:
+                if keep[x] and keep[y]:
+                    rx, ry = find(x), find(y)
+                    if rx != ry:
+                        owner[max(rx, ry)] = min(rx, ry)
+            idx = np.flatnonzero(keep)
+            labels = np.unique([find(x) for x in idx.tolist()], return_inverse=True)[1]
+            n = int(labels.max()) + 1 if len(labels) else 0
+            lo, hi = np.full(n, last + 1), np.full(n, -1)
+            np.minimum.at(lo, labels, layer_of[idx])
+            np.maximum.at(hi, labels, layer_of[idx])
+            return labels, lo, hi
+
+        labels, lo, hi = components(np.ones(len(is_open), dtype=bool))
+        shut = np.bincount(labels, weights=~is_open, minlength=len(lo)) > 0
+        _, olo, ohi = components(is_open)
+        through = int(((lo == 0) & (hi == last)).sum())
+        through_open = int(((olo == 0) & (ohi == last)).sum())
+        return len(lo), int((~shut).sum()), through, through_open
 
     def summary(self) -> dict[str, Any]:
         """The ``info --json`` figures of the file (without its per-layer list)."""
