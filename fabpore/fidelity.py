@@ -677,23 +677,26 @@ def describe(f: Fidelity, name: str, parts: str) -> list[str]:
     s = f.summary()
     worst, at = f.iou_min
     dx, dy = s["shift"]
-    pores = (
-        f"pores open {f.pores_open:,} of {f.pores:,} in all layers "
-        f"({100 * f.pores_open / f.pores:.1f} %; {100 * f.pore_volume_open_share:.1f} % of "
-        f"their volume uncovered); {s['pore_columns']} pore columns, "
-        f"{s['pore_columns_open']} open in every layer; {s['through_columns']} through the "
-        f"print from its first layer to its last, {s['through_columns_open']} open"
-        if f.pores
-        else "no pores in its layers"
-    )
-    return [
+    lines = [
         f"gcode {name} ({parts}): {len(f.layers)} layers, {f.printed_height:.2f} of "
         f"{f.height:.2f} mm printed, the design moved by X{dx:+.3f} Y{dy:+.3f}",
-        f"  IoU {f.iou_mean:.4f} mean, {worst:.4f} lowest (layer {at}), {f.iou_volume:.4f} "
-        f"by volume; {100 * f.covered_share:.2f} % of the design covered, "
-        f"{100 * f.outside_share:.2f} % of the deposit outside it, "
-        f"{100 * f.outline_share:.2f} % of its walls' edges reached",
-        f"  {pores}",
-        f"  filament {f.extruded_mm / 1000:.3f} m compared, {f.excluded_mm / 1000:.3f} m left "
-        "out (skirt, brim, support, purge)",
+        f"  IoU          {f.iou_mean:.4f} mean, {worst:.4f} lowest (layer {at}), "
+        f"{f.iou_volume:.4f} by volume",
+        f"  covered      {100 * f.covered_share:.2f} % of the design; "
+        f"{100 * f.outside_share:.2f} % of the beads outside it",
+        f"  walls        {100 * f.outline_share:.2f} % of the sections' edges reached",
     ]
+    if f.pores:
+        lines += [
+            f"  pores        {f.pores_open:,} of {f.pores:,} open in their layers "
+            f"({100 * f.pore_volume_open_share:.1f} % of their volume bare)",
+            f"  columns      {s['pore_columns_open']} of {s['pore_columns']} open in every "
+            f"layer; {s['through_columns']} through the print, {s['through_columns_open']} open",
+        ]
+    else:
+        lines.append("  pores        none in its layers' sections")
+    lines.append(
+        f"  filament     {f.extruded_mm / 1000:.3f} m compared, {f.excluded_mm / 1000:.3f} m "
+        "left out (skirt, brim, support, purge)"
+    )
+    return lines

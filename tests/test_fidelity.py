@@ -240,7 +240,9 @@ def test_the_text_output_says_the_figures(ring: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
     assert f"gcode {g} (ring): 50 layers, 10.00 of 10.00 mm printed" in text
-    assert "IoU" in text and "pores open" in text and "walls' edges reached" in text
+    for key in ("IoU", "covered", "walls", "pores", "columns", "filament"):
+        assert f"\n  {key} " in text, key
+    assert "  pores        125 of 125 open in their layers" in text
     quiet = run_cli("info", str(ring / "ring.toml"), "--gcode", str(g), "-q")
     assert quiet.returncode == 0 and quiet.stdout == "" and quiet.stderr == ""
 
