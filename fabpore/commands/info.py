@@ -33,7 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE.gcode",
         help="compare a G-code file (fabpore's, PrusaSlicer's, Cura's) with the design: per "
         "layer, the area its beads cover against the exact section (IoU) and the pores left "
-        "open; one file for all the parts (a nested print), or one per part, in order",
+        "open; one file for all the parts (a nested print), or one per part, in order "
+        "(its layers measured by --workers processes)",
     )
     p.add_argument(
         "--filament-diameter",
