@@ -202,6 +202,11 @@ def test_a_cascade_is_compared_part_by_part_or_nested(tmp_path: Path) -> None:
     for e in doc["gcode"]:
         assert e["covered_share"] > 0.85 and e["iou_mean"] > 0.75 and e["outline_share"] > 0.75
     assert doc["gcode"][0]["outline_share"] > 0.9  # the outer ring, two loops wide
+    # each part's file is placed on its own, its middle on the bed's (110, 110): the
+    # alignment finds that placement, thin walls and all
+    for e, part in zip(doc["gcode"], doc["parts"], strict=True):
+        (lo, hi) = np.asarray(part["bounds"])[:, :2]
+        assert e["shift"] == pytest.approx(110.0 - (lo + hi) / 2, abs=0.02), e["parts"]
     both = _info("fig6", "--gcode", str(nested))["gcode"]
     assert len(both) == 1 and both[0]["parts"] == [p["name"] for p in doc["parts"]]
     assert both[0]["covered_share"] > 0.85 and both[0]["iou_mean"] > 0.75
