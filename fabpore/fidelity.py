@@ -44,8 +44,8 @@ __all__ = [
     "Fidelity",
     "LayerFidelity",
     "align",
+    "beads",
     "compare",
-    "deposit",
     "deposit_region",
     "describe",
     "excluded",
@@ -71,7 +71,7 @@ OUTLINE_TOL = 0.05
 #: The edges are looked at in pieces of at most this length, mm.
 OUTLINE_STEP = 0.05
 
-#: Widths within this of a run's first (mm) are buffered as one line (see :func:`deposit`).
+#: Widths within this of a run's first (mm) are buffered as one line (see :func:`deposit_region`).
 WIDTH_TOL = 0.01
 
 #: Layers the alignment (:func:`_best_shift`) looks at, and its first and last step, mm.
@@ -88,20 +88,6 @@ def excluded(kind: str) -> bool:
     """Whether moves of the ``;TYPE:`` *kind* are left out of the part (see EXCLUDED_KINDS)."""
     k = kind.lower()
     return any(word in k for word in EXCLUDED_KINDS)
-
-
-def deposit(paths: Sequence[ReadPath]) -> Any:
-    """The area the beads of *paths* cover, as shapely polygons (see :func:`deposit_region`).
-
-    Parameters
-    ----------
-    paths : sequence of ReadPath
-
-    Returns
-    -------
-    shapely.MultiPolygon
-    """
-    return shapely.multipolygons(list(offset.polygons(deposit_region(paths))[0]))
 
 
 def deposit_region(paths: Sequence[ReadPath]) -> Any:
@@ -147,17 +133,12 @@ def deposit_region(paths: Sequence[ReadPath]) -> Any:
         np.concatenate(coords), indices=np.repeat(np.arange(len(coords)), [len(c) for c in coords])
     )
     pieces = shapely.orient_polygons(shapely.buffer(lines, np.array(half), quad_segs=3))
-    return offset.union_paths(_ring_paths(pieces))
+    return offset.union_paths(offset.ring_paths(pieces))
 
 
-def _ring_paths(polys: np.ndarray) -> list[np.ndarray]:
-    """Every ring of the polygons *polys* as a closed path without its repeated last vertex,
-    in its own orientation."""
-    rings = shapely.get_rings(shapely.get_parts(polys))
-    xy = shapely.get_coordinates(rings)
-    n = shapely.get_num_coordinates(rings)
-    ends = np.cumsum(n)
-    return [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
+def beads(dep: Any) -> Any:
+    """A deposit region (:func:`deposit_region`) as shapely polygons (a MultiPolygon)."""
+    return shapely.multipolygons(list(offset.polygons(dep)[0]))
 
 
 def holes(section: Any, min_area: float = MIN_PORE_AREA) -> np.ndarray:
@@ -222,6 +203,22 @@ class LayerFidelity:
         union = self.section_area + self.deposit_area - self.covered_area
         return self.covered_area / union if union > 0 else 1.0
 
+    @property
+    def covered_share(self) -> float:
+        """The share of the section the beads cover (0 for an empty section)."""
+        return self.covered_area / self.section_area if self.section_area > 0 else 0.0
+
+    @property
+    def outside_share(self) -> float:
+        """The share of the deposit outside the section (0 for an empty deposit)."""
+        dep = self.deposit_area
+        return (dep - self.covered_area) / dep if dep > 0 else 0.0
+
+    @property
+    def outline_share(self) -> float:
+        """The share of the section's edges the beads reach (1 when it has none)."""
+        return self.outline_covered / self.outline if self.outline else 1.0
+
     def as_dict(self) -> dict[str, Any]:
         """The ``info --json`` entry of the layer (areas in mm², rounded)."""
         return {
@@ -233,7 +230,7 @@ class LayerFidelity:
             "covered_area": round(self.covered_area, 4),
             "pores": self.pores,
             "pores_open": self.pores_open,
-            "outline_share": round(self.outline_covered / self.outline, 5) if self.outline else 1.0,
+            "outline_share": round(self.outline_share, 5),
         }
 
 
@@ -336,11 +333,14 @@ class Fidelity:
         its open pores alone still link the first layer to the last (a closed cell beside it
         that a slicer fills does not shut it; a layer that fills the channel does).
         """
+        from fabpore.graph import components
+
         pores = [lay.pores for lay in self.layers]
-        if not sum(pores):
+        n = sum(pores)
+        if not n:
             return 0, 0, 0, 0
         base = np.cumsum([0, *pores])
-        pairs = []  # overlapping pores of consecutive layers, as global indices
+        here, there = [], []  # overlapping pores of consecutive layers, as global indices
         for k in range(len(self.layers) - 1):
             a, b = self.layers[k], self.layers[k + 1]
             if not (a.pores and b.pores):
@@ -348,41 +348,32 @@ class Fidelity:
             i, j = shapely.STRtree(b.pore_shapes).query(a.pore_shapes, predicate="intersects")
             if len(i):
                 ok = shapely.area(shapely.intersection(a.pore_shapes[i], b.pore_shapes[j])) > 0
-                here, there = (base[k] + i[ok]).tolist(), (base[k + 1] + j[ok]).tolist()
-                pairs += list(zip(here, there, strict=True))
+                here.append(base[k] + i[ok])
+                there.append(base[k + 1] + j[ok])
+        ea = np.concatenate(here) if here else np.empty(0, dtype=np.int64)
+        eb = np.concatenate(there) if there else np.empty(0, dtype=np.int64)
         is_open = np.concatenate([lay.pore_open for lay in self.layers if lay.pores])
         layer_of = np.repeat(np.arange(len(self.layers)), pores)
         last = len(self.layers) - 1
 
-        def components(keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            """Each kept pore's column label, and each column's first and last layer."""
-            owner = list(range(len(keep)))
+        def spanning(count: int, labels: np.ndarray, keep: np.ndarray) -> int:
+            """Columns whose *keep* pores reach from the first layer to the last."""
+            lo, hi = np.full(count, last + 1), np.full(count, -1)
+            np.minimum.at(lo, labels[keep], layer_of[keep])
+            np.maximum.at(hi, labels[keep], layer_of[keep])
+            return int(((lo == 0) & (hi == last)).sum())
 
-            def find(x: int) -> int:
-                while owner[x] != x:
-                    owner[x] = owner[owner[x]]
-                    x = owner[x]
-                return x
-
-            for x, y in pairs:
-                if keep[x] and keep[y]:
-                    rx, ry = find(x), find(y)
-                    if rx != ry:
-                        owner[max(rx, ry)] = min(rx, ry)
-            idx = np.flatnonzero(keep)
-            labels = np.unique([find(x) for x in idx.tolist()], return_inverse=True)[1]
-            n = int(labels.max()) + 1 if len(labels) else 0
-            lo, hi = np.full(n, last + 1), np.full(n, -1)
-            np.minimum.at(lo, labels, layer_of[idx])
-            np.maximum.at(hi, labels, layer_of[idx])
-            return labels, lo, hi
-
-        labels, lo, hi = components(np.ones(len(is_open), dtype=bool))
-        shut = np.bincount(labels, weights=~is_open, minlength=len(lo)) > 0
-        _, olo, ohi = components(is_open)
-        through = int(((lo == 0) & (hi == last)).sum())
-        through_open = int(((olo == 0) & (ohi == last)).sum())
-        return len(lo), int((~shut).sum()), through, through_open
+        count, labels = components(n, ea, eb)
+        shut = np.bincount(labels, weights=~is_open, minlength=count) > 0
+        both = is_open[ea] & is_open[eb]  # the open pores' own links
+        o_count, o_labels = components(n, ea[both], eb[both])
+        every = np.ones(n, dtype=bool)
+        return (
+            count,
+            int((~shut).sum()),
+            spanning(count, labels, every),
+            spanning(o_count, o_labels, is_open),
+        )
 
     def summary(self) -> dict[str, Any]:
         """The ``info --json`` figures of the file (without its per-layer list)."""
@@ -452,9 +443,9 @@ def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> Layer
         ok = length > 0
         i, d, length = i[ok], d[ok], length[ok]
         probe = xy[i] + 0.5 * d + OUTLINE_TOL * np.c_[-d[:, 1], d[:, 0]] / length[:, None]
-        beads = shapely.multipolygons(list(offset.polygons(dep)[0]))
-        shapely.prepare(beads)
-        reached = float(length[shapely.contains_xy(beads, probe[:, 0], probe[:, 1])].sum())
+        zone = beads(dep)
+        shapely.prepare(zone)
+        reached = float(length[shapely.contains_xy(zone, probe[:, 0], probe[:, 1])].sum())
     return LayerFidelity(
         index, z, height, sec_area, dep_area, covered, len(h), n_open, pore_area, open_area,
         outline, reached, h, is_open,
@@ -494,11 +485,17 @@ def align(solids: Sequence[Any], read: GcodeRead, *, where: str) -> Aligned:
     Raises
     ------
     InputError
-        The file extrudes nothing of a part, or its deposit spans more than the design by
-        over :data:`EXTENT_SLACK` mm a side (exit code 2).
+        The file has no layer comments, extrudes nothing of a part, or its deposit spans
+        more than the design by over :data:`EXTENT_SLACK` mm a side (exit code 2).
     """
     from fabpore.pipeline import sections_at
 
+    if not read.layers:
+        raise InputError(
+            where,
+            "has no ;LAYER: or ;LAYER_CHANGE comments: which layer a move belongs to is "
+            "unknown (fabpore, PrusaSlicer and Cura write them)",
+        )
     kept: list[tuple[Any, list[ReadPath]]] = []
     excluded_mm = extruded_mm = 0.0
     for lay in read.layers:
@@ -588,8 +585,7 @@ def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:
     polygons), for a picture."""
     lay, paths = a.layers[k]
     dep = deposit_region(paths)
-    fig = _layer(lay.index, lay.z, lay.height, a.sections[k], dep)
-    return fig, shapely.multipolygons(list(offset.polygons(dep)[0]))
+    return _layer(lay.index, lay.z, lay.height, a.sections[k], dep), beads(dep)
 
 
 #: Layers a worker measures at a time (:func:`_measure`).
@@ -659,22 +655,18 @@ def _best_shift(sections: Sequence[Any], deps: Sequence[Any], start: np.ndarray)
 
 
 def _extent(geoms: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
-    """XY min and max over the non-empty *geoms* (shapely or regions), (2,) each; (None,
-    None) if all are empty."""
-    rows = [
-        g.bounds() if hasattr(g, "to_polygons") else shapely.bounds(g)
-        for g in geoms
-        if not (g.is_empty() if hasattr(g, "to_polygons") else g.is_empty)
-    ]
-    if not rows:
+    """XY min and max over the non-empty shapely *geoms*, (2,) each; (None, None) if all are
+    empty."""
+    b = shapely.bounds(np.asarray(geoms, dtype=object))
+    b = b[np.all(np.isfinite(b), axis=1)]
+    if not len(b):
         return None, None
-    b = np.asarray(rows, dtype=np.float64)
     return b[:, :2].min(axis=0), b[:, 2:].max(axis=0)
 
 
-def describe(f: Fidelity, name: str, parts: str) -> list[str]:
-    """Lines for ``info``'s text output about file *name* printing *parts*."""
-    s = f.summary()
+def describe(f: Fidelity, s: dict[str, Any], name: str, parts: str) -> list[str]:
+    """Lines for ``info``'s text output about file *name* printing *parts*; *s*: the file's
+    :meth:`Fidelity.summary` (its columns are not counted twice)."""
     worst, at = f.iou_min
     dx, dy = s["shift"]
     lines = [

@@ -42,6 +42,7 @@ __all__ = [
     "opening",
     "polygons",
     "region",
+    "ring_paths",
     "rings",
     "union_paths",
 ]
@@ -83,22 +84,34 @@ def region(geom: Any) -> CrossSection:
     GeometryError
         A coordinate beyond :data:`COORD_LIMIT` (or not finite).
     """
+    return from_paths(ring_paths(geom))
+
+
+def ring_paths(geom: Any) -> list[np.ndarray]:
+    """Every ring of the polygons of *geom* (as :func:`region` takes it) as a closed path,
+    (k, 2) float64 without its repeated last vertex, in the ring's own orientation; rings of
+    fewer than three vertices left out.
+
+    Raises
+    ------
+    GeometryError
+        A coordinate beyond :data:`COORD_LIMIT` (or not finite).
+    """
     parts = shapely.get_parts(np.asarray(geom, dtype=object).reshape(-1))
     while np.isin(shapely.get_type_id(parts), (6, 7)).any():  # collections of collections
         parts = shapely.get_parts(parts)
     parts = parts[(shapely.get_type_id(parts) == 3) & ~shapely.is_empty(parts)]
     if len(parts) == 0:
-        return CrossSection()
+        return []
     rings_ = shapely.get_rings(parts)
     xy = shapely.get_coordinates(rings_)
     if len(xy) == 0:
-        return CrossSection()
+        return []
     if not np.abs(xy).max() < COORD_LIMIT:  # NaN fails too
         raise GeometryError("offset", f"coordinates beyond ±{COORD_LIMIT:.3g} mm")
     n = shapely.get_num_coordinates(rings_)
     ends = np.cumsum(n)
-    paths = [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
-    return from_paths(paths)
+    return [xy[e - k : e - 1] for e, k in zip(ends.tolist(), n.tolist(), strict=True) if k >= 4]
 
 
 def from_paths(paths: list[np.ndarray]) -> CrossSection:

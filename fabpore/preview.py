@@ -1348,10 +1348,7 @@ def fidelity_figure(
     check_size(w, h, dpi)
     check_readable(path)
     solids = build_solids(design, realization=realization, seed=seed)
-    read = read_gcode(path)
-    if not read.layers:
-        raise InputError(str(path), "has no ;LAYER: or ;LAYER_CHANGE comments")
-    a = fidelity.align(solids, read, where=str(path))
+    a = fidelity.align(solids, read_gcode(path), where=str(path))
     numbers = [lay.index for lay, _ in a.layers]
     if layer is not None:
         if layer not in numbers:
@@ -1388,14 +1385,12 @@ def fidelity_figure(
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     lay = a.layers[k][0]
-    outline = 100 * figs.outline_covered / figs.outline if figs.outline else 100.0
     pores = f", pores open {figs.pores_open} of {figs.pores}" if figs.pores else ""
     ax.set_title(
         f"{Path(path).name}, layer {lay.index} (z {lay.z:.2f} mm) over {design.name}'s section\n"
-        f"IoU {figs.iou:.4f}: {100 * figs.covered_area / max(figs.section_area, 1e-12):.1f} % "
-        f"of the section covered, "
-        f"{100 * (figs.deposit_area - figs.covered_area) / max(figs.deposit_area, 1e-12):.1f} % "
-        f"of the beads outside it, {outline:.1f} % of its edges reached{pores}",
+        f"IoU {figs.iou:.4f}: {100 * figs.covered_share:.1f} % of the section covered, "
+        f"{100 * figs.outside_share:.1f} % of the beads outside it, "
+        f"{100 * figs.outline_share:.1f} % of its edges reached{pores}",
         fontsize=10,
     )
     ax.legend(

@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     from fabpore.fidelity import describe
 
     for entry, fid in compared:
-        for line in describe(fid, entry["file"], ", ".join(entry["parts"])):
+        for line in describe(fid, entry, entry["file"], ", ".join(entry["parts"])):
             print(line)
     return 0
 
@@ -133,12 +133,6 @@ def _compare(
             read = read_gcode(path, paths=True, filament_diameter=filament_diameter)
         except OSError as exc:
             raise InputError(path, exc.strerror or str(exc)) from None
-        if not read.layers:
-            raise InputError(
-                path,
-                "has no ;LAYER: or ;LAYER_CHANGE comments: which layer a move belongs to is "
-                "unknown (fabpore, PrusaSlicer and Cura write them)",
-            )
         fid = compare(parts, read, where=path, workers=workers)
         entry = {
             "file": path,
