@@ -40,7 +40,7 @@ import shapely
 
 from fabpore._version import __version__
 from fabpore.constants import GCODE_FAN_JOIN, GCODE_MIN_SEGMENT
-from fabpore.machine import nozzle_park_z
+from fabpore.machine import fmt, nozzle_park_z
 from fabpore.paths import BEAD_KINDS, FlatBeads, LayerPlan, flat_beads
 from fabpore.printspec import MIN_PRINT_SPEED, Pause
 from fabpore.profiles import (
@@ -92,14 +92,6 @@ def cross_section(height: float, width: np.ndarray | float) -> np.ndarray | floa
 def width_from_area(height: float, area: np.ndarray | float) -> np.ndarray | float:
     """Inverse of :func:`cross_section`: the width that gives *area* at *height*."""
     return area / height + height * FLOW_SHAPE
-
-
-def fmt(value: float, decimals: int = 3) -> str:
-    """A number written compactly: ``fmt(100.50)`` → ``'100.5'``, ``fmt(-0.0001)`` → ``'0'``."""
-    s = f"{round(float(value), decimals) + 0.0:.{decimals}f}"
-    if "." in s:
-        s = s.rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
 
 
 def fan_duty(layer_time: float, fan: float, fan_max: float, below: float, slowdown: float) -> float:

@@ -27,6 +27,7 @@ __all__ = [
     "arc_centre",
     "arc_turn",
     "command_code",
+    "fmt",
     "nozzle_park_xy",
     "nozzle_park_z",
     "parameters",
@@ -34,6 +35,15 @@ __all__ = [
     "split_command",
     "strip_command",
 ]
+
+
+def fmt(value: float, decimals: int = 3) -> str:
+    """A number written compactly: ``fmt(100.50)`` → ``'100.5'``, ``fmt(-0.0001)`` → ``'0'``
+    (G-code words: the writer's, and the host's own commands)."""
+    s = f"{round(float(value), decimals) + 0.0:.{decimals}f}"
+    if "." in s:
+        s = s.rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
 
 
 def nozzle_park_xy(build_volume: tuple[float, ...]) -> tuple[float, float]:

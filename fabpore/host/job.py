@@ -38,6 +38,7 @@ from fabpore.machine import (
     Limits,
     MachineState,
     command_code,
+    fmt,
     nozzle_park_xy,
     nozzle_park_z,
     parameters,
@@ -560,12 +561,6 @@ def _num(v: float) -> str:
     return f"{v + 0.0:g}"
 
 
-def _exact(v: float) -> str:
-    """A coordinate to the micron and below (an absolute E as slicers write it)."""
-    text = f"{v + 0.0:.6f}".rstrip("0").rstrip(".")
-    return "0" if text in ("", "-0") else text
-
-
 def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str], list[str]]:
     """The user's pause from *state* (the printer's once the commands handed out have run):
     the commands that park the head, and those that bring it back.
@@ -582,21 +577,22 @@ def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str]
     """
     x, y, z = state.logical
     ox, oy, oz = state.offset
+    spot: tuple[float, float] | None = None  # the park in logical coordinates
     if limits is not None:
         zp = nozzle_park_z(z + oz, limits.build_volume[2]) - oz  # physical heights
-        park = limits.park or nozzle_park_xy(limits.build_volume)
-        px, py = park[0] - ox, park[1] - oy
+        sx, sy = limits.park or nozzle_park_xy(limits.build_volume)
+        spot = (sx - ox, sy - oy)
     else:
-        zp, px, py = z + PAUSE_Z_RAISE_MIN, None, None
+        zp = z + PAUSE_Z_RAISE_MIN
     e, r = state.e, HOST_PAUSE_RETRACT
 
     def e_to(target: float, step: float) -> str:
-        return f"G1 E{_exact(step) if state.e_relative else _exact(target)} F{HOST_PAUSE_E_FEED:g}"
+        return f"G1 E{fmt(step if state.e_relative else target, 6)} F{HOST_PAUSE_E_FEED:g}"
 
     def move(code: str, feed: float, **axes: tuple[float, float]) -> str:
         """*axes*: (from, to) each; relative or absolute as the file's mode is."""
         words = " ".join(
-            f"{k}{_exact(b if state.absolute else b - a)}" for k, (a, b) in axes.items()
+            f"{k}{fmt(b if state.absolute else b - a, 6)}" for k, (a, b) in axes.items()
         )
         return f"{code} {words} F{feed:g}"
 
@@ -604,14 +600,15 @@ def park_commands(state: MachineState, limits: Limits | None) -> tuple[list[str]
     park = [e_to(e - r, -r)] if hot else []
     park.append(move("G1", HOST_PAUSE_Z_FEED, Z=(z, zp)))
     back = []
-    if px is not None:
+    if spot is not None:
+        px, py = spot
         park.append(move("G0", HOST_PAUSE_XY_FEED, X=(x, px), Y=(y, py)))
         back.append(move("G0", HOST_PAUSE_XY_FEED, X=(px, x), Y=(py, y)))
     back.append(move("G1", HOST_PAUSE_Z_FEED, Z=(zp, z)))
     if hot:
         back.append(e_to(e, r))
     if state.f > 0:
-        back.append(f"G1 F{_exact(state.f)}")  # the file's feed rate, as it was
+        back.append(f"G1 F{fmt(state.f, 6)}")  # the file's feed rate, as it was
     return park, back
 
 
