@@ -25,9 +25,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_slicing import PRUSA, cura_command, find_cura_defs
 
+from fabpore.design import load_design
+from fabpore.fileio import part_paths
+
 DESIGNS = ("fig1a", "fig1c", "fig3a", "fig3b", "fig5", "fig6")
 INFILL = {"fig1a": 1.0, "fig1c": 1.0, "fig3a": 1.0, "fig3b": 1.0}
-PARTS = {"fig6": 3}
 
 
 def run(cmd: list[str]) -> str:
@@ -37,24 +39,20 @@ def run(cmd: list[str]) -> str:
     return proc.stdout
 
 
-def files(base: Path, n: int, suffix: str) -> list[Path]:
-    stem = base.with_suffix("")
-    return [base] if n == 1 else [Path(f"{stem}-{k}{suffix}") for k in range(1, n + 1)]
-
-
 def slice_all(design: str, work: Path, defs: Path | None) -> dict[str, list[Path]]:
     """Each slicer's G-code files of *design* (one per part)."""
     py = [sys.executable, "-m", "fabpore"]
     infill = INFILL.get(design, 0.0)
-    n = PARTS.get(design, 1)
+    cascade = load_design(design).cascade
+    n = len(cascade.intervals) if cascade is not None else 1  # the parts, one file each
     out: dict[str, list[Path]] = {}
     fab = work / f"{design}-fabpore.gcode"
     run([*py, "gcode", design, "-o", str(fab), "-q", "--layer-height", "0.2", "--perimeters",
          "2", "--infill", str(infill), "--top-layers", "0", "--bottom-layers", "0"])  # fmt: skip
-    out["fabpore"] = files(fab, n, ".gcode")
+    out["fabpore"] = part_paths(fab, n)
     stl = work / f"{design}.stl"
     run([*py, "model", design, "-o", str(stl), "-q"])
-    stls = files(stl, n, ".stl")
+    stls = part_paths(stl, n)
     prusa, cura = [], []
     for k, part in enumerate(stls, 1):
         p = work / f"{design}-{k}-prusa.gcode"
