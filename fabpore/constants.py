@@ -142,6 +142,9 @@ INFO_OVERHANG_ANGLE = 45.0
 
 #: Most voxels used by ``info --detailed`` (the voxel size grows to respect it).
 DETAILED_MAX_VOXELS = 3_000_000
+#: Most voxels a given voxel size (``info --detailed --voxel``) may make: a bool and a
+#: float64 grid of this size take 0.45 GB together.
+DETAILED_MAX_GIVEN_VOXELS = 50_000_000
 #: Mitre limit of perimeter offsets (sharp corners kept up to this × the offset; PrusaSlicer: 3).
 TOOLPATH_MITRE_LIMIT = 3.0
 #: Preview: a dropped area below this × the section area is rounding, not marked.

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -35,6 +35,9 @@ import shapely
 from fabpore import offset
 from fabpore.errors import InputError
 from fabpore.gcodeio import GcodeRead, ReadPath
+
+if TYPE_CHECKING:
+    from fabpore.printed import VoxelGrid
 
 __all__ = [
     "EXCLUDED_KINDS",
@@ -250,6 +253,9 @@ class Fidelity:
         Filament of the moves left out (EXCLUDED_KINDS), mm.
     extruded_mm : float
         Filament of the moves compared, mm.
+    voxels : dict or None
+        The print's voxel figures against the design's (:func:`fabpore.printed.compare`),
+        when :func:`compare` was given a grid.
     """
 
     layers: list[LayerFidelity]
@@ -257,6 +263,7 @@ class Fidelity:
     height: float
     excluded_mm: float
     extruded_mm: float
+    voxels: dict[str, Any] | None = None
 
     @property
     def printed_height(self) -> float:
@@ -400,6 +407,7 @@ class Fidelity:
             "through_columns_open": through_open,
             "extruded_mm": round(self.extruded_mm, 3),
             "excluded_mm": round(self.excluded_mm, 3),
+            **({} if self.voxels is None else {"voxels": self.voxels}),
         }
 
 
@@ -468,6 +476,8 @@ class Aligned:
         The design's height, mm.
     excluded_mm, extruded_mm : float
         Filament left out (:data:`EXCLUDED_KINDS`) and compared, mm.
+    base : float
+        The design's lowest z (the file's z = 0), mm.
     """
 
     layers: list[tuple[Any, list[ReadPath]]]
@@ -476,6 +486,7 @@ class Aligned:
     height: float
     excluded_mm: float
     extruded_mm: float
+    base: float
 
 
 def align(solids: Sequence[Any], read: GcodeRead, *, where: str) -> Aligned:
@@ -543,11 +554,17 @@ def align(solids: Sequence[Any], read: GcodeRead, *, where: str) -> Aligned:
         0.5 * (lo_d + hi_d) - 0.5 * (lo_s + hi_s),
     )
     moved = shapely.transform(np.asarray(sections, dtype=object), lambda c: c + shift)
-    return Aligned(kept, moved.tolist(), shift, z1 - z0, excluded_mm, extruded_mm)
+    return Aligned(kept, moved.tolist(), shift, z1 - z0, excluded_mm, extruded_mm, z0)
 
 
 def compare(
-    solids: Sequence[Any], read: GcodeRead, *, where: str, workers: int | None = None
+    solids: Sequence[Any],
+    read: GcodeRead,
+    *,
+    where: str,
+    workers: int | None = None,
+    grid: VoxelGrid | None = None,
+    design_figures: dict[str, Any] | None = None,
 ) -> Fidelity:
     """The file *read* (paths kept) against the union of *solids* (design coordinates).
 
@@ -562,6 +579,12 @@ def compare(
     workers : int, optional
         Processes measuring the layers (forked; default: the cores, 1: in this process).
         The figures do not depend on it.
+    grid : VoxelGrid, optional
+        Also put the print on this voxel grid and compare it with the design's voxels
+        (:mod:`fabpore.printed`): ``Fidelity.voxels``.
+    design_figures : dict, optional
+        The design's :func:`fabpore.metrics.voxel_figures` on *grid*, if known (``info
+        --detailed``'s of a single part: the same grid), not computed again.
 
     Returns
     -------
@@ -573,11 +596,28 @@ def compare(
         As :func:`align`.
     """
     a = align(solids, read, where=where)
+    cells = None if grid is None else grid.xy(a.shift)
     tasks = [
-        (lay.index, lay.z, lay.height, sec, paths)
+        (lay.index, lay.z, lay.height, sec, paths, cells)
         for (lay, paths), sec in zip(a.layers, a.sections, strict=True)
     ]
-    return Fidelity(_measure(tasks, workers), a.shift, a.height, a.excluded_mm, a.extruded_mm)
+    measured = _measure(tasks, workers)
+    layers = [lay for lay, _ in measured]
+    voxels = None
+    if grid is not None:
+        from fabpore import printed
+
+        nx, ny = grid.shape[:2]
+        rasters = []
+        for _, bits in measured:
+            assert bits is not None  # the tasks had the grid's cells
+            rasters.append(np.unpackbits(bits, count=nx * ny).reshape(nx, ny).astype(bool))
+        tops = np.array([lay.z for lay in layers])
+        heights = np.array([lay.height for lay in layers])
+        env, design = printed.design_masks(solids, grid)
+        deposit = printed.print_mask(tops, heights, rasters, a.base, grid)
+        voxels = printed.compare(env, design, deposit, grid, design_figures)
+    return Fidelity(layers, a.shift, a.height, a.excluded_mm, a.extruded_mm, voxels)
 
 
 def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:
@@ -592,14 +632,24 @@ def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:
 MEASURE_CHUNK = 8
 
 
-def _measure_one(task: tuple[Any, ...]) -> LayerFidelity:
-    index, z, height, section, paths = task
-    return _layer(index, z, height, section, deposit_region(paths))
+def _measure_one(task: tuple[Any, ...]) -> tuple[LayerFidelity, np.ndarray | None]:
+    index, z, height, section, paths, cells = task
+    dep = deposit_region(paths)
+    bits = None
+    if cells is not None:  # the grid's cells at least half covered, packed for the way back
+        from fabpore.raster import covered
+
+        bits = np.packbits(covered(dep.to_polygons(), *cells) >= 0.5)
+    return _layer(index, z, height, section, dep), bits
 
 
-def _measure(tasks: list[tuple[Any, ...]], workers: int | None) -> list[LayerFidelity]:
-    """:func:`_layer` of each task ``(index, z, height, section, paths)``, in order: in this
-    process, or by *workers* forked processes (default: the cores) when there are enough."""
+def _measure(
+    tasks: list[tuple[Any, ...]], workers: int | None
+) -> list[tuple[LayerFidelity, np.ndarray | None]]:
+    """:func:`_layer` of each task ``(index, z, height, section, paths, cells)``, in order,
+    with the deposit on the *cells* ``(origin, h, shape)`` (bit-packed; None without): in
+    this process, or by *workers* forked processes (default: the cores) when there are
+    enough."""
     import os
 
     n = (os.cpu_count() or 1) if workers is None else int(workers)
@@ -691,4 +741,8 @@ def describe(f: Fidelity, s: dict[str, Any], name: str, parts: str) -> list[str]
         f"  filament     {f.extruded_mm / 1000:.3f} m compared, {f.excluded_mm / 1000:.3f} m "
         "left out (skirt, brim, support, purge)"
     )
+    if f.voxels is not None:
+        from fabpore.printed import describe as voxel_lines
+
+        lines += voxel_lines(f.voxels)
     return lines

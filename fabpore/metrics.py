@@ -35,21 +35,32 @@ the solid.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from fabpore.constants import DETAILED_MAX_VOXELS, INFO_OVERHANG_ANGLE, MESH_VOLUME_RTOL
+from fabpore.constants import (
+    DETAILED_MAX_GIVEN_VOXELS,
+    DETAILED_MAX_VOXELS,
+    INFO_OVERHANG_ANGLE,
+    MESH_VOLUME_RTOL,
+)
+from fabpore.errors import InputError
 from fabpore.solid import Solid, used_vertices
 
 __all__ = [
     "axis_meets_solid",
     "detailed_metrics",
+    "envelope_mask",
     "local_thickness",
+    "open_pores",
     "overhang_area",
     "overhang_faces",
     "part_metrics",
     "radial_extent",
+    "voxel_figures",
+    "voxel_grid",
     "voxelize",
 ]
 
@@ -291,30 +302,47 @@ def local_thickness(mask: np.ndarray, h: float) -> np.ndarray:
     """Local thickness (mm) of each True voxel: the diameter of the largest ball in *mask*
     that contains it (0 outside the mask).
 
+    The balls' radii are taken in levels (every voxel to 8, then 15 % apart): a level's
+    centres are the voxels at least r from the phase's edge, and what they reach is where the
+    distance to them is at most r (looked for in the centres' box grown by r). Distances are
+    compared squared: the voxels' squared distances are integers, exact in the float32 of
+    :func:`edt.edtsq` (Felzenszwalb and Huttenlocher's transform, 4-5 × scipy's on these
+    grids).
+
     Parameters
     ----------
     mask : (nx, ny, nz) bool
     h
         Voxel size (mm).
     """
-    from scipy.ndimage import distance_transform_edt
+    import edt
 
     lt = np.zeros(mask.shape, dtype=np.float64)
     if not mask.any():
         return lt
-    d = distance_transform_edt(mask)
-    r_top = float(d.max())
+    # the squared distance to the nearest voxel outside the mask; the grid's border is not
+    # an edge (black_border=False), as scipy's transform, whose figures these are
+    d2 = edt.edtsq(np.ascontiguousarray(mask), black_border=False, parallel=1)
+    r_top = math.sqrt(float(d2.max()))
     levels = []
     r = 1.0
     while r <= r_top:
         levels.append(r)
         r = max(r + 1.0, r * 1.15) if r < 8 else r * 1.15
     for r in levels:
-        centres = d >= r
+        centres = d2 >= r * r
         if not centres.any():
             break
-        reach = distance_transform_edt(~centres) <= r
-        lt[reach & mask] = 2.0 * r * h
+        # the centres' box grown by r: no voxel outside it is within r of a centre
+        box = []
+        for axis in range(3):
+            hit = np.flatnonzero(centres.any(axis=tuple(k for k in range(3) if k != axis)))
+            grow = math.ceil(r) + 1
+            box.append(slice(max(int(hit[0]) - grow, 0), int(hit[-1]) + grow + 1))
+        sub = tuple(box)
+        reach = edt.edtsq(~centres[sub], black_border=False, parallel=1) <= r * r
+        part = lt[sub]
+        part[reach & mask[sub]] = 2.0 * r * h
     lt[mask & (lt == 0)] = h  # phases thinner than one voxel
     return lt
 
@@ -323,6 +351,133 @@ def _percentiles(v: np.ndarray) -> list[float] | None:
     if len(v) == 0:
         return None
     return [float(x) for x in np.percentile(v, [10, 50, 90])]
+
+
+def voxel_grid(
+    parts: Sequence[tuple[np.ndarray, Any]],
+    *,
+    line_width: float = 0.45,
+    voxel: float | None = None,
+    max_voxels: int = DETAILED_MAX_VOXELS,
+) -> tuple[np.ndarray, tuple[int, int, int], float]:
+    """The voxel grid of ``info --detailed`` over *parts*: their envelopes' boxes (an
+    annulus's, else the points' extent).
+
+    Parameters
+    ----------
+    parts : sequence of ((N, 3) float64, Envelope or None)
+        Each part's points and envelope (``None`` or ``"convex"``: the points' hull).
+    line_width
+        The default voxel is half of it (mm).
+    voxel
+        Voxel size (mm); default half the line width, grown by 10 % steps until the grid has
+        at most *max_voxels* voxels.
+
+    Returns
+    -------
+    origin : (3,) float64
+        The centre of voxel (0, 0, 0), mm.
+    shape : (nx, ny, nz)
+    h : float
+        The voxel size, mm.
+
+    Raises
+    ------
+    InputError
+        A given *voxel* makes more than :data:`~fabpore.constants.DETAILED_MAX_GIVEN_VOXELS`
+        voxels (exit code 2).
+    """
+    los, his = [], []
+    for points, env in parts:
+        if env is not None and env.kind == "annulus":
+            cx, cy = env.center
+            ro = env.r_outer
+            los.append([cx - ro, cy - ro, env.z0])
+            his.append([cx + ro, cy + ro, env.z1])
+        else:
+            los.append(points.min(axis=0))
+            his.append(points.max(axis=0))
+    lo, hi = np.min(los, axis=0), np.max(his, axis=0)
+    size = np.maximum(hi - lo, 1e-9)
+    h = voxel if voxel is not None else line_width / 2.0
+    while voxel is None and np.prod(np.ceil(size / h) + 1) > max_voxels:
+        h *= 1.1
+    shape = tuple(int(x) for x in np.ceil(size / h) + 1)
+    n = math.prod(shape)
+    if n > DETAILED_MAX_GIVEN_VOXELS:
+        least = float(np.cbrt(np.prod(size) / DETAILED_MAX_GIVEN_VOXELS))
+        raise InputError(
+            "--voxel",
+            f"{h:g} mm makes {n:,} voxels over {size[0]:.1f} × {size[1]:.1f} × {size[2]:.1f} "
+            f"mm, more than {DETAILED_MAX_GIVEN_VOXELS:,}: use at least {least:.3g} mm",
+        )
+    origin = lo + (size - (np.array(shape) - 1) * h) / 2.0
+    return origin, shape, float(h)  # type: ignore[return-value]
+
+
+def envelope_mask(
+    solid: Solid, envelope: Any, origin: np.ndarray, shape: tuple[int, int, int], h: float
+) -> np.ndarray:
+    """(nx, ny, nz) bool: the voxel centres inside *envelope* (an annulus; ``None`` or
+    ``"convex"``: the convex hull of *solid*'s points)."""
+    grid = np.indices(shape).reshape(3, -1).T * h + origin
+    if envelope is not None and envelope.kind == "annulus":
+        r = np.hypot(grid[:, 0] - envelope.center[0], grid[:, 1] - envelope.center[1])
+        env = (r >= envelope.r_inner) & (r <= envelope.r_outer)
+        env &= (grid[:, 2] >= envelope.z0) & (grid[:, 2] <= envelope.z1)
+    else:
+        from scipy.spatial import Delaunay
+
+        env = Delaunay(solid.points).find_simplex(grid) >= 0
+    return env.reshape(shape)
+
+
+def open_pores(pore: np.ndarray, env: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """The pore voxels connected (by faces) to the outside of the envelope or the grid's
+    border: ``(open (nx, ny, nz) bool, open components, closed components)``."""
+    from scipy import ndimage
+
+    pad = np.pad(~env, 1, constant_values=True)
+    touch = ndimage.binary_dilation(pad)[1:-1, 1:-1, 1:-1]
+    lab, nlab = ndimage.label(pore)
+    open_ids = np.unique(lab[touch & pore])
+    open_ids = open_ids[open_ids > 0]
+    is_open = np.isin(lab, open_ids) if len(open_ids) else np.zeros(pore.shape, dtype=bool)
+    return is_open, len(open_ids), int(nlab - len(open_ids))
+
+
+def voxel_figures(
+    env: np.ndarray, material: np.ndarray, h: float, line_width: float
+) -> dict[str, Any]:
+    """The voxel figures of a part: *material* (nx, ny, nz) bool in the envelope *env*
+    (same shape) on voxels of *h* mm; the pore space is ``env & ~material``.
+
+    Returns
+    -------
+    dict
+        ``voxel`` (mm), ``voxel_porosity``, ``interconnectivity``, ``open_pore_components``,
+        ``closed_pore_components``, ``pore_diameter`` [p10, p50, p90], ``wall_thickness``
+        [p10, p50, p90], ``thin_wall_share``, ``line_width``.
+    """
+    pore = env & ~material
+    is_open, n_open, n_closed = open_pores(pore, env)
+    pore_n = int(pore.sum())
+    open_n = int(is_open.sum())
+    lt_pore = local_thickness(pore, h)
+    lt_wall = local_thickness(material, h)
+    walls = lt_wall[material]
+    env_n = int(env.sum())
+    return {
+        "voxel": float(h),
+        "voxel_porosity": pore_n / env_n if env_n else None,
+        "interconnectivity": open_n / pore_n if pore_n else None,
+        "open_pore_components": n_open,
+        "closed_pore_components": n_closed,
+        "pore_diameter": _percentiles(lt_pore[pore]),
+        "wall_thickness": _percentiles(walls),
+        "thin_wall_share": float((walls < line_width).mean()) if len(walls) else None,
+        "line_width": float(line_width),
+    }
 
 
 def detailed_metrics(
@@ -350,59 +505,10 @@ def detailed_metrics(
     Returns
     -------
     dict
-        ``voxel`` (mm), ``voxel_porosity``, ``interconnectivity``, ``open_pore_components``,
-        ``closed_pore_components``, ``pore_diameter`` [p10, p50, p90], ``wall_thickness``
-        [p10, p50, p90], ``thin_wall_share``, ``line_width``.
+        :func:`voxel_figures`' keys.
     """
-    from scipy import ndimage
-    from scipy.spatial import Delaunay
-
-    pts = solid.points
-    if envelope is not None and envelope.kind == "annulus":
-        cx, cy = envelope.center
-        ro = envelope.r_outer
-        lo = np.array([cx - ro, cy - ro, envelope.z0])
-        hi = np.array([cx + ro, cy + ro, envelope.z1])
-    else:
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-    size = np.maximum(hi - lo, 1e-9)
-    h = voxel if voxel is not None else line_width / 2.0
-    while np.prod(np.ceil(size / h) + 1) > max_voxels:
-        h *= 1.1
-    nx, ny, nz = (int(x) for x in np.ceil(size / h) + 1)
-    shape = (nx, ny, nz)
-    origin = lo + (size - (np.array(shape) - 1) * h) / 2.0
-    grid = np.indices(shape).reshape(3, -1).T * h + origin
-    if envelope is not None and envelope.kind == "annulus":
-        r = np.hypot(grid[:, 0] - envelope.center[0], grid[:, 1] - envelope.center[1])
-        env = (r >= envelope.r_inner) & (r <= envelope.r_outer)
-        env &= (grid[:, 2] >= envelope.z0) & (grid[:, 2] <= envelope.z1)
-    else:
-        env = Delaunay(pts).find_simplex(grid) >= 0
-    env = env.reshape(shape)
-    solid_v = voxelize(solid, origin, shape, h)
-    pore = env & ~solid_v
-    # pores reaching the outside of the envelope (or the grid's border) are open
-    outside = ~env
-    pad = np.pad(outside, 1, constant_values=True)
-    touch = ndimage.binary_dilation(pad)[1:-1, 1:-1, 1:-1]
-    lab, nlab = ndimage.label(pore)
-    open_ids = np.unique(lab[touch & pore])
-    open_ids = open_ids[open_ids > 0]
-    pore_n = int(pore.sum())
-    open_n = int(np.isin(lab, open_ids).sum()) if len(open_ids) else 0
-    lt_pore = local_thickness(pore, h)
-    lt_wall = local_thickness(solid_v, h)
-    walls = lt_wall[solid_v]
-    env_n = int(env.sum())
-    return {
-        "voxel": float(h),
-        "voxel_porosity": pore_n / env_n if env_n else None,
-        "interconnectivity": open_n / pore_n if pore_n else None,
-        "open_pore_components": len(open_ids),
-        "closed_pore_components": int(nlab - len(open_ids)),
-        "pore_diameter": _percentiles(lt_pore[pore]),
-        "wall_thickness": _percentiles(walls),
-        "thin_wall_share": float((walls < line_width).mean()) if len(walls) else None,
-        "line_width": float(line_width),
-    }
+    origin, shape, h = voxel_grid(
+        [(solid.points, envelope)], line_width=line_width, voxel=voxel, max_voxels=max_voxels
+    )
+    env = envelope_mask(solid, envelope, origin, shape, h)
+    return voxel_figures(env, voxelize(solid, origin, shape, h), h, line_width)

@@ -17,7 +17,7 @@ from fabpore.hull import Executor, hull_solid
 from fabpore.metrics import radial_extent
 from fabpore.solid import Solid
 
-__all__ = ["build_solids", "cascade_clearances", "design_info"]
+__all__ = ["build_solids", "cascade_clearances", "design_info", "detailed_line_width"]
 
 
 def build_solids(
@@ -107,6 +107,19 @@ def cascade_clearances(solids: list[Solid]) -> list[dict]:
     return pairs
 
 
+def detailed_line_width(design: Any, line_width: float | None = None) -> float:
+    """The line width of ``info --detailed``'s thin-wall share, mm: *line_width*, else the
+    design's ``[print] line_width``, else its printer profile's (``generic-marlin`` if none
+    is named), else 0.45."""
+    lw = line_width or getattr(design.print, "line_width", None)
+    if lw is None:
+        from fabpore.profiles import load_printer
+
+        printer = load_printer(getattr(design.print, "printer", None) or "generic-marlin")
+        lw = printer.defaults.get("line_width", 0.45)
+    return float(lw or 0.45)
+
+
 def design_info(
     design: Any,
     *,
@@ -116,31 +129,24 @@ def design_info(
     line_width: float | None = None,
     executor: Executor | None = None,
     solids: list[Solid] | None = None,
+    voxel: float | None = None,
 ) -> dict:
     """The ``info --json`` document of a design (keys as DESIGN.md lists them).
 
     *solids*: the design's, if built already (else built here). ``detailed`` adds each
-    part's voxel figures under ``"detailed"`` (:func:`fabpore.metrics.detailed_metrics`);
-    ``line_width`` defaults to the design's ``[print] line_width``, else its printer
-    profile's (``generic-marlin`` if none is named).
+    part's voxel figures under ``"detailed"`` (:func:`fabpore.metrics.detailed_metrics`, on
+    voxels of *voxel* mm if given), with :func:`detailed_line_width`.
     """
     from fabpore.metrics import detailed_metrics, part_metrics
 
     if solids is None:
         solids = build_solids(design, realization=realization, seed=seed, executor=executor)
     parts = []
-    lw = line_width or getattr(design.print, "line_width", None)
-    if detailed and lw is None:
-        from fabpore.profiles import load_printer
-
-        printer = load_printer(getattr(design.print, "printer", None) or "generic-marlin")
-        lw = float(printer.defaults.get("line_width", 0.45))
+    lw = detailed_line_width(design, line_width) if detailed else None
     for s in solids:
         entry = part_metrics(s, s.meta["envelope"], layers=s.meta["layers"])
-        if detailed:
-            entry["detailed"] = detailed_metrics(
-                s, s.meta["envelope"], line_width=float(lw or 0.45)
-            )
+        if lw is not None:
+            entry["detailed"] = detailed_metrics(s, s.meta["envelope"], line_width=lw, voxel=voxel)
         parts.append(entry)
     doc: dict = {"design": design.name, "parts": parts}
     if design.cascade is not None:

@@ -17,7 +17,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--detailed",
         action="store_true",
         help="add voxel figures: interconnectivity, pore diameter and wall thickness "
-        "percentiles, share of walls thinner than the line width",
+        "percentiles, share of walls thinner than the line width; with --gcode, the same "
+        "figures of the print, side by side",
+    )
+    p.add_argument(
+        "--voxel",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="voxel size of --detailed (default: half the line width, grown until the grid "
+        "has at most 3 million voxels)",
     )
     p.add_argument(
         "--line-width",
@@ -60,10 +69,14 @@ def run(args: argparse.Namespace) -> int:
     from fabpore.design import load_design
     from fabpore.errors import InputError
     from fabpore.fileio import check_readable
-    from fabpore.model import build_solids, design_info
+    from fabpore.model import build_solids, design_info, detailed_line_width
 
     if args.line_width is not None and not args.line_width > 0:
         raise InputError("--line-width", f"must be > 0, got {args.line_width}")
+    if args.voxel is not None and not (args.voxel > 0 and args.voxel < 1e3):
+        raise InputError("--voxel", f"must be in (0, 1000) mm, got {args.voxel}")
+    if args.voxel is not None and not args.detailed:
+        raise InputError("--voxel", "sizes --detailed's voxels: give --detailed too")
     fd = args.filament_diameter
     if fd is not None and not (fd > 0 and fd < 10):
         raise InputError("--filament-diameter", f"must be in (0, 10) mm, got {fd}")
@@ -73,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
         check_readable(path)
     with slab_executor(args) as ex:
         solids = build_solids(design, realization=args.realization, seed=args.seed, executor=ex)
+        grids = None
+        if files and args.detailed:  # the print's voxels: refused before the work if too many
+            lw = detailed_line_width(design, args.line_width)
+            grids = _grids(files, solids, lw, args.voxel)
         doc = design_info(
             design,
             realization=args.realization,
@@ -81,8 +98,12 @@ def run(args: argparse.Namespace) -> int:
             line_width=args.line_width,
             executor=ex,
             solids=solids,
+            voxel=args.voxel,
         )
-    compared = _compare(files, solids, fd, args.workers) if files else []
+    known = None
+    if grids is not None and len(files) == len(solids):  # a file a part: its own figures
+        known = [part["detailed"] for part in doc["parts"]]
+    compared = _compare(files, solids, fd, args.workers, grids, known) if files else []
     if compared:
         doc["gcode"] = [entry for entry, _ in compared]
     if args.json:
@@ -109,31 +130,54 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pairs(files: list[str], solids: list) -> list[tuple[str, list]]:
+    """Each ``--gcode`` file with the part(s) it prints: one file for all, or one a part."""
+    from fabpore.errors import InputError
+
+    if len(files) == 1:
+        return [(files[0], list(solids))]
+    if len(files) == len(solids):
+        return [(f, [s]) for f, s in zip(files, solids, strict=True)]
+    raise InputError(
+        "--gcode",
+        f"{len(files)} files for {len(solids)} part{'s' if len(solids) > 1 else ''}: give "
+        "one file for all the parts (a nested print) or one per part, in the design's order",
+    )
+
+
+def _grids(files: list[str], solids: list, line_width: float, voxel: float | None) -> list:
+    """The voxel grid of each ``--gcode`` file's part(s) (:func:`fabpore.printed.grid_for`)."""
+    from fabpore.printed import grid_for
+
+    pairs = _pairs(files, solids)
+    return [grid_for(parts, line_width=line_width, voxel=voxel) for _, parts in pairs]
+
+
 def _compare(
-    files: list[str], solids: list, filament_diameter: float | None, workers: int | None
+    files: list[str],
+    solids: list,
+    filament_diameter: float | None,
+    workers: int | None,
+    grids: list | None = None,
+    known: list | None = None,
 ) -> list[tuple]:
-    """Each ``--gcode`` file against its part(s): ``(its info --json entry, Fidelity)``."""
+    """Each ``--gcode`` file against its part(s): ``(its info --json entry, Fidelity)``;
+    with *grids* (one a file), the print's voxel figures too (*known*: each file's part's
+    ``info --detailed`` figures on that grid, when a file prints one part)."""
     from fabpore.errors import InputError
     from fabpore.fidelity import compare
     from fabpore.gcodeio import read_gcode
 
-    if len(files) == 1:
-        pairs = [(files[0], list(solids))]
-    elif len(files) == len(solids):
-        pairs = [(f, [s]) for f, s in zip(files, solids, strict=True)]
-    else:
-        raise InputError(
-            "--gcode",
-            f"{len(files)} files for {len(solids)} part{'s' if len(solids) > 1 else ''}: give "
-            "one file for all the parts (a nested print) or one per part, in the design's order",
-        )
+    pairs = _pairs(files, solids)
     out = []
-    for path, parts in pairs:
+    for i, (path, parts) in enumerate(pairs):
         try:
             read = read_gcode(path, paths=True, filament_diameter=filament_diameter)
         except OSError as exc:
             raise InputError(path, exc.strerror or str(exc)) from None
-        fid = compare(parts, read, where=path, workers=workers)
+        grid = None if grids is None else grids[i]
+        mine = None if known is None else known[i]
+        fid = compare(parts, read, where=path, workers=workers, grid=grid, design_figures=mine)
         entry = {
             "file": path,
             "parts": [s.name for s in parts],

@@ -1,0 +1,176 @@
+"""``fabpore info DESIGN --gcode FILE --detailed``: the print on the design's voxel grid.
+
+Rasterising (:mod:`fabpore.raster`) against shapely's point-in-polygon, the layers' rows
+(:func:`fabpore.printed.print_mask`), and whole files: fabpore's faithful print keeps the
+design's porosity and open pores, a print of the convex hull shuts them, a slicer's filled
+layers take their share; the design's side is ``info --detailed``'s own figures.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+from fabpore import offset, printed
+from fabpore.raster import covered, fill
+from tests.conftest import run_cli
+from tests.test_fidelity import RING, _fill_layers
+
+VOXEL = "0.5"  # mm: the ring's 80 × 80 × 10 mm on 0.4 M voxels
+
+
+def _shape() -> shapely.Geometry:
+    """Two polygons, one with two holes, one touching a hole's corner region."""
+    a = shapely.Point(0, 0).buffer(10, quad_segs=16)
+    a = a.difference(shapely.Point(2, 1).buffer(3)).difference(shapely.box(-7, -3, -4, 5))
+    return shapely.MultiPolygon(
+        [a, shapely.box(12, -2, 17, 9.3).difference(shapely.box(13, 0, 15, 2))]
+    )
+
+
+@pytest.mark.parametrize("origin, h", [((-12.1, -11.7), 0.137), ((-11.03, -10.97), 0.5)])
+def test_fill_is_point_in_polygon_at_the_cells_centres(origin: tuple, h: float) -> None:
+    g = _shape()
+    shape = (int(32 / h), int(24 / h))
+    o = np.array(origin)
+    i, j = np.indices(shape)
+    want = shapely.contains_xy(g, (o[0] + i * h).ravel(), (o[1] + j * h).ravel()).reshape(shape)
+    got = fill(offset.ring_paths(g), o, h, shape)
+    assert got.shape == shape and want.any()
+    # a centre on an edge may fall either way: none here but by round-off
+    assert np.count_nonzero(got != want) <= 2
+    # shapely's own rings (closed, holes clockwise) give the same cells: orientation and a
+    # repeated first vertex do not matter
+    rings = [np.asarray(r.coords) for p in g.geoms for r in (p.exterior, *p.interiors)]
+    assert np.array_equal(fill(rings, o, h, shape), got)
+    assert not fill([], o, h, shape).any()
+
+
+def test_covered_counts_the_cells_share() -> None:
+    # cells of 1 mm centred on integers: the box [0, 2.5] × [-0.5, 0.5] covers cells (1, 0)
+    # and (2, 0) whole, (0, 0) half, nothing of the row j = 1
+    box = [np.array([[0.0, -0.5], [2.5, -0.5], [2.5, 0.5], [0.0, 0.5]])]
+    share = covered(box, np.zeros(2), 1.0, (4, 2), k=4)
+    assert share[:, 0] == pytest.approx([0.5, 1.0, 1.0, 0.0])
+    assert share[:, 1] == pytest.approx([0.0] * 4)
+    # one sample a cell: its centre; on a left edge inside, on a right edge outside
+    assert covered(box, np.zeros(2), 1.0, (4, 2), k=1)[:, 0].tolist() == [1.0, 1.0, 1.0, 0.0]
+    assert covered(box, np.array([0.5, 0.0]), 1.0, (4, 2), k=1)[:, 0].tolist() == [1, 1, 0, 0]
+
+
+def test_each_voxel_row_takes_the_layer_whose_thickness_holds_it() -> None:
+    grid = printed.VoxelGrid(np.array([0.0, 0.0, 10.05]), (1, 1, 10), 0.1, 0.45)
+    # a 0.3 mm first layer, then 0.2 mm ones with a gap between 0.5 and 0.7
+    tops, heights = np.array([0.3, 0.5, 0.9]), np.array([0.3, 0.2, 0.2])
+    cells = [np.full((1, 1), k % 2 == 0) for k in range(3)]  # layers 0 and 2 printed
+    cells[1] = np.ones((1, 1), dtype=bool)
+    mask = printed.print_mask(tops, heights, cells, 10.0, grid)[0, 0]
+    # row z − base: 0.05 0.15 0.25 | 0.35 0.45 | 0.55 0.65 (gap) | 0.75 0.85 | 0.95 (above)
+    assert mask.tolist() == [True] * 5 + [False, False, True, True, False]
+    cells[1] = np.zeros((1, 1), dtype=bool)
+    assert printed.print_mask(tops, heights, cells, 10.0, grid)[0, 0, 3:5].tolist() == [0, 0]
+    assert not printed.print_mask(np.empty(0), np.empty(0), [], 10.0, grid).any()
+
+
+@pytest.fixture(scope="module")
+def ring(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("ringvox")
+    (d / "ring.toml").write_text(RING)
+    (d / "hull.toml").write_text(
+        RING.replace('name = "ring"', 'name = "hull"') + '\n[hull]\nkind = "convex"\n'
+    )
+    for name, design, flags in (
+        ("full", "ring", ("--infill", "1")),
+        ("hull", "hull", ("--infill", "1")),
+    ):
+        out = d / f"{name}.gcode"
+        proc = run_cli("gcode", str(d / f"{design}.toml"), "-o", str(out), "-q", *flags)
+        assert proc.returncode == 0, proc.stderr
+    return d
+
+
+def _voxels(ring: Path, gcode: Path, *more: str) -> tuple[dict, dict]:
+    proc = run_cli(
+        "info", str(ring / "ring.toml"), "--gcode", str(gcode), "--detailed", "--voxel", VOXEL,
+        "--json", *more,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    return doc["gcode"][0]["voxels"], doc["parts"][0]["detailed"]
+
+
+def test_a_faithful_print_keeps_the_designs_porosity_and_open_pores(ring: Path) -> None:
+    v, detailed = _voxels(ring, ring / "full.gcode")
+    assert v["voxel"] == pytest.approx(0.5) and v["line_width"] == detailed["line_width"]
+    # the design's side is info --detailed's own figures on the same grid
+    assert v["design"] == {k: x for k, x in detailed.items() if k not in ("voxel", "line_width")}
+    d, p = v["design"], v["print"]
+    assert 0.2 < d["voxel_porosity"] < 0.8
+    assert p["voxel_porosity"] == pytest.approx(d["voxel_porosity"], abs=0.02)
+    assert p["interconnectivity"] > 0.97
+    assert v["solid_iou"] > 0.95 and v["design_covered"] > 0.97
+    assert v["pore_kept"] > 0.97 and v["open_pore_kept"] > 0.97
+    assert p["wall_thickness"][1] == pytest.approx(d["wall_thickness"][1], rel=0.15)
+
+
+def test_a_print_of_the_convex_hull_shuts_the_pores(ring: Path) -> None:
+    v, _ = _voxels(ring, ring / "hull.gcode")
+    d, p = v["design"], v["print"]
+    # the hull fills every pore inside it; what stays empty of the annulus (the envelope,
+    # radii 20 to 40) is outside the hull's polygon, open to the outside
+    assert v["design_covered"] > 0.99 and v["solid_iou"] < 0.6
+    assert v["pore_kept"] < 0.6 and p["voxel_porosity"] < 0.6 * d["voxel_porosity"]
+    assert v["open_pore_kept"] == pytest.approx(v["pore_kept"], abs=0.01)
+    assert p["wall_thickness"][1] > 3 * d["wall_thickness"][1]
+
+
+def test_layers_a_slicer_fills_take_their_share_of_the_pore_space(
+    ring: Path, tmp_path: Path
+) -> None:
+    faithful, _ = _voxels(ring, ring / "full.gcode")
+    lines = (ring / "full.gcode").read_text().splitlines()
+    filled = tmp_path / "filled.gcode"
+    filled.write_text("\n".join(_fill_layers(lines, set(range(20, 30)))) + "\n")
+    v, _ = _voxels(ring, filled)
+    # ten layers of fifty filled across: a fifth of the pore space gone, the rest as before
+    lost = faithful["pore_kept"] - v["pore_kept"]
+    assert 0.12 < lost < 0.28
+    assert v["print"]["voxel_porosity"] < faithful["print"]["voxel_porosity"] - 0.05
+    assert v["design"] == faithful["design"]
+
+
+def test_text_output_and_bad_voxel_sizes(ring: Path) -> None:
+    g = str(ring / "full.gcode")
+    proc = run_cli("info", str(ring / "ring.toml"), "--gcode", g, "--detailed", "--voxel", VOXEL)
+    assert proc.returncode == 0, proc.stderr
+    for key in ("voxels", "porosity", "pore space", "pore comps", "sizes (p50)"):
+        assert f"\n  {key} " in proc.stdout, key
+    plain = run_cli("info", str(ring / "ring.toml"), "--gcode", g, "--json")
+    assert "voxels" not in json.loads(plain.stdout)["gcode"][0]
+    for args, says in (
+        (("--voxel", "0.002"), "--voxel: 0.002 mm makes"),
+        (("--voxel", "-1"), "--voxel: must be in (0, 1000) mm"),
+    ):
+        proc = run_cli("info", str(ring / "ring.toml"), "--gcode", g, "--detailed", *args)
+        assert proc.returncode == 2 and says in proc.stderr, proc.stderr
+        assert proc.stderr.count("\n") == 1 and proc.stdout == ""
+    proc = run_cli("info", str(ring / "ring.toml"), "--voxel", "0.5")
+    assert proc.returncode == 2 and "give --detailed too" in proc.stderr
+
+
+def test_a_nested_cascade_is_one_grid_over_its_parts(tmp_path: Path) -> None:
+    nested = tmp_path / "n.gcode"
+    assert run_cli("gcode", "fig6", "--nested", "-o", str(nested), "-q").returncode == 0
+    proc = run_cli("info", "fig6", "--gcode", str(nested), "--detailed", "--voxel", "0.3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    v = doc["gcode"][0]["voxels"]
+    # the three rings' pore spaces together (each its own annulus), not any one part's
+    parts = [p["detailed"]["voxel_porosity"] for p in doc["parts"]]
+    assert min(parts) < v["design"]["voxel_porosity"] < max(parts)
+    assert v["print"]["voxel_porosity"] == pytest.approx(v["design"]["voxel_porosity"], abs=0.08)
+    assert v["open_pore_kept"] > 0.8 and v["design_covered"] > 0.85
