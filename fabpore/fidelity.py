@@ -53,6 +53,7 @@ __all__ = [
     "describe",
     "excluded",
     "holes",
+    "measure",
     "measure_layer",
 ]
 
@@ -596,6 +597,32 @@ def compare(
         As :func:`align`.
     """
     a = align(solids, read, where=where)
+    layers, deposit = measure(a, workers, grid)
+    voxels = None
+    if grid is not None:
+        from fabpore import printed
+
+        assert deposit is not None
+        env, design = printed.design_masks(solids, grid)
+        axis = printed.axis_of(solids)
+        voxels = printed.compare(env, design, deposit, grid, design_figures, axis)
+    return Fidelity(layers, a.shift, a.height, a.excluded_mm, a.extruded_mm, voxels)
+
+
+def measure(
+    a: Aligned, workers: int | None = None, grid: VoxelGrid | None = None
+) -> tuple[list[LayerFidelity], np.ndarray | None]:
+    """Every layer's figures of *a*, and with a *grid* the printed voxels on it.
+
+    Returns
+    -------
+    list of LayerFidelity
+        One per layer of ``a.layers``.
+    (nx, ny, nz) bool or None
+        The voxels of *grid* (design coordinates) the file prints
+        (:func:`fabpore.printed.print_mask` of each layer's deposit on the grid's cells at
+        least half covered); None without a grid.
+    """
     cells = None if grid is None else grid.xy(a.shift)
     tasks = [
         (lay.index, lay.z, lay.height, sec, paths, cells)
@@ -603,21 +630,18 @@ def compare(
     ]
     measured = _measure(tasks, workers)
     layers = [lay for lay, _ in measured]
-    voxels = None
-    if grid is not None:
-        from fabpore import printed
+    if grid is None:
+        return layers, None
+    from fabpore.printed import print_mask
 
-        nx, ny = grid.shape[:2]
-        rasters = []
-        for _, bits in measured:
-            assert bits is not None  # the tasks had the grid's cells
-            rasters.append(np.unpackbits(bits, count=nx * ny).reshape(nx, ny).astype(bool))
-        tops = np.array([lay.z for lay in layers])
-        heights = np.array([lay.height for lay in layers])
-        env, design = printed.design_masks(solids, grid)
-        deposit = printed.print_mask(tops, heights, rasters, a.base, grid)
-        voxels = printed.compare(env, design, deposit, grid, design_figures)
-    return Fidelity(layers, a.shift, a.height, a.excluded_mm, a.extruded_mm, voxels)
+    nx, ny = grid.shape[:2]
+    rasters = []
+    for _, bits in measured:
+        assert bits is not None  # the tasks had the grid's cells
+        rasters.append(np.unpackbits(bits, count=nx * ny).reshape(nx, ny).astype(bool))
+    tops = np.array([lay.z for lay in layers])
+    heights = np.array([lay.height for lay in layers])
+    return layers, print_mask(tops, heights, rasters, a.base, grid)
 
 
 def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:

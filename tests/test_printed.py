@@ -174,3 +174,91 @@ def test_a_nested_cascade_is_one_grid_over_its_parts(tmp_path: Path) -> None:
     assert min(parts) < v["design"]["voxel_porosity"] < max(parts)
     assert v["print"]["voxel_porosity"] == pytest.approx(v["design"]["voxel_porosity"], abs=0.08)
     assert v["open_pore_kept"] > 0.8 and v["design_covered"] > 0.85
+
+
+def test_the_radial_map_sees_a_window_through_a_tube() -> None:
+    # a tube of radii 8 to 10 about (0, 0) with a window 60° wide, z rows 4 to 7 of 12
+    grid = printed.VoxelGrid(np.array([-11.0, -11.0, 0.0]), (45, 45, 12), 0.5, 0.45)
+    x = grid.origin[0] + grid.h * np.arange(45)
+    r = np.hypot(*np.meshgrid(x, x, indexing="ij"))
+    theta = np.degrees(np.arctan2(*np.meshgrid(x, x, indexing="xy")[::-1])).T % 360
+    tube = np.repeat(((r >= 8) & (r <= 10))[:, :, None], 12, axis=2)
+    window = (theta >= 30) & (theta < 90)
+    tube[window, 4:8] = False
+    hit = printed.radial_map(tube, grid, (np.zeros(2), 7.0, 11.0))
+    n_theta = hit.shape[0]
+    assert hit.shape == (max(64, int(np.ceil(2 * np.pi * 11 / 0.5))), 12)
+    seen = ~hit  # see-through: only the window's angles and rows
+    angle = 360 * (np.arange(n_theta) + 0.5) / n_theta
+    inner = (angle > 33) & (angle < 87)
+    assert seen[inner][:, 4:8].all() and not seen[:, :4].any() and not seen[:, 8:].any()
+    assert not seen[(angle < 25) | (angle > 95)].any()
+    # nothing between the radii: every ray goes through
+    assert not printed.radial_map(tube, grid, (np.zeros(2), 0.0, 6.0)).any()
+
+
+@pytest.fixture(scope="module")
+def fig5(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """fabpore's fig5 for a printer with relative E (its moves can be cut without
+    touching the others' widths)."""
+    out = tmp_path_factory.mktemp("fig5vox") / "fig5.gcode"
+    proc = run_cli("gcode", "fig5", "--printer", "prusa-mk3s", "-o", str(out), "-q")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _fig5_voxels(path: Path) -> dict:
+    proc = run_cli("info", "fig5", "--gcode", str(path), "--detailed", "--json")
+    assert proc.returncode == 0, proc.stderr
+    entry = json.loads(proc.stdout)["gcode"][0]
+    return {**entry["voxels"], "shift": entry["shift"]}
+
+
+def _edited(src: Path, dst: Path, centre: np.ndarray, *, cut: bool, band: range = range(0)) -> Path:
+    """*src* with its extrusions in the quarter 0°–90° about *centre* made travels (*cut*),
+    and a bead round the wall's middle (radius 20.5 mm) added at the end of the *band*
+    layers: a slicer that drops a stretch of wall, and one that fills the windows."""
+    out, layer = [], -1
+    for line in src.read_text().splitlines():
+        if line.startswith(";LAYER:"):
+            if layer in band:
+                k = 720
+                a = 2 * np.pi * np.arange(k + 1) / k
+                pts = centre + 20.5 * np.c_[np.cos(a), np.sin(a)]
+                per_mm = 0.2 * (0.45 - 0.2 * (1 - np.pi / 4)) / (np.pi * 1.75**2 / 4)
+                step = float(np.hypot(*(pts[1] - pts[0])))
+                out += [";TYPE:band", f"G0 X{pts[0, 0]:.3f} Y{pts[0, 1]:.3f}"]
+                out += [f"G1 X{x:.3f} Y{y:.3f} E{step * per_mm:.5f}" for x, y in pts[1:]]
+            layer = int(line[7:])
+        words = line.split(";")[0].split()
+        if cut and words[:1] == ["G1"] and any(w[0] == "E" for w in words[1:]):
+            xy = {w[0]: float(w[1:]) for w in words[1:] if w[0] in "XY"}
+            if len(xy) == 2:
+                ang = np.degrees(np.arctan2(xy["Y"] - centre[1], xy["X"] - centre[0])) % 360
+                if ang < 90:
+                    line = f"G0 X{xy['X']:.3f} Y{xy['Y']:.3f}"
+        out.append(line)
+    dst.write_text("\n".join(out) + "\n")
+    return dst
+
+
+def test_fig5s_windows_the_walls_a_slicer_drops_and_the_windows_it_fills(
+    fig5: Path, tmp_path: Path
+) -> None:
+    v = _fig5_voxels(fig5)
+    # the design: its wall seen from the axis two-thirds see-through; fabpore's widened
+    # single beads keep most windows open and most of the wall there
+    assert 0.5 < v["see_through_design"] < 0.8
+    assert v["windows_kept"] > 0.75 and v["wall_kept"] > 0.75
+    centre = 100.0 + np.array(v["shift"])  # the design's axis (100, 100) where the file has it
+    cut = _fig5_voxels(_edited(fig5, tmp_path / "cut.gcode", centre, cut=True))
+    lost = v["wall_kept"] - cut["wall_kept"]
+    assert 0.1 < lost < 0.35  # a quarter of the wall gone (0.16: the beads crossing its edges)
+    assert cut["windows_kept"] >= v["windows_kept"] - 0.01
+    assert cut["see_through_print"] > v["see_through_print"] + 0.05
+    band = _fig5_voxels(
+        _edited(fig5, tmp_path / "band.gcode", centre, cut=False, band=range(10, 15))
+    )
+    shut = v["windows_kept"] - band["windows_kept"]
+    assert 0.1 < shut < 0.3  # a fifth of the height closed all round
+    assert band["wall_kept"] >= v["wall_kept"]
