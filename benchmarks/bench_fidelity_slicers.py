@@ -156,8 +156,8 @@ def voxel_table(rows: list[tuple[str, str, dict]]) -> None:
     print("\n| design | slicer | part | voxel mm | porosity % design / print | interconnected % "
           "print | solid IoU | design printed % | pore space kept % | open pores kept % | "
           "pore p50 mm design / print | wall p50 mm design / print | closed pores design / "
-          "print |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "print | see-through % design / print | windows kept % | wall kept % |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for design, tool, e in rows:
         v = e["voxels"]
         d, p = v["design"], v["print"]
@@ -168,7 +168,8 @@ def voxel_table(rows: list[tuple[str, str, dict]]) -> None:
             f"{pct(v['pore_kept'])} | {pct(v['open_pore_kept'])} | {p50(d['pore_diameter'])} / "
             f"{p50(p['pore_diameter'])} | {p50(d['wall_thickness'])} / "
             f"{p50(p['wall_thickness'])} | {d['closed_pore_components']} / "
-            f"{p['closed_pore_components']} |"
+            f"{p['closed_pore_components']} | {pct(v['see_through_design'])} / "
+            f"{pct(v['see_through_print'])} | {pct(v['windows_kept'])} | {pct(v['wall_kept'])} |"
         )
 
 

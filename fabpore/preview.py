@@ -1407,6 +1407,115 @@ def fidelity_figure(
     return fig
 
 
+#: Colours of the walls picture (``preview DESIGN --gcode FILE --view walls``).
+WINDOWS_COLOURS = {
+    "wall": "#9e9e9e",  # grey: the design's wall, printed
+    "missing": "#ffa726",  # orange: the design's wall, not printed (see-through in the print)
+    "open": "#ffffff",  # white: a window of the design, open in the print
+    "closed": "#e53935",  # red: a window of the design, shut by the print
+}
+
+#: Default size of the walls picture, px.
+WINDOWS_SIZE = (1400, 560)
+
+
+def windows_figure(
+    design: Any,
+    path: str | Path,
+    *,
+    realization: int | None = None,
+    seed: int | None = None,
+    width_px: int | None = None,
+    height_px: int | None = None,
+    dpi: float = PREVIEW_DPI,
+) -> Any:
+    """A G-code file's print seen from the design's axis, unrolled (:mod:`fabpore.printed`):
+    for each angle and height, whether the ray through the wall meets the design's material
+    and the print's — the wall printed, the wall missing, the design's windows open or shut —
+    on ``info --detailed``'s voxel grid, with ``info --gcode --detailed``'s window figures in
+    the title.
+
+    Raises
+    ------
+    InputError
+        As :func:`fidelity_figure`.
+    """
+    from matplotlib.patches import Patch
+
+    from fabpore import fidelity, printed
+    from fabpore.fileio import check_readable
+    from fabpore.gcodeio import read_gcode
+    from fabpore.model import build_solids, detailed_line_width
+
+    w, h = width_px or WINDOWS_SIZE[0], height_px or WINDOWS_SIZE[1]
+    check_size(w, h, dpi)
+    check_readable(path)
+    solids = build_solids(design, realization=realization, seed=seed)
+    a = fidelity.align(solids, read_gcode(path), where=str(path))
+    grid = printed.grid_for(solids, line_width=detailed_line_width(design), voxel=None)
+    _, deposit = fidelity.measure(a, None, grid)
+    assert deposit is not None
+    axis = printed.axis_of(solids)
+    designed = printed.radial_map(printed.design_masks(solids, grid)[1], grid, axis)
+    made = printed.radial_map(deposit, grid, axis)
+    rgb = np.empty((*designed.shape, 3))
+    for name, where in (
+        ("wall", designed & made),
+        ("missing", designed & ~made),
+        ("open", ~designed & ~made),
+        ("closed", ~designed & made),
+    ):
+        rgb[where] = matplotlib_rgb(WINDOWS_COLOURS[name])
+    z0 = grid.origin[2] - a.base - 0.5 * grid.h
+    z1 = z0 + grid.shape[2] * grid.h
+    fig = new_figure(w, h, dpi)
+    ax = fig.add_subplot(fig.add_gridspec(1, 1, left=0.06, right=0.97, top=0.82, bottom=0.2)[0])
+    ax.imshow(
+        np.transpose(rgb, (1, 0, 2)),
+        origin="lower",
+        extent=(0.0, 360.0, z0, z1),
+        aspect="auto",
+        interpolation="nearest",
+    )
+    ax.set_xlabel("angle about the axis (°)")
+    ax.set_ylabel("z above the bed (mm)")
+    ax.set_xticks(np.arange(0, 361, 45))
+    through_d, through_p = ~designed, ~made
+    kept = (through_d & through_p).sum() / max(int(through_d.sum()), 1)
+    wall = (designed & made).sum() / max(int(designed.sum()), 1)
+    centre, r_in, r_out = axis
+    ax.set_title(
+        f"{Path(path).name} against {design.name}, seen from the axis ({centre[0]:g}, "
+        f"{centre[1]:g}) between radii {r_in:g} and {r_out:g} mm, voxels {grid.h:.3g} mm\n"
+        f"see-through: {100 * through_d.mean():.1f} % designed, {100 * through_p.mean():.1f} % "
+        f"printed; {100 * kept:.1f} % of the windows kept, {100 * wall:.1f} % of the wall",
+        fontsize=10,
+    )
+    ax.legend(
+        handles=[
+            Patch(facecolor=WINDOWS_COLOURS[k], edgecolor="#202020", lw=0.5, label=label)
+            for k, label in (
+                ("wall", "wall, printed"),
+                ("missing", "wall, not printed"),
+                ("open", "window, open"),
+                ("closed", "window, shut by the print"),
+            )
+        ],
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.2),
+        ncol=4,
+        frameon=False,
+    )
+    return fig
+
+
+def matplotlib_rgb(colour: str) -> tuple[float, float, float]:
+    """A colour as matplotlib reads it, (r, g, b) in 0..1."""
+    from matplotlib.colors import to_rgb
+
+    return to_rgb(colour)
+
+
 def render_design(design: Any, **kwargs: Any) -> bytes:
     """PNG bytes of a design's preview.
 
@@ -1467,4 +1576,5 @@ __all__ = [
     "read_gcode_layers",
     "render_design",
     "render_gcode",
+    "windows_figure",
 ]

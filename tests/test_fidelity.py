@@ -275,7 +275,7 @@ def test_preview_draws_a_layer_of_the_file_over_the_section(ring: Path, tmp_path
     assert (0x66, 0xBB, 0x6A) in colours and (0xFF, 0xA7, 0x26) in colours
     for args, words in (
         (["--layer", "50"], "prints the design in layers 0..49, not 50"),
-        (["--view", "model"], "draws a view of its own"),
+        (["--view", "model"], "draws its layers or walls, not --view model"),
     ):
         proc = run_cli("preview", design, "--gcode", str(g), "-o", str(png), *args)
         assert proc.returncode == 2 and words in proc.stderr, proc.stderr

@@ -262,3 +262,30 @@ def test_fig5s_windows_the_walls_a_slicer_drops_and_the_windows_it_fills(
     shut = v["windows_kept"] - band["windows_kept"]
     assert 0.1 < shut < 0.3  # a fifth of the height closed all round
     assert band["wall_kept"] >= v["wall_kept"]
+
+
+def test_preview_draws_the_walls_seen_from_the_axis(fig5: Path, tmp_path: Path) -> None:
+    from PIL import Image
+
+    from fabpore.preview import WINDOWS_COLOURS
+
+    out = tmp_path / "walls.png"
+    proc = run_cli("preview", "fig5", "--gcode", str(fig5), "--view", "walls", "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (560, 1400, 3)
+    # every kind of pixel is there: fabpore's fig5 keeps most of the wall and the windows,
+    # shuts some, misses some
+    counts = {}
+    for name, colour in WINDOWS_COLOURS.items():
+        rgb = np.array([int(colour[k : k + 2], 16) for k in (1, 3, 5)])
+        counts[name] = int(np.all(img == rgb, axis=2).sum())
+    assert counts["wall"] > 3 * counts["missing"] > 0
+    assert counts["open"] > 3 * counts["closed"] > 0
+    for args, says in (
+        (["--view", "walls"], "--view walls: draws a G-code file's print"),
+        (["--view", "walls", "--gcode", str(fig5), "--layer", "3"], "no --layer or --z"),
+    ):
+        proc = run_cli("preview", "fig5", *args, "-o", str(tmp_path / "x.png"))
+        assert proc.returncode == 2 and says in proc.stderr, proc.stderr
+        assert not (tmp_path / "x.png").exists()

@@ -8,7 +8,7 @@ import sys
 from fabpore.argtypes import dpi, height_mm, nonneg_int
 from fabpore.commands.common import add_design_arguments
 
-_VIEWS = ("cloud", "model", "layers", "all")
+_VIEWS = ("cloud", "model", "layers", "all", "walls")
 
 _SIZES_HELP = (
     "cloud 1600x800, model 1400x1000, layers 1200x1000, all 1800x1500; "
@@ -35,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--view",
         choices=_VIEWS,
         default=None,
-        help="what to draw (default: all for a design, layers for G-code; G-code: layers|all)",
+        help="what to draw (default: all for a design, layers for G-code; G-code: layers|all; "
+        "with --gcode: layers, or walls: the print seen from the design's axis, unrolled — "
+        "its wall and the design's windows, kept or shut)",
     )
     which = p.add_mutually_exclusive_group()
     which.add_argument(
@@ -103,22 +105,40 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     from fabpore import preview
 
+    if args.view == "walls" and args.gcode is None:
+        raise InputError(
+            "--view walls", "draws a G-code file's print against the design: give --gcode FILE"
+        )
     if args.gcode is not None:
         from fabpore.design import load_design
 
         if preview.is_gcode_path(args.design):
             raise InputError("--gcode", "compares a G-code file with a design: DESIGN is one")
-        if args.view is not None:
-            raise InputError("--gcode", f"draws a view of its own, not --view {args.view}")
+        if args.view not in (None, "layers", "walls"):
+            raise InputError("--gcode", f"draws its layers or walls, not --view {args.view}")
         design = load_design(args.design)
-        fig = preview.fidelity_figure(
-            design,
-            args.gcode,
-            realization=args.realization,
-            seed=args.seed,
-            **common,
-        )
-        what = f"layer of {Path(args.gcode).name} over {design.name}"
+        if args.view == "walls":
+            if args.layer is not None or args.z is not None:
+                raise InputError("--view walls", "draws every layer: no --layer or --z")
+            fig = preview.windows_figure(
+                design,
+                args.gcode,
+                realization=args.realization,
+                seed=args.seed,
+                width_px=width,
+                height_px=height,
+                dpi=args.dpi,
+            )
+            what = f"walls of {Path(args.gcode).name} against {design.name}"
+        else:
+            fig = preview.fidelity_figure(
+                design,
+                args.gcode,
+                realization=args.realization,
+                seed=args.seed,
+                **common,
+            )
+            what = f"layer of {Path(args.gcode).name} over {design.name}"
     elif preview.is_gcode_path(args.design):
         fig = preview.gcode_figure(args.design, view=args.view or "layers", **common)
         what = f"{args.view or 'layers'} view of {Path(args.design).name}"
