@@ -4,12 +4,14 @@
 crosses a wall sideways (fig5's, fig6's windows) has no hole in any section, so a layer
 figure cannot say whether it survives. Here the whole print is put on the voxel grid of
 ``info --detailed`` (:func:`fabpore.metrics.voxel_grid`, in design coordinates): a voxel is
-printed when its centre lies in the deposit (:func:`fabpore.fidelity.deposit_region`) of
-the file's layer whose thickness holds its height, after the file's shift
-(:func:`fabpore.fidelity.align`). The design's voxels are the solid's exact ones
-(:func:`fabpore.metrics.voxelize`), inside the same envelope. Both get the same figures
-(:func:`fabpore.metrics.voxel_figures`: porosity, interconnectivity, open and closed pore
-components, pore diameter and wall thickness percentiles), and side by side:
+printed when the deposit (:func:`fabpore.fidelity.deposit_region`) of the file's layer
+whose thickness holds its centre's height covers at least half its cell (3 × 3 samples,
+:func:`fabpore.raster.covered`: a notch between two beads' round ends is not a void of a
+whole voxel), after the file's shift (:func:`fabpore.fidelity.align`). The design's
+voxels are the solid's exact ones (:func:`fabpore.metrics.voxelize`), inside the same
+envelope. Both get the same figures (:func:`fabpore.metrics.voxel_figures`: porosity,
+interconnectivity, open and closed pore components, pore diameter and wall thickness
+percentiles), and side by side:
 
 - ``solid_iou``: the voxels of design and print, intersection over union;
 - ``design_covered``: the share of the design's voxels printed;
