@@ -479,7 +479,10 @@ class MetricsRow:
         from fabpore.model import design_info
 
         design = design_from_mapping(mapping, str(mapping.get("name", "design")))
-        doc = design_info(design, realization=realization, detailed=self.detailed)
+        return self._rows(design_info(design, realization=realization, detailed=self.detailed))
+
+    def _rows(self, doc: dict[str, Any]) -> list[dict[str, Any]]:
+        """The rows of an ``info --json`` document *doc*: one a part."""
         out = []
         for part in doc["parts"]:
             row = {k: part.get(k) for k in ROW_METRICS}
@@ -497,6 +500,85 @@ class MetricsRow:
 
 
 _DETAILED_PERCENTILES = ("pore_diameter", "wall_thickness")
+
+#: ``sweep --print``'s columns from each part's G-code against its solid
+#: (:meth:`fabpore.fidelity.Fidelity.summary`), prefixed ``print_``.
+PRINT_FIGURES = (
+    "layers",
+    "iou_mean",
+    "iou_min",
+    "iou_volume",
+    "covered_share",
+    "outside_share",
+    "outline_share",
+    "pores",
+    "pores_open",
+    "through_columns",
+    "through_columns_open",
+    "extruded_mm",
+)
+
+#: With ``--detailed`` too: the print's voxel figures (:func:`fabpore.printed.compare`).
+PRINT_VOXEL_FIGURES = (
+    "solid_iou",
+    "design_covered",
+    "pore_kept",
+    "open_pore_kept",
+    "see_through_print",
+    "windows_kept",
+    "wall_kept",
+)
+
+
+@dataclass(frozen=True)
+class PrintRow(MetricsRow):
+    """``sweep --print``: :class:`MetricsRow`'s row of each part, and how faithfully
+    fabpore's own G-code prints it — the part sliced with the design's ``[print]`` settings
+    (one program a part), read back and compared with its solid as ``info --gcode`` does
+    (:data:`PRINT_FIGURES`, and with ``detailed`` :data:`PRINT_VOXEL_FIGURES` and the print's
+    porosity and interconnectivity), with the estimate's time, the filament and the thin
+    features dropped. In the worker's process alone (a Dask worker may not fork).
+    """
+
+    @property
+    def name(self) -> str:
+        return "print-detailed" if self.detailed else "print"
+
+    def __call__(
+        self, mapping: dict[str, Any], params: dict[str, Any], realization: int
+    ) -> list[dict[str, Any]]:
+        from fabpore.design import design_from_mapping
+        from fabpore.fidelity import compare
+        from fabpore.gcodeio import parse_gcode
+        from fabpore.model import build_solids, design_info, detailed_line_width
+        from fabpore.pipeline import SliceOptions, gcode_jobs
+        from fabpore.printed import grid_for
+
+        design = design_from_mapping(mapping, str(mapping.get("name", "design")))
+        solids = build_solids(design, realization=realization)
+        rows = self._rows(design_info(design, realization=realization, detailed=self.detailed,
+                                      solids=solids))  # fmt: skip
+        jobs = gcode_jobs(design, SliceOptions(), realization=realization)
+        lw = detailed_line_width(design)
+        for row, part, job in zip(rows, solids, jobs, strict=True):
+            lines = list(job.lines)  # planned in this process (workers = 1)
+            grid = grid_for([part], line_width=lw, voxel=None) if self.detailed else None
+            fid = compare(
+                [part], parse_gcode(lines), where=f"{part.name} r{realization}", workers=1,
+                grid=grid,
+            )  # fmt: skip
+            summary = fid.summary()
+            row.update({f"print_{k}": summary[k] for k in PRINT_FIGURES})
+            row["print_time_s"] = job.stats.time_s
+            row["print_dropped_share"] = (
+                job.stats.dropped_area / job.stats.section_area if job.stats.section_area else 0.0
+            )
+            if fid.voxels is not None:
+                v = fid.voxels
+                row["print_voxel_porosity"] = v["print"]["voxel_porosity"]
+                row["print_interconnectivity"] = v["print"]["interconnectivity"]
+                row.update({f"print_{k}": v.get(k) for k in PRINT_VOXEL_FIGURES})
+        return rows
 
 
 def _numeric(v: Any) -> bool:

@@ -68,6 +68,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--batch", type=nonneg_int, default=None, metavar="K", help="realizations a task"
     )
     p.add_argument("--detailed", action="store_true", help="add the voxel figures to the rows")
+    p.add_argument(
+        "--print",
+        dest="print_rows",
+        action="store_true",
+        help="also slice every part with the design's [print] settings and add how faithfully "
+        "the G-code prints it (info --gcode's figures as print_* columns; with --detailed the "
+        "print's voxel figures: porosity, pore space and windows kept), the time estimate and "
+        "the share of thin features dropped",
+    )
     p.add_argument("--plot", metavar="FILE.png", help="draw metric against parameter")
     p.add_argument("--seed", type=nonneg_int, default=None, metavar="S", help="override the seed")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table")
@@ -108,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     from fabpore.fileio import check_writable
     from fabpore.sweep import (
         MetricsRow,
+        PrintRow,
         RowStore,
         connect,
         local_cluster,
@@ -123,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     realizations = parse_realizations(args.realizations)
     axes = [parse_vary(v) for v in args.vary]
     designs = [load_design(d) for d in args.designs]
-    row = MetricsRow(detailed=args.detailed)
+    row = (PrintRow if args.print_rows else MetricsRow)(detailed=args.detailed)
     plan = make_plan(
         designs, axes, realizations, detailed=args.detailed, seed=args.seed, row_name=row.name
     )
