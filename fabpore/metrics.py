@@ -400,9 +400,9 @@ def voxel_grid(
     lo, hi = np.min(los, axis=0), np.max(his, axis=0)
     size = np.maximum(hi - lo, 1e-9)
     h = voxel if voxel is not None else line_width / 2.0
-    while voxel is None and np.prod(np.ceil(size / h) + 1) > max_voxels:
+    while voxel is None and math.prod(_cells(size, h)) > max_voxels:
         h *= 1.1
-    shape = tuple(int(x) for x in np.ceil(size / h) + 1)
+    shape = _cells(size, h)
     n = math.prod(shape)
     if n > DETAILED_MAX_GIVEN_VOXELS:
         least = float(np.cbrt(np.prod(size) / DETAILED_MAX_GIVEN_VOXELS))
@@ -413,6 +413,20 @@ def voxel_grid(
         )
     origin = lo + (size - (np.array(shape) - 1) * h) / 2.0
     return origin, shape, float(h)  # type: ignore[return-value]
+
+
+#: Least gap, in voxels, between the box's faces and the nearest voxel centres: a centre on
+#: a face (an extent a whole number of voxels) is inside or outside by round-off (a whole
+#: row of the solid's base would be empty and a print's full).
+VOXEL_FACE_GAP = 0.01
+
+
+def _cells(size: np.ndarray, h: float) -> tuple[int, int, int]:
+    """Voxels along each axis of a box of *size* (3,) whose centres, the grid centred on the
+    box, keep at least :data:`VOXEL_FACE_GAP` voxels from its faces."""
+    c = size / h
+    short = np.ceil(c) - c  # the centred grid's overhang, voxels (both sides together)
+    return tuple(int(x) for x in np.ceil(c) + 1 + (short < 2 * VOXEL_FACE_GAP))  # type: ignore[return-value]
 
 
 def envelope_mask(

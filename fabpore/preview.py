@@ -1456,8 +1456,10 @@ def windows_figure(
     _, deposit = fidelity.measure(a, None, grid)
     assert deposit is not None
     axis = printed.axis_of(solids)
-    designed = printed.radial_map(printed.design_masks(solids, grid)[1], grid, axis)
-    made = printed.radial_map(deposit, grid, axis)
+    env, material = printed.design_masks(solids, grid)
+    designed = printed.radial_map(material, grid, axis, env)
+    made = printed.radial_map(deposit, grid, axis, env)
+    z_rows = grid.origin[2] + grid.h * np.flatnonzero(env.any(axis=(0, 1))) - a.base
     rgb = np.empty((*designed.shape, 3))
     for name, where in (
         ("wall", designed & made),
@@ -1466,8 +1468,7 @@ def windows_figure(
         ("closed", ~designed & made),
     ):
         rgb[where] = matplotlib_rgb(WINDOWS_COLOURS[name])
-    z0 = grid.origin[2] - a.base - 0.5 * grid.h
-    z1 = z0 + grid.shape[2] * grid.h
+    z0, z1 = z_rows[0] - 0.5 * grid.h, z_rows[-1] + 0.5 * grid.h
     fig = new_figure(w, h, dpi)
     ax = fig.add_subplot(fig.add_gridspec(1, 1, left=0.06, right=0.97, top=0.82, bottom=0.2)[0])
     ax.imshow(

@@ -161,12 +161,16 @@ def axis_of(solids: Sequence[Any]) -> tuple[np.ndarray, float, float]:
 
 
 def radial_map(
-    material: np.ndarray, grid: VoxelGrid, axis: tuple[np.ndarray, float, float]
+    material: np.ndarray,
+    grid: VoxelGrid,
+    axis: tuple[np.ndarray, float, float],
+    env: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(n_θ, nz) bool: whether the ray from *axis* at each angle and voxel row meets
+    """(n_θ, rows) bool: whether the ray from *axis* at each angle and voxel row meets
     *material* (nx, ny, nz) between the axis's radii; n_θ gives a voxel of arc at the outer
     radius (at least 64). Each ray is sampled every half voxel, each sample the voxel it
-    lies in."""
+    lies in. With *env* (nx, ny, nz), only the rows the envelope reaches (the grid's rows
+    above and below the part would be windows of nothing)."""
     centre, r_in, r_out = axis
     h = grid.h
     n_theta = max(64, math.ceil(2 * math.pi * r_out / h))
@@ -182,11 +186,11 @@ def radial_map(
     rows, cols = np.nonzero(inside)
     # a column of the grid per sample: any material along the ray in each row
     if not len(rows):
-        return hit
+        return hit if env is None else hit[:, env.any(axis=(0, 1))]
     column = material[i[rows, cols], j[rows, cols], :]  # (samples, nz), by ray
     first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
     hit[rows[first]] = np.logical_or.reduceat(column, first, axis=0)
-    return hit
+    return hit if env is None else hit[:, env.any(axis=(0, 1))]
 
 
 def compare(
@@ -247,8 +251,8 @@ def compare(
         "open_pore_kept": share(int(np.count_nonzero(open_d & open_p)), n_open),
     }
     if axis is not None:
-        through_d = ~radial_map(design, grid, axis)
-        through_p = ~radial_map(printed, grid, axis)
+        through_d = ~radial_map(design, grid, axis, env)
+        through_p = ~radial_map(printed, grid, axis, env)
         out["see_through_design"] = share(int(through_d.sum()), through_d.size)
         out["see_through_print"] = share(int(through_p.sum()), through_p.size)
         out["windows_kept"] = share(int((through_d & through_p).sum()), int(through_d.sum()))

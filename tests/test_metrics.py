@@ -163,3 +163,18 @@ def test_the_foot_is_the_lowest_face_not_the_lowest_cloud_point() -> None:
     assert part_metrics(solid)["overhang_area"] == 0.0
     lonely = dataclasses.replace(solid, points=np.vstack([solid.points, [[0.0, 0.0, -5.0]]]))
     assert part_metrics(lonely)["overhang_area"] == 0.0
+
+
+def test_voxel_centres_keep_off_the_boxs_faces():
+    from fabpore.metrics import VOXEL_FACE_GAP, voxel_grid
+
+    pts = np.array([[0.0, 0.0, 0.0], [5.0, 4.0, 3.0]])
+    for h in (0.5, 0.50005, 0.49995, 0.37):
+        origin, shape, got = voxel_grid([(pts, None)], voxel=h)
+        assert got == h
+        centres_lo = origin
+        centres_hi = origin + (np.array(shape) - 1) * h
+        # the grid is centred on the box, and no centre lies on (or within round-off of) a face
+        assert np.allclose(centres_lo + centres_hi, pts[0] + pts[1])
+        gap = (pts[0] - centres_lo) / h
+        assert np.all(gap >= VOXEL_FACE_GAP - 1e-9) and np.all(gap < 1.0), (h, gap)
