@@ -123,8 +123,9 @@ def main() -> None:
             print(f"{design} {tool} done", file=sys.stderr)
     print(f"outputs in {work}; infill 1 on {', '.join(sorted(INFILL))}, none on the others\n")
     print("| design | slicer | part | IoU mean (min) | covered % | outside % | walls' edges "
-          "reached % | pores open | pore columns open | filament m |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "reached % | pores open | pore columns open | see-through % design / print | "
+          "windows kept % | wall kept % | filament m |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for design, tool, e in rows:
         pores = f"{e['pores_open']:,} / {e['pores']:,}" if e["pores"] else "–"
         cols = (
@@ -137,11 +138,16 @@ def main() -> None:
             f"| {design} | {tool} | {', '.join(e['parts'])} | {e['iou_mean']:.3f} "
             f"({e['iou_min']:.3f}) | {100 * e['covered_share']:.1f} | "
             f"{100 * e['outside_share']:.1f} | {100 * e['outline_share']:.1f} | {pores} | "
-            f"{cols} | {e['extruded_mm'] / 1000:.2f} |"
+            f"{cols} | {_pct(e['see_through_design'])} / {_pct(e['see_through_print'])} | "
+            f"{_pct(e['windows_kept'])} | {_pct(e['wall_kept'])} | {e['extruded_mm'] / 1000:.2f} |"
         )
 
     if a.detailed:
         voxel_table(rows)
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.1f}"
 
 
 def voxel_table(rows: list[tuple[str, str, dict]]) -> None:
@@ -156,8 +162,8 @@ def voxel_table(rows: list[tuple[str, str, dict]]) -> None:
     print("\n| design | slicer | part | voxel mm | porosity % design / print | interconnected % "
           "print | solid IoU | design printed % | pore space kept % | open pores kept % | "
           "pore p50 mm design / print | wall p50 mm design / print | closed pores design / "
-          "print | see-through % design / print | windows kept % | wall kept % |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "print |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for design, tool, e in rows:
         v = e["voxels"]
         d, p = v["design"], v["print"]
@@ -168,8 +174,7 @@ def voxel_table(rows: list[tuple[str, str, dict]]) -> None:
             f"{pct(v['pore_kept'])} | {pct(v['open_pore_kept'])} | {p50(d['pore_diameter'])} / "
             f"{p50(p['pore_diameter'])} | {p50(d['wall_thickness'])} / "
             f"{p50(p['wall_thickness'])} | {d['closed_pore_components']} / "
-            f"{p['closed_pore_components']} | {pct(v['see_through_design'])} / "
-            f"{pct(v['see_through_print'])} | {pct(v['windows_kept'])} | {pct(v['wall_kept'])} |"
+            f"{p['closed_pore_components']} |"
         )
 
 

@@ -47,6 +47,7 @@ __all__ = [
     "Fidelity",
     "LayerFidelity",
     "align",
+    "axis_of",
     "beads",
     "compare",
     "deposit_region",
@@ -55,6 +56,8 @@ __all__ = [
     "holes",
     "measure",
     "measure_layer",
+    "percent",
+    "rays",
 ]
 
 #: ``;TYPE:`` words (lower case, as part of the kind) whose moves are not the part: skirt and
@@ -82,6 +85,14 @@ WIDTH_TOL = 0.01
 ALIGN_LAYERS = 5
 ALIGN_STEP = 0.25
 ALIGN_TOL = 0.004
+
+#: The windows' rays (:func:`axis_of`) are this far apart along the outer radius, mm.
+WINDOW_STEP = 0.05
+
+#: Parts of a section narrower than this do not stop a window's ray, mm: the alpha
+#: complex's slivers, microns thick, that no slicer prints (fabpore drops what is narrower
+#: than 0.05 line widths, 0.0225 mm at 0.45).
+WINDOW_MIN_WALL = 0.02
 
 #: Most a file's deposit may overhang the design's extent (each side, mm) before it is
 #: refused as a print of something else (another design, several parts or objects).
@@ -180,6 +191,11 @@ class LayerFidelity:
         The pores (shapely polygons, moved into place), for :meth:`Fidelity.columns`.
     pore_open : (pores,) bool
         Which of them are open.
+    ray_design, ray_print : (n_θ,) bool
+        The rays from the design's axis (:func:`axis_of`) at each angle that meet the
+        section (its parts at least :data:`WINDOW_MIN_WALL` wide), and the deposit, between
+        the axis's radii: a ray that meets neither is a window the print keeps (empty
+        without an axis).
     """
 
     index: int
@@ -198,6 +214,12 @@ class LayerFidelity:
         default_factory=lambda: np.empty(0, dtype=object), repr=False, compare=False
     )
     pore_open: np.ndarray = field(
+        default_factory=lambda: np.empty(0, dtype=bool), repr=False, compare=False
+    )
+    ray_design: np.ndarray = field(
+        default_factory=lambda: np.empty(0, dtype=bool), repr=False, compare=False
+    )
+    ray_print: np.ndarray = field(
         default_factory=lambda: np.empty(0, dtype=bool), repr=False, compare=False
     )
 
@@ -329,6 +351,32 @@ class Fidelity:
         total = self._sum("pore_area")
         return self._sum("pore_area_open") / total if total > 0 else 1.0
 
+    def _rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every layer's rays, (layers, n_θ) bool each: ``(design, print)`` meet material."""
+        lay = [x for x in self.layers if len(x.ray_design)]
+        if not lay:
+            return np.zeros((0, 0), dtype=bool), np.zeros((0, 0), dtype=bool)
+        return np.stack([x.ray_design for x in lay]), np.stack([x.ray_print for x in lay])
+
+    def windows(self) -> dict[str, float | None]:
+        """The windows through the wall seen from the design's axis, over all layers: the
+        shares of rays that meet no material, designed and printed (``see_through_design``,
+        ``see_through_print``), of the design's windows the print keeps (``windows_kept``)
+        and of the design's wall it has (``wall_kept``); None where there is none to share."""
+        d, p = self._rays()
+
+        def share(a: np.ndarray, b: np.ndarray) -> float | None:
+            n = int(np.count_nonzero(b))
+            return round(int(np.count_nonzero(a & b)) / n, 5) if n else None
+
+        every = np.ones_like(d)
+        return {
+            "see_through_design": share(~d, every),
+            "see_through_print": share(~p, every),
+            "windows_kept": share(~p, ~d),
+            "wall_kept": share(p, d),
+        }
+
     def columns(self) -> tuple[int, int, int, int]:
         """The pores as columns through the layers: ``(columns, columns open in every layer
         they cross, columns from the file's first part layer to its last, open paths from
@@ -406,15 +454,49 @@ class Fidelity:
             "pore_columns_open": cols_open,
             "through_columns": through,
             "through_columns_open": through_open,
+            **self.windows(),
             "extruded_mm": round(self.extruded_mm, 3),
             "excluded_mm": round(self.excluded_mm, 3),
             **({} if self.voxels is None else {"voxels": self.voxels}),
         }
 
 
-def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> LayerFidelity:
+def axis_of(solids: Sequence[Any]) -> tuple[np.ndarray, float, float]:
+    """The axis the windows are seen from, and the radii between which a ray looks for
+    material: ``(centre (2,), r_in, r_out)`` in design coordinates — the envelopes' annulus
+    (the first's centre; the least inner and the largest outer radius), else the middle of
+    the points' XY extent, from 0 to the farthest point."""
+    rings = [s.meta.get("envelope") for s in solids]
+    annuli = [e for e in rings if e is not None and e.kind == "annulus"]
+    if annuli and len(annuli) == len(rings):
+        return (
+            np.asarray(annuli[0].center, dtype=np.float64),
+            float(min(e.r_inner for e in annuli)),
+            float(max(e.r_outer for e in annuli)),
+        )
+    xy = np.concatenate([s.points[:, :2] for s in solids])
+    centre = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+    return centre, 0.0, float(np.hypot(*(xy - centre).T).max())
+
+
+def rays(axis: tuple[np.ndarray, float, float]) -> np.ndarray:
+    """The rays of the windows (:func:`axis_of`): (n_θ,) shapely LineStrings from the inner
+    to the outer radius, :data:`WINDOW_STEP` apart on the outer one (at least 64), at
+    angles (k + ½) 2π / n_θ."""
+    centre, r_in, r_out = axis
+    n = max(64, math.ceil(2 * math.pi * r_out / WINDOW_STEP))
+    theta = 2 * math.pi * (np.arange(n) + 0.5) / n
+    u = np.c_[np.cos(theta), np.sin(theta)]
+    ends = np.stack([centre + r_in * u, centre + r_out * u], axis=1)
+    return shapely.linestrings(ends)
+
+
+def _layer(
+    index: int, z: float, height: float, section: Any, dep: Any, lines: np.ndarray | None = None
+) -> LayerFidelity:
     """One layer's figures: *section* (shapely, moved into place) against the deposit *dep*
-    (a region)."""
+    (a region); with the windows' *lines* (:func:`rays`, moved into place), which of them
+    meet each."""
     sec = offset.region(section)
     sec_area, dep_area = float(sec.area()), float(dep.area())
     covered = float((sec ^ dep).area()) if sec_area > 0 and dep_area > 0 else 0.0
@@ -455,9 +537,21 @@ def _layer(index: int, z: float, height: float, section: Any, dep: Any) -> Layer
         zone = beads(dep)
         shapely.prepare(zone)
         reached = float(length[shapely.contains_xy(zone, probe[:, 0], probe[:, 1])].sum())
+    ray_d = ray_p = np.empty(0, dtype=bool)
+    if lines is not None:
+        ray_d, ray_p = np.zeros(len(lines), dtype=bool), np.zeros(len(lines), dtype=bool)
+        wall = offset.opening(sec, 0.5 * WINDOW_MIN_WALL, "round") if sec_area > 0 else sec
+        if not wall.is_empty():
+            solid = beads(wall)
+            shapely.prepare(solid)
+            ray_d = shapely.intersects(solid, lines)
+        if dep_area > 0:
+            zone = beads(dep)
+            shapely.prepare(zone)
+            ray_p = shapely.intersects(zone, lines)
     return LayerFidelity(
         index, z, height, sec_area, dep_area, covered, len(h), n_open, pore_area, open_area,
-        outline, reached, h, is_open,
+        outline, reached, h, is_open, ray_d, ray_p,
     )  # fmt: skip
 
 
@@ -479,6 +573,8 @@ class Aligned:
         Filament left out (:data:`EXCLUDED_KINDS`) and compared, mm.
     base : float
         The design's lowest z (the file's z = 0), mm.
+    axis : (centre (2,), r_in, r_out)
+        The design's axis for the windows (:func:`axis_of`), design coordinates.
     """
 
     layers: list[tuple[Any, list[ReadPath]]]
@@ -488,6 +584,7 @@ class Aligned:
     excluded_mm: float
     extruded_mm: float
     base: float
+    axis: tuple[np.ndarray, float, float]
 
 
 def align(solids: Sequence[Any], read: GcodeRead, *, where: str) -> Aligned:
@@ -555,7 +652,9 @@ def align(solids: Sequence[Any], read: GcodeRead, *, where: str) -> Aligned:
         0.5 * (lo_d + hi_d) - 0.5 * (lo_s + hi_s),
     )
     moved = shapely.transform(np.asarray(sections, dtype=object), lambda c: c + shift)
-    return Aligned(kept, moved.tolist(), shift, z1 - z0, excluded_mm, extruded_mm, z0)
+    return Aligned(
+        kept, moved.tolist(), shift, z1 - z0, excluded_mm, extruded_mm, z0, axis_of(solids)
+    )
 
 
 def compare(
@@ -604,8 +703,7 @@ def compare(
 
         assert deposit is not None
         env, design = printed.design_masks(solids, grid)
-        axis = printed.axis_of(solids)
-        voxels = printed.compare(env, design, deposit, grid, design_figures, axis)
+        voxels = printed.compare(env, design, deposit, grid, design_figures)
     return Fidelity(layers, a.shift, a.height, a.excluded_mm, a.extruded_mm, voxels)
 
 
@@ -624,8 +722,10 @@ def measure(
         least half covered); None without a grid.
     """
     cells = None if grid is None else grid.xy(a.shift)
+    centre, r_in, r_out = a.axis
+    lines = rays((centre + a.shift, r_in, r_out))
     tasks = [
-        (lay.index, lay.z, lay.height, sec, paths, cells)
+        (lay.index, lay.z, lay.height, sec, paths, cells, lines)
         for (lay, paths), sec in zip(a.layers, a.sections, strict=True)
     ]
     measured = _measure(tasks, workers)
@@ -649,7 +749,9 @@ def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:
     polygons), for a picture."""
     lay, paths = a.layers[k]
     dep = deposit_region(paths)
-    return _layer(lay.index, lay.z, lay.height, a.sections[k], dep), beads(dep)
+    centre, r_in, r_out = a.axis
+    lines = rays((centre + a.shift, r_in, r_out))
+    return _layer(lay.index, lay.z, lay.height, a.sections[k], dep, lines), beads(dep)
 
 
 #: Layers a worker measures at a time (:func:`_measure`).
@@ -657,20 +759,20 @@ MEASURE_CHUNK = 8
 
 
 def _measure_one(task: tuple[Any, ...]) -> tuple[LayerFidelity, np.ndarray | None]:
-    index, z, height, section, paths, cells = task
+    index, z, height, section, paths, cells, lines = task
     dep = deposit_region(paths)
     bits = None
     if cells is not None:  # the grid's cells at least half covered, packed for the way back
         from fabpore.raster import covered
 
         bits = np.packbits(covered(dep.to_polygons(), *cells) >= 0.5)
-    return _layer(index, z, height, section, dep), bits
+    return _layer(index, z, height, section, dep, lines), bits
 
 
 def _measure(
     tasks: list[tuple[Any, ...]], workers: int | None
 ) -> list[tuple[LayerFidelity, np.ndarray | None]]:
-    """:func:`_layer` of each task ``(index, z, height, section, paths, cells)``, in order,
+    """:func:`_layer` of each task ``(index, z, height, section, paths, cells, lines)``, in order,
     with the deposit on the *cells* ``(origin, h, shape)`` (bit-packed; None without): in
     this process, or by *workers* forked processes (default: the cores) when there are
     enough."""
@@ -738,6 +840,11 @@ def _extent(geoms: Sequence[Any]) -> tuple[np.ndarray, np.ndarray] | tuple[None,
     return b[:, :2].min(axis=0), b[:, 2:].max(axis=0)
 
 
+def percent(x: float | None) -> str:
+    """A share as text: ``"97.1 %"``, or ``"–"`` for None (nothing to share)."""
+    return "–" if x is None else f"{100 * x:.1f} %"
+
+
 def describe(f: Fidelity, s: dict[str, Any], name: str, parts: str) -> list[str]:
     """Lines for ``info``'s text output about file *name* printing *parts*; *s*: the file's
     :meth:`Fidelity.summary` (its columns are not counted twice)."""
@@ -761,6 +868,15 @@ def describe(f: Fidelity, s: dict[str, Any], name: str, parts: str) -> list[str]
         ]
     else:
         lines.append("  pores        none in its layers' sections")
+    if s.get("windows_kept") is not None:
+        pct = percent
+        lines.append(
+            f"  windows      seen from the axis, {pct(s['see_through_design'])} of the wall "
+            f"see-through designed, {pct(s['see_through_print'])} printed: "
+            f"{pct(s['windows_kept'])} of the windows kept, {pct(s['wall_kept'])} of the wall"
+        )
+    else:
+        lines.append("  windows      none through the wall, seen from the axis")
     lines.append(
         f"  filament     {f.extruded_mm / 1000:.3f} m compared, {f.excluded_mm / 1000:.3f} m "
         "left out (skirt, brim, support, purge)"

@@ -412,7 +412,7 @@ def voxel_grid(
             f"mm, more than {DETAILED_MAX_GIVEN_VOXELS:,}: use at least {least:.3g} mm",
         )
     origin = lo + (size - (np.array(shape) - 1) * h) / 2.0
-    return origin, shape, float(h)  # type: ignore[return-value]
+    return origin, shape, float(h)
 
 
 #: Least gap, in voxels, between the box's faces and the nearest voxel centres: a centre on
@@ -426,7 +426,8 @@ def _cells(size: np.ndarray, h: float) -> tuple[int, int, int]:
     box, keep at least :data:`VOXEL_FACE_GAP` voxels from its faces."""
     c = size / h
     short = np.ceil(c) - c  # the centred grid's overhang, voxels (both sides together)
-    return tuple(int(x) for x in np.ceil(c) + 1 + (short < 2 * VOXEL_FACE_GAP))  # type: ignore[return-value]
+    nx, ny, nz = (int(x) for x in np.ceil(c) + 1 + (short < 2 * VOXEL_FACE_GAP))
+    return nx, ny, nz
 
 
 def envelope_mask(

@@ -1429,10 +1429,10 @@ def windows_figure(
     height_px: int | None = None,
     dpi: float = PREVIEW_DPI,
 ) -> Any:
-    """A G-code file's print seen from the design's axis, unrolled (:mod:`fabpore.printed`):
-    for each angle and height, whether the ray through the wall meets the design's material
-    and the print's — the wall printed, the wall missing, the design's windows open or shut —
-    on ``info --detailed``'s voxel grid, with ``info --gcode --detailed``'s window figures in
+    """A G-code file's print seen from the design's axis, unrolled
+    (:meth:`fabpore.fidelity.Fidelity.windows`): for each angle and layer, whether the ray
+    through the wall meets the layer's section and its beads — the wall printed, the wall
+    missing, the design's windows open or shut — with ``info --gcode``'s window figures in
     the title.
 
     Raises
@@ -1442,24 +1442,18 @@ def windows_figure(
     """
     from matplotlib.patches import Patch
 
-    from fabpore import fidelity, printed
+    from fabpore import fidelity
     from fabpore.fileio import check_readable
     from fabpore.gcodeio import read_gcode
-    from fabpore.model import build_solids, detailed_line_width
+    from fabpore.model import build_solids
 
     w, h = width_px or WINDOWS_SIZE[0], height_px or WINDOWS_SIZE[1]
     check_size(w, h, dpi)
     check_readable(path)
     solids = build_solids(design, realization=realization, seed=seed)
-    a = fidelity.align(solids, read_gcode(path), where=str(path))
-    grid = printed.grid_for(solids, line_width=detailed_line_width(design), voxel=None)
-    _, deposit = fidelity.measure(a, None, grid)
-    assert deposit is not None
-    axis = printed.axis_of(solids)
-    env, material = printed.design_masks(solids, grid)
-    designed = printed.radial_map(material, grid, axis, env)
-    made = printed.radial_map(deposit, grid, axis, env)
-    z_rows = grid.origin[2] + grid.h * np.flatnonzero(env.any(axis=(0, 1))) - a.base
+    fid = fidelity.compare(solids, read_gcode(path), where=str(path))
+    designed = np.stack([lay.ray_design for lay in fid.layers], axis=1)  # (n_θ, layers)
+    made = np.stack([lay.ray_print for lay in fid.layers], axis=1)
     rgb = np.empty((*designed.shape, 3))
     for name, where in (
         ("wall", designed & made),
@@ -1468,28 +1462,26 @@ def windows_figure(
         ("closed", ~designed & made),
     ):
         rgb[where] = matplotlib_rgb(WINDOWS_COLOURS[name])
-    z0, z1 = z_rows[0] - 0.5 * grid.h, z_rows[-1] + 0.5 * grid.h
+    # each layer a row from its base to its top (the file's z)
+    edges = np.r_[fid.layers[0].z - fid.layers[0].height, [lay.z for lay in fid.layers]]
     fig = new_figure(w, h, dpi)
     ax = fig.add_subplot(fig.add_gridspec(1, 1, left=0.06, right=0.97, top=0.82, bottom=0.2)[0])
-    ax.imshow(
-        np.transpose(rgb, (1, 0, 2)),
-        origin="lower",
-        extent=(0.0, 360.0, z0, z1),
-        aspect="auto",
-        interpolation="nearest",
-    )
+    theta = np.linspace(0.0, 360.0, designed.shape[0] + 1)
+    ax.pcolormesh(theta, edges, np.transpose(rgb, (1, 0, 2)), shading="flat", rasterized=True)
+    ax.set_xlim(0.0, 360.0)
+    ax.set_ylim(edges[0], edges[-1])
     ax.set_xlabel("angle about the axis (°)")
     ax.set_ylabel("z above the bed (mm)")
     ax.set_xticks(np.arange(0, 361, 45))
-    through_d, through_p = ~designed, ~made
-    kept = (through_d & through_p).sum() / max(int(through_d.sum()), 1)
-    wall = (designed & made).sum() / max(int(designed.sum()), 1)
-    centre, r_in, r_out = axis
+    win = fid.windows()
+    centre, r_in, r_out = fidelity.axis_of(solids)
+    pct = fidelity.percent
     ax.set_title(
         f"{Path(path).name} against {design.name}, seen from the axis ({centre[0]:g}, "
-        f"{centre[1]:g}) between radii {r_in:g} and {r_out:g} mm, voxels {grid.h:.3g} mm\n"
-        f"see-through: {100 * through_d.mean():.1f} % designed, {100 * through_p.mean():.1f} % "
-        f"printed; {100 * kept:.1f} % of the windows kept, {100 * wall:.1f} % of the wall",
+        f"{centre[1]:g}) between radii {r_in:g} and {r_out:g} mm, each layer's section and "
+        f"beads\nsee-through: {pct(win['see_through_design'])} designed, "
+        f"{pct(win['see_through_print'])} printed; {pct(win['windows_kept'])} of the windows "
+        f"kept, {pct(win['wall_kept'])} of the wall",
         fontsize=10,
     )
     ax.legend(

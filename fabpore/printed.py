@@ -17,15 +17,10 @@ percentiles), and side by side:
 - ``design_covered``: the share of the design's voxels printed;
 - ``pore_kept``: the share of the designed pore space the print leaves empty;
 - ``open_pore_kept``: the share of the designed *open* pore space (connected to the
-  outside) that is still open in the print: what a cell culture's medium or a fluid reaches;
-- the **windows** through the wall, sideways: the part seen from its axis (an annulus's, else
-  the vertical through the middle of its extent), each ray at angle θ and height z either
-  meets material between the envelope's inner and outer radius or goes through
-  (:func:`radial_map`). ``see_through_design`` and ``see_through_print`` are the shares of
-  the (θ, z) map that go through, ``windows_kept`` the share of the design's windows the
-  print leaves open, ``wall_kept`` the share of the rest (where the design's wall is seen)
-  where the print's is too: a tube scaffold's lateral pores, which no section shows as a
-  hole, and whether its walls are there at all.
+  outside) that is still open in the print: what a cell culture's medium or a fluid reaches.
+
+(The windows through a wall, sideways, are measured exactly, layer by layer, from the
+sections and the beads: :meth:`fabpore.fidelity.Fidelity.windows`.)
 
 A scaffold's figures of merit (ASTM F2450: porosity, interconnectivity, pore size) of the
 part a printer makes from the file, not of the model.
@@ -33,7 +28,6 @@ part a printer makes from the file, not of the model.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -42,13 +36,11 @@ import numpy as np
 
 __all__ = [
     "VoxelGrid",
-    "axis_of",
     "compare",
     "describe",
     "design_masks",
     "grid_for",
     "print_mask",
-    "radial_map",
 ]
 
 
@@ -142,64 +134,12 @@ def print_mask(
     return out
 
 
-def axis_of(solids: Sequence[Any]) -> tuple[np.ndarray, float, float]:
-    """The axis the windows are seen from, and the radii between which a ray looks for
-    material: ``(centre (2,), r_in, r_out)`` — the envelopes' annulus (the first's centre;
-    the least inner and the largest outer radius), else the middle of the points' XY extent,
-    from 0 to the farthest point."""
-    rings = [s.meta.get("envelope") for s in solids]
-    annuli = [e for e in rings if e is not None and e.kind == "annulus"]
-    if annuli and len(annuli) == len(rings):
-        return (
-            np.asarray(annuli[0].center, dtype=np.float64),
-            float(min(e.r_inner for e in annuli)),
-            float(max(e.r_outer for e in annuli)),
-        )
-    xy = np.concatenate([s.points[:, :2] for s in solids])
-    centre = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
-    return centre, 0.0, float(np.hypot(*(xy - centre).T).max())
-
-
-def radial_map(
-    material: np.ndarray,
-    grid: VoxelGrid,
-    axis: tuple[np.ndarray, float, float],
-    env: np.ndarray | None = None,
-) -> np.ndarray:
-    """(n_θ, rows) bool: whether the ray from *axis* at each angle and voxel row meets
-    *material* (nx, ny, nz) between the axis's radii; n_θ gives a voxel of arc at the outer
-    radius (at least 64). Each ray is sampled every half voxel, each sample the voxel it
-    lies in. With *env* (nx, ny, nz), only the rows the envelope reaches (the grid's rows
-    above and below the part would be windows of nothing)."""
-    centre, r_in, r_out = axis
-    h = grid.h
-    n_theta = max(64, math.ceil(2 * math.pi * r_out / h))
-    theta = 2 * math.pi * (np.arange(n_theta) + 0.5) / n_theta
-    radii = np.arange(r_in, r_out + 0.25 * h, 0.5 * h)
-    x = centre[0] + np.outer(np.cos(theta), radii)  # (n_θ, n_r)
-    y = centre[1] + np.outer(np.sin(theta), radii)
-    i = np.rint((x - grid.origin[0]) / h).astype(np.int64)
-    j = np.rint((y - grid.origin[1]) / h).astype(np.int64)
-    nx, ny, nz = grid.shape
-    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-    hit = np.zeros((n_theta, nz), dtype=bool)
-    rows, cols = np.nonzero(inside)
-    # a column of the grid per sample: any material along the ray in each row
-    if not len(rows):
-        return hit if env is None else hit[:, env.any(axis=(0, 1))]
-    column = material[i[rows, cols], j[rows, cols], :]  # (samples, nz), by ray
-    first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
-    hit[rows[first]] = np.logical_or.reduceat(column, first, axis=0)
-    return hit if env is None else hit[:, env.any(axis=(0, 1))]
-
-
 def compare(
     env: np.ndarray,
     design: np.ndarray,
     printed: np.ndarray,
     grid: VoxelGrid,
     design_figures: dict[str, Any] | None = None,
-    axis: tuple[np.ndarray, float, float] | None = None,
 ) -> dict:
     """The figures of the design's voxels and the print's on one grid (``info --json``'s
     ``"voxels"`` entry of a ``--gcode`` file).
@@ -211,16 +151,13 @@ def compare(
     grid : VoxelGrid
     design_figures : dict, optional
         :func:`fabpore.metrics.voxel_figures` of *env* and *design*, if known.
-    axis : (centre (2,), r_in, r_out), optional
-        Where the windows are seen from (:func:`axis_of`); without it, no window figures.
 
     Returns
     -------
     dict
         ``voxel`` (mm), ``line_width``, ``design`` and ``print`` (each
         :func:`fabpore.metrics.voxel_figures` without its ``voxel`` and ``line_width``),
-        ``solid_iou``, ``design_covered``, ``pore_kept``, ``open_pore_kept``; with *axis*
-        ``see_through_design``, ``see_through_print``, ``windows_kept``, ``wall_kept``.
+        ``solid_iou``, ``design_covered``, ``pore_kept``, ``open_pore_kept``.
     """
     from fabpore.metrics import open_pores, voxel_figures
 
@@ -241,7 +178,7 @@ def compare(
     def share(a: int, b: int) -> float | None:
         return round(a / b, 5) if b else None
 
-    out = {
+    return {
         "voxel": round(h, 6),
         "line_width": lw,
         **figures,
@@ -250,23 +187,13 @@ def compare(
         "pore_kept": share(int(np.count_nonzero(pore_d & pore_p)), n_pore),
         "open_pore_kept": share(int(np.count_nonzero(open_d & open_p)), n_open),
     }
-    if axis is not None:
-        through_d = ~radial_map(design, grid, axis, env)
-        through_p = ~radial_map(printed, grid, axis, env)
-        out["see_through_design"] = share(int(through_d.sum()), through_d.size)
-        out["see_through_print"] = share(int(through_p.sum()), through_p.size)
-        out["windows_kept"] = share(int((through_d & through_p).sum()), int(through_d.sum()))
-        wall_d = ~through_d
-        out["wall_kept"] = share(int((wall_d & ~through_p).sum()), int(wall_d.sum()))
-    return out
 
 
 def describe(v: dict) -> list[str]:
     """Lines for ``info``'s text output of a file's ``"voxels"`` entry (:func:`compare`)."""
-    d, p = v["design"], v["print"]
+    from fabpore.fidelity import percent as pct
 
-    def pct(x: float | None) -> str:
-        return "–" if x is None else f"{100 * x:.1f} %"
+    d, p = v["design"], v["print"]
 
     def p50(q: list[float] | None) -> str:
         return "–" if q is None else f"{q[1]:.2f}"
@@ -282,14 +209,4 @@ def describe(v: dict) -> list[str]:
         f"designed, {p['open_pore_components']} + {p['closed_pore_components']} printed",
         f"  sizes (p50)  pores {p50(d['pore_diameter'])} designed, {p50(p['pore_diameter'])} "
         f"printed; walls {p50(d['wall_thickness'])} and {p50(p['wall_thickness'])} mm",
-        *(
-            [
-                f"  windows      seen from the axis, {pct(v['see_through_design'])} of the wall "
-                f"see-through designed, {pct(v['see_through_print'])} printed: "
-                f"{pct(v['windows_kept'])} of the windows kept, {pct(v['wall_kept'])} of the "
-                "wall"
-            ]
-            if "windows_kept" in v
-            else []
-        ),
     ]

@@ -515,6 +515,9 @@ PRINT_FIGURES = (
     "pores_open",
     "through_columns",
     "through_columns_open",
+    "see_through_print",
+    "windows_kept",
+    "wall_kept",
     "extruded_mm",
 )
 
@@ -524,9 +527,6 @@ PRINT_VOXEL_FIGURES = (
     "design_covered",
     "pore_kept",
     "open_pore_kept",
-    "see_through_print",
-    "windows_kept",
-    "wall_kept",
 )
 
 
@@ -569,9 +569,11 @@ class PrintRow(MetricsRow):
             )  # fmt: skip
             summary = fid.summary()
             row.update({f"print_{k}": summary[k] for k in PRINT_FIGURES})
-            row["print_time_s"] = job.stats.time_s
+            stats = job.stats
+            assert stats is not None  # the lines were read to the end
+            row["print_time_s"] = stats.time_s
             row["print_dropped_share"] = (
-                job.stats.dropped_area / job.stats.section_area if job.stats.section_area else 0.0
+                stats.dropped_area / stats.section_area if stats.section_area else 0.0
             )
             if fid.voxels is not None:
                 v = fid.voxels

@@ -176,25 +176,46 @@ def test_a_nested_cascade_is_one_grid_over_its_parts(tmp_path: Path) -> None:
     assert v["open_pore_kept"] > 0.8 and v["design_covered"] > 0.85
 
 
-def test_the_radial_map_sees_a_window_through_a_tube() -> None:
-    # a tube of radii 8 to 10 about (0, 0) with a window 60° wide, z rows 4 to 7 of 12
-    grid = printed.VoxelGrid(np.array([-11.0, -11.0, 0.0]), (45, 45, 12), 0.5, 0.45)
-    x = grid.origin[0] + grid.h * np.arange(45)
-    r = np.hypot(*np.meshgrid(x, x, indexing="ij"))
-    theta = np.degrees(np.arctan2(*np.meshgrid(x, x, indexing="xy")[::-1])).T % 360
-    tube = np.repeat(((r >= 8) & (r <= 10))[:, :, None], 12, axis=2)
-    window = (theta >= 30) & (theta < 90)
-    tube[window, 4:8] = False
-    hit = printed.radial_map(tube, grid, (np.zeros(2), 7.0, 11.0))
-    n_theta = hit.shape[0]
-    assert hit.shape == (max(64, int(np.ceil(2 * np.pi * 11 / 0.5))), 12)
-    seen = ~hit  # see-through: only the window's angles and rows
-    angle = 360 * (np.arange(n_theta) + 0.5) / n_theta
-    inner = (angle > 33) & (angle < 87)
-    assert seen[inner][:, 4:8].all() and not seen[:, :4].any() and not seen[:, 8:].any()
-    assert not seen[(angle < 25) | (angle > 95)].any()
-    # nothing between the radii: every ray goes through
-    assert not printed.radial_map(tube, grid, (np.zeros(2), 0.0, 6.0)).any()
+def test_the_rays_see_a_window_through_a_tube() -> None:
+    from fabpore import fidelity
+
+    # a tube of radii 8 to 10 about (0, 0) with a window from 30° to 90°, a strip of wall
+    # 0.05 mm thick across the window at 60° (a voxel would miss it; the ray does not), and
+    # a sliver 0.01 mm thick at 45°, thinner than any print: a window still
+    axis = (np.zeros(2), 7.0, 11.0)
+    tube = shapely.Point(0, 0).buffer(10, quad_segs=64).difference(shapely.Point(0, 0).buffer(8))
+
+    def wedge(a0: float, a1: float) -> shapely.Polygon:
+        t = np.radians(np.linspace(a0, a1, 32))
+        return shapely.Polygon(np.vstack([[0.0, 0.0], 20 * np.c_[np.cos(t), np.sin(t)]]))
+
+    section = tube.difference(wedge(30, 90))
+    t60 = np.radians(60)
+    sliver = shapely.LineString([(0, 0), (12 * np.cos(t60), 12 * np.sin(t60))])
+    section = section.union(sliver.buffer(0.025).intersection(tube))
+    t45 = np.radians(45)
+    thin = shapely.LineString([(0, 0), (12 * np.cos(t45), 12 * np.sin(t45))])
+    section = section.union(thin.buffer(0.005).intersection(tube))
+    lines = fidelity.rays(axis)
+    assert len(lines) == int(np.ceil(2 * np.pi * 11 / fidelity.WINDOW_STEP))
+    angle = 360 * (np.arange(len(lines)) + 0.5) / len(lines)
+    # a print of the tube without the sliver, and one with the window half shut (30° to 60°)
+    dep = section.difference(sliver.buffer(0.05)).difference(thin.buffer(0.02))
+    shut = dep.union(tube.intersection(wedge(30, 60)))
+    lay = fidelity._layer(0, 0.2, 0.2, section, offset.region(dep), lines)
+    window = (angle > 30.5) & (angle < 89.5)
+    assert not lay.ray_design[window & (np.abs(angle - 60) > 0.5)].any()
+    assert lay.ray_design[~window & ((angle < 29.5) | (angle > 90.5))].all()
+    assert lay.ray_design[np.abs(angle - 60) < 0.1].any()  # the strip stops its ray
+    assert not lay.ray_design[np.abs(angle - 45) < 0.5].any()  # the sliver does not
+    assert not lay.ray_print[window].any()  # the print leaves the sliver out
+    f = fidelity.Fidelity([lay], np.zeros(2), 0.2, 0.0, 1.0)
+    w = f.windows()
+    assert w["see_through_design"] == pytest.approx(59 / 360, abs=0.01)
+    assert w["windows_kept"] == 1.0 and w["wall_kept"] < 1.0
+    half = fidelity._layer(0, 0.2, 0.2, section, offset.region(shut), lines)
+    w2 = fidelity.Fidelity([half], np.zeros(2), 0.2, 0.0, 1.0).windows()
+    assert w2["windows_kept"] == pytest.approx(0.5, abs=0.03)
 
 
 @pytest.fixture(scope="module")
@@ -207,11 +228,10 @@ def fig5(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _fig5_voxels(path: Path) -> dict:
-    proc = run_cli("info", "fig5", "--gcode", str(path), "--detailed", "--json")
+def _fig5_windows(path: Path) -> dict:
+    proc = run_cli("info", "fig5", "--gcode", str(path), "--json")
     assert proc.returncode == 0, proc.stderr
-    entry = json.loads(proc.stdout)["gcode"][0]
-    return {**entry["voxels"], "shift": entry["shift"]}
+    return json.loads(proc.stdout)["gcode"][0]
 
 
 def _edited(src: Path, dst: Path, centre: np.ndarray, *, cut: bool, band: range = range(0)) -> Path:
@@ -245,22 +265,22 @@ def _edited(src: Path, dst: Path, centre: np.ndarray, *, cut: bool, band: range 
 def test_fig5s_windows_the_walls_a_slicer_drops_and_the_windows_it_fills(
     fig5: Path, tmp_path: Path
 ) -> None:
-    v = _fig5_voxels(fig5)
-    # the design: its wall seen from the axis two-thirds see-through; fabpore's widened
-    # single beads keep most windows open and most of the wall there
-    assert 0.5 < v["see_through_design"] < 0.8
-    assert v["windows_kept"] > 0.75 and v["wall_kept"] > 0.75
+    v = _fig5_windows(fig5)
+    # the design: its wall, slivers and all, stops nine rays of ten from the axis; fabpore's
+    # widened single beads keep the windows open and print most of the wall
+    assert 0.03 < v["see_through_design"] < 0.3
+    assert v["windows_kept"] > 0.9 and v["wall_kept"] > 0.5
     centre = 100.0 + np.array(v["shift"])  # the design's axis (100, 100) where the file has it
-    cut = _fig5_voxels(_edited(fig5, tmp_path / "cut.gcode", centre, cut=True))
+    cut = _fig5_windows(_edited(fig5, tmp_path / "cut.gcode", centre, cut=True))
     lost = v["wall_kept"] - cut["wall_kept"]
-    assert 0.1 < lost < 0.35  # a quarter of the wall gone (0.16: the beads crossing its edges)
-    assert cut["windows_kept"] >= v["windows_kept"] - 0.01
-    assert cut["see_through_print"] > v["see_through_print"] + 0.05
-    band = _fig5_voxels(
+    assert 0.1 < lost < 0.3  # a quarter of the wall gone
+    assert cut["windows_kept"] >= v["windows_kept"] - 0.005
+    assert cut["see_through_print"] > v["see_through_print"] + 0.1
+    band = _fig5_windows(
         _edited(fig5, tmp_path / "band.gcode", centre, cut=False, band=range(10, 15))
     )
     shut = v["windows_kept"] - band["windows_kept"]
-    assert 0.1 < shut < 0.3  # a fifth of the height closed all round
+    assert 0.12 < shut < 0.28  # five layers of 25 closed all round
     assert band["wall_kept"] >= v["wall_kept"]
 
 
@@ -280,7 +300,7 @@ def test_preview_draws_the_walls_seen_from_the_axis(fig5: Path, tmp_path: Path) 
     for name, colour in WINDOWS_COLOURS.items():
         rgb = np.array([int(colour[k : k + 2], 16) for k in (1, 3, 5)])
         counts[name] = int(np.all(img == rgb, axis=2).sum())
-    assert counts["wall"] > 3 * counts["missing"] > 0
+    assert counts["wall"] > 2 * counts["missing"] > 0
     assert counts["open"] > 3 * counts["closed"] > 0
     for args, says in (
         (["--view", "walls"], "--view walls: draws a G-code file's print"),

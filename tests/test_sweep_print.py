@@ -83,7 +83,8 @@ def test_a_cascade_has_a_print_a_part_and_the_cli_runs_it_on_dask(tmp_path: Path
     for row, entry in zip(rows, entries, strict=True):
         assert float(row["print_iou_mean"]) == pytest.approx(entry["iou_mean"])
         assert float(row["print_outline_share"]) == pytest.approx(entry["outline_share"])
-        assert "print_windows_kept" not in row  # without --detailed
+        assert float(row["print_wall_kept"]) == pytest.approx(entry["wall_kept"])
+        assert "print_pore_kept" not in row  # the voxel figures: only with --detailed
     # a metrics sweep's CSV is not a print sweep's: refused, not mixed
     proc = run_cli("sweep", "fig6", "--realizations", "0:1", "--workers", "1", "-q", "-o", str(out))
     assert proc.returncode == 2 and "fabpore: error:" in proc.stderr
