@@ -351,7 +351,7 @@ class Fidelity:
         total = self._sum("pore_area")
         return self._sum("pore_area_open") / total if total > 0 else 1.0
 
-    def _rays(self) -> tuple[np.ndarray, np.ndarray]:
+    def ray_map(self) -> tuple[np.ndarray, np.ndarray]:
         """Every layer's rays, (layers, n_θ) bool each: ``(design, print)`` meet material."""
         lay = [x for x in self.layers if len(x.ray_design)]
         if not lay:
@@ -363,7 +363,7 @@ class Fidelity:
         shares of rays that meet no material, designed and printed (``see_through_design``,
         ``see_through_print``), of the design's windows the print keeps (``windows_kept``)
         and of the design's wall it has (``wall_kept``); None where there is none to share."""
-        d, p = self._rays()
+        d, p = self.ray_map()
 
         def share(a: np.ndarray, b: np.ndarray) -> float | None:
             n = int(np.count_nonzero(b))
@@ -523,7 +523,11 @@ def _layer(
     edge = shapely.segmentize(shapely.boundary(shapely.orient_polygons(section)), OUTLINE_STEP)
     outline = float(shapely.length(edge))
     reached = 0.0
-    if outline > 0 and dep_area > 0:
+    zone = None  # the beads as shapely polygons, prepared: for the edges and the rays
+    if dep_area > 0 and (outline > 0 or lines is not None):
+        zone = beads(dep)
+        shapely.prepare(zone)
+    if outline > 0 and zone is not None:
         line = shapely.get_parts(edge)
         xy = shapely.get_coordinates(line)
         starts = np.ones(len(xy), dtype=bool)
@@ -534,8 +538,6 @@ def _layer(
         ok = length > 0
         i, d, length = i[ok], d[ok], length[ok]
         probe = xy[i] + 0.5 * d + OUTLINE_TOL * np.c_[-d[:, 1], d[:, 0]] / length[:, None]
-        zone = beads(dep)
-        shapely.prepare(zone)
         reached = float(length[shapely.contains_xy(zone, probe[:, 0], probe[:, 1])].sum())
     ray_d = ray_p = np.empty(0, dtype=bool)
     if lines is not None:
@@ -545,9 +547,7 @@ def _layer(
             solid = beads(wall)
             shapely.prepare(solid)
             ray_d = shapely.intersects(solid, lines)
-        if dep_area > 0:
-            zone = beads(dep)
-            shapely.prepare(zone)
+        if zone is not None:
             ray_p = shapely.intersects(zone, lines)
     return LayerFidelity(
         index, z, height, sec_area, dep_area, covered, len(h), n_open, pore_area, open_area,
@@ -722,8 +722,7 @@ def measure(
         least half covered); None without a grid.
     """
     cells = None if grid is None else grid.xy(a.shift)
-    centre, r_in, r_out = a.axis
-    lines = rays((centre + a.shift, r_in, r_out))
+    lines = _window_lines(a)
     tasks = [
         (lay.index, lay.z, lay.height, sec, paths, cells, lines)
         for (lay, paths), sec in zip(a.layers, a.sections, strict=True)
@@ -749,9 +748,13 @@ def measure_layer(a: Aligned, k: int) -> tuple[LayerFidelity, Any]:
     polygons), for a picture."""
     lay, paths = a.layers[k]
     dep = deposit_region(paths)
+    return _layer(lay.index, lay.z, lay.height, a.sections[k], dep, _window_lines(a)), beads(dep)
+
+
+def _window_lines(a: Aligned) -> np.ndarray:
+    """The windows' rays (:func:`rays`) of the design's axis, moved onto the file."""
     centre, r_in, r_out = a.axis
-    lines = rays((centre + a.shift, r_in, r_out))
-    return _layer(lay.index, lay.z, lay.height, a.sections[k], dep, lines), beads(dep)
+    return rays((centre + a.shift, r_in, r_out))
 
 
 #: Layers a worker measures at a time (:func:`_measure`).
@@ -869,11 +872,11 @@ def describe(f: Fidelity, s: dict[str, Any], name: str, parts: str) -> list[str]
     else:
         lines.append("  pores        none in its layers' sections")
     if s.get("windows_kept") is not None:
-        pct = percent
         lines.append(
-            f"  windows      seen from the axis, {pct(s['see_through_design'])} of the wall "
-            f"see-through designed, {pct(s['see_through_print'])} printed: "
-            f"{pct(s['windows_kept'])} of the windows kept, {pct(s['wall_kept'])} of the wall"
+            f"  windows      seen from the axis, {percent(s['see_through_design'])} of the "
+            f"wall see-through designed, {percent(s['see_through_print'])} printed: "
+            f"{percent(s['windows_kept'])} of the windows kept, {percent(s['wall_kept'])} of "
+            "the wall"
         )
     else:
         lines.append("  windows      none through the wall, seen from the axis")

@@ -1292,6 +1292,29 @@ def gcode_figure(
     return fig
 
 
+def _file_and_solids(
+    design: Any,
+    path: str | Path,
+    realization: int | None,
+    seed: int | None,
+    size: tuple[int | None, int | None],
+    default: tuple[int, int],
+    dpi: float,
+) -> tuple[tuple[int, int], list[Any], Any]:
+    """What a picture of a G-code file against its design starts from: its size in pixels
+    (*size*, else *default*; checked), the design's solids, and the file read (paths kept).
+    The file's readability is checked before the solids are built."""
+    from fabpore.fileio import check_readable
+    from fabpore.gcodeio import read_gcode
+    from fabpore.model import build_solids
+
+    w, h = size[0] or default[0], size[1] or default[1]
+    check_size(w, h, dpi)
+    check_readable(path)
+    solids = build_solids(design, realization=realization, seed=seed)
+    return (w, h), solids, read_gcode(path)
+
+
 #: Colours of the fidelity picture (``preview DESIGN --gcode FILE``).
 FIDELITY_COLOURS = {
     "covered": "#66bb6a",  # green: the design, where beads cover it
@@ -1340,15 +1363,11 @@ def fidelity_figure(
     from matplotlib.patches import Patch, PathPatch
 
     from fabpore import fidelity
-    from fabpore.fileio import check_readable
-    from fabpore.gcodeio import read_gcode
-    from fabpore.model import build_solids
 
-    w, h = width_px or FIDELITY_SIZE[0], height_px or FIDELITY_SIZE[1]
-    check_size(w, h, dpi)
-    check_readable(path)
-    solids = build_solids(design, realization=realization, seed=seed)
-    a = fidelity.align(solids, read_gcode(path), where=str(path))
+    (w, h), solids, read = _file_and_solids(
+        design, path, realization, seed, (width_px, height_px), FIDELITY_SIZE, dpi
+    )
+    a = fidelity.align(solids, read, where=str(path))
     numbers = [lay.index for lay, _ in a.layers]
     if layer is not None:
         if layer not in numbers:
@@ -1443,17 +1462,12 @@ def windows_figure(
     from matplotlib.patches import Patch
 
     from fabpore import fidelity
-    from fabpore.fileio import check_readable
-    from fabpore.gcodeio import read_gcode
-    from fabpore.model import build_solids
 
-    w, h = width_px or WINDOWS_SIZE[0], height_px or WINDOWS_SIZE[1]
-    check_size(w, h, dpi)
-    check_readable(path)
-    solids = build_solids(design, realization=realization, seed=seed)
-    fid = fidelity.compare(solids, read_gcode(path), where=str(path))
-    designed = np.stack([lay.ray_design for lay in fid.layers], axis=1)  # (n_θ, layers)
-    made = np.stack([lay.ray_print for lay in fid.layers], axis=1)
+    (w, h), solids, read = _file_and_solids(
+        design, path, realization, seed, (width_px, height_px), WINDOWS_SIZE, dpi
+    )
+    fid = fidelity.compare(solids, read, where=str(path))
+    designed, made = (m.T for m in fid.ray_map())  # (n_θ, layers) each
     rgb = np.empty((*designed.shape, 3))
     for name, where in (
         ("wall", designed & made),
